@@ -1,0 +1,31 @@
+#!/usr/bin/env bash
+# Create or update the project's virtual env in .venv/ from nothing; idempotent (a second call is fast).
+# Installs the Debian package Open3D needs, pins the CPU build of torch, installs the project + test extras.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+    echo "setup: installing Debian package libusb-1.0-0 (needed by Open3D)"
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get install -y -q libusb-1.0-0 >/dev/null 2>&1 \
+        || { $SUDO apt-get update -q >/dev/null && $SUDO apt-get install -y -q libusb-1.0-0 >/dev/null; }
+fi
+
+PY=${PYTHON:-python3}
+if [ ! -x .venv/bin/python ]; then
+    echo "setup: creating .venv"
+    "$PY" -m venv .venv
+fi
+
+stamp=.venv/.slameval-setup
+want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+    echo "setup: installing packages into .venv (first time: about two minutes)"
+    .venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
+    # The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
+    .venv/bin/python -m pip install -q torch==2.13.0 2>&1 | grep -v '^WARNING: Location' || true
+    .venv/bin/python -m pip install -q -e '.[test]' 2>&1 | grep -v '^WARNING: Location' || true
+    .venv/bin/python -c "import slameval, dslr, open3d, kiss_icp, gtsam, evo, torch" \
+        || { echo "setup: the install did not complete (see the pip output above)" >&2; exit 1; }
+    echo "$want" > "$stamp"
+fi

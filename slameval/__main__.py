@@ -1,0 +1,3 @@
+from slameval.cli import main
+
+main()

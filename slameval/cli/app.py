@@ -1,0 +1,36 @@
+"""The typer app and the entry point that turns InputError into one line on stderr and exit code 2."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+
+from slameval.errors import InputError
+
+app = typer.Typer(
+    name="slameval",
+    help="Evaluate LiDAR SLAM (KISS-ICP + GTSAM loop closure) on scans cleaned of dynamic objects.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# Each module registers its command(s) on `app` when imported; add a new command module here.
+COMMAND_MODULES: tuple[str, ...] = ()
+
+
+def _register_commands() -> None:
+    for name in COMMAND_MODULES:
+        importlib.import_module(name)
+
+
+def main() -> None:
+    """Console-script entry point."""
+    _register_commands()
+    try:
+        app()
+    except InputError as err:
+        print(f"slameval: error: {err}", file=sys.stderr)
+        sys.exit(InputError.exit_code)

@@ -1,0 +1,1 @@
+"""Scans and sequences: the data model, KITTI I/O, the SimTown simulator."""

@@ -1,0 +1,69 @@
+"""The data model: one LiDAR scan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+# SemanticKITTI classes that can move (car, bicycle, bus, motorcycle, on-rails, truck, other-vehicle,
+# person, bicyclist, motorcyclist) and the moving-object classes 252-259.
+MOVABLE_CLASSES = frozenset({10, 11, 13, 15, 16, 18, 20, 30, 31, 32})
+MOVING_CLASSES = frozenset(range(252, 260))
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One LiDAR scan in the sensor frame.
+
+    points:    (N, 3) float32, metres, sensor frame.
+    intensity: (N,) float32 reflectance in [0, 1].
+    labels:    (N,) uint32 SemanticKITTI labels (low 16 bits class, high 16 bits instance) or None.
+    times:     (N,) float64 per-point time within the sweep, normalised to [0, 1], or None.
+    rings:     (N,) int16 beam index (0 = top beam) when the sensor model knows it, or None.
+    """
+
+    points: np.ndarray
+    intensity: np.ndarray
+    labels: np.ndarray | None = None
+    times: np.ndarray | None = None
+    rings: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    def select(self, mask: np.ndarray) -> Scan:
+        """The scan restricted to the points where `mask` (bool (N,) or an index array) selects."""
+        return replace(
+            self,
+            points=self.points[mask],
+            intensity=self.intensity[mask],
+            labels=None if self.labels is None else self.labels[mask],
+            times=None if self.times is None else self.times[mask],
+            rings=None if self.rings is None else self.rings[mask],
+        )
+
+
+def semantic_class(labels: np.ndarray) -> np.ndarray:
+    """The class part (low 16 bits) of SemanticKITTI labels."""
+    return (labels & 0xFFFF).astype(np.uint32)
+
+
+def instance_id(labels: np.ndarray) -> np.ndarray:
+    """The instance part (high 16 bits) of SemanticKITTI labels."""
+    return (labels >> 16).astype(np.uint32)
+
+
+def dynamic_mask(labels: np.ndarray, dynamic: str = "movable") -> np.ndarray:
+    """Bool (N,) mask of dynamic points.
+
+    dynamic="moving": only the moving classes 252-259.
+    dynamic="movable": moving classes plus every movable class (parked cars count as dynamic), as in the paper.
+    """
+    cls = semantic_class(labels)
+    moving = np.isin(cls, list(MOVING_CLASSES))
+    if dynamic == "moving":
+        return moving
+    if dynamic == "movable":
+        return moving | np.isin(cls, list(MOVABLE_CLASSES))
+    raise ValueError(f"dynamic must be 'moving' or 'movable', not {dynamic!r}")
