@@ -21,11 +21,14 @@ stamp=.venv/.slameval-setup
 want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "setup: installing packages into .venv (first time: about two minutes)"
-    .venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
+    log=.venv/setup.log
+    pipi() { .venv/bin/python -m pip install -q "$@" >>"$log" 2>&1 || { cat "$log" >&2; exit 1; }; }
+    : >"$log"
+    pipi --upgrade pip
     # The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
-    .venv/bin/python -m pip install -q torch==2.13.0 2>&1 | grep -v '^WARNING: Location' || true
-    .venv/bin/python -m pip install -q -e '.[test]' 2>&1 | grep -v '^WARNING: Location' || true
+    pipi torch==2.13.0
+    pipi -e '.[test]'
     .venv/bin/python -c "import slameval, dslr, open3d, kiss_icp, gtsam, evo, torch" \
-        || { echo "setup: the install did not complete (see the pip output above)" >&2; exit 1; }
+        || { echo "setup: the install did not complete (pip log: .venv/setup.log)" >&2; exit 1; }
     echo "$want" > "$stamp"
 fi
