@@ -1,0 +1,143 @@
+"""Trajectory error metrics, computed through evo (and KISS-ICP's port of the KITTI devkit).
+
+All poses are 4x4 homogeneous matrices, metres, one per frame, in one common frame (we use the LiDAR frame
+with world = first scan's frame). Estimate and ground truth must have the same number of poses, frame i of
+one matching frame i of the other.
+
+- ATE: RMSE of the translational APE after an SE(3) Umeyama alignment of the estimate onto the ground truth.
+- Drift: mean translational APE with both trajectories anchored at their first pose, no other alignment.
+- RPE: RMSE of the relative pose error between consecutive frames (delta = 1 frame), translation part in
+  metres and rotation angle in degrees.
+- KITTI segment errors: the benchmark's average over 100..800 m segments, t_err in percent and r_err in
+  degrees per 100 m; None when the path is shorter than the shortest segment (100 m).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from evo.core import geometry, lie_algebra, metrics
+from evo.core.trajectory import PosePath3D
+from kiss_icp.metrics import sequence_error
+from pydantic import BaseModel, Field
+
+# evo's Umeyama refuses a covariance of rank < 2 (a perfectly straight or a motionless trajectory).
+ALIGNMENT_UMEYAMA = "umeyama"
+ALIGNMENT_DEGENERATE = "degenerate"
+
+
+class TrajectoryMetrics(BaseModel):
+    """The scores of one estimated trajectory against ground truth."""
+
+    frames: int = Field(description="number of poses scored")
+    path_length_m: float = Field(description="length of the ground-truth path, metres")
+    ate_m: float = Field(description="ATE: RMSE of translational APE after SE(3) Umeyama alignment, metres")
+    drift_m: float = Field(description="mean translational APE, both anchored at the first pose, metres")
+    rpe_trans_m: float = Field(description="RMSE of the per-frame relative translation error, metres")
+    rpe_rot_deg: float = Field(description="RMSE of the per-frame relative rotation angle error, degrees")
+    kitti_t_err_pct: float | None = Field(description="KITTI segment translational error, percent")
+    kitti_r_err_deg_per_100m: float | None = Field(description="KITTI segment rotational error, deg/100 m")
+    alignment: str = Field(
+        description=f"'{ALIGNMENT_UMEYAMA}', or '{ALIGNMENT_DEGENERATE}' when the positions are collinear or "
+        "motionless and the least-squares rotation is only fixed up to a twist about the line"
+    )
+
+
+def _path(poses: np.ndarray) -> PosePath3D:
+    return PosePath3D(poses_se3=[np.array(p, dtype=np.float64) for p in poses])
+
+
+def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector a onto unit vector b."""
+    axis = np.cross(a, b)
+    sin, cos = np.linalg.norm(axis), float(np.dot(a, b))
+    if sin < 1e-12:
+        if cos > 0:
+            return np.eye(3)
+        # Antiparallel: a half turn about any axis perpendicular to a.
+        perpendicular = np.cross(a, np.eye(3)[np.argmin(np.abs(a))])
+        perpendicular /= np.linalg.norm(perpendicular)
+        return 2.0 * np.outer(perpendicular, perpendicular) - np.eye(3)
+    k = axis / sin
+    skew = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + sin * skew + (1.0 - cos) * skew @ skew
+
+
+def degenerate_alignment(ref_xyz: np.ndarray, est_xyz: np.ndarray) -> np.ndarray:
+    """Least-squares SE(3) (4x4) taking est_xyz (n,3) onto ref_xyz (n,3) when their covariance has rank <= 1.
+
+    With rank 1 (one of them collinear) the optimum maps the covariance's right singular vector onto its left
+    one; any twist about that line scores the same, we take the smallest rotation. With rank 0 (one of them
+    motionless) only the centroids are matched.
+    """
+    mean_ref, mean_est = ref_xyz.mean(axis=0), est_xyz.mean(axis=0)
+    cov = (ref_xyz - mean_ref).T @ (est_xyz - mean_est) / len(ref_xyz)
+    u, d, vt = np.linalg.svd(cov)
+    rotation = np.eye(3) if d[0] <= 1e-12 else _rotation_between(vt[0], u[:, 0])
+    return lie_algebra.se3(rotation, mean_ref - rotation @ mean_est)
+
+
+def align_se3(ref: PosePath3D, est: PosePath3D) -> str:
+    """Align `est` onto `ref` in place with SE(3) Umeyama (evo); returns which alignment was used."""
+    try:
+        est.align(ref, correct_scale=False)
+    except geometry.GeometryException:
+        est.transform(degenerate_alignment(ref.positions_xyz, est.positions_xyz))
+        return ALIGNMENT_DEGENERATE
+    return ALIGNMENT_UMEYAMA
+
+
+def _ape(ref: PosePath3D, est: PosePath3D, statistic: metrics.StatisticsType) -> float:
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    return float(ape.get_statistic(statistic))
+
+
+def _rpe_rmse(ref: PosePath3D, est: PosePath3D, relation: metrics.PoseRelation) -> float:
+    rpe = metrics.RPE(relation, delta=1, delta_unit=metrics.Unit.frames, all_pairs=False)
+    rpe.process_data((ref, est))
+    return float(rpe.get_statistic(metrics.StatisticsType.rmse))
+
+
+def kitti_segment_errors(gt: np.ndarray, est: np.ndarray) -> tuple[float | None, float | None]:
+    """KITTI segment errors (t_err percent, r_err deg/100 m), or (None, None) below 100 m of path."""
+    t_err_pct, r_err_deg_per_m = sequence_error(np.asarray(gt, np.float64), np.asarray(est, np.float64))
+    if not (np.isfinite(t_err_pct) and np.isfinite(r_err_deg_per_m)):
+        return None, None
+    return float(t_err_pct), float(r_err_deg_per_m) * 100.0
+
+
+def path_length(poses: np.ndarray) -> float:
+    """Length in metres of the polyline through the poses' positions."""
+    return float(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum())
+
+
+def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
+    """Score an estimated trajectory `est` (n,4,4) against ground truth `gt` (n,4,4), both in one frame."""
+    gt, est = np.asarray(gt, np.float64), np.asarray(est, np.float64)
+    if gt.shape != est.shape or gt.ndim != 3 or gt.shape[1:] != (4, 4):
+        raise ValueError(f"need two (n,4,4) pose arrays of equal length, got {gt.shape} and {est.shape}")
+    if len(gt) < 2:
+        raise ValueError(f"need at least 2 poses to score a trajectory, got {len(gt)}")
+    ref = _path(gt)
+
+    aligned = _path(est)
+    alignment = align_se3(ref, aligned)
+    ate = _ape(ref, aligned, metrics.StatisticsType.rmse)
+
+    anchored = _path(est)
+    anchored.align_origin(ref)
+    drift = _ape(ref, anchored, metrics.StatisticsType.mean)
+
+    unaligned = _path(est)
+    t_err, r_err = kitti_segment_errors(gt, est)
+    return TrajectoryMetrics(
+        frames=len(gt),
+        path_length_m=path_length(gt),
+        ate_m=ate,
+        drift_m=drift,
+        rpe_trans_m=_rpe_rmse(ref, unaligned, metrics.PoseRelation.translation_part),
+        rpe_rot_deg=_rpe_rmse(ref, unaligned, metrics.PoseRelation.rotation_angle_deg),
+        kitti_t_err_pct=t_err,
+        kitti_r_err_deg_per_100m=r_err,
+        alignment=alignment,
+    )
