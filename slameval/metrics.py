@@ -20,6 +20,8 @@ from evo.core.trajectory import PosePath3D
 from kiss_icp.metrics import sequence_error
 from pydantic import BaseModel, Field
 
+from slameval.data.kitti import path_length
+
 # evo's Umeyama refuses a covariance of rank < 2 (a perfectly straight or a motionless trajectory).
 ALIGNMENT_UMEYAMA = "umeyama"
 ALIGNMENT_DEGENERATE = "degenerate"
@@ -106,9 +108,17 @@ def kitti_segment_errors(gt: np.ndarray, est: np.ndarray) -> tuple[float | None,
     return float(t_err_pct), float(r_err_deg_per_m) * 100.0
 
 
-def path_length(poses: np.ndarray) -> float:
-    """Length in metres of the polyline through the poses' positions."""
-    return float(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum())
+def relative_pose_error(
+    gt: np.ndarray, query: int, target: int, relative_pose: np.ndarray
+) -> tuple[float, float]:
+    """How far a measured relative pose (4,4) = pose_target^-1 @ pose_query is from the ground truth `gt`.
+
+    Returns (translation error in metres, rotation error in degrees) of gt_relative^-1 @ relative_pose.
+    """
+    gt_relative = np.linalg.inv(gt[target]) @ gt[query]
+    error = np.linalg.inv(gt_relative) @ np.asarray(relative_pose, np.float64)
+    angle = np.degrees(np.arccos(np.clip((np.trace(error[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
+    return float(np.linalg.norm(error[:3, 3])), float(angle)
 
 
 def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:

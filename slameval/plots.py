@@ -1,0 +1,89 @@
+"""Trajectory figures (top view, x-y in metres, equal axes), drawn with matplotlib's object API.
+
+No pyplot and no evo.tools.plot: figures are rendered by Agg whatever backend the session has set.
+Every trajectory is drawn in the frame of its own first pose (the estimates' world frame), so the ground
+truth and the estimates start at the origin and show drift as it accumulates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+
+from slameval.errors import InputError
+
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
+
+
+def anchored(poses: np.ndarray) -> np.ndarray:
+    """Poses (n,4,4) re-expressed in the frame of the first one (the first becomes the identity)."""
+    return np.linalg.inv(poses[0]) @ poses
+
+
+def _draw(ax: Axes, poses: np.ndarray, **style: object) -> None:
+    xyz = anchored(poses)[:, :3, 3]
+    ax.plot(xyz[:, 0], xyz[:, 1], **style)
+
+
+def _finish(ax: Axes, title: str) -> None:
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+
+
+def _save(fig: Figure, path: Path) -> None:
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as err:
+        raise InputError(f"{path}: cannot write figure ({err.strerror})") from None
+
+
+def trajectory_figure(
+    path: Path,
+    title: str,
+    slam: np.ndarray,
+    odometry: np.ndarray,
+    gt: np.ndarray | None,
+    closures: Sequence[tuple[int, int, bool]] = (),
+) -> None:
+    """trajectory.png: ground truth, odometry, SLAM, and the accepted loop closures as edges on SLAM.
+
+    slam, odometry, gt: (n,4,4) poses. closures: (query_frame, target_frame, wrong) of accepted closures;
+    wrong ones (ground-truth error above the threshold) are drawn red, the others green.
+    """
+    fig = Figure(figsize=(7, 7))
+    ax = fig.add_subplot()
+    if gt is not None:
+        _draw(ax, gt, color="black", lw=2.0, label="ground truth")
+    _draw(ax, odometry, color="tab:orange", lw=1.2, label="odometry")
+    _draw(ax, slam, color="tab:blue", lw=1.2, label="SLAM")
+    xyz = anchored(slam)[:, :3, 3]
+    for wrong, color, label in ((False, "tab:green", "loop closure"), (True, "tab:red", "wrong closure")):
+        edges = [(xyz[q, :2], xyz[t, :2]) for q, t, w in closures if w == wrong]
+        if edges:
+            label = f"{label} ({len(edges)})"
+            ax.add_collection(LineCollection(edges, colors=color, linewidths=1.0, label=label))
+    _finish(ax, title)
+    _save(fig, path)
+
+
+def compare_figure(
+    path: Path, title: str, trajectories: Mapping[str, np.ndarray], gt: np.ndarray | None
+) -> None:
+    """One sequence's SLAM trajectories (name -> (n,4,4) poses) of all preprocessors over the ground truth."""
+    fig = Figure(figsize=(7, 7))
+    ax = fig.add_subplot()
+    if gt is not None:
+        _draw(ax, gt, color="black", lw=2.0, label="ground truth")
+    for i, (name, poses) in enumerate(trajectories.items()):
+        _draw(ax, poses, color=COLORS[i % len(COLORS)], lw=1.2, label=name)
+    _finish(ax, title)
+    _save(fig, path)

@@ -1,0 +1,131 @@
+"""Run directories: everything one `slameval run` produced, published atomically.
+
+    OUT/SEQ/NAME/
+        config.json            the exact configuration ("run": what the numbers depend on) + package versions
+        metrics.json           scores of the SLAM and odometry-only trajectories (or why there are none)
+        poses_kitti.txt        SLAM poses, KITTI format, camera frame (see slameval.trajectory_files)
+        poses_tum.txt          SLAM poses, TUM format, LiDAR frame
+        odometry_kitti.txt     odometry-only poses, the same two formats
+        odometry_tum.txt
+        gt_kitti.txt, gt_tum.txt   the ground truth of the scored frames, same formats (when it exists)
+        loop_closures.csv      every verified closure candidate, accepted or not, with its ground-truth error
+        trajectory.png         top view: ground truth, odometry, SLAM, loop-closure edges
+
+A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, so a folder
+named NAME with config.json and metrics.json is always a finished run; an interrupted run leaves only a
+.partial folder, which the next run of the same name removes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel
+
+from slameval.errors import InputError
+
+CONFIG_FILE = "config.json"
+METRICS_FILE = "metrics.json"
+CLOSURES_FILE = "loop_closures.csv"
+PLOT_FILE = "trajectory.png"
+PARTIAL_MARK = ".partial-"
+
+# Packages whose versions change the numbers.
+TRACKED_PACKAGES = ("slameval", "kiss-icp", "map-closures", "gtsam", "evo", "open3d", "numpy", "scipy")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of the packages that decide a run's numbers (None when not installed)."""
+    versions: dict[str, str | None] = {}
+    for name in TRACKED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def run_dir_path(out: Path, seq: str, name: str) -> Path:
+    """OUT/SEQ/NAME."""
+    return Path(out) / seq / name
+
+
+def is_complete(path: Path) -> bool:
+    """Whether `path` is a finished run directory (published, with its config and metrics)."""
+    return (path / CONFIG_FILE).is_file() and (path / METRICS_FILE).is_file()
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file's content; InputError naming the file when it is missing or malformed."""
+    try:
+        return json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: missing") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(f"{path}: not a readable JSON file ({err})") from None
+
+
+def matches(path: Path, run_config: dict[str, Any]) -> bool:
+    """Whether `path` is a finished run made with exactly `run_config` (config.json's "run" part)."""
+    if not is_complete(path):
+        return False
+    try:
+        return read_json(path / CONFIG_FILE).get("run") == run_config
+    except InputError:
+        return False
+
+
+def write_json(path: Path, content: Any) -> None:
+    """Write `content` as indented JSON (pydantic models through model_dump)."""
+    if isinstance(content, BaseModel):
+        content = content.model_dump(mode="json")
+    Path(path).write_text(json.dumps(content, indent=2, sort_keys=False) + "\n")
+
+
+def write_config(path: Path, run_config: dict[str, Any]) -> None:
+    """config.json: the run configuration plus the versions of the packages that computed it."""
+    write_json(path / CONFIG_FILE, {"run": run_config, "versions": package_versions()})
+
+
+def write_csv(path: Path, rows: Sequence[BaseModel], columns: Sequence[str]) -> None:
+    """A CSV file with a header of `columns` and one line per pydantic row (None as an empty cell)."""
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in rows:
+            values = row.model_dump()
+            writer.writerow(["" if values[c] is None else values[c] for c in columns])
+
+
+def _remove_stale_partials(path: Path) -> None:
+    for stale in path.parent.glob(f".{path.name}{PARTIAL_MARK}*"):
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+@contextmanager
+def staged_run_dir(path: Path) -> Iterator[Path]:
+    """Yield a temp folder beside `path`; on a clean exit it replaces `path` in one rename, else vanishes."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_partials(path)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
+    try:
+        yield tmp
+        old = None
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
+            os.replace(path, old / path.name)
+        os.replace(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,41 @@
+"""Trajectory files that evo and the KITTI devkit read: KITTI poses and TUM trajectories.
+
+Frames (what a run directory holds):
+- KITTI format (`*_kitti.txt`): 3x4 row-major per line, in the KITTI *camera* frame, Tr @ T_lidar @ inv(Tr),
+  exactly as ROOT/poses/NN.txt is written, so `evo_ape kitti ROOT/poses/NN.txt poses_kitti.txt` and the
+  KITTI devkit compare them directly with the benchmark's ground truth.
+- TUM format (`*_tum.txt`): `timestamp tx ty tz qx qy qz qw` per line (seconds, metres, unit quaternion) in
+  the *LiDAR* frame, the frame the metrics are computed in.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from evo.core.trajectory import PoseTrajectory3D
+from evo.tools import file_interface
+
+from slameval.data.kitti import lidar_to_camera, write_poses
+from slameval.errors import InputError
+
+
+def write_kitti_trajectory(path: Path, poses_lidar: np.ndarray, tr: np.ndarray) -> None:
+    """Write LiDAR-frame poses (n,4,4) as a KITTI poses file in the camera frame given by Tr (4,4)."""
+    write_poses(path, lidar_to_camera(poses_lidar, tr))
+
+
+def write_tum_trajectory(path: Path, poses: np.ndarray, stamps: np.ndarray) -> None:
+    """Write poses (n,4,4) with timestamps (n,) seconds as a TUM trajectory (through evo's writer)."""
+    poses = np.asarray(poses, np.float64)
+    trajectory = PoseTrajectory3D(poses_se3=list(poses), timestamps=np.asarray(stamps, np.float64))
+    file_interface.write_tum_trajectory_file(str(path), trajectory)
+
+
+def read_tum_trajectory(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Poses (n,4,4) and timestamps (n,) seconds from a TUM trajectory file; InputError if unreadable."""
+    try:
+        trajectory = file_interface.read_tum_trajectory_file(str(path))
+    except (OSError, file_interface.FileInterfaceException) as err:
+        raise InputError(f"{path}: not a readable TUM trajectory ({err})") from None
+    return np.array(trajectory.poses_se3), np.asarray(trajectory.timestamps)
