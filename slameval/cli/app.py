@@ -17,8 +17,14 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+@app.callback()
+def _root() -> None:
+    # A callback keeps `slameval COMMAND` a command group even while only one command is registered.
+    pass
+
 # Each module registers its command(s) on `app` when imported; add a new command module here.
-COMMAND_MODULES: tuple[str, ...] = ()
+COMMAND_MODULES: tuple[str, ...] = ("slameval.cli.info",)
 
 
 def _register_commands() -> None:

@@ -16,3 +16,12 @@ DataOption = Annotated[
         show_default=False,
     ),
 ]
+
+SeqOption = Annotated[
+    str,
+    typer.Option(
+        "--seq",
+        help="Sequence id: a KITTI odometry sequence under --data (two digits, e.g. 05), "
+        "or the id of a built-in SimTown sequence.",
+    ),
+]

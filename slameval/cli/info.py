@@ -1,0 +1,62 @@
+"""`slameval info`: what a sequence holds (scans, points, poses, path length, labels, static counterpart)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from slameval.cli.app import app
+from slameval.cli.options import DataOption, SeqOption
+from slameval.data.kitti import KittiSequence, SequenceSummary, summarize
+from slameval.data.location import data_root
+
+
+def _yes_no(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def summary_table(summary: SequenceSummary) -> Table:
+    """The summary as a two-column rich table."""
+    table = Table(title=summary.path, show_header=False)
+    table.add_column("field")
+    table.add_column("value", justify="right")
+    table.add_row("scans", str(summary.scans))
+    if summary.scans_read == 1:
+        table.add_row("points (first scan)", f"{summary.points_min:,}")
+    else:
+        table.add_row(
+            f"points min / mean / max ({summary.scans_read} scans)",
+            f"{summary.points_min:,} / {summary.points_mean:,.0f} / {summary.points_max:,}",
+        )
+    table.add_row("poses", _yes_no(summary.has_poses))
+    table.add_row("path length (m)", "-" if summary.path_length_m is None else f"{summary.path_length_m:.2f}")
+    table.add_row("duration (s)", "-" if summary.duration_s is None else f"{summary.duration_s:.2f}")
+    table.add_row("labels", _yes_no(summary.has_labels))
+    table.add_row("static counterpart", _yes_no(summary.has_static))
+    table.add_row("metadata", summary.generator or "-")
+    return table
+
+
+@app.command()
+def info(
+    data: DataOption = None,
+    seq: SeqOption = "05",
+    check: Annotated[
+        bool,
+        typer.Option(
+            "--check",
+            help="Read every scan (and label file), validating each, and report min/mean/max points per "
+            "scan. Default: read only the first scan.",
+        ),
+    ] = False,
+) -> None:
+    """Print what a sequence holds: scans, points per scan, poses, path length (m), duration (s), labels,
+    static counterpart and generator metadata.
+
+    Checks the layout (calib.txt, poses/times/scan counts) and the scans read; bad input exits with code 2.
+    """
+    sequence = KittiSequence(data_root(data), seq)
+    Console().print(summary_table(summarize(sequence, read_all_scans=check)))

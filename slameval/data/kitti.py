@@ -1,0 +1,471 @@
+"""KITTI odometry + SemanticKITTI on disk: read and write scans, labels, calibration, times and poses.
+
+Layout (as the KITTI odometry benchmark and SemanticKITTI lay it out):
+
+    ROOT/sequences/NN/velodyne/000000.bin    float32 x y z reflectance per point (metres, LiDAR frame)
+    ROOT/sequences/NN/labels/000000.label    uint32 per point: low 16 bits class, high 16 bits instance
+    ROOT/sequences/NN/calib.txt              P0..P3 (3x4 camera projections) and Tr (velodyne -> camera)
+    ROOT/sequences/NN/times.txt              one timestamp per scan, seconds
+    ROOT/poses/NN.txt                        one 3x4 row-major pose per scan, left-camera frame
+
+SimTown adds `velodyne_static/` (+ `labels_static/`): the static counterpart of each scan at the same pose,
+and `metadata.json` (generator and version). Poses in memory are always LiDAR-frame 4x4 float64
+(T_world_lidar, world = the first camera frame conjugated into the LiDAR frame): inv(Tr) @ T_cam @ Tr.
+
+Text precision: poses and times are written with Python's shortest round-trip float repr, so a written
+float64 reads back bit-identically; LiDAR-frame poses pass through the camera-frame conversion and come back
+within about 1e-12 (metres / rotation entries). Scans and labels are binary and round-trip bit-identically.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+from pydantic import BaseModel
+
+from slameval.data.scan import Scan
+from slameval.errors import InputError
+
+SCAN_DIR = "velodyne"
+STATIC_SCAN_DIR = "velodyne_static"
+CALIB_FILE = "calib.txt"
+TIMES_FILE = "times.txt"
+METADATA_FILE = "metadata.json"
+PARTIAL_MARK = ".partial-"
+
+# Nominal rectified pinhole camera (KITTI sequence 00's left grey camera intrinsics), written as P0..P3 so
+# that KITTI tools that expect all four projection lines (e.g. pykitti) can read our calib.txt.
+NOMINAL_PROJECTION = np.array(
+    [[718.856, 0.0, 607.1928, 0.0], [0.0, 718.856, 185.2157, 0.0], [0.0, 0.0, 1.0, 0.0]], dtype=np.float64
+)
+
+
+def frame_name(index: int) -> str:
+    """The 6-digit zero-padded file stem KITTI uses for frame `index` (0 -> "000000")."""
+    return f"{index:06d}"
+
+
+def _fmt(values: np.ndarray) -> str:
+    """Floats as one space-separated line in shortest round-trip repr (float64 reads back exactly)."""
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """Write `data` to `path` through a temp file in the same folder and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _read_bytes(path: Path, what: str) -> bytes:
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: missing {what}") from None
+    except OSError as err:
+        raise InputError(f"{path}: cannot read {what} ({err.strerror})") from None
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        return _read_bytes(path, what).decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: {what} is not a text file") from None
+
+
+def _parse_rows(path: Path, what: str, width: int) -> np.ndarray:
+    """Non-empty lines of a text file of numbers as (n, width) float64; InputError on any bad line."""
+    rows = []
+    for lineno, line in enumerate(_read_text(path, what).splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            row = [float(tok) for tok in line.split()]
+        except ValueError:
+            raise InputError(f"{path}:{lineno}: {what} line is not numbers") from None
+        if len(row) != width:
+            raise InputError(f"{path}:{lineno}: expected {width} numbers per {what} line, found {len(row)}")
+        if not np.all(np.isfinite(row)):
+            raise InputError(f"{path}:{lineno}: NaN/inf in {what}")
+        rows.append(row)
+    return np.array(rows, dtype=np.float64).reshape(-1, width)
+
+
+# --- scans and labels -------------------------------------------------------------------------------------
+
+
+def read_bin(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A KITTI .bin scan: points (N, 3) float32 metres in the LiDAR frame and intensity (N,) float32."""
+    raw = _read_bytes(path, "scan")
+    if len(raw) % 16:
+        raise InputError(
+            f"{path}: size {len(raw)} bytes is not a multiple of 16 (float32 x y z reflectance per point)"
+        )
+    data = np.frombuffer(raw, dtype="<f4").reshape(-1, 4)
+    finite = np.isfinite(data)
+    if not finite.all():
+        bad = int(np.count_nonzero(~finite.all(axis=1)))
+        raise InputError(f"{path}: {bad} points with NaN/inf coordinates or reflectance")
+    return np.ascontiguousarray(data[:, :3], dtype=np.float32), np.ascontiguousarray(data[:, 3], np.float32)
+
+
+def write_bin(path: Path, points: np.ndarray, intensity: np.ndarray) -> None:
+    """Write points (N, 3) metres and intensity (N,) as a KITTI .bin (float32 little-endian x y z r)."""
+    points = np.asarray(points)
+    intensity = np.asarray(intensity)
+    if points.ndim != 2 or points.shape[1] != 3 or intensity.shape != (points.shape[0],):
+        raise ValueError(f"points must be (N, 3), intensity (N,); got {points.shape}, {intensity.shape}")
+    data = np.empty((points.shape[0], 4), dtype="<f4")
+    data[:, :3] = points
+    data[:, 3] = intensity
+    _atomic_write(path, data.tobytes())
+
+
+def read_labels(path: Path, n_points: int | None = None) -> np.ndarray:
+    """SemanticKITTI labels (N,) uint32 (low 16 bits class, high 16 instance); checks N == n_points."""
+    raw = _read_bytes(path, "label file")
+    if len(raw) % 4:
+        raise InputError(f"{path}: size {len(raw)} bytes is not a multiple of 4 (one uint32 per point)")
+    labels = np.frombuffer(raw, dtype="<u4").astype(np.uint32)
+    if n_points is not None and labels.shape[0] != n_points:
+        raise InputError(f"{path}: {labels.shape[0]} labels but the scan has {n_points} points")
+    return labels
+
+
+def write_labels(path: Path, labels: np.ndarray) -> None:
+    """Write SemanticKITTI labels (N,) as a .label file (uint32 little-endian)."""
+    labels = np.asarray(labels)
+    if labels.ndim != 1:
+        raise ValueError(f"labels must be (N,), got {labels.shape}")
+    _atomic_write(path, labels.astype("<u4").tobytes())
+
+
+# --- calibration, times, poses ----------------------------------------------------------------------------
+
+
+def read_calib(path: Path) -> np.ndarray:
+    """Tr (4, 4) float64 from a KITTI odometry calib.txt: maps LiDAR-frame points into the camera frame."""
+    values: dict[str, str] = {}
+    for line in _read_text(path, "calib.txt").splitlines():
+        key, sep, rest = line.partition(":")
+        if sep:
+            values[key.strip()] = rest
+    if "Tr" not in values:
+        raise InputError(f"{path}: no 'Tr:' line (velodyne -> camera transform)")
+    try:
+        numbers = [float(tok) for tok in values["Tr"].split()]
+    except ValueError:
+        raise InputError(f"{path}: 'Tr:' line is not numbers") from None
+    if len(numbers) != 12 or not np.all(np.isfinite(numbers)):
+        raise InputError(f"{path}: 'Tr:' needs 12 finite numbers (3x4 row-major), found {len(numbers)}")
+    tr = np.eye(4)
+    tr[:3, :4] = np.reshape(numbers, (3, 4))
+    det = np.linalg.det(tr[:3, :3])
+    if abs(det - 1.0) > 1e-3:
+        raise InputError(f"{path}: 'Tr:' rotation part is not a rotation (determinant {det:.4g})")
+    return tr
+
+
+def write_calib(path: Path, tr: np.ndarray, projections: np.ndarray | None = None) -> None:
+    """Write calib.txt: P0..P3 (3x4 each; default NOMINAL_PROJECTION for all four) and Tr (4x4 or 3x4)."""
+    tr = np.asarray(tr, dtype=np.float64)
+    p = np.broadcast_to(NOMINAL_PROJECTION, (4, 3, 4)) if projections is None else np.asarray(projections)
+    if p.shape != (4, 3, 4) or tr.shape not in ((4, 4), (3, 4)):
+        raise ValueError(f"projections must be (4, 3, 4) and Tr (4, 4), got {p.shape} and {tr.shape}")
+    lines = [f"P{i}: {_fmt(p[i])}" for i in range(4)] + [f"Tr: {_fmt(tr[:3, :4])}"]
+    _atomic_write(path, ("\n".join(lines) + "\n").encode())
+
+
+def read_times(path: Path) -> np.ndarray:
+    """Scan timestamps (n,) float64 seconds from times.txt (one per line)."""
+    return _parse_rows(path, "times.txt", 1)[:, 0]
+
+
+def write_times(path: Path, times: np.ndarray) -> None:
+    """Write timestamps (n,) seconds to times.txt, one per line, exact float64 round trip."""
+    times = np.asarray(times, dtype=np.float64).ravel()
+    _atomic_write(path, "".join(repr(float(t)) + "\n" for t in times).encode())
+
+
+def read_poses(path: Path) -> np.ndarray:
+    """Poses (n, 4, 4) float64 from a KITTI poses file (3x4 row-major per line, in whatever frame written)."""
+    rows = _parse_rows(path, "pose", 12)
+    poses = np.tile(np.eye(4), (rows.shape[0], 1, 1))
+    poses[:, :3, :4] = rows.reshape(-1, 3, 4)
+    return poses
+
+
+def write_poses(path: Path, poses: np.ndarray) -> None:
+    """Write poses (n, 4, 4) as KITTI 3x4 row-major lines, exact float64 round trip."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise ValueError(f"poses must be (n, 4, 4), got {poses.shape}")
+    _atomic_write(path, "".join(_fmt(pose[:3, :4]) + "\n" for pose in poses).encode())
+
+
+def camera_to_lidar(poses_cam: np.ndarray, tr: np.ndarray) -> np.ndarray:
+    """LiDAR-frame poses inv(Tr) @ T @ Tr from camera-frame poses T ((4, 4) or (n, 4, 4))."""
+    return np.linalg.inv(tr) @ np.asarray(poses_cam, dtype=np.float64) @ tr
+
+
+def lidar_to_camera(poses_lidar: np.ndarray, tr: np.ndarray) -> np.ndarray:
+    """Camera-frame poses Tr @ T @ inv(Tr) from LiDAR-frame poses T ((4, 4) or (n, 4, 4))."""
+    return tr @ np.asarray(poses_lidar, dtype=np.float64) @ np.linalg.inv(tr)
+
+
+# --- a sequence on disk -----------------------------------------------------------------------------------
+
+
+def normalize_sequence_id(seq: str | int) -> str:
+    """KITTI sequence ids are at least two digits: 5 / "5" -> "05"; other names are kept as given."""
+    seq = str(seq)
+    return seq.zfill(2) if seq.isdigit() else seq
+
+
+def sequence_dir(root: Path, seq: str | int) -> Path:
+    """ROOT/sequences/NN."""
+    return Path(root) / "sequences" / normalize_sequence_id(seq)
+
+
+def poses_file(root: Path, seq: str | int) -> Path:
+    """ROOT/poses/NN.txt."""
+    return Path(root) / "poses" / f"{normalize_sequence_id(seq)}.txt"
+
+
+class KittiSequence:
+    """A KITTI-layout sequence, read lazily: scans are read (and validated) one at a time on access.
+
+    Cheap checks run at construction: the sequence folder exists, the scan folder holds .bin files,
+    calib.txt parses, and poses / times / labels (when present) agree with the number of scans.
+    `poses` are LiDAR-frame (n, 4, 4) float64 (None without poses/NN.txt), `times` (n,) seconds or None.
+    """
+
+    def __init__(self, root: Path, seq: str | int, velodyne: str = SCAN_DIR) -> None:
+        self.root = Path(root)
+        self.seq = normalize_sequence_id(seq)
+        self.path = sequence_dir(self.root, self.seq)
+        self.velodyne = velodyne
+        if not self.path.is_dir():
+            raise InputError(f"no sequence {self.seq} under {self.root} ({self.path} is not a folder)")
+        scan_dir = self.path / velodyne
+        if not scan_dir.is_dir():
+            raise InputError(f"{scan_dir}: missing scan folder")
+        self.scan_files = sorted(scan_dir.glob("*.bin"))
+        if not self.scan_files:
+            raise InputError(f"{scan_dir}: empty scan folder (no .bin files)")
+        self.Tr = read_calib(self.path / CALIB_FILE)
+
+        n = len(self.scan_files)
+        self.label_dir = self.path / velodyne.replace("velodyne", "labels")
+        self.has_labels = self.label_dir.is_dir()
+        if self.has_labels:
+            missing = [f.stem for f in self.scan_files if not (self.label_dir / f"{f.stem}.label").is_file()]
+            if missing:
+                raise InputError(
+                    f"{self.label_dir}: no .label file for {len(missing)} of {n} scans (first: {missing[0]})"
+                )
+
+        self.poses: np.ndarray | None = None
+        pose_path = poses_file(self.root, self.seq)
+        if pose_path.is_file():
+            poses_cam = read_poses(pose_path)
+            if len(poses_cam) != n:
+                raise InputError(f"{pose_path}: {len(poses_cam)} poses but {n} scans in {scan_dir}")
+            self.poses = camera_to_lidar(poses_cam, self.Tr)
+
+        self.times: np.ndarray | None = None
+        times_path = self.path / TIMES_FILE
+        if times_path.is_file():
+            self.times = read_times(times_path)
+            if len(self.times) != n:
+                raise InputError(f"{times_path}: {len(self.times)} timestamps but {n} scans in {scan_dir}")
+
+        self.metadata: dict | None = None
+        meta_path = self.path / METADATA_FILE
+        if meta_path.is_file():
+            try:
+                self.metadata = json.loads(_read_text(meta_path, METADATA_FILE))
+            except json.JSONDecodeError as err:
+                raise InputError(f"{meta_path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+
+    def __len__(self) -> int:
+        return len(self.scan_files)
+
+    def __getitem__(self, i: int) -> Scan:
+        """Scan i (points, intensity, and labels when the sequence has them), validated as it is read."""
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"scan {i} out of range for {len(self)} scans")
+        scan_file = self.scan_files[i]
+        points, intensity = read_bin(scan_file)
+        labels = None
+        if self.has_labels:
+            labels = read_labels(self.label_dir / f"{scan_file.stem}.label", n_points=points.shape[0])
+        return Scan(points=points, intensity=intensity, labels=labels)
+
+    def __iter__(self) -> Iterator[Scan]:
+        return (self[i] for i in range(len(self)))
+
+    def static(self) -> KittiSequence | None:
+        """The same sequence reading velodyne_static/ (the static counterpart of each scan), if present."""
+        if self.velodyne == STATIC_SCAN_DIR or not (self.path / STATIC_SCAN_DIR).is_dir():
+            return None
+        return KittiSequence(self.root, self.seq, velodyne=STATIC_SCAN_DIR)
+
+
+class KittiSequenceWriter:
+    """Streams a sequence to ROOT/sequences/NN in the KITTI layout and publishes it atomically.
+
+    Use as a context manager and `add` one scan at a time (scans go to disk at once, nothing accumulates
+    but poses and times). Everything is written into ROOT/sequences/.NN.partial-*/ first; on a clean exit
+    calib.txt, times.txt, metadata.json and the poses (camera frame) are written, an old sequence NN is moved
+    aside, poses/NN.txt is moved into place, the temp folder is renamed to sequences/NN and the old one
+    deleted. On an exception the temp folder is removed; a killed process leaves only a .partial folder.
+    """
+
+    def __init__(self, root: Path, seq: str | int, Tr: np.ndarray, metadata: dict | None = None) -> None:
+        self.root = Path(root)
+        self.seq = normalize_sequence_id(seq)
+        self.Tr = np.asarray(Tr, dtype=np.float64)
+        if self.Tr.shape != (4, 4):
+            raise ValueError(f"Tr must be (4, 4), got {self.Tr.shape}")
+        self.metadata = metadata
+        self.path = sequence_dir(self.root, self.seq)
+        self._poses: list[np.ndarray] = []
+        self._times: list[float] = []
+        self._parts: dict[str, bool] | None = None  # which sub-folders every scan writes into
+        self._tmp: Path | None = None
+
+    def __enter__(self) -> KittiSequenceWriter:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.seq}{PARTIAL_MARK}", dir=self.path.parent))
+        (self._tmp / SCAN_DIR).mkdir()
+        return self
+
+    def add(self, scan: Scan, pose_lidar: np.ndarray, time: float, static_scan: Scan | None = None) -> None:
+        """Write the next scan (and its static counterpart) with its LiDAR-frame pose (4, 4) and time (s)."""
+        if self._tmp is None:
+            raise RuntimeError("KittiSequenceWriter.add called outside its `with` block")
+        pose = np.asarray(pose_lidar, dtype=np.float64)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"pose_lidar must be a finite (4, 4) matrix, got shape {pose.shape}")
+        parts = {
+            "labels": scan.labels is not None,
+            STATIC_SCAN_DIR: static_scan is not None,
+            "labels_static": static_scan is not None and static_scan.labels is not None,
+        }
+        if self._parts is None:
+            self._parts = parts
+            for name, present in parts.items():
+                if present:
+                    (self._tmp / name).mkdir()
+        elif parts != self._parts:
+            raise ValueError(f"scan parts {parts} differ from the first scan's {self._parts}")
+        name = frame_name(len(self._poses))
+        self._write_scan(scan, SCAN_DIR, name)
+        if static_scan is not None:
+            self._write_scan(static_scan, STATIC_SCAN_DIR, name)
+        self._poses.append(pose)
+        self._times.append(float(time))
+
+    def _write_scan(self, scan: Scan, velodyne: str, name: str) -> None:
+        assert self._tmp is not None
+        write_bin(self._tmp / velodyne / f"{name}.bin", scan.points, scan.intensity)
+        if scan.labels is not None:
+            if len(scan.labels) != len(scan):
+                raise ValueError(f"scan {name}: {len(scan.labels)} labels for {len(scan)} points")
+            write_labels(self._tmp / velodyne.replace("velodyne", "labels") / f"{name}.label", scan.labels)
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        tmp, self._tmp = self._tmp, None
+        if tmp is None:
+            return
+        try:
+            if exc_type is None:
+                self._publish(tmp)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    def _publish(self, tmp: Path) -> None:
+        if not self._poses:
+            raise ValueError(f"no scans were added to sequence {self.seq}")
+        write_calib(tmp / CALIB_FILE, self.Tr)
+        write_times(tmp / TIMES_FILE, np.array(self._times))
+        if self.metadata is not None:
+            _atomic_write(tmp / METADATA_FILE, (json.dumps(self.metadata, indent=2) + "\n").encode())
+        tmp_poses = tmp / f".poses-{self.seq}.txt"
+        write_poses(tmp_poses, lidar_to_camera(np.stack(self._poses), self.Tr))
+        final_poses = poses_file(self.root, self.seq)
+        final_poses.parent.mkdir(parents=True, exist_ok=True)
+        old = None
+        if self.path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{self.seq}.old-", dir=self.path.parent))
+            os.replace(self.path, old / self.seq)
+        os.replace(tmp_poses, final_poses)
+        os.replace(tmp, self.path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+# --- a summary of a sequence (what `slameval info` prints) -------------------------------------------------
+
+
+class SequenceSummary(BaseModel):
+    """What a sequence holds: counts, point statistics, trajectory length (m) and duration (s)."""
+
+    path: str
+    scans: int
+    points_min: int
+    points_mean: float
+    points_max: int
+    scans_read: int
+    has_poses: bool
+    path_length_m: float | None
+    duration_s: float | None
+    has_labels: bool
+    has_static: bool
+    generator: str | None
+
+
+def path_length(poses: np.ndarray) -> float:
+    """Length in metres of the polyline through the translations of poses (n, 4, 4)."""
+    return float(np.linalg.norm(np.diff(poses[:, :3, 3], axis=0), axis=1).sum())
+
+
+def summarize(sequence: KittiSequence, read_all_scans: bool = False) -> SequenceSummary:
+    """Summarise a sequence from its first scan, or from every scan (validating each) if read_all_scans."""
+    scans = sequence if read_all_scans else [sequence[0]]
+    counts = np.array([len(scan) for scan in scans])
+    meta = sequence.metadata or {}
+    generator = " ".join(str(meta[k]) for k in ("generator", "version") if k in meta) or None
+    return SequenceSummary(
+        path=str(sequence.path),
+        scans=len(sequence),
+        points_min=int(counts.min()),
+        points_mean=float(counts.mean()),
+        points_max=int(counts.max()),
+        scans_read=len(counts),
+        has_poses=sequence.poses is not None,
+        path_length_m=None if sequence.poses is None else path_length(sequence.poses),
+        duration_s=None if sequence.times is None else float(sequence.times[-1] - sequence.times[0]),
+        has_labels=sequence.has_labels,
+        has_static=(sequence.path / STATIC_SCAN_DIR).is_dir(),
+        generator=generator,
+    )

@@ -1,0 +1,213 @@
+"""KITTI odometry + SemanticKITTI I/O: real scans, round trips, KISS-ICP's own loader, atomic writes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from kiss_icp.datasets.kitti import KITTIOdometryDataset
+from scipy.spatial import cKDTree
+
+from slameval.data.kitti import (
+    KittiSequence,
+    KittiSequenceWriter,
+    camera_to_lidar,
+    lidar_to_camera,
+    read_bin,
+    read_calib,
+    read_poses,
+    summarize,
+    write_calib,
+)
+from slameval.data.scan import Scan
+from slameval.errors import InputError
+
+# Tr (velodyne -> camera) of KITTI sequences 00-02, as in kitti-00-head's calib.txt.
+KITTI_00_TR_ROW0 = [4.276802385584e-04, -9.999672484946e-01, -8.084491683471e-03, -1.198459927713e-02]
+
+
+def overlap(points: np.ndarray, reference: np.ndarray, radius: float) -> float:
+    """Fraction of `points` within `radius` (m) of some point of `reference`."""
+    dist, _ = cKDTree(reference).query(points, distance_upper_bound=radius)
+    return float(np.mean(dist <= radius))
+
+
+def transform(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return points @ pose[:3, :3].T + pose[:3, 3]
+
+
+def labelled(scan: Scan, seed: int) -> Scan:
+    """The scan with random SemanticKITTI labels (class in the low, instance in the high 16 bits)."""
+    rng = np.random.default_rng(seed)
+    classes = rng.choice(np.array([40, 50, 10, 252, 30], dtype=np.uint32), size=len(scan))
+    instances = rng.integers(0, 70000, size=len(scan)).astype(np.uint32) & 0xFFFF
+    return Scan(points=scan.points, intensity=scan.intensity, labels=classes | (instances << 16))
+
+
+@pytest.fixture(scope="module")
+def real(kitti_head: Path) -> KittiSequence:
+    return KittiSequence(kitti_head, "00")
+
+
+def test_real_sequence_layout(real: KittiSequence) -> None:
+    assert len(real) == 6
+    assert real.Tr.shape == (4, 4)
+    np.testing.assert_allclose(real.Tr[0], KITTI_00_TR_ROW0)
+    assert real.poses is not None and real.poses.shape == (6, 4, 4)
+    assert real.times is not None and real.times[1] == pytest.approx(0.1037359)
+    assert not real.has_labels and real.static() is None and real.metadata is None
+    scan = real[0]
+    assert scan.points.dtype == np.float32 and scan.points.shape == (len(scan), 3)
+    assert 123_000 < len(scan) < 125_000 and scan.labels is None
+    # The car drives forward: in the LiDAR frame (x forward) the 5 frames cover about 4.3 m along +x.
+    assert real.poses[-1][0, 3] == pytest.approx(4.3, abs=0.1)
+
+
+def test_lidar_poses_register_consecutive_real_scans(real: KittiSequence) -> None:
+    assert real.poses is not None
+    scan0, scan1 = real[0], real[1]
+    relative = np.linalg.inv(real.poses[0]) @ real.poses[1]
+    registered = overlap(transform(relative, scan1.points), scan0.points, 0.2)
+    identity = overlap(scan1.points, scan0.points, 0.2)
+    assert registered >= 0.85
+    assert 0.6 < identity < 0.75
+    # Camera-frame poses used directly as LiDAR poses are wrong, and the overlap shows it.
+    cam = read_poses(real.root / "poses/00.txt")
+    wrong = overlap(transform(np.linalg.inv(cam[0]) @ cam[1], scan1.points), scan0.points, 0.2)
+    assert wrong < 0.3
+
+
+def test_frame_conversions_invert(real: KittiSequence) -> None:
+    assert real.poses is not None
+    back = camera_to_lidar(lidar_to_camera(real.poses, real.Tr), real.Tr)
+    np.testing.assert_allclose(back, real.poses, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        lidar_to_camera(real.poses[2], real.Tr), read_poses(real.root / "poses/00.txt")[2], rtol=0, atol=1e-12
+    )
+
+
+def write_copy(real: KittiSequence, root: Path, n: int = 3, metadata: dict | None = None) -> list[Scan]:
+    """Write the first n real scans (labelled, with a thinned 'static' counterpart) to root/sequences/00."""
+    assert real.poses is not None and real.times is not None
+    scans = [labelled(real[i], seed=i) for i in range(n)]
+    with KittiSequenceWriter(root, "00", real.Tr, metadata=metadata) as writer:
+        for i, scan in enumerate(scans):
+            writer.add(scan, real.poses[i], real.times[i], static_scan=scan.select(slice(0, None, 2)))
+    return scans
+
+
+def test_round_trip_is_bit_identical(real: KittiSequence, tmp_path: Path) -> None:
+    assert real.poses is not None and real.times is not None
+    meta = {"generator": "simtown", "version": "1.2", "seed": 5}
+    scans = write_copy(real, tmp_path, metadata=meta)
+    back = KittiSequence(tmp_path, "00")
+    assert len(back) == 3 and back.has_labels and back.metadata == meta
+    np.testing.assert_array_equal(back.Tr, real.Tr)
+    for scan, read in zip(scans, back, strict=True):
+        np.testing.assert_array_equal(read.points, scan.points)
+        np.testing.assert_array_equal(read.intensity, scan.intensity)
+        np.testing.assert_array_equal(read.labels, scan.labels)
+        assert read.labels is not None and read.labels.dtype == np.uint32
+    # Times and camera-frame poses are written as exact float64 text; LiDAR poses pass a frame change.
+    np.testing.assert_array_equal(back.times, real.times[:3])
+    np.testing.assert_array_equal(
+        read_poses(tmp_path / "poses/00.txt"), lidar_to_camera(real.poses[:3], real.Tr)
+    )
+    np.testing.assert_allclose(back.poses, real.poses[:3], rtol=0, atol=1e-12)
+
+    static = back.static()
+    assert static is not None and len(static) == 3 and static.has_labels
+    np.testing.assert_array_equal(static[1].points, scans[1].points[::2])
+    np.testing.assert_array_equal(static[1].labels, scans[1].labels[::2])
+    np.testing.assert_array_equal(static.poses, back.poses)
+
+
+def test_kiss_icp_kitti_loader_reads_what_we_write(real: KittiSequence, tmp_path: Path) -> None:
+    assert real.poses is not None and real.times is not None
+    scans = write_copy(real, tmp_path)
+    dataset = KITTIOdometryDataset(str(tmp_path), "00")
+    dataset.correct_kitti_scan = lambda frame: frame  # compare raw points, without its 0.205 deg correction
+    assert len(dataset) == 3
+    for i, scan in enumerate(scans):
+        points, _ = dataset[i]
+        np.testing.assert_array_equal(points, scan.points.astype(np.float64))
+    # KISS-ICP parses calib.txt in float32, so its LiDAR poses agree with ours to float32 precision.
+    np.testing.assert_allclose(dataset.gt_poses, real.poses[:3], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(dataset.get_frames_timestamps().ravel(), real.times[:3])
+    assert set(dataset.calibration) == {"P0", "P1", "P2", "P3", "Tr"}
+
+
+def test_calib_round_trip(tmp_path: Path) -> None:
+    rotation = np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]])
+    tr = np.eye(4)
+    tr[:3, :3], tr[:3, 3] = rotation, [0.1, -0.2, 0.3]
+    write_calib(tmp_path / "calib.txt", tr)
+    np.testing.assert_array_equal(read_calib(tmp_path / "calib.txt"), tr)
+    lines = (tmp_path / "calib.txt").read_text().splitlines()
+    assert [line.split(":")[0] for line in lines] == ["P0", "P1", "P2", "P3", "Tr"]
+    assert all(len(line.split()) == 13 for line in lines)
+
+
+def test_writer_replaces_an_old_sequence_and_leaves_no_temp_folders(
+    real: KittiSequence, tmp_path: Path
+) -> None:
+    write_copy(real, tmp_path, n=3)
+    write_copy(real, tmp_path, n=2, metadata={"generator": "second"})
+    back = KittiSequence(tmp_path, "00")
+    assert len(back) == 2 and back.metadata == {"generator": "second"}
+    assert sorted(p.name for p in (tmp_path / "sequences").iterdir()) == ["00"]
+    assert sorted(p.name for p in (tmp_path / "poses").iterdir()) == ["00.txt"]
+
+
+def test_writer_failure_leaves_nothing(real: KittiSequence, tmp_path: Path) -> None:
+    assert real.poses is not None
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        with KittiSequenceWriter(tmp_path, "07", real.Tr) as writer:
+            writer.add(real[0], real.poses[0], 0.0)
+            raise RuntimeError("simulated crash")
+    assert list((tmp_path / "sequences").iterdir()) == []
+    assert not (tmp_path / "poses").exists()
+
+
+def test_unfinished_write_is_never_taken_for_a_sequence(real: KittiSequence, tmp_path: Path) -> None:
+    """A killed writer leaves only sequences/.NN.partial-*/, which the reader does not accept as NN."""
+    assert real.poses is not None
+    writer = KittiSequenceWriter(tmp_path, "07", real.Tr).__enter__()
+    writer.add(real[0], real.poses[0], 0.0)
+    partials = list((tmp_path / "sequences").iterdir())
+    assert len(partials) == 1 and partials[0].name.startswith(".07.partial-")
+    with pytest.raises(InputError, match="no sequence 07 under"):
+        KittiSequence(tmp_path, "07")
+    writer.__exit__(None, None, None)
+    assert len(KittiSequence(tmp_path, "07")) == 1
+
+
+def test_writer_rejects_inconsistent_scans(real: KittiSequence, tmp_path: Path) -> None:
+    assert real.poses is not None
+    scan = real[0].select(slice(0, 100))
+    with pytest.raises(ValueError, match="differ from the first scan"):
+        with KittiSequenceWriter(tmp_path, "01", real.Tr) as writer:
+            writer.add(scan, np.eye(4), 0.0)
+            writer.add(labelled(scan, seed=0), np.eye(4), 0.1)
+    with pytest.raises(ValueError, match="no scans were added"):
+        with KittiSequenceWriter(tmp_path, "01", real.Tr):
+            pass
+    assert list((tmp_path / "sequences").iterdir()) == []
+
+
+def test_summary_of_real_sequence(real: KittiSequence) -> None:
+    quick = summarize(real)
+    full = summarize(real, read_all_scans=True)
+    assert quick.scans_read == 1 and full.scans_read == 6
+    assert full.points_min == 123_924 and full.points_max == 124_668
+    assert full.path_length_m == pytest.approx(4.3, abs=0.05)
+    assert full.duration_s == pytest.approx(0.5184302)
+    assert full.has_poses and not full.has_labels and not full.has_static and full.generator is None
+
+
+def test_read_bin_real_scan_size(kitti_head: Path) -> None:
+    path = kitti_head / "sequences/00/velodyne/000000.bin"
+    points, intensity = read_bin(path)
+    assert points.shape[0] * 16 == path.stat().st_size
+    assert intensity.dtype == np.float32 and 0 <= intensity.min() and intensity.max() <= 1
