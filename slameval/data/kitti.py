@@ -57,13 +57,20 @@ def _fmt(values: np.ndarray) -> str:
     return " ".join(repr(float(v)) for v in np.ravel(values))
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write `data` to `path` through a temp file in the same folder and a rename."""
+    """Write `data` to `path` through a temp file in the same folder and a rename (mode 0666 & ~umask)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -118,7 +125,7 @@ def read_bin(path: Path) -> tuple[np.ndarray, np.ndarray]:
     finite = np.isfinite(data)
     if not finite.all():
         bad = int(np.count_nonzero(~finite.all(axis=1)))
-        raise InputError(f"{path}: {bad} points with NaN/inf coordinates or reflectance")
+        raise InputError(f"{path}: NaN/inf coordinates or reflectance in {bad} of {len(data)} points")
     return np.ascontiguousarray(data[:, :3], dtype=np.float32), np.ascontiguousarray(data[:, 3], np.float32)
 
 
@@ -232,6 +239,8 @@ def lidar_to_camera(poses_lidar: np.ndarray, tr: np.ndarray) -> np.ndarray:
 def normalize_sequence_id(seq: str | int) -> str:
     """KITTI sequence ids are at least two digits: 5 / "5" -> "05"; other names are kept as given."""
     seq = str(seq)
+    if not seq or seq.startswith(".") or "/" in seq or os.sep in seq:
+        raise InputError(f"{seq!r} is not a sequence id (a folder name under sequences/, e.g. 05)")
     return seq.zfill(2) if seq.isdigit() else seq
 
 
@@ -351,6 +360,7 @@ class KittiSequenceWriter:
     def __enter__(self) -> KittiSequenceWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.seq}{PARTIAL_MARK}", dir=self.path.parent))
+        os.chmod(self._tmp, 0o777 & ~_umask())
         (self._tmp / SCAN_DIR).mkdir()
         return self
 
