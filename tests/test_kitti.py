@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from evo.tools import file_interface
 from kiss_icp.datasets.kitti import KITTIOdometryDataset
 from scipy.spatial import cKDTree
 
@@ -14,11 +15,18 @@ from slameval.data.kitti import (
     KittiSequenceWriter,
     camera_to_lidar,
     lidar_to_camera,
+    normalize_sequence_id,
     read_bin,
     read_calib,
+    read_labels,
     read_poses,
+    read_times,
     summarize,
+    write_bin,
     write_calib,
+    write_labels,
+    write_poses,
+    write_times,
 )
 from slameval.data.scan import Scan
 from slameval.errors import InputError
@@ -138,6 +146,13 @@ def test_kiss_icp_kitti_loader_reads_what_we_write(real: KittiSequence, tmp_path
     assert set(dataset.calibration) == {"P0", "P1", "P2", "P3", "Tr"}
 
 
+def test_evo_reads_written_poses(real: KittiSequence, tmp_path: Path) -> None:
+    assert real.poses is not None
+    write_copy(real, tmp_path, n=3)
+    trajectory = file_interface.read_kitti_poses_file(str(tmp_path / "poses/00.txt"))
+    np.testing.assert_array_equal(np.array(trajectory.poses_se3), lidar_to_camera(real.poses[:3], real.Tr))
+
+
 def test_calib_round_trip(tmp_path: Path) -> None:
     rotation = np.array([[0.0, -1, 0], [0, 0, -1], [1, 0, 0]])
     tr = np.eye(4)
@@ -211,3 +226,32 @@ def test_read_bin_real_scan_size(kitti_head: Path) -> None:
     points, intensity = read_bin(path)
     assert points.shape[0] * 16 == path.stat().st_size
     assert intensity.dtype == np.float32 and 0 <= intensity.min() and intensity.max() <= 1
+
+
+def test_file_round_trips_are_exact_on_awkward_values(tmp_path: Path) -> None:
+    rng = np.random.default_rng(1)
+    points = rng.normal(0, 50, size=(1000, 3)).astype(np.float32)
+    points[:4, 0] = [-0.0, np.float32(1e-38), np.finfo(np.float32).max, -np.finfo(np.float32).tiny]
+    intensity = rng.uniform(0, 1, 1000).astype(np.float32)
+    labels = rng.integers(0, 2**32, 1000, dtype=np.uint64).astype(np.uint32)
+    write_bin(tmp_path / "a.bin", points, intensity)
+    write_labels(tmp_path / "a.label", labels)
+    back_points, back_intensity = read_bin(tmp_path / "a.bin")
+    assert back_points.tobytes() == points.tobytes() and back_intensity.tobytes() == intensity.tobytes()
+    assert read_labels(tmp_path / "a.label", n_points=1000).tobytes() == labels.tobytes()
+
+    poses = np.tile(np.eye(4), (50, 1, 1))
+    poses[:, :3, :4] = rng.normal(0, 1e3, size=(50, 3, 4)) * 10.0 ** rng.integers(-12, 6, size=(50, 3, 4))
+    times = np.cumsum(rng.uniform(0.09, 0.11, 50)) + 1e9
+    write_poses(tmp_path / "p.txt", poses)
+    write_times(tmp_path / "t.txt", times)
+    assert read_poses(tmp_path / "p.txt").tobytes() == poses.tobytes()
+    assert read_times(tmp_path / "t.txt").tobytes() == times.tobytes()
+
+
+def test_sequence_ids() -> None:
+    assert normalize_sequence_id(5) == "05" and normalize_sequence_id("00") == "00"
+    assert normalize_sequence_id("town-a") == "town-a"
+    for bad in ("", "../00", ".05.partial-x"):
+        with pytest.raises(InputError, match="is not a sequence id"):
+            normalize_sequence_id(bad)
