@@ -341,7 +341,9 @@ class KittiSequenceWriter:
     but poses and times). Everything is written into ROOT/sequences/.NN.partial-*/ first; on a clean exit
     calib.txt, times.txt, metadata.json and the poses (camera frame) are written, an old sequence NN is moved
     aside, poses/NN.txt is moved into place, the temp folder is renamed to sequences/NN and the old one
-    deleted. On an exception the temp folder is removed; a killed process leaves only a .partial folder.
+    deleted. On an exception the temp folder is removed; a killed process leaves only a .partial folder
+    (or, killed while publishing, a .NN.old-* folder): neither is ever read as sequence NN.
+    The KITTI layout has no place for per-point times or rings: Scan.times and Scan.rings are not written.
     """
 
     def __init__(self, root: Path, seq: str | int, Tr: np.ndarray, metadata: dict | None = None) -> None:
