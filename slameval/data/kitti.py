@@ -47,6 +47,11 @@ NOMINAL_PROJECTION = np.array(
 )
 
 
+def label_dir_name(velodyne: str) -> str:
+    """The label folder that goes with a scan folder: velodyne -> labels, velodyne_static -> labels_static."""
+    return velodyne.replace("velodyne", "labels")
+
+
 def frame_name(index: int) -> str:
     """The 6-digit zero-padded file stem KITTI uses for frame `index` (0 -> "000000")."""
     return f"{index:06d}"
@@ -278,7 +283,7 @@ class KittiSequence:
         self.Tr = read_calib(self.path / CALIB_FILE)
 
         n = len(self.scan_files)
-        self.label_dir = self.path / velodyne.replace("velodyne", "labels")
+        self.label_dir = self.path / label_dir_name(velodyne)
         self.has_labels = self.label_dir.is_dir()
         if self.has_labels:
             missing = [f.stem for f in self.scan_files if not (self.label_dir / f"{f.stem}.label").is_file()]
@@ -374,9 +379,9 @@ class KittiSequenceWriter:
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError(f"pose_lidar must be a finite (4, 4) matrix, got shape {pose.shape}")
         parts = {
-            "labels": scan.labels is not None,
+            label_dir_name(SCAN_DIR): scan.labels is not None,
             STATIC_SCAN_DIR: static_scan is not None,
-            "labels_static": static_scan is not None and static_scan.labels is not None,
+            label_dir_name(STATIC_SCAN_DIR): static_scan is not None and static_scan.labels is not None,
         }
         if self._parts is None:
             self._parts = parts
@@ -398,7 +403,7 @@ class KittiSequenceWriter:
         if scan.labels is not None:
             if len(scan.labels) != len(scan):
                 raise ValueError(f"scan {name}: {len(scan.labels)} labels for {len(scan)} points")
-            write_labels(self._tmp / velodyne.replace("velodyne", "labels") / f"{name}.label", scan.labels)
+            write_labels(self._tmp / label_dir_name(velodyne) / f"{name}.label", scan.labels)
 
     def __exit__(
         self,
