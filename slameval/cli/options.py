@@ -5,7 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
+import click
 import typer
+from typer.core import TyperCommand
+
+from slameval.preprocess import DynamicClasses, SegSource
 
 DataOption = Annotated[
     Path | None,
@@ -25,3 +29,79 @@ SeqOption = Annotated[
         "or the id of a built-in SimTown sequence.",
     ),
 ]
+
+SegOption = Annotated[
+    SegSource,
+    typer.Option(
+        "--seg",
+        help="Where detect-delete's dynamic/static segmentation comes from: gt = the per-point labels, "
+        "model = the segmentation network (not available yet).",
+    ),
+]
+
+DynamicClassesOption = Annotated[
+    DynamicClasses,
+    typer.Option(
+        "--dynamic-classes",
+        help="Which labels count as dynamic: moving = the moving classes 252-259 only; movable = also every "
+        "movable class (parked cars, standing people), as in the paper.",
+    ),
+]
+
+OutOption = Annotated[
+    Path,
+    typer.Option("--out", help="Folder for run directories; each run goes to OUT/SEQ/NAME."),
+]
+
+NoLoopClosureOption = Annotated[
+    bool,
+    typer.Option("--no-loop-closure", help="Odometry alone: no loop-closure detection, no pose graph."),
+]
+
+ForceOption = Annotated[
+    bool,
+    typer.Option(
+        "--force", help="Recompute a run even when a finished run directory with the same config exists."
+    ),
+]
+
+FramesOption = Annotated[
+    int | None,
+    typer.Option(
+        "--frames",
+        min=2,
+        help="Use only the first N frames (at least 2), for quick tries. Default: all frames.",
+        show_default=False,
+    ),
+]
+
+
+def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
+    """Rewrite `--opt a b c` as `--opt a --opt b --opt c` for the option names in `names`.
+
+    Values after such an option belong to it until the next token that starts with '-'.
+    """
+    spread: list[str] = []
+    current: str | None = None
+    expect_value = False
+    for token in args:
+        if token.startswith("-"):
+            name = token.split("=", 1)[0]
+            current = name if name in names else None
+            expect_value = current is not None and "=" not in token
+            spread.append(token)
+        elif current is not None and not expect_value:
+            spread.extend([current, token])
+        else:
+            expect_value = False
+            spread.append(token)
+    return spread
+
+
+class MultiValueCommand(TyperCommand):
+    """A command whose --seq and --preproc options take several space-separated values (--seq 00 05 07)."""
+
+    multi_value_options: tuple[str, ...] = ("--seq", "--preproc")
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))

@@ -1,0 +1,114 @@
+"""`slameval run`: one sequence through one preprocessor and the SLAM backend, scored, into a run folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from slameval.cli.app import app
+from slameval.cli.options import (
+    DataOption,
+    DynamicClassesOption,
+    ForceOption,
+    FramesOption,
+    NoLoopClosureOption,
+    OutOption,
+    SegOption,
+    SeqOption,
+)
+from slameval.evaluate import RunConfig, RunOutcome, evaluate
+from slameval.metrics import TrajectoryMetrics
+from slameval.preprocess import DynamicClasses, PreprocessConfig, SegSource, preprocessor_names
+from slameval.slam import LoopClosureConfig, SlamConfig
+
+
+def build_run_config(
+    seq: str,
+    preproc: str,
+    data: Path | None,
+    out: Path,
+    seg: SegSource,
+    dynamic_classes: DynamicClasses,
+    no_loop_closure: bool,
+    force: bool,
+    frames: int | None,
+) -> RunConfig:
+    """The RunConfig the shared `run` / `compare` flags describe."""
+    slam = SlamConfig(loops=LoopClosureConfig(enabled=not no_loop_closure))
+    return RunConfig(
+        seq=seq,
+        data=data,
+        out=out,
+        frames=frames,
+        force=force,
+        preprocess=PreprocessConfig(name=preproc, seg=seg, dynamic_classes=dynamic_classes),
+        slam=slam,
+    )
+
+
+def _fmt(value: float | None, digits: int = 3) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def outcome_table(outcome: RunOutcome) -> Table:
+    """The run's scores (SLAM and odometry alone side by side) as a rich table."""
+    m = outcome.metrics
+    title = f"sequence {m.sequence}, {m.run}: {m.frames} frames, {m.frames_per_second:.1f} frames/s"
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("SLAM", justify="right")
+    table.add_column("odometry", justify="right")
+    rows: list[tuple[str, str, int]] = [
+        ("ATE (m)", "ate_m", 3),
+        ("drift (m)", "drift_m", 3),
+        ("RPE trans (m)", "rpe_trans_m", 4),
+        ("RPE rot (deg)", "rpe_rot_deg", 4),
+        ("KITTI t_err (%)", "kitti_t_err_pct", 3),
+        ("KITTI r_err (deg/100 m)", "kitti_r_err_deg_per_100m", 3),
+    ]
+    scores: list[TrajectoryMetrics | None] = [m.slam, m.odometry]
+    for label, field, digits in rows:
+        table.add_row(label, *(_fmt(None if s is None else getattr(s, field), digits) for s in scores))
+    wrong = "-" if m.closures_wrong is None else str(m.closures_wrong)
+    table.add_row("loop closures accepted / wrong", f"{m.closures_accepted} / {wrong}", "")
+    return table
+
+
+PreprocOption = Annotated[
+    str,
+    typer.Option("--preproc", help=f"Preprocessor, one of: {', '.join(preprocessor_names())}."),
+]
+
+
+@app.command()
+def run(
+    preproc: PreprocOption = "pure-dynamic",
+    seq: SeqOption = "05",
+    data: DataOption = None,
+    out: OutOption = Path("runs"),
+    seg: SegOption = "gt",
+    dynamic_classes: DynamicClassesOption = "movable",
+    no_loop_closure: NoLoopClosureOption = False,
+    force: ForceOption = False,
+    frames: FramesOption = None,
+) -> None:
+    """Run one sequence through one preprocessor and KISS-ICP + loop-closure SLAM; score it against GT.
+
+    Writes OUT/SEQ/NAME/ (poses in KITTI and TUM format, metrics.json, config.json, loop_closures.csv,
+    trajectory.png) atomically and prints the scores. A finished run with the same config is reused.
+    Without ground-truth poses the run is written but not scored. Bad input exits with code 2.
+    """
+    config = build_run_config(seq, preproc, data, out, seg, dynamic_classes, no_loop_closure, force, frames)
+    stderr = Console(stderr=True)
+    outcome = evaluate(config, console=stderr)
+    Console().print(outcome_table(outcome))
+    if outcome.reused:
+        stderr.print(f"reused the finished run {outcome.path} (--force recomputes)")
+    if outcome.metrics.no_score_reason:
+        stderr.print(f"no score possible: {outcome.metrics.no_score_reason}; poses written to {outcome.path}")
+    else:
+        stderr.print(f"run directory: {outcome.path}")

@@ -1,0 +1,240 @@
+"""One evaluation run: sequence -> preprocessor -> SLAM (KISS-ICP + loop closure) -> metrics -> run directory.
+
+Scans are streamed: read, preprocessed and handed to the SLAM backend one at a time, so memory does not grow
+with the sequence beyond what the backend keeps. Poses are LiDAR-frame 4x4 matrices throughout (metres);
+the estimate's world is the first scan's frame, the ground truth's that of the sequence (the metrics align
+or anchor them). See slameval.rundir for what a run directory holds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, Field
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    ProgressColumn,
+    Task,
+    TextColumn,
+    TimeElapsedColumn,
+)
+from rich.text import Text
+
+from slameval import rundir
+from slameval.data.kitti import KittiSequence
+from slameval.data.location import data_root
+from slameval.data.scan import Scan
+from slameval.errors import InputError
+from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
+from slameval.plots import trajectory_figure
+from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
+from slameval.slam import SlamConfig, SlamResult, run_slam
+from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
+
+# A closure whose relative pose is farther than this from the ground truth's is a wrong closure (metres).
+WRONG_CLOSURE_M = 1.0
+
+
+class RunConfig(BaseModel):
+    """Everything one run depends on (each field is one `slameval run` flag, or a group of them)."""
+
+    seq: str = Field(description="sequence id (KITTI id under `data`, or a built-in SimTown id)")
+    data: Path | None = Field(None, description="KITTI odometry root; None: the default data root")
+    out: Path = Field(Path("runs"), description="folder that run directories go into (OUT/SEQ/NAME)")
+    frames: int | None = Field(None, ge=2, description="use only the first N frames; None: all")
+    force: bool = Field(False, description="recompute even when a finished run with this config exists")
+    preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
+    slam: SlamConfig = Field(default_factory=SlamConfig)
+
+
+class ClosureRecord(BaseModel):
+    """One verified loop-closure candidate and its ground-truth error (a row of loop_closures.csv)."""
+
+    query_frame: int
+    target_frame: int
+    inliers: int = Field(description="MapClosures RANSAC inliers")
+    fitness: float = Field(description="verification ICP fitness, [0, 1]")
+    overlap: float = Field(description="voxel overlap after alignment, [0, 1]")
+    accepted: bool
+    gt_translation_error_m: float | None = Field(description="|t| of gt_relative^-1 @ relative_pose, metres")
+    gt_rotation_error_deg: float | None = Field(description="rotation angle of the same, degrees")
+    wrong: bool | None = Field(description=f"gt_translation_error_m > {WRONG_CLOSURE_M} m")
+
+
+CLOSURE_COLUMNS = tuple(ClosureRecord.model_fields)
+
+
+class RunMetrics(BaseModel):
+    """metrics.json: the scores of a run (None where the sequence has no ground truth)."""
+
+    sequence: str
+    run: str = Field(description="run name: preprocessor and options")
+    frames: int
+    seconds: float = Field(description="wall time of reading, preprocessing and SLAM, seconds")
+    frames_per_second: float
+    slam: TrajectoryMetrics | None
+    odometry: TrajectoryMetrics | None
+    closures_accepted: int
+    closures_rejected: int
+    closures_wrong: int | None = Field(description=f"accepted closures off by more than {WRONG_CLOSURE_M} m")
+    no_score_reason: str | None = None
+
+
+class RunOutcome(BaseModel):
+    """Where a run's results are, what they are, and whether an existing run was reused."""
+
+    path: Path
+    metrics: RunMetrics
+    reused: bool
+
+
+def run_name(preprocessor: Preprocessor, slam: SlamConfig, frames: int | None) -> str:
+    """The run directory's name: preprocessor and options, '-odometry' without loop closure, '-first<N>'."""
+    settings = preprocessor.settings()
+    parts = [settings["name"], *(str(v) for k, v in settings.items() if k != "name")]
+    if not slam.loops.enabled:
+        parts.append("odometry")
+    if frames is not None:
+        parts.append(f"first{frames}")
+    return "-".join(parts)
+
+
+class FramesPerSecondColumn(ProgressColumn):
+    """Rich progress column: the task's speed in frames/s."""
+
+    def render(self, task: Task) -> Text:
+        speed = task.finished_speed or task.speed
+        return Text("-- frames/s" if speed is None else f"{speed:.1f} frames/s", style="progress.data.speed")
+
+
+def _with_progress(scans: Iterable[Scan], total: int, description: str, console: Console) -> Iterator[Scan]:
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        FramesPerSecondColumn(),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=False) as progress:
+        task = progress.add_task(description, total=total)
+        for scan in scans:
+            yield scan
+            progress.advance(task)
+
+
+def closure_records(result: SlamResult, gt: np.ndarray | None) -> list[ClosureRecord]:
+    """The SLAM result's closures with their ground-truth errors (None without ground truth)."""
+    records = []
+    for closure in result.closures:
+        t_err = r_err = None
+        if gt is not None:
+            t_err, r_err = relative_pose_error(
+                gt, closure.query_frame, closure.target_frame, closure.relative_pose
+            )
+        records.append(
+            ClosureRecord(
+                query_frame=closure.query_frame,
+                target_frame=closure.target_frame,
+                inliers=closure.inliers,
+                fitness=closure.fitness,
+                overlap=closure.overlap,
+                accepted=closure.accepted,
+                gt_translation_error_m=t_err,
+                gt_rotation_error_deg=r_err,
+                wrong=None if t_err is None else t_err > WRONG_CLOSURE_M,
+            )
+        )
+    return records
+
+
+def _write_run(
+    path: Path,
+    sequence: KittiSequence,
+    result: SlamResult,
+    gt: np.ndarray | None,
+    metrics: RunMetrics,
+    closures: list[ClosureRecord],
+    run_config: dict[str, Any],
+) -> None:
+    n = metrics.frames
+    stamps = sequence.times[:n] if sequence.times is not None else np.arange(n, dtype=np.float64)
+    named = {"poses": result.poses, "odometry": result.odometry_poses}
+    if gt is not None:
+        named["gt"] = gt
+    for name, poses in named.items():
+        write_kitti_trajectory(path / f"{name}_kitti.txt", poses, sequence.Tr)
+        write_tum_trajectory(path / f"{name}_tum.txt", poses, stamps)
+    rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
+    accepted = [(c.query_frame, c.target_frame, bool(c.wrong)) for c in closures if c.accepted]
+    title = f"sequence {metrics.sequence}, {metrics.run}"
+    trajectory_figure(path / rundir.PLOT_FILE, title, result.poses, result.odometry_poses, gt, accepted)
+    rundir.write_json(path / rundir.METRICS_FILE, metrics)
+    rundir.write_config(path, run_config)
+
+
+def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
+    """Run one sequence through one preprocessor and the SLAM backend, score it, write its run directory.
+
+    Reuses a finished run directory made with the same configuration unless `config.force`. Raises
+    InputError for an unknown sequence or preprocessor, missing labels, or mismatched counts; a sequence
+    without ground-truth poses runs and is written, with `no_score_reason` set instead of scores.
+    `console`: where the progress bar goes (None: no progress bar).
+    """
+    sequence = KittiSequence(data_root(config.data), config.seq)
+    preprocessor = make_preprocessor(config.preprocess)
+    if preprocessor.needs_labels and not sequence.has_labels:
+        raise InputError(
+            f"{sequence.path}: sequence {config.seq} has no labels, which {preprocessor.name} "
+            f"--seg {config.preprocess.seg} needs"
+        )
+    n = len(sequence) if config.frames is None else min(config.frames, len(sequence))
+    if n < 2:
+        raise InputError(f"{sequence.path}: {n} scan(s); a run needs at least 2")
+    name = run_name(preprocessor, config.slam, config.frames)
+    run_config = {
+        "sequence": sequence.seq,
+        "data_root": str(data_root(config.data).resolve()),
+        "sequence_metadata": sequence.metadata,
+        "frames": n,
+        "preprocessor": preprocessor.settings(),
+        "slam": config.slam.model_dump(mode="json"),
+    }
+    path = rundir.run_dir_path(config.out, sequence.seq, name)
+    if not config.force and rundir.matches(path, run_config):
+        metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
+        return RunOutcome(path=path, metrics=metrics, reused=True)
+
+    scans: Iterable[Scan] = (preprocessor(sequence[i]) for i in range(n))
+    if console is not None:
+        scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
+    with rundir.staged_run_dir(path) as staging:
+        start = time.perf_counter()
+        result = run_slam(scans, config.slam)
+        seconds = time.perf_counter() - start
+        if len(result.poses) != n:
+            raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
+        gt = None if sequence.poses is None else sequence.poses[:n]
+        closures = closure_records(result, gt)
+        accepted = [c for c in closures if c.accepted]
+        metrics = RunMetrics(
+            sequence=sequence.seq,
+            run=name,
+            frames=n,
+            seconds=seconds,
+            frames_per_second=n / seconds,
+            slam=None if gt is None else trajectory_metrics(gt, result.poses),
+            odometry=None if gt is None else trajectory_metrics(gt, result.odometry_poses),
+            closures_accepted=len(accepted),
+            closures_rejected=len(closures) - len(accepted),
+            closures_wrong=None if gt is None else sum(bool(c.wrong) for c in accepted),
+            no_score_reason=None if gt is not None else f"no ground-truth poses for sequence {sequence.seq}",
+        )
+        _write_run(staging, sequence, result, gt, metrics, closures, run_config)
+    return RunOutcome(path=path, metrics=metrics, reused=False)
