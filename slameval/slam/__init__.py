@@ -1,0 +1,19 @@
+"""The SLAM backend: KISS-ICP odometry, MapClosures loop closure with ICP verification, a GTSAM pose graph."""
+
+from slameval.slam.graph import PoseGraphConfig, optimize_pose_graph
+from slameval.slam.loops import LoopClosure, LoopClosureConfig, LoopDetector
+from slameval.slam.odometry import Odometry, OdometryConfig
+from slameval.slam.slam import SlamConfig, SlamResult, run_slam
+
+__all__ = [
+    "LoopClosure",
+    "LoopClosureConfig",
+    "LoopDetector",
+    "Odometry",
+    "OdometryConfig",
+    "PoseGraphConfig",
+    "SlamConfig",
+    "SlamResult",
+    "optimize_pose_graph",
+    "run_slam",
+]

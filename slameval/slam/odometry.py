@@ -1,0 +1,77 @@
+"""LiDAR odometry: KISS-ICP (package kiss-icp), one scan at a time."""
+
+from __future__ import annotations
+
+import numpy as np
+from kiss_icp.config import KISSConfig, load_config
+from kiss_icp.kiss_icp import KissICP
+from pydantic import BaseModel, Field
+
+
+class OdometryConfig(BaseModel):
+    """KISS-ICP settings, taken from the sensor."""
+
+    max_range: float = Field(
+        100.0, gt=0, description="Points farther than this from the sensor are dropped (m)."
+    )
+    min_range: float = Field(0.0, ge=0, description="Points nearer than this to the sensor are dropped (m).")
+    voxel_size: float | None = Field(
+        None, gt=0, description="Local-map voxel size (m); None: max_range / 100, as KISS-ICP chooses."
+    )
+    deskew: bool = Field(
+        False,
+        description="Motion-compensate each scan with its per-point times (only when scans carry times; "
+        "SimTown scans are instantaneous).",
+    )
+    max_points_per_voxel: int = Field(20, ge=1, description="Points kept per local-map voxel.")
+    initial_threshold: float = Field(2.0, gt=0, description="Initial ICP correspondence threshold (m).")
+    min_motion: float = Field(
+        0.1, ge=0, description="Motion below which a frame does not update the adaptive threshold (m)."
+    )
+    max_iterations: int = Field(500, ge=1, description="ICP iterations per scan at most.")
+    convergence: float = Field(1e-4, gt=0, description="ICP stops when the update is below this (m / rad).")
+    num_threads: int = Field(0, ge=0, description="Threads for KISS-ICP; 0: all cores.")
+
+
+def kiss_config(config: OdometryConfig) -> KISSConfig:
+    """The KISSConfig for `config` (built through load_config, which fills defaults KISSConfig() lacks)."""
+    kiss = load_config(None)
+    kiss.data.max_range = config.max_range
+    kiss.data.min_range = config.min_range
+    kiss.data.deskew = config.deskew
+    kiss.mapping.voxel_size = config.voxel_size if config.voxel_size is not None else config.max_range / 100.0
+    kiss.mapping.max_points_per_voxel = config.max_points_per_voxel
+    kiss.adaptive_threshold.initial_threshold = config.initial_threshold
+    kiss.adaptive_threshold.min_motion_th = config.min_motion
+    kiss.registration.max_num_iterations = config.max_iterations
+    kiss.registration.convergence_criterion = config.convergence
+    kiss.registration.max_num_threads = config.num_threads
+    return kiss
+
+
+class Odometry:
+    """KISS-ICP odometry. Poses are 4x4 float64 LiDAR poses in the first scan's frame (pose 0 = identity)."""
+
+    def __init__(self, config: OdometryConfig) -> None:
+        self.config = config
+        self._kiss = KissICP(kiss_config(config))
+        self._no_times = np.empty(0, dtype=np.float64)
+
+    @property
+    def voxel_size(self) -> float:
+        """The local-map voxel size in use (m)."""
+        return float(self._kiss.config.mapping.voxel_size)
+
+    def register(self, points: np.ndarray, times: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Register one scan.
+
+        points: (N, 3) metres, sensor frame. times: (N,) per-point time in [0, 1], used only when deskewing.
+        Returns the scan's pose (4x4 float64, sensor -> world) and the scan as registered: (M, 3) float64,
+        sensor frame, deskewed when deskewing, cropped to [min_range, max_range].
+        """
+        use_times = self.config.deskew and times is not None
+        frame, _ = self._kiss.register_frame(
+            np.asarray(points, dtype=np.float64),
+            np.asarray(times, dtype=np.float64) if use_times else self._no_times,
+        )
+        return self._kiss.last_pose.copy(), frame

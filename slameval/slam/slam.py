@@ -1,0 +1,84 @@
+"""The streaming SLAM run: KISS-ICP odometry, loop closures between local maps, a GTSAM pose graph."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from slameval.data.scan import Scan
+from slameval.slam.graph import PoseGraphConfig, optimize_pose_graph
+from slameval.slam.loops import LoopClosure, LoopClosureConfig, LoopDetector
+from slameval.slam.odometry import Odometry, OdometryConfig
+
+
+class SlamConfig(BaseModel):
+    """The whole SLAM backend: odometry, loop closure, pose graph."""
+
+    odometry: OdometryConfig = Field(default_factory=OdometryConfig)
+    loops: LoopClosureConfig = Field(default_factory=LoopClosureConfig)
+    graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)
+
+
+@dataclass
+class SlamResult:
+    """What a SLAM run estimated.
+
+    odometry_poses, poses: (n, 4, 4) float64 LiDAR poses (sensor -> world, world = the first scan's frame);
+    `poses` after the pose graph, equal to `odometry_poses` when no closure was accepted or loops are off.
+    closures: every verified candidate, accepted or not. timings: seconds spent per stage ("odometry",
+    "loops", "graph", "total") and "frames_per_second".
+    """
+
+    odometry_poses: np.ndarray
+    poses: np.ndarray
+    closures: list[LoopClosure] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def accepted_closures(self) -> list[LoopClosure]:
+        """The closures that entered the pose graph."""
+        return [closure for closure in self.closures if closure.accepted]
+
+
+def run_slam(
+    scans: Iterable[Scan], config: SlamConfig, progress: Callable[[int], None] | None = None
+) -> SlamResult:
+    """Run SLAM over `scans`, consumed one at a time (no raw scan is kept).
+
+    Each scan is registered by KISS-ICP; when loops are enabled it also goes into the current local map, and
+    every completed local map is matched against the earlier ones. The pose graph is optimised once, at the
+    end, if any closure was accepted. `progress(i)` is called after frame i.
+    """
+    start = time.perf_counter()
+    odometry = Odometry(config.odometry)
+    detector = LoopDetector(config.loops) if config.loops.enabled else None
+    poses: list[np.ndarray] = []
+    closures: list[LoopClosure] = []
+    timings = {"odometry": 0.0, "loops": 0.0, "graph": 0.0}
+    for index, scan in enumerate(scans):
+        tick = time.perf_counter()
+        pose, frame = odometry.register(scan.points, scan.times)
+        poses.append(pose)
+        tock = time.perf_counter()
+        timings["odometry"] += tock - tick
+        if detector is not None:
+            closures += detector.add_frame(index, pose, frame)
+            timings["loops"] += time.perf_counter() - tock
+        if progress is not None:
+            progress(index)
+    if detector is not None:
+        tick = time.perf_counter()
+        closures += detector.finish()
+        timings["loops"] += time.perf_counter() - tick
+    odometry_poses = np.stack(poses) if poses else np.empty((0, 4, 4))
+    tick = time.perf_counter()
+    edges = [(c.target_frame, c.query_frame, c.relative_pose) for c in closures if c.accepted]
+    optimised = optimize_pose_graph(odometry_poses, edges, config.graph)
+    timings["graph"] = time.perf_counter() - tick
+    timings["total"] = time.perf_counter() - start
+    timings["frames_per_second"] = len(poses) / timings["total"] if timings["total"] > 0 else 0.0
+    return SlamResult(odometry_poses=odometry_poses, poses=optimised, closures=closures, timings=timings)

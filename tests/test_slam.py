@@ -1,0 +1,142 @@
+"""The SLAM backend: KISS-ICP odometry on real KITTI scans, MapClosures + ICP verification, the pose graph."""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from slameval.data.kitti import KittiSequence
+from slameval.slam import (
+    LoopClosureConfig,
+    LoopDetector,
+    PoseGraphConfig,
+    SlamConfig,
+    optimize_pose_graph,
+    run_slam,
+    seeding,
+)
+
+
+@pytest.fixture(scope="module")
+def kitti_scans(kitti_head):
+    sequence = KittiSequence(kitti_head, "00")
+    return list(sequence), np.linalg.inv(sequence.poses[0]) @ sequence.poses
+
+
+def _se3(rotvec, translation) -> np.ndarray:
+    transform = np.eye(4)
+    transform[:3, :3] = Rotation.from_rotvec(rotvec).as_matrix()
+    transform[:3, 3] = translation
+    return transform
+
+
+def test_odometry_follows_real_kitti(kitti_scans):
+    scans, gt = kitti_scans
+    config = SlamConfig()
+    config.loops.enabled = False
+    frames = []
+    result = run_slam(iter(scans), config, progress=frames.append)
+    assert frames == list(range(len(scans)))
+    assert result.poses.shape == (6, 4, 4) and result.poses.dtype == np.float64
+    np.testing.assert_allclose(result.poses[0], np.eye(4), atol=1e-12)
+    np.testing.assert_array_equal(result.poses, result.odometry_poses)
+    assert result.closures == []
+    # Direction and rotation follow the ground truth closely.
+    step = np.diff(result.poses[:, :3, 3], axis=0)
+    gt_step = np.diff(gt[:, :3, 3], axis=0)
+    cosine = np.sum(step * gt_step, axis=1) / np.linalg.norm(step, axis=1) / np.linalg.norm(gt_step, axis=1)
+    assert cosine.min() > 0.995
+    relative_rotation = np.einsum("nji,njk->nik", result.poses[:, :3, :3], gt[:, :3, :3])
+    assert np.degrees(Rotation.from_matrix(relative_rotation).magnitude()).max() < 1.0
+    # Speed: these six scans register ~0.70 m apart (KISS-ICP and Open3D point-to-plane ICP agree), while the
+    # KITTI poses say 0.86 m; the odometry must match the scan geometry, i.e. 78-88% of the GT step.
+    ratio = np.linalg.norm(step, axis=1) / np.linalg.norm(gt_step, axis=1)
+    assert np.all((ratio > 0.78) & (ratio < 0.88)), ratio
+    assert result.timings["frames_per_second"] > 0
+
+
+def test_loop_detector_finds_and_verifies_revisit(kitti_scans):
+    """A local map per scan (scans 0+1 make map 0): scan 5 (map 4) must close on map 0, 4.3 m back."""
+    scans, gt = kitti_scans
+    config = LoopClosureConfig(map_distance=0.01)
+    detector = LoopDetector(config)
+    closures = []
+    for frame, scan in enumerate(scans):
+        closures += detector.add_frame(frame, gt[frame], scan.points.astype(np.float64))
+    closures += detector.finish()
+    accepted = [c for c in closures if c.accepted]
+    assert len(accepted) >= 1
+    best = max(accepted, key=lambda c: c.fitness)
+    assert (best.target_frame, best.query_frame, best.target_map, best.query_map) == (0, 5, 0, 4)
+    assert best.inliers >= config.min_inliers
+    assert best.fitness >= config.min_fitness and best.overlap >= config.min_overlap
+    # T_target<-query: scan 5 seen from scan 0 lies ahead (+x) by the registered 0.81 x GT distance.
+    translation = best.relative_pose[:3, 3]
+    gt_translation = (np.linalg.inv(gt[0]) @ gt[5])[:3, 3]
+    assert translation[0] > 0
+    assert 0.75 < np.linalg.norm(translation) / np.linalg.norm(gt_translation) < 0.9
+
+
+def test_run_slam_with_loop_closure_on_real_scans(kitti_scans):
+    scans, _ = kitti_scans
+    config = SlamConfig()
+    config.loops.map_distance = 0.5
+    result = run_slam(iter(scans), config)
+    assert result.accepted_closures, "expected a verified closure between the first and the last scans"
+    for closure in result.accepted_closures:
+        estimated = np.linalg.inv(result.poses[closure.target_frame]) @ result.poses[closure.query_frame]
+        np.testing.assert_allclose(estimated[:3, 3], closure.relative_pose[:3, 3], atol=0.1)
+    assert np.abs(result.poses - result.odometry_poses).max() < 0.2
+
+
+def _square_loop(rng: np.random.Generator, bias: float):
+    """A 100-frame square of 25 m sides (1 m steps) and an odometry that drifts (yaw bias rad/frame)."""
+    gt = [np.eye(4)]
+    for _side in range(4):
+        for step in range(25):
+            if len(gt) == 100:
+                break
+            turn = np.pi / 2 if step == 24 else 0.0
+            gt.append(gt[-1] @ _se3([0, 0, turn], [1, 0, 0]))
+    gt = np.array(gt)
+    odometry = [np.eye(4)]
+    for i in range(1, len(gt)):
+        noise = _se3([0, 0, bias] + rng.normal(0, 5e-4, 3), [0.01, 0, 0] + rng.normal(0, 0.01, 3))
+        odometry.append(odometry[-1] @ np.linalg.inv(gt[i - 1]) @ gt[i] @ noise)
+    return gt, np.array(odometry)
+
+
+def _rmse(poses: np.ndarray, gt: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum((poses[:, :3, 3] - gt[:, :3, 3]) ** 2, axis=1))))
+
+
+@pytest.mark.parametrize("kernel", ["gnc", "cauchy", "huber", "dcs"])
+def test_pose_graph_uses_good_closures_and_resists_a_wrong_one(kernel):
+    gt, odometry = _square_loop(np.random.default_rng(0), bias=5e-4)
+    good = [(0, 99, np.linalg.inv(gt[0]) @ gt[99]), (2, 97, np.linalg.inv(gt[2]) @ gt[97])]
+    wrong = [(10, 60, _se3([0, 0, 1.0], [5.0, 3.0, 0.0]))]
+    config = PoseGraphConfig(robust_kernel=kernel, kernel_parameter=3.0)
+    odometry_error = _rmse(odometry, gt)
+    assert odometry_error > 0.3
+    corrected = optimize_pose_graph(odometry, good, config)
+    np.testing.assert_allclose(corrected[0], odometry[0], atol=1e-6)
+    assert _rmse(corrected, gt) < 0.65 * odometry_error
+    with_wrong = optimize_pose_graph(odometry, good + wrong, config)
+    assert _rmse(with_wrong, gt) < (0.65 if kernel in ("gnc", "cauchy", "dcs") else 2.5) * odometry_error
+    gaussian = optimize_pose_graph(odometry, good + wrong, PoseGraphConfig(robust_kernel="none"))
+    assert _rmse(gaussian, gt) > 10 * odometry_error
+
+
+def test_pose_graph_without_closures_returns_odometry():
+    _, odometry = _square_loop(np.random.default_rng(1), bias=0.0)
+    np.testing.assert_array_equal(optimize_pose_graph(odometry, [], PoseGraphConfig()), odometry)
+
+
+def test_map_closures_ransac_is_seeded():
+    """The seed hook is installed: map-closures draws its RANSAC seeds from libc rand()."""
+    assert seeding.ransac_is_seeded()
+    rand = ctypes.cast(ctypes.CDLL(None).rand, ctypes.c_void_p).value
+    assert ctypes.c_void_p.from_address(seeding.seed_slot_address()).value == rand
