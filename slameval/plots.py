@@ -1,6 +1,7 @@
 """Trajectory figures (top view, x-y in metres, equal axes), drawn with matplotlib's object API.
 
-No pyplot and no evo.tools.plot: figures are rendered by Agg whatever backend the session has set.
+No pyplot and no evo.tools.plot: figures are rendered by Agg whatever backend the session has set, and
+written atomically (temp file + rename).
 Every trajectory is drawn in the frame of its own first pose (the estimates' world frame), so the ground
 truth and the estimates start at the origin and show drift as it accumulates.
 """
@@ -16,6 +17,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 from slameval.errors import InputError
+from slameval.rundir import atomic_file
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 
@@ -41,7 +43,8 @@ def _finish(ax: Axes, title: str) -> None:
 
 def _save(fig: Figure, path: Path) -> None:
     try:
-        fig.savefig(path, dpi=120)
+        with atomic_file(path) as tmp:
+            fig.savefig(tmp, dpi=120)
     except OSError as err:
         raise InputError(f"{path}: cannot write figure ({err.strerror})") from None
 

@@ -106,6 +106,21 @@ def write_csv(path: Path, rows: Sequence[BaseModel], columns: Sequence[str]) -> 
             writer.writerow(["" if values[c] is None else values[c] for c in columns])
 
 
+@contextmanager
+def atomic_file(path: Path) -> Iterator[Path]:
+    """Yield a temp file name beside `path`; on a clean exit it is renamed to `path`, else removed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
 def _remove_stale_partials(path: Path) -> None:
     for stale in path.parent.glob(f".{path.name}{PARTIAL_MARK}*"):
         shutil.rmtree(stale, ignore_errors=True)
