@@ -32,13 +32,13 @@ from pydantic import BaseModel
 
 from slameval.data.scan import Scan
 from slameval.errors import InputError
+from slameval.rundir import PARTIAL_MARK, atomic_file
 
 SCAN_DIR = "velodyne"
 STATIC_SCAN_DIR = "velodyne_static"
 CALIB_FILE = "calib.txt"
 TIMES_FILE = "times.txt"
 METADATA_FILE = "metadata.json"
-PARTIAL_MARK = ".partial-"
 
 # Nominal rectified pinhole camera (KITTI sequence 00's left grey camera intrinsics), written as P0..P3 so
 # that KITTI tools that expect all four projection lines (e.g. pykitti) can read our calib.txt.
@@ -62,24 +62,10 @@ def _fmt(values: np.ndarray) -> str:
     return " ".join(repr(float(v)) for v in np.ravel(values))
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write `data` to `path` through a temp file in the same folder and a rename (mode 0666 & ~umask)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """Write `data` to `path` through a temp file beside it and a rename."""
+    with atomic_file(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def _read_bytes(path: Path, what: str) -> bytes:
@@ -367,7 +353,6 @@ class KittiSequenceWriter:
     def __enter__(self) -> KittiSequenceWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.seq}{PARTIAL_MARK}", dir=self.path.parent))
-        os.chmod(self._tmp, 0o777 & ~_umask())
         (self._tmp / SCAN_DIR).mkdir()
         return self
 
