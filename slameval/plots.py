@@ -66,7 +66,7 @@ def trajectory_figure(
     ax = fig.add_subplot()
     if gt is not None:
         _draw(ax, gt, color="black", lw=2.0, label="ground truth")
-    _draw(ax, odometry, color="tab:orange", lw=1.2, label="odometry")
+    _draw(ax, odometry, color="tab:orange", lw=1.2, ls="--", label="odometry")
     _draw(ax, slam, color="tab:blue", lw=1.2, label="SLAM")
     xyz = anchored(slam)[:, :3, 3]
     for wrong, color, label in ((False, "tab:green", "loop closure"), (True, "tab:red", "wrong closure")):

@@ -1,0 +1,211 @@
+"""`slameval run` / `compare` end to end on real KITTI scans; bad input: exit 2, no finished run."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from evo.core import metrics as evo_metrics
+from evo.core import sync
+from evo.tools import file_interface
+
+from slameval.cli import main
+from slameval.cli.options import spread_multi_values
+from slameval.data.kitti import KittiSequence, KittiSequenceWriter, poses_file
+from slameval.data.scan import Scan
+from slameval.errors import InputError
+from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
+from slameval.rundir import CLOSURES_FILE, CONFIG_FILE, METRICS_FILE, PLOT_FILE
+
+RUN_FILES = (CONFIG_FILE, METRICS_FILE, CLOSURES_FILE, PLOT_FILE)
+RUN_FILES += tuple(f"{name}_{fmt}.txt" for name in ("poses", "odometry", "gt") for fmt in ("kitti", "tum"))
+CAR, MOVING_CAR, ROAD = 10, 252, 40
+
+
+def car_labels(points: np.ndarray) -> np.ndarray:
+    """Made-up labels: a parked 'car' box ahead-left, a 'moving car' box ahead-right, road elsewhere."""
+    labels = np.full(len(points), ROAD, np.uint32)
+    x, y = points[:, 0], points[:, 1]
+    labels[(x > 4) & (x < 9) & (y > 2) & (y < 5)] = CAR
+    labels[(x > 4) & (x < 9) & (y < -2) & (y > -5)] = MOVING_CAR
+    return labels
+
+
+@pytest.fixture(scope="session")
+def labelled_root(kitti_head: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The 6 real KITTI scans of sequence 00 rewritten with made-up labels (a labelled sequence 00)."""
+    root = tmp_path_factory.mktemp("labelled")
+    source = KittiSequence(kitti_head, "00")
+    with KittiSequenceWriter(root, "00", source.Tr, metadata={"generator": "test", "version": "1"}) as writer:
+        for i, scan in enumerate(source):
+            labelled = Scan(scan.points, scan.intensity, car_labels(scan.points))
+            writer.add(labelled, source.poses[i], float(source.times[i]))
+    return root
+
+
+def copy_root(root: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "data"
+    shutil.copytree(root, copy)
+    return copy
+
+
+def slameval(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *args: str):
+    """Run `slameval ARGS` in-process: (exit code, stdout, stderr)."""
+    monkeypatch.setattr(sys, "argv", ["slameval", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    out, err = capsys.readouterr()
+    return exit_info.value.code, out, err
+
+
+def finished_runs(out: Path) -> list[Path]:
+    return [p.parent for p in out.rglob(METRICS_FILE)]
+
+
+def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+    out = tmp_path / "runs"
+    base = ["run", "--seq", "00", "--data", str(kitti_head), "--out", str(out)]
+    code, stdout, _ = slameval(monkeypatch, capsys, *base)
+    assert code == 0
+    run = out / "00" / "pure-dynamic"
+    assert all((run / name).is_file() for name in RUN_FILES)
+    assert "ATE (m)" in stdout
+    scores = json.loads((run / METRICS_FILE).read_text())
+    # 4.3 m of real driving: KISS-ICP from a cold start is off by decimetres, not metres.
+    assert 0.0 < scores["slam"]["ate_m"] < 1.0
+    assert scores["frames"] == 6 and scores["slam"]["kitti_t_err_pct"] is None  # too short for segments
+    config = json.loads((run / CONFIG_FILE).read_text())
+    assert config["run"]["sequence"] == "00" and config["run"]["preprocessor"] == {"name": "pure-dynamic"}
+    assert {"kiss-icp", "map-closures", "gtsam", "evo", "open3d", "numpy"} <= config["versions"].keys()
+    assert config["versions"]["kiss-icp"] == "1.3.0"
+
+    # evo reads the written files and gets the same ATE; the KITTI file is in the benchmark's camera frame.
+    gt, est = sync.associate_trajectories(
+        file_interface.read_tum_trajectory_file(str(run / "gt_tum.txt")),
+        file_interface.read_tum_trajectory_file(str(run / "poses_tum.txt")),
+    )
+    est.align(gt)
+    ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
+    ape.process_data((gt, est))
+    evo_ate = ape.get_statistic(evo_metrics.StatisticsType.rmse)
+    assert evo_ate == pytest.approx(scores["slam"]["ate_m"], rel=1e-9)
+    benchmark_gt = file_interface.read_kitti_poses_file(str(poses_file(kitti_head, "00")))
+    ours_gt = file_interface.read_kitti_poses_file(str(run / "gt_kitti.txt"))
+    np.testing.assert_allclose(np.array(ours_gt.poses_se3), np.array(benchmark_gt.poses_se3), atol=1e-9)
+
+    # A second run with the same config reuses the finished one; --force recomputes it.
+    stamp = (run / METRICS_FILE).stat().st_mtime_ns
+    code, _, err = slameval(monkeypatch, capsys, *base)
+    assert code == 0 and "reused" in err and (run / METRICS_FILE).stat().st_mtime_ns == stamp
+    code, _, _ = slameval(monkeypatch, capsys, *base, "--frames", "3", "--no-loop-closure")
+    assert code == 0
+    short = json.loads((out / "00" / "pure-dynamic-odometry-first3" / METRICS_FILE).read_text())
+    assert short["frames"] == 3 and short["closures_accepted"] == 0
+
+
+def test_detect_delete_removes_the_chosen_dynamic_classes() -> None:
+    points = np.array([[6, 3, 0], [6, -3, 0], [20, 0, 0]], np.float32)
+    scan = Scan(points, np.zeros(3, np.float32), car_labels(points))
+    movable = make_preprocessor(PreprocessConfig(name="detect-delete"))(scan)
+    moving = make_preprocessor(PreprocessConfig(name="detect-delete", dynamic_classes="moving"))(scan)
+    assert movable.points.tolist() == [[20, 0, 0]]
+    assert moving.points.tolist() == [[6, 3, 0], [20, 0, 0]]
+    assert make_preprocessor(PreprocessConfig())(scan) is scan
+    assert preprocessor_names()[:2] == ["pure-dynamic", "detect-delete"]
+
+
+def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys) -> None:
+    out = tmp_path / "runs"
+    args = ["compare", "--seq", "00", "--preproc", "pure-dynamic", "detect-delete"]
+    args += ["--data", str(labelled_root), "--out", str(out), "--no-loop-closure", "--frames", "4"]
+    code, stdout, _ = slameval(monkeypatch, capsys, *args)
+    assert code == 0
+    table = (out / "compare.md").read_text()
+    assert table == stdout
+    lines = table.splitlines()
+    assert len(lines) == 4 and "pure-dynamic-odometry-first4" in lines[2]
+    assert "detect-delete-gt-movable-odometry-first4" in lines[3]
+    csv_lines = (out / "compare.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("sequence,preprocessor,frames,ate_m")
+    assert len(csv_lines) == 3
+    assert (out / "00" / "compare.png").stat().st_size > 10_000
+    assert len(finished_runs(out)) == 2
+    # The runs exist now: a rerun (as after an interruption) reuses them.
+    stamps = {p: (p / METRICS_FILE).stat().st_mtime_ns for p in finished_runs(out)}
+    code, _, _ = slameval(monkeypatch, capsys, *args)
+    assert code == 0 and {p: (p / METRICS_FILE).stat().st_mtime_ns for p in stamps} == stamps
+
+
+def test_a_sequence_without_poses_runs_but_is_not_scored(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+    data = copy_root(kitti_head, tmp_path)
+    poses_file(data, "00").unlink()
+    out = tmp_path / "runs"
+    code, _, err = slameval(
+        monkeypatch, capsys, "run", "--seq", "00", "--data", str(data), "--out", str(out), "--frames", "3"
+    )
+    assert code == 0
+    assert "no score possible" in err
+    scores = json.loads((out / "00" / "pure-dynamic-first3" / METRICS_FILE).read_text())
+    assert scores["slam"] is None and "no ground-truth poses" in scores["no_score_reason"]
+    assert (out / "00" / "pure-dynamic-first3" / "poses_tum.txt").is_file()
+
+
+def drop_last_pose(root: Path) -> None:
+    path = poses_file(root, "00")
+    path.write_text("".join(path.read_text().splitlines(keepends=True)[:-1]))
+
+
+def truncate_a_scan(root: Path) -> None:
+    with open(root / "sequences/00/velodyne/000003.bin", "r+b") as f:
+        f.truncate(1001)
+
+
+@pytest.mark.parametrize(
+    ("args", "damage", "message"),
+    [
+        (["--preproc", "dslr-magic"], None, "unknown preprocessor 'dslr-magic'; available: pure-dynamic"),
+        (["--seq", "42"], None, "no sequence 42 under"),
+        (["--preproc", "detect-delete"], None, "has no labels, which detect-delete --seg gt needs"),
+        (["--preproc", "detect-delete", "--seg", "model"], None, "--seg model is not available yet"),
+        ([], drop_last_pose, "5 poses but 6 scans"),
+        ([], truncate_a_scan, "000003.bin: size 1001 bytes is not a multiple of 16"),
+    ],
+    ids=["unknown-preproc", "unknown-seq", "no-labels", "seg-model", "pose-count", "bad-scan-mid-run"],
+)
+def test_bad_input_exits_2_with_one_line_and_no_finished_run(
+    kitti_head, tmp_path, monkeypatch, capsys, args, damage, message
+) -> None:
+    data = copy_root(kitti_head, tmp_path) if damage else kitti_head
+    if damage:
+        damage(data)
+    out = tmp_path / "runs"
+    cli_args = ["run", "--seq", "00", "--data", str(data), "--out", str(out), *args]
+    code, _, err = slameval(monkeypatch, capsys, *cli_args)
+    assert code == 2
+    # One error line (after the progress bar, when the run had started) naming the problem.
+    errors = [line for line in err.splitlines() if line.startswith("slameval: error: ")]
+    assert len(errors) == 1 and err.endswith(errors[0] + "\n") and message in errors[0]
+    assert finished_runs(out) == [] if out.exists() else True
+
+
+def test_compare_rejects_all_with_other_names(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+    code, _, err = slameval(
+        monkeypatch, capsys, "compare", "--preproc", "all", "pure-dynamic", "--data", str(kitti_head)
+    )
+    assert code == 2 and "cannot be combined" in err
+
+
+def test_multi_value_options_are_spread() -> None:
+    args = ["--seq", "00", "05", "--frames", "3", "--preproc=a", "b", "--force"]
+    spread = ["--seq", "00", "--seq", "05", "--frames", "3", "--preproc=a", "--preproc", "b", "--force"]
+    assert spread_multi_values(args, ("--seq", "--preproc")) == spread
+
+
+def test_preprocessor_without_labels_in_a_scan_is_an_input_error() -> None:
+    scan = Scan(np.zeros((2, 3), np.float32), np.zeros(2, np.float32))
+    with pytest.raises(InputError, match="needs per-point labels"):
+        make_preprocessor(PreprocessConfig(name="detect-delete"))(scan)
