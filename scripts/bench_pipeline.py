@@ -1,0 +1,109 @@
+"""Benchmark the whole `slameval run` pipeline against KISS-ICP alone on the same scans, and its memory.
+
+Speed (one process, the same scans from disk, the same odometry settings):
+- kiss-icp:  read each scan, `KissICP.register_frame` (the kiss-icp package directly, no slameval code);
+- pipeline:  `slameval.evaluate.evaluate` with pure-dynamic: read, preprocess, KISS-ICP, local maps + loop
+             closure, pose graph; then metrics, pose files and trajectory.png ("end to end" includes those).
+Memory: the pipeline on the first N1 and the first N2 frames, each in a fresh process: peak RSS (MB) and the
+tracemalloc peak of Python/NumPy allocations (MB). Flat means scans are streamed, not held.
+
+    .venv/bin/python scripts/bench_pipeline.py --seq 05 [--data ROOT] [--frames 200] [--memory-frames 50 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import torch
+from kiss_icp.kiss_icp import KissICP
+
+from slameval.data.kitti import KittiSequence
+from slameval.data.location import data_root
+from slameval.evaluate import RunConfig, evaluate
+from slameval.slam import SlamConfig
+from slameval.slam.odometry import kiss_config
+
+TARGET_FPS = 20.0
+
+
+def open_sequence(seq: str, data: Path | None) -> KittiSequence:
+    return KittiSequence(data_root(data), seq)
+
+
+def kiss_icp_alone(seq: str, data: Path | None, n: int, config: SlamConfig) -> float:
+    """Frames/s of reading each scan and registering it with KISS-ICP, nothing else."""
+    sequence = open_sequence(seq, data)
+    kiss = KissICP(kiss_config(config.odometry))
+    no_times = np.empty(0)
+    start = time.perf_counter()
+    for i in range(n):
+        kiss.register_frame(np.asarray(sequence[i].points, np.float64), no_times)
+    return n / (time.perf_counter() - start)
+
+
+def pipeline(seq: str, data: Path | None, n: int, out: Path) -> tuple[float, float, int]:
+    """(streaming frames/s, end-to-end frames/s, points of the first scan) of one forced `run`."""
+    start = time.perf_counter()
+    outcome = evaluate(RunConfig(seq=seq, data=data, out=out, frames=n, force=True))
+    end_to_end = n / (time.perf_counter() - start)
+    return outcome.metrics.frames_per_second, end_to_end, len(open_sequence(seq, data)[0])
+
+
+def memory_child(seq: str, data: Path | None, n: int) -> None:
+    """Run the pipeline on the first n frames under tracemalloc; print peak RSS and traced peak as JSON."""
+    tracemalloc.start()
+    with tempfile.TemporaryDirectory() as out:
+        evaluate(RunConfig(seq=seq, data=data, out=Path(out), frames=n, force=True))
+    _, traced_peak = tracemalloc.get_traced_memory()
+    rss_peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"frames": n, "rss_peak_mb": rss_peak_mb, "traced_peak_mb": traced_peak / 2**20}))
+
+
+def main() -> None:
+    formatter = argparse.RawDescriptionHelpFormatter
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=formatter)
+    parser.add_argument("--seq", default="05", help="sequence id (default 05, SimTown's loop demo)")
+    parser.add_argument("--data", type=Path, default=None, help="KITTI-layout root (default: SimTown data)")
+    parser.add_argument("--frames", type=int, default=200, help="frames for the speed runs (default 200)")
+    parser.add_argument(
+        "--memory-frames", type=int, nargs=2, default=(50, 200), help="two lengths (default 50 200)"
+    )
+    parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    if args.child is not None:
+        memory_child(args.seq, args.data, args.child)
+        return
+
+    n = min(args.frames, len(open_sequence(args.seq, args.data)))
+    with tempfile.TemporaryDirectory() as out:
+        kiss_fps = kiss_icp_alone(args.seq, args.data, n, SlamConfig())
+        stream_fps, e2e_fps, points = pipeline(args.seq, args.data, n, Path(out))
+    print(f"sequence {args.seq}: {n} frames, {points} points in the first scan, "
+          f"pipeline target >= {TARGET_FPS:.0f} frames/s")
+    print(f"{'run':<28}{'frames/s':>10}{'vs KISS-ICP':>13}")
+    print(f"{'kiss-icp alone':<28}{kiss_fps:>10.1f}{1.0:>13.2f}")
+    print(f"{'pipeline (streaming)':<28}{stream_fps:>10.1f}{stream_fps / kiss_fps:>13.2f}")
+    print(f"{'pipeline (end to end)':<28}{e2e_fps:>10.1f}{e2e_fps / kiss_fps:>13.2f}")
+
+    print(f"\n{'frames':>8}{'peak RSS MB':>13}{'traced peak MB':>16}")
+    for frames in args.memory_frames:
+        cmd = [sys.executable, __file__, "--seq", args.seq, "--child", str(frames)]
+        if args.data is not None:
+            cmd += ["--data", str(args.data)]
+        stdout = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+        child = json.loads(stdout.splitlines()[-1])
+        print(f"{child['frames']:>8d}{child['rss_peak_mb']:>13.0f}{child['traced_peak_mb']:>16.1f}")
+
+
+if __name__ == "__main__":
+    main()
