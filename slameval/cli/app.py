@@ -24,7 +24,12 @@ def _root() -> None:
     pass
 
 # Each module registers its command(s) on `app` when imported; add a new command module here.
-COMMAND_MODULES: tuple[str, ...] = ("slameval.cli.info", "slameval.cli.run", "slameval.cli.compare")
+COMMAND_MODULES: tuple[str, ...] = (
+    "slameval.cli.info",
+    "slameval.cli.run",
+    "slameval.cli.compare",
+    "slameval.cli.simulate",
+)
 
 
 def _register_commands() -> None:

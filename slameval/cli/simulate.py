@@ -1,0 +1,146 @@
+"""`slameval simulate`: (re)generate built-in SimTown sequences; `slameval render`: bird's-eye PNGs."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from slameval.cli.app import app
+from slameval.cli.options import DataOption, FramesOption, MultiValueCommand, SeqOption
+from slameval.data.birdseye import route_birdseye, scan_birdseye
+from slameval.data.dynamism import Dynamism, sequence_dynamism
+from slameval.data.kitti import KittiSequence, sequence_dir
+from slameval.data.location import data_root
+from slameval.data.simtown import builtin_config, static_run_id
+from slameval.data.sources import foreign_sequences, generate_with_progress, open_sequence
+from slameval.errors import InputError
+
+
+class Sensor(str, Enum):
+    hdl64 = "hdl64"
+    vlp16 = "vlp16"
+
+
+def dynamism_table(rows: dict[str, Dynamism]) -> Table:
+    """The paper's S% / SD% / MD% table, one row per sequence."""
+    table = Table(title="dynamism (average percent of a scan's points)")
+    for name in ("sequence", "S%", "SD%", "MD%"):
+        table.add_column(name, justify="right")
+    for seq, d in rows.items():
+        table.add_row(
+            seq, f"{d.static_pct:.2f}", f"{d.stationary_dynamic_pct:.2f}", f"{d.moving_dynamic_pct:.2f}"
+        )
+    return table
+
+
+@app.command(cls=MultiValueCommand)
+def simulate(
+    seq: Annotated[
+        list[str],
+        typer.Option(
+            "--seq",
+            help="Built-in SimTown ids, one or several: --seq 00 05 train03 uda00 "
+            "(evaluation 00-10, training train00-train09, target domain uda00-uda04).",
+        ),
+    ] = ["05"],  # noqa: B006 (typer needs a list default; it is not mutated)
+    data: DataOption = None,
+    sensor: Annotated[
+        Sensor,
+        typer.Option(
+            "--sensor",
+            help="LiDAR preset: hdl64 (64 beams, +2..-24.8 deg, 1024 azimuth "
+            "steps, 120 m) or vlp16 (16 beams, +-15 deg, 100 m); both 10 Hz.",
+        ),
+    ] = Sensor.hdl64,
+    frames: FramesOption = None,
+    stats: Annotated[
+        bool,
+        typer.Option(
+            "--stats",
+            help="Print the dynamism table (S%, SD%, MD%: average percent of "
+            "static, stationary-movable and moving points per scan) of each sequence.",
+        ),
+    ] = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Regenerate a sequence that already exists.")
+    ] = False,
+    static_run: Annotated[
+        bool | None,
+        typer.Option(
+            "--static-run/--no-static-run",
+            help="Also write the separate static run <id>_static "
+            "(same route, slightly different poses, no movable objects). Default: on for training "
+            "and target-domain ids, off for evaluation ids.",
+            show_default=False,
+        ),
+    ] = None,
+) -> None:
+    """Generate built-in SimTown sequences into the data root in the KITTI layout (scans, labels, static
+    counterparts in velodyne_static/, poses, times, calib, metadata.json). Existing sequences are kept
+    unless --force. Never writes into a root holding sequences SimTown did not write (exit code 2)."""
+    root = data_root(data)
+    console = Console(stderr=True)
+    rows: dict[str, Dynamism] = {}
+    for sid in dict.fromkeys(seq):
+        config = builtin_config(sid, sensor=sensor.value, frames=frames, static_run=static_run)
+        foreign = foreign_sequences(root)
+        if foreign:
+            raise InputError(
+                f"{root} holds sequences SimTown did not write (e.g. {foreign[0]}); "
+                "give another --data folder"
+            )
+        wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
+        if force or not all(sequence_dir(root, w).is_dir() for w in wanted):
+            written = generate_with_progress(config, root)
+            for w in written:
+                console.print(f"wrote {sequence_dir(root, w)} ({len(KittiSequence(root, w))} scans)")
+        else:
+            console.print(f"{sequence_dir(root, config.seq)} exists (--force regenerates it)")
+        if stats:
+            rows[config.seq] = sequence_dynamism(KittiSequence(root, config.seq))
+    if stats:
+        Console().print(dynamism_table(rows))
+
+
+@app.command()
+def render(
+    seq: SeqOption = "05",
+    data: DataOption = None,
+    frame: Annotated[int, typer.Option("--frame", help="The scan to draw (0-based index).")] = 0,
+    out: Annotated[Path, typer.Option("--out", help="Folder for the PNGs.")] = Path("render"),
+    extent: Annotated[
+        float, typer.Option("--extent", help="Half-width of the scan picture, metres around the sensor.")
+    ] = 60.0,
+    every: Annotated[
+        int, typer.Option("--every", min=1, help="Route map: place every N-th scan on the map.")
+    ] = 10,
+) -> None:
+    """Bird's-eye pictures: OUT/SEQ_scanNNNNNN.png (one scan coloured by class) and OUT/SEQ_route.png (the
+    static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
+    A missing built-in SimTown id is generated first."""
+    sequence = open_sequence(seq, data)
+    if not 0 <= frame < len(sequence):
+        raise InputError(
+            f"--frame {frame}: sequence {sequence.seq} has {len(sequence)} scans (0-{len(sequence) - 1})"
+        )
+    if sequence.poses is None:
+        raise InputError(f"{sequence.path}: no poses, so no route map")
+    scan_png = Path(out) / f"{sequence.seq}_scan{frame:06d}.png"
+    scan_birdseye(sequence[frame], scan_png, extent_m=extent, title=f"sequence {sequence.seq}, scan {frame}")
+    static = sequence.static() or sequence
+    idx = list(range(0, len(sequence), every))
+    route_png = Path(out) / f"{sequence.seq}_route.png"
+    route_birdseye(
+        [static[i] for i in idx],
+        sequence.poses[idx],
+        sequence.poses,
+        route_png,
+        title=f"sequence {sequence.seq}: route over the map of every {every}th scan",
+    )
+    print(scan_png)
+    print(route_png)

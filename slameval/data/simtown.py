@@ -1,0 +1,437 @@
+"""SimTown sequences: the catalogue of built-in ids and the generator that writes one in the KITTI layout.
+
+Built-in ids (seeds are disjoint between roles):
+- evaluation "00".."10" (seed 100 + NN), with KITTI-like roles: 00, 02, 05, 06, 07, 09 drive a loop and
+  revisit its start (05, the default demo: loops and heavy traffic); 01 (a fast, sparse arterial), 03, 04,
+  08, 10 drive open routes;
+- training "train00".."train09" (seed 1000 + k): for the DSLR models, never evaluated on;
+- target domain "uda00".."uda04" (seed 2000 + k): a different town style (suburb: low houses, many trees)
+  seen through a noisier sensor, for the DSLR-UDA experiment.
+
+Each sequence is written with `KittiSequenceWriter` (scans with labels, the static counterpart of every scan
+at the identical pose in velodyne_static/, times, calib, poses) and a metadata.json holding the generator
+version and every parameter. Training and UDA ids also get a separate static run of the same route (own
+sequence "<id>_static", a slightly different lateral line and speed profile, no movable objects), the input
+of the paper's pairing algorithm. Poses (LiDAR frame) are relative to the first pose of the dynamic run;
+both runs share that frame. Same id + same GENERATOR_VERSION = same bytes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from slameval.data.kitti import KittiSequenceWriter
+from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
+from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
+from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_traffic
+from slameval.errors import InputError
+
+GENERATOR = "simtown"
+GENERATOR_VERSION = "1"
+
+# KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
+KITTI_TR = np.array(
+    [
+        [4.276802385584e-04, -9.999672484946e-01, -8.084491683471e-03, -1.198459927713e-02],
+        [-7.210626507497e-03, 8.081198471645e-03, -9.999413164504e-01, -5.403984729748e-02],
+        [9.999738645903e-01, 4.859485810390e-04, -7.206933692422e-03, -2.921968648686e-01],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+)
+
+Role = Literal["eval", "train", "uda"]
+
+
+class RouteConfig(BaseModel):
+    """The ego vehicle's drive. Loop: around a rectangle of `blocks` (columns, rows) of the town grid from
+    grid node `start`, `laps` times (1.3 = once round, then 30% of it again: the revisit). Open: from
+    `start`, one grid step per letter of `moves` ("x" = +column, "y" = +row). Speeds in m/s."""
+
+    kind: Literal["loop", "open"] = "loop"
+    start: tuple[int, int] = (1, 1)
+    blocks: tuple[int, int] = (2, 1)
+    laps: float = 1.3
+    moves: str = "xyxy"
+    speed_mps: float = 8.0
+    lateral_accel_mps2: float = 3.0
+    accel_mps2: float = 2.0
+    stops: int = 1
+    stop_s: tuple[float, float] = (2.0, 5.0)
+
+
+class SimTownConfig(BaseModel):
+    """Everything that determines a SimTown sequence."""
+
+    seq: str
+    role: Role = "eval"
+    seed: int = 0
+    style: TownStyle = Field(default_factory=TownStyle)
+    traffic: TrafficConfig = Field(default_factory=TrafficConfig)
+    route: RouteConfig = Field(default_factory=RouteConfig)
+    sensor: LidarConfig = Field(default_factory=LidarConfig)
+    frames: int | None = Field(None, gt=0, description="keep only the first N frames (None: the whole route)")
+    static_run: bool = Field(False, description="also write the separate static run <seq>_static")
+    static_run_offset_m: float = Field(0.3, description="max lateral offset of the static run from the route")
+    object_keep_out_m: float = Field(3.5, description="movers closer than this to the sensor are left out")
+
+
+_CITY = TownStyle(block_size_m=(65.0, 95.0))
+_DENSE = TownStyle(
+    block_size_m=(60.0, 85.0),
+    building_height_m=(8.0, 32.0),
+    building_gap_m=(0.5, 5.0),
+    empty_lot_prob=0.08,
+    street_tree_prob=0.35,
+    park_trees=80,
+    building_setback_m=(0.6, 5.0),
+)
+_ARTERIAL = TownStyle(
+    block_size_m=(110.0, 150.0),
+    building_height_m=(3.0, 12.0),
+    empty_lot_prob=0.45,
+    street_tree_prob=0.8,
+    park_trees=300,
+    parked_side_prob=0.1,
+    fence_prob=0.8,
+    road_half_width_m=6.5,
+)
+_SUBURB = TownStyle(
+    block_size_m=(70.0, 95.0),
+    building_height_m=(3.0, 8.0),
+    building_frontage_m=(8.0, 16.0),
+    building_depth_m=(8.0, 14.0),
+    building_setback_m=(4.0, 12.0),
+    building_gap_m=(4.0, 14.0),
+    l_shape_prob=0.5,
+    fence_prob=0.8,
+    street_tree_prob=0.9,
+    tree_spacing_m=(6.0, 11.0),
+    park_trees=300,
+    interior_buildings=80,
+    building_reflectivity=(0.35, 0.8),
+    relief_m=3.0,
+    roughness_m=0.2,
+)
+_HEAVY = TrafficConfig(cars=80, pedestrians=160)
+_MEDIUM = TrafficConfig(cars=40, pedestrians=70)
+_LIGHT = TrafficConfig(cars=15, pedestrians=20)
+_NOISY_HDL64 = lidar_preset("hdl64").model_copy(
+    update={"range_noise_m": 0.04, "dropout": 0.05, "intensity_noise": 0.06}
+)
+
+_EVAL: dict[str, dict] = {
+    "00": dict(style=_CITY, traffic=_MEDIUM, route=RouteConfig(blocks=(1, 1), laps=1.35, speed_mps=10.0)),
+    "01": dict(
+        style=_ARTERIAL,
+        traffic=TrafficConfig(cars=35, pedestrians=4, car_speed_mps=(9.0, 16.0)),
+        route=RouteConfig(kind="open", start=(0, 2), moves="xxxx", speed_mps=14.0, stops=0),
+    ),
+    "02": dict(
+        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(1, 0), blocks=(1, 2), laps=1.1, speed_mps=11.0)
+    ),
+    "03": dict(
+        style=_SUBURB,
+        traffic=_LIGHT,
+        route=RouteConfig(kind="open", start=(0, 0), moves="xyxy", speed_mps=8.0),
+    ),
+    "04": dict(
+        style=_CITY,
+        traffic=TrafficConfig(cars=30, pedestrians=20),
+        route=RouteConfig(kind="open", start=(0, 1), moves="xxx", speed_mps=10.0, stops=0),
+    ),
+    "05": dict(style=_DENSE, traffic=_HEAVY, route=RouteConfig(blocks=(2, 1), laps=1.15, speed_mps=11.0)),
+    "06": dict(
+        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(2, 1), blocks=(1, 1), laps=1.3, speed_mps=10.0)
+    ),
+    "07": dict(
+        style=_DENSE,
+        traffic=TrafficConfig(cars=12, pedestrians=30),
+        route=RouteConfig(start=(1, 2), blocks=(1, 1), laps=1.3, speed_mps=9.0, stops=1),
+    ),
+    "08": dict(
+        style=_CITY,
+        traffic=_MEDIUM,
+        route=RouteConfig(kind="open", start=(0, 0), moves="xyxyx", speed_mps=10.0),
+    ),
+    "09": dict(
+        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(2, 0), blocks=(1, 2), laps=1.1, speed_mps=11.0)
+    ),
+    "10": dict(
+        style=_SUBURB,
+        traffic=_LIGHT,
+        route=RouteConfig(kind="open", start=(1, 0), moves="yxyx", speed_mps=9.0),
+    ),
+}
+_TRAIN_STYLES = (_CITY, _DENSE, _CITY, _ARTERIAL, _DENSE)
+EVAL_IDS = tuple(_EVAL)
+TRAIN_IDS = tuple(f"train{k:02d}" for k in range(10))
+UDA_IDS = tuple(f"uda{k:02d}" for k in range(5))
+BUILTIN_IDS = EVAL_IDS + TRAIN_IDS + UDA_IDS
+
+
+def static_run_id(seq: str) -> str:
+    """The sequence id of the separate static run of `seq`."""
+    return f"{seq}_static"
+
+
+def builtin_config(
+    seq: str, sensor: str = "hdl64", frames: int | None = None, static_run: bool | None = None
+) -> SimTownConfig:
+    """The configuration of a built-in id (see the module docstring); `static_run` None: the role's default
+    (on for train / uda, off for eval). InputError for an unknown id."""
+    if seq.isdigit():
+        seq = seq.zfill(2)
+    if seq in _EVAL:
+        cfg = SimTownConfig(seq=seq, role="eval", seed=100 + int(seq), **_EVAL[seq])
+    elif seq in TRAIN_IDS:
+        k = int(seq[5:])
+        route = (
+            RouteConfig(start=(k % 3, 1), blocks=(1 + k % 2, 1), laps=1.2, speed_mps=7.0 + k % 4)
+            if k % 3
+            else RouteConfig(kind="open", start=(0, k % 3), moves="xyxy"[: 3 + k % 2] + "x")
+        )
+        cfg = SimTownConfig(
+            seq=seq,
+            role="train",
+            seed=1000 + k,
+            style=_TRAIN_STYLES[k % 5],
+            traffic=_HEAVY if k % 2 else _MEDIUM,
+            route=route,
+        )
+    elif seq in UDA_IDS:
+        k = int(seq[3:])
+        cfg = SimTownConfig(
+            seq=seq,
+            role="uda",
+            seed=2000 + k,
+            style=_SUBURB,
+            traffic=_MEDIUM,
+            route=RouteConfig(start=(k % 3, 1), blocks=(1, 1 + k % 2), laps=1.2),
+            sensor=_NOISY_HDL64,
+        )
+    else:
+        raise InputError(f"{seq!r} is not a built-in SimTown sequence (built-in: {', '.join(BUILTIN_IDS)})")
+    update: dict = {"frames": frames, "static_run": cfg.role != "eval" if static_run is None else static_run}
+    if sensor != "hdl64":
+        noisy = cfg.sensor.range_noise_m, cfg.sensor.dropout, cfg.sensor.intensity_noise
+        update["sensor"] = lidar_preset(sensor).model_copy(
+            update=dict(zip(("range_noise_m", "dropout", "intensity_noise"), noisy, strict=True))
+        )
+    return cfg.model_copy(update=update)
+
+
+# --- the ego drive ----------------------------------------------------------------------------------------
+
+
+def route_centreline(town: Town, route: RouteConfig) -> np.ndarray:
+    """The road centreline (K, 2) m the ego follows, corners rounded, laps unrolled, 1 m apart."""
+    c0, r0 = route.start
+    if route.kind == "loop":
+        a, b = route.blocks
+        ring = (
+            [(c0 + i, r0) for i in range(a)]
+            + [(c0 + a, r0 + j) for j in range(b)]
+            + [(c0 + a - i, r0 + b) for i in range(a)]
+            + [(c0, r0 + b - j) for j in range(b)]
+        )
+    else:
+        ring = [(c0, r0)]
+        for m in route.moves:
+            c, r = ring[-1]
+            ring.append((c + 1, r) if m == "x" else (c, r + 1))
+    try:
+        nodes = [town.node_at(c, r) for c, r in ring]
+    except IndexError:
+        raise ValueError(f"route {route} leaves the town grid {town.style.grid_nodes}") from None
+    closed = route.kind == "loop"
+    hops = list(
+        zip(nodes if closed else nodes[:-1], nodes[1:] + nodes[:1] if closed else nodes[1:], strict=True)
+    )
+    path = np.concatenate(
+        [town.road_between(p, q)[:-1] for p, q in hops] + ([] if closed else [town.nodes[nodes[-1:]]])
+    )
+    path = smooth_path(path, closed=closed)
+    if closed:
+        # Start halfway along the first block side, then unroll `laps` times round.
+        start = len(path) // (2 * (route.blocks[0] + route.blocks[1]))
+        path = np.roll(path, -start, axis=0)
+        reps = int(np.ceil(route.laps))
+        path = np.concatenate([path] * reps + [path[:1]])[: int(round(route.laps * len(path)))]
+    return path
+
+
+def _speed_profile(
+    path: np.ndarray, route: RouteConfig, rate_hz: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Arc length (T,) m at each frame: cruise near route.speed_mps, slow for curves, `stops` stops."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    cum = np.r_[0.0, np.cumsum(seg)]
+    heading = np.unwrap(np.arctan2(*np.gradient(path, axis=0).T[::-1]))
+    curvature = np.abs(np.gradient(heading, cum))
+    v_curve = np.sqrt(route.lateral_accel_mps2 / np.maximum(curvature, 1e-6))
+    # Look 20 m ahead so that the car has slowed down before the curve.
+    ahead = int(20 / max(np.mean(seg), 1e-3))
+    v_curve = np.array([v_curve[i : i + ahead + 1].min() for i in range(len(v_curve))])
+    stops = np.sort(rng.uniform(0.15, 0.85, route.stops)) * cum[-1]
+    stop_len = rng.uniform(*route.stop_s, route.stops)
+    dt = 1.0 / rate_hz
+    s, v, out, stopped_for, k_stop = 0.0, route.speed_mps * 0.6, [], 0.0, 0
+    phase = rng.uniform(0, 2 * np.pi)
+    while s < cum[-1]:
+        out.append(s)
+        target = min(
+            route.speed_mps * (1 + 0.12 * np.sin(s / 60.0 + phase)), float(np.interp(s, cum, v_curve))
+        )
+        if k_stop < len(stops) and s >= stops[k_stop] - v * v / (2 * route.accel_mps2):
+            target = 0.0
+            if v < 0.05:
+                stopped_for += dt
+                if stopped_for >= stop_len[k_stop]:
+                    k_stop, stopped_for = k_stop + 1, 0.0
+        step = np.clip(target - v, -route.accel_mps2 * dt, route.accel_mps2 * dt)
+        v = max(v + step, 0.0)
+        s += v * dt
+    return np.asarray(out)
+
+
+def ego_poses(town: Town, path: np.ndarray, s: np.ndarray, mount_height_m: float) -> np.ndarray:
+    """T_town_sensor (T, 4, 4) at arc lengths s along the lane path: yaw along the path, pitch and roll
+    following the ground under the car, the sensor `mount_height_m` above it."""
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    xy = np.c_[np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])]
+    tangent = np.gradient(path, axis=0)
+    yaw = np.interp(s, cum, np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0])))
+    fwd = np.c_[np.cos(yaw), np.sin(yaw)]
+    left = np.c_[-fwd[:, 1], fwd[:, 0]]
+    h = town.terrain.base_height
+    pitch = np.arctan((h(xy + 1.5 * fwd) - h(xy - 1.5 * fwd)) / 3.0)
+    roll = np.arctan((h(xy + 0.8 * left) - h(xy - 0.8 * left)) / 1.6)
+    poses = np.tile(np.eye(4), (len(s), 1, 1))
+    for k in range(len(s)):
+        cy, sy, cp, sp, cr, sr = (
+            np.cos(yaw[k]),
+            np.sin(yaw[k]),
+            np.cos(-pitch[k]),
+            np.sin(-pitch[k]),
+            np.cos(roll[k]),
+            np.sin(roll[k]),
+        )
+        rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+        ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+        rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+        poses[k, :3, :3] = rz @ ry @ rx
+        poses[k, :3, 3] = np.r_[xy[k], h(xy[k : k + 1])[0]] + poses[k, :3, :3] @ [0.0, 0.0, mount_height_m]
+    return poses
+
+
+# --- writing a sequence -----------------------------------------------------------------------------------
+
+
+def sensor_metadata(sensor: LidarConfig) -> dict:
+    """What consumers (e.g. range-image code) need to know about the sensor."""
+    return {
+        "preset": sensor.preset,
+        "beams": len(sensor.elevations_deg),
+        "elevations_deg": sensor.elevations_deg,
+        "azimuth_steps": sensor.azimuth_steps,
+        "rate_hz": sensor.rate_hz,
+        "max_range_m": sensor.max_range_m,
+        "point_order": "ring-major: ring 0 (top beam), azimuths from +x counter-clockwise, then ring 1",
+    }
+
+
+def _metadata(config: SimTownConfig, seq: str, frames: int, town_from_world: np.ndarray, **extra) -> dict:
+    return {
+        "generator": GENERATOR,
+        "generator_version": GENERATOR_VERSION,
+        "seq": seq,
+        "role": config.role,
+        "frames": frames,
+        "sensor": sensor_metadata(config.sensor),
+        "pose_frame": "LiDAR poses relative to the first pose of the dynamic run; town_from_world maps them "
+        "into the town frame",
+        "town_from_world": town_from_world.tolist(),
+        "config": config.model_dump(mode="json"),
+        **extra,
+    }
+
+
+Progress = Callable[[int, int], None]
+
+
+def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | None = None) -> list[str]:
+    """Write the sequence `config.seq` (and its static run if config.static_run) under `root` in the KITTI
+    layout; `progress(done, total)` is called after each frame. Returns the sequence ids written."""
+    town = generate_town(config.style, config.seed)
+    path = route_centreline(town, config.route)
+    lane = lane_offset(path, config.traffic.lane_offset_m)
+    rate = config.sensor.rate_hz
+    s = _speed_profile(lane, config.route, rate, np.random.default_rng([config.seed, 2]))
+    if config.frames is not None:
+        s = s[: config.frames]
+    poses = ego_poses(town, lane, s, config.sensor.mount_height_m)
+    town_from_world = poses[0].copy()
+    world_from_town = np.linalg.inv(town_from_world)
+    times = np.arange(len(s)) / rate
+    movers = plan_traffic(
+        town,
+        config.traffic,
+        times,
+        np.random.default_rng([config.seed, 3]),
+        first_instance=len(town.parked.objects) + 1,
+    )
+    lidar = Lidar(config.sensor, town.static)
+    static_poses = None
+    if config.static_run:
+        rng = np.random.default_rng([config.seed, 4])
+        cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(lane, axis=0), axis=1))]
+        wiggle = config.static_run_offset_m * np.sin(cum / rng.uniform(40, 80) + rng.uniform(0, 2 * np.pi))
+        static_lane = lane - wiggle[:, None] * np.c_[-np.gradient(lane[:, 1]), np.gradient(lane[:, 0])]
+        route = config.route.model_copy(
+            update={"speed_mps": config.route.speed_mps * rng.uniform(0.85, 1.1), "stops": 0}
+        )
+        s_static = _speed_profile(static_lane, route, rate, rng)
+        if config.frames is not None:
+            s_static = s_static[: config.frames]
+        static_poses = ego_poses(town, static_lane, s_static, config.sensor.mount_height_m)
+    total = len(s) + (0 if static_poses is None else len(static_poses))
+    done = 0
+    meta_extra = {"static_run": static_run_id(config.seq) if config.static_run else None}
+    with KittiSequenceWriter(
+        root, config.seq, KITTI_TR, _metadata(config, config.seq, len(s), town_from_world, **meta_extra)
+    ) as writer:
+        for k in range(len(s)):
+            rng = np.random.default_rng([config.seed, 5, k])
+            mesh = movable_mesh(
+                [(town.parked, np.zeros(len(town.parked.objects), bool)), *movers_at(movers, k)],
+                poses[k, :2, 3],
+                config.sensor.max_range_m + 10.0,
+                config.object_keep_out_m,
+            )
+            dynamic, static = lidar.scan(poses[k], mesh, rng)
+            writer.add(dynamic, world_from_town @ poses[k], float(times[k]), static)
+            done += 1
+            if progress:
+                progress(done, total)
+    written = [config.seq]
+    if static_poses is not None:
+        sid = static_run_id(config.seq)
+        with KittiSequenceWriter(
+            root,
+            sid,
+            KITTI_TR,
+            _metadata(config, sid, len(static_poses), town_from_world, static_run_of=config.seq),
+        ) as writer:
+            for k in range(len(static_poses)):
+                _, static = lidar.scan(static_poses[k], None, np.random.default_rng([config.seed, 6, k]))
+                writer.add(static, world_from_town @ static_poses[k], k / rate)
+                done += 1
+                if progress:
+                    progress(done, total)
+        written.append(sid)
+    return written

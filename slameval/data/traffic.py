@@ -1,0 +1,192 @@
+"""SimTown's moving traffic: cars driving the right-hand lanes at varied speeds with stops, pedestrians on the
+sidewalks (some standing), and the per-frame mesh of every movable object near the sensor.
+
+Town frame, metres, seconds; yaw in radians about z (0 = +x). Each mover follows a random walk over the road
+graph (no U-turns) with a piecewise-constant speed schedule; a mover is labelled with its moving class
+(252 moving-car, 254 moving-person) in the frames where it moves and its plain class (10, 30) otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel
+
+from slameval.data.town import (
+    CAR,
+    CAR_TRIANGLES,
+    MOVING_CAR,
+    MOVING_PERSON,
+    PERSON,
+    PERSON_TRIANGLES,
+    Mesh,
+    Objects,
+    Placed,
+    Town,
+    car_models,
+    lane_offset,
+    person_models,
+    smooth_path,
+)
+
+
+class TrafficConfig(BaseModel):
+    """How much traffic and how it moves: counts, speeds in m/s, durations in s."""
+
+    cars: int = 40
+    car_speed_mps: tuple[float, float] = (4.0, 13.0)
+    drive_s: tuple[float, float] = (4.0, 15.0)
+    car_stop_prob: float = 0.35
+    car_stop_s: tuple[float, float] = (2.0, 10.0)
+    lane_offset_m: float = 1.75
+    pedestrians: int = 60
+    walk_speed_mps: tuple[float, float] = (0.8, 1.7)
+    standing_fraction: float = 0.25
+    pedestrian_stop_prob: float = 0.2
+
+
+@dataclass(frozen=True)
+class Movers:
+    """Objects with a pose per frame: positions (T, n, 3) m (base centre), yaws (T, n) rad, moving (T, n)."""
+
+    objects: Objects
+    positions: np.ndarray
+    yaws: np.ndarray
+    moving: np.ndarray
+
+
+def random_route(town: Town, rng: np.random.Generator, min_length_m: float) -> np.ndarray:
+    """Centreline (K, 2) m of a random walk over the road graph, no U-turns, at least `min_length_m` long."""
+    a = int(rng.integers(len(town.nodes)))
+    prev = -1
+    pieces: list[np.ndarray] = []
+    length = 0.0
+    while length < min_length_m:
+        options = [b for b in town.neighbours(a) if b != prev] or town.neighbours(a)
+        b = int(rng.choice(options))
+        road = town.road_between(a, b)
+        pieces.append(road if not pieces else road[1:])
+        length += float(np.linalg.norm(np.diff(road, axis=0), axis=1).sum())
+        prev, a = a, b
+    return np.concatenate(pieces)
+
+
+def _schedule(
+    times: np.ndarray,
+    rng: np.random.Generator,
+    speed: tuple[float, float],
+    drive_s: tuple[float, float],
+    stop_prob: float,
+    stop_s: tuple[float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length (T,) m travelled at each time and whether moving (T,): drive / stop segments."""
+    t_breaks, s_breaks, moving_seg = [times[0] - rng.uniform(0, 10)], [0.0], []
+    while t_breaks[-1] <= times[-1]:
+        v = rng.uniform(*speed)
+        dt = rng.uniform(*drive_s)
+        t_breaks.append(t_breaks[-1] + dt)
+        s_breaks.append(s_breaks[-1] + v * dt)
+        moving_seg.append(v > 0)
+        if rng.random() < stop_prob:
+            t_breaks.append(t_breaks[-1] + rng.uniform(*stop_s))
+            s_breaks.append(s_breaks[-1])
+            moving_seg.append(False)
+    s = np.interp(times, t_breaks, s_breaks)
+    seg = np.clip(np.searchsorted(t_breaks, times, side="right") - 1, 0, len(moving_seg) - 1)
+    return s, np.asarray(moving_seg)[seg]
+
+
+def _follow(path: np.ndarray, s: np.ndarray, town: Town, lift_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (T, 3) and yaws (T,) at arc lengths s along a path (K, 2)."""
+    cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
+    xy = np.c_[np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])]
+    tangent = np.gradient(path, axis=0)
+    heading = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
+    return np.c_[xy, town.terrain.base_height(xy) + lift_m], np.interp(s, cum, heading)
+
+
+def plan_traffic(
+    town: Town, config: TrafficConfig, times: np.ndarray, rng: np.random.Generator, first_instance: int
+) -> list[Movers]:
+    """Moving cars and pedestrians for the frame times (T,) s; instance ids count up from first_instance."""
+    style = town.style
+    groups = []
+    for kind in ("car", "person"):
+        n = config.cars if kind == "car" else config.pedestrians
+        positions = np.zeros((len(times), n, 3))
+        yaws = np.zeros((len(times), n))
+        moving = np.zeros((len(times), n), bool)
+        for k in range(n):
+            if kind == "car":
+                s, mov = _schedule(
+                    times, rng, config.car_speed_mps, config.drive_s, config.car_stop_prob, config.car_stop_s
+                )
+                offset, lift = config.lane_offset_m, 0.0
+            elif rng.random() < config.standing_fraction:
+                s, mov = np.zeros(len(times)), np.zeros(len(times), bool)
+                offset, lift = style.road_half_width_m + rng.uniform(0.8, style.sidewalk_width_m - 0.6), 0.15
+            else:
+                s, mov = _schedule(
+                    times, rng, config.walk_speed_mps, (5.0, 30.0), config.pedestrian_stop_prob, (2.0, 15.0)
+                )
+                offset, lift = style.road_half_width_m + rng.uniform(0.8, style.sidewalk_width_m - 0.6), 0.15
+            path = lane_offset(smooth_path(random_route(town, rng, s[-1] + 300.0), closed=False), offset)
+            start = rng.uniform(0.0, 150.0)
+            positions[:, k], yaws[:, k] = _follow(path, start + s, town, lift)
+            moving[:, k] = mov
+        models = car_models(rng, n) if kind == "car" else person_models(rng, n)
+        objects = Objects(
+            models,
+            CAR_TRIANGLES if kind == "car" else PERSON_TRIANGLES,
+            rng.uniform(0.2, 0.8, n) if kind == "car" else rng.uniform(0.15, 0.45, n),
+            np.arange(first_instance, first_instance + n, dtype=np.uint32),
+            CAR if kind == "car" else PERSON,
+            MOVING_CAR if kind == "car" else MOVING_PERSON,
+        )
+        first_instance += n
+        groups.append(Movers(objects, positions, yaws, moving))
+    return groups
+
+
+def movers_at(groups: list[Movers], frame: int) -> list[tuple[Placed, np.ndarray]]:
+    """The movers' poses at one frame index, with their moving flags."""
+    return [(Placed(g.objects, g.positions[frame], g.yaws[frame]), g.moving[frame]) for g in groups]
+
+
+def movable_mesh(
+    placed: list[tuple[Placed, np.ndarray]], center_xy: np.ndarray, radius_m: float, keep_out_m: float
+) -> Mesh:
+    """One mesh of every object within `radius_m` of center_xy (m) and not within `keep_out_m` of it (an
+    object that would overlap the sensor's own vehicle is left out), labelled moving or not."""
+    parts = []
+    for group, moving in placed:
+        d = np.linalg.norm(group.positions[:, :2] - center_xy, axis=1)
+        sel = np.flatnonzero((d < radius_m) & (d > keep_out_m))
+        if not len(sel):
+            continue
+        obj = group.objects
+        c, s = np.cos(group.yaws[sel]), np.sin(group.yaws[sel])
+        rot = np.zeros((len(sel), 3, 3))
+        rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
+        verts = np.einsum("nij,nvj->nvi", rot, obj.local_vertices[sel]) + group.positions[sel, None, :]
+        n_v, n_f = obj.local_vertices.shape[1], len(obj.triangles)
+        tris = obj.triangles[None] + (np.arange(len(sel)) * n_v)[:, None, None]
+        cls = np.where(moving[sel], obj.moving_class, obj.static_class).astype(np.uint32)
+        labels = cls | (obj.instance[sel].astype(np.uint32) << 16)
+        parts.append(
+            Mesh(
+                verts.reshape(-1, 3).astype(np.float32),
+                tris.reshape(-1, 3).astype(np.uint32),
+                np.repeat(labels, n_f),
+                np.repeat(obj.reflectivity[sel], n_f).astype(np.float32),
+            )
+        )
+    if not parts:
+        return Mesh(
+            np.zeros((0, 3), np.float32),
+            np.zeros((0, 3), np.uint32),
+            np.zeros(0, np.uint32),
+            np.zeros(0, np.float32),
+        )
+    return Mesh.concat(parts)
