@@ -21,7 +21,9 @@ TR = np.array([[0.0, -1, 0, 0], [0, 0, -1, -0.08], [1, 0, 0, -0.27], [0, 0, 0, 1
 def root(tmp_path: Path) -> Path:
     """A small valid labelled sequence 04 (3 scans of 200 points, driving 1 m per scan along x)."""
     rng = np.random.default_rng(0)
-    with KittiSequenceWriter(tmp_path, "04", TR, metadata={"generator": "test", "version": "0"}) as writer:
+    with KittiSequenceWriter(
+        tmp_path, "04", TR, metadata={"generator": "test", "generator_version": "0"}
+    ) as writer:
         for i in range(3):
             points = rng.uniform(-20, 20, size=(200, 3)).astype(np.float32)
             scan = Scan(
@@ -122,14 +124,18 @@ def test_bad_input_is_one_line_and_exit_2(
     assert "Traceback" not in err
 
 
+@pytest.mark.parametrize(
+    ("seq", "problem"),
+    [("42", "'42' is not a built-in SimTown id"), ("9", "it holds sequences SimTown did not write")],
+)
 def test_unknown_sequence_id(
-    root: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    seq: str, problem: str, root: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    code, _, err = run_info(root, capsys, monkeypatch, "--seq", "9")
-    assert code == 2
-    assert (
-        err.strip() == f"slameval: error: no sequence 09 under {root} ({root}/sequences/09 is not a folder)"
-    )
+    """A non-existent id: not built in, or built in but the root is another KITTI root (nothing generated)."""
+    code, _, err = run_info(root, capsys, monkeypatch, "--seq", seq)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"slameval: error: no sequence {seq.zfill(2)} under {root}") and problem in err
+    assert not (root / "sequences" / seq.zfill(2)).exists()
 
 
 def test_valid_sequence_prints_its_summary(

@@ -10,8 +10,8 @@ from rich.table import Table
 
 from slameval.cli.app import app
 from slameval.cli.options import DataOption, SeqOption
-from slameval.data.kitti import KittiSequence, SequenceSummary, summarize
-from slameval.data.location import data_root
+from slameval.data.kitti import SequenceSummary, summarize
+from slameval.data.sources import open_sequence
 
 
 def _yes_no(flag: bool) -> str:
@@ -56,7 +56,8 @@ def info(
     """Print what a sequence holds: scans, points per scan, poses, path length (m), duration (s), labels,
     static counterpart and generator metadata.
 
-    Checks the layout (calib.txt, poses/times/scan counts) and the scans read; bad input exits with code 2.
+    A missing built-in SimTown id is generated first. Checks the layout (calib.txt, poses/times/scan
+    counts) and the scans read; bad input exits with code 2.
     """
-    sequence = KittiSequence(data_root(data), seq)
+    sequence = open_sequence(seq, data)
     Console().print(summary_table(summarize(sequence, read_all_scans=check)))

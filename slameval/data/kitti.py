@@ -456,7 +456,7 @@ def summarize(sequence: KittiSequence, read_all_scans: bool = False) -> Sequence
     scans = sequence if read_all_scans else [sequence[0]]
     counts = np.array([len(scan) for scan in scans])
     meta = sequence.metadata or {}
-    generator = " ".join(str(meta[k]) for k in ("generator", "version") if k in meta) or None
+    generator = " ".join(str(meta[k]) for k in ("generator", "generator_version") if k in meta) or None
     return SequenceSummary(
         path=str(sequence.path),
         scans=len(sequence),
