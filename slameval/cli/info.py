@@ -20,9 +20,10 @@ def _yes_no(flag: bool) -> str:
 
 def summary_table(summary: SequenceSummary) -> Table:
     """The summary as a two-column rich table."""
-    table = Table(title=summary.path, show_header=False)
+    table = Table(show_header=False)
     table.add_column("field")
     table.add_column("value", justify="right")
+    table.add_row("folder", summary.path)
     table.add_row("scans", str(summary.scans))
     if summary.scans_read == 1:
         table.add_row("points (first scan)", f"{summary.points_min:,}")
