@@ -23,7 +23,6 @@ def summary_table(summary: SequenceSummary) -> Table:
     table = Table(show_header=False)
     table.add_column("field")
     table.add_column("value", justify="right")
-    table.add_row("folder", summary.path)
     table.add_row("scans", str(summary.scans))
     if summary.scans_read == 1:
         table.add_row("points (first scan)", f"{summary.points_min:,}")
@@ -61,4 +60,7 @@ def info(
     counts) and the scans read; bad input exits with code 2.
     """
     sequence = open_sequence(seq, data)
-    Console().print(summary_table(summarize(sequence, read_all_scans=check)))
+    summary = summarize(sequence, read_all_scans=check)
+    console = Console()
+    console.print(summary.path, soft_wrap=True, highlight=False)
+    console.print(summary_table(summary))
