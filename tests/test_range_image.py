@@ -23,13 +23,10 @@ from dslr.range_image import (
     to_range_image,
 )
 
-KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "kitti-00-head" / "sequences" / "00"
 
-
-def kitti_points(frame: int) -> np.ndarray:
-    path = KITTI / "velodyne" / f"{frame:06d}.bin"
-    if not path.exists():
-        pytest.skip(f"{path} not present")
+def kitti_points(root: Path, frame: int) -> np.ndarray:
+    """(N, 3) points of a real KITTI scan (the `kitti_head` fixture's root)."""
+    path = root / "sequences" / "00" / "velodyne" / f"{frame:06d}.bin"
     return np.fromfile(path, dtype=np.float32).reshape(-1, 4)[:, :3]
 
 
@@ -52,8 +49,8 @@ def simulated_scan(config: RangeImageConfig, seed: int = 0) -> tuple[np.ndarray,
 
 
 @pytest.mark.parametrize("frame", [0, 5])
-def test_kitti_rings_from_point_order(frame: int) -> None:
-    points = kitti_points(frame)
+def test_kitti_rings_from_point_order(kitti_head: Path, frame: int) -> None:
+    points = kitti_points(kitti_head, frame)
     config = RangeImageConfig()
     rings = infer_rings(points, config)
     assert rings.max() + 1 == 64
@@ -64,8 +61,8 @@ def test_kitti_rings_from_point_order(frame: int) -> None:
     assert 1.5 < medians[0] < 3.5 and -25.5 < medians[-1] < -22.5
 
 
-def test_kitti_round_trip_chamfer() -> None:
-    points = kitti_points(0)
+def test_kitti_round_trip_chamfer(kitti_head: Path) -> None:
+    points = kitti_points(kitti_head, 0)
     config = RangeImageConfig()
     grid, mask = to_range_image(points, infer_rings(points, config), config)
     assert grid.shape == (64, 512, 3) and grid.dtype == np.float32 and mask.shape == (64, 512)
@@ -144,8 +141,8 @@ def test_fill_holes_copies_nearest_cell_across_the_seam() -> None:
         fill_holes(grid, np.zeros((3, 8), bool))
 
 
-def test_fill_holes_on_kitti_stays_on_the_surface() -> None:
-    points = kitti_points(0)
+def test_fill_holes_on_kitti_stays_on_the_surface(kitti_head: Path) -> None:
+    points = kitti_points(kitti_head, 0)
     config = RangeImageConfig()
     grid, mask = to_range_image(points, infer_rings(points, config), config)
     win, win_mask = network_window(grid, mask, config)
