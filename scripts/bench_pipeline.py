@@ -1,9 +1,10 @@
 """Benchmark the whole `slameval run` pipeline against KISS-ICP alone on the same scans, and its memory.
 
-Speed (one process, the same scans from disk, the same odometry settings):
-- kiss-icp:  read each scan, `KissICP.register_frame` (the kiss-icp package directly, no slameval code);
-- pipeline:  `slameval.evaluate.evaluate` with pure-dynamic: read, preprocess, KISS-ICP, local maps + loop
-             closure, pose graph; then metrics, pose files and trajectory.png ("end to end" includes those).
+Speed (one process, the same scans from disk, the same odometry settings), as wall frames/s and as CPU
+milliseconds per frame (all threads; the honest number when other jobs share the cores):
+- kiss-icp alone: read each scan, `KissICP.register_frame` (the kiss-icp package directly);
+- pipeline:       `slameval.evaluate.evaluate` with pure-dynamic: read, preprocess, KISS-ICP, local maps +
+                  loop closure, pose graph, metrics, pose files, trajectory.png, all of `slameval run`.
 Memory: the pipeline on the first N1 and the first N2 frames, each in a fresh process: peak RSS (MB) and the
 tracemalloc peak of Python/NumPy allocations (MB). Flat means scans are streamed, not held.
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -39,23 +41,32 @@ def open_sequence(seq: str, data: Path | None) -> KittiSequence:
     return KittiSequence(data_root(data), seq)
 
 
-def kiss_icp_alone(seq: str, data: Path | None, n: int, config: SlamConfig) -> float:
-    """Frames/s of reading each scan and registering it with KISS-ICP, nothing else."""
+class Clock:
+    """Wall time and process CPU time (all threads) since construction, seconds."""
+
+    def __init__(self) -> None:
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def elapsed(self) -> tuple[float, float]:
+        return time.perf_counter() - self.wall, time.process_time() - self.cpu
+
+
+def kiss_icp_alone(seq: str, data: Path | None, n: int, config: SlamConfig) -> tuple[float, float]:
+    """(wall s, CPU s) of reading each scan and registering it with KISS-ICP, nothing else."""
     sequence = open_sequence(seq, data)
     kiss = KissICP(kiss_config(config.odometry))
     no_times = np.empty(0)
-    start = time.perf_counter()
+    clock = Clock()
     for i in range(n):
         kiss.register_frame(np.asarray(sequence[i].points, np.float64), no_times)
-    return n / (time.perf_counter() - start)
+    return clock.elapsed()
 
 
-def pipeline(seq: str, data: Path | None, n: int, out: Path) -> tuple[float, float, int]:
-    """(streaming frames/s, end-to-end frames/s, points of the first scan) of one forced `run`."""
-    start = time.perf_counter()
-    outcome = evaluate(RunConfig(seq=seq, data=data, out=out, frames=n, force=True))
-    end_to_end = n / (time.perf_counter() - start)
-    return outcome.metrics.frames_per_second, end_to_end, len(open_sequence(seq, data)[0])
+def pipeline(seq: str, data: Path | None, n: int, out: Path) -> tuple[float, float]:
+    """(wall s, CPU s) of one forced `run` of the first n frames, end to end (files and figure included)."""
+    clock = Clock()
+    evaluate(RunConfig(seq=seq, data=data, out=out, frames=n, force=True))
+    return clock.elapsed()
 
 
 def memory_child(seq: str, data: Path | None, n: int) -> None:
@@ -84,16 +95,20 @@ def main() -> None:
         memory_child(args.seq, args.data, args.child)
         return
 
-    n = min(args.frames, len(open_sequence(args.seq, args.data)))
+    sequence = open_sequence(args.seq, args.data)
+    n = min(args.frames, len(sequence))
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as out:
-        kiss_fps = kiss_icp_alone(args.seq, args.data, n, SlamConfig())
-        stream_fps, e2e_fps, points = pipeline(args.seq, args.data, n, Path(out))
-    print(f"sequence {args.seq}: {n} frames, {points} points in the first scan, "
-          f"pipeline target >= {TARGET_FPS:.0f} frames/s")
-    print(f"{'run':<28}{'frames/s':>10}{'vs KISS-ICP':>13}")
-    print(f"{'kiss-icp alone':<28}{kiss_fps:>10.1f}{1.0:>13.2f}")
-    print(f"{'pipeline (streaming)':<28}{stream_fps:>10.1f}{stream_fps / kiss_fps:>13.2f}")
-    print(f"{'pipeline (end to end)':<28}{e2e_fps:>10.1f}{e2e_fps / kiss_fps:>13.2f}")
+        timings = {
+            "kiss-icp alone": kiss_icp_alone(args.seq, args.data, n, SlamConfig()),
+            "pipeline, end to end": pipeline(args.seq, args.data, n, Path(out)),
+        }
+    print(f"sequence {args.seq}: {n} frames, {len(sequence[0])} points in the first scan; "
+          f"{os.cpu_count()} cores, load average {load:.1f} at start; target >= {TARGET_FPS:.0f} frames/s")
+    print(f"{'run':<24}{'frames/s':>10}{'CPU ms/frame':>14}{'time vs KISS-ICP':>18}")
+    kiss_wall = timings["kiss-icp alone"][0]
+    for name, (wall, cpu) in timings.items():
+        print(f"{name:<24}{n / wall:>10.1f}{1000 * cpu / n:>14.1f}{wall / kiss_wall:>18.2f}")
 
     print(f"\n{'frames':>8}{'peak RSS MB':>13}{'traced peak MB':>16}")
     for frames in args.memory_frames:
