@@ -30,6 +30,13 @@ class PreprocessConfig(BaseModel):
         "movable",
         description="which labels count as dynamic: 'moving' (252-259) or 'movable' (also parked cars etc.)",
     )
+    noise_sigma_m: float = Field(
+        0.0, ge=0.0, description="corruption gaussian-noise: std of the noise added to each coordinate, metres"
+    )
+    static_keep_fraction: float = Field(
+        1.0, ge=0.0, le=1.0, description="corruption static-subsample: fraction of static points kept, [0, 1]"
+    )
+    corruption_seed: int = Field(0, description="seed of the corruptions' random numbers")
 
 
 class Preprocessor:
@@ -37,6 +44,8 @@ class Preprocessor:
 
     name: ClassVar[str]
     needs_labels: ClassVar[bool] = False
+    # A corruption degrades scans on purpose (the sweeps); `preprocessor_names()` and `all` leave it out.
+    corruption: ClassVar[bool] = False
 
     def __init__(self, config: PreprocessConfig) -> None:
         self.config = config
@@ -58,9 +67,9 @@ def register(cls: type[Preprocessor]) -> type[Preprocessor]:
     return cls
 
 
-def preprocessor_names() -> list[str]:
-    """The registered preprocessor names, in registration order."""
-    return list(_REGISTRY)
+def preprocessor_names(include_corruptions: bool = False) -> list[str]:
+    """The registered preprocessor names, in registration order (corruptions only if asked for)."""
+    return [name for name, cls in _REGISTRY.items() if include_corruptions or not cls.corruption]
 
 
 def make_preprocessor(config: PreprocessConfig) -> Preprocessor:
