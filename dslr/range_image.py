@@ -51,6 +51,15 @@ class RangeImageError(ValueError):
     """A scan that cannot become a range image (too few points in range, mismatched arrays)."""
 
 
+def hdl64_elevations_deg() -> tuple[float, ...]:
+    """KITTI's HDL-64E beam elevations, degrees, top beam first: an upper block of 32 beams from +2 deg,
+    1/3 deg apart (to -8.33), and a lower block of 32 from -8.83 to -24.8 deg (about 1/2 deg apart); the
+    same angles as SimTown's hdl64 sensor."""
+    upper = 2.0 - np.arange(32) / 3.0
+    lower = np.linspace(-8.83, -24.8, 32)
+    return tuple(round(float(a), 4) for a in np.r_[upper, lower])
+
+
 class RangeImageConfig(BaseModel):
     """Geometry of the range image and of the network window. Defaults: a KITTI-like HDL-64 scan."""
 
@@ -62,10 +71,12 @@ class RangeImageConfig(BaseModel):
         120.0, gt=0, description="metres; points farther are dropped; the normalisation scale"
     )
     min_range: float = Field(1.0, ge=0, description="metres; nearer points (the ego vehicle) are dropped")
-    fov_up_deg: float = Field(2.0, description="elevation of the top beam, degrees")
-    fov_down_deg: float = Field(-24.8, description="elevation of the bottom beam, degrees")
+    fov_up_deg: float = Field(2.0, description="top beam elevation, degrees (when beams are evenly spaced)")
+    fov_down_deg: float = Field(-24.8, description="bottom beam elevation, degrees (when evenly spaced)")
     beam_elevations_deg: tuple[float, ...] | None = Field(
-        None, description="per-beam elevations, degrees, top beam first; None = evenly spaced over the fov"
+        default_factory=hdl64_elevations_deg,
+        description="per-beam elevations, degrees, top beam first (default: KITTI's HDL-64E); "
+        "None = `rows` beams evenly spaced from fov_up_deg to fov_down_deg",
     )
     ring_method: Literal["auto", "order", "elevation"] = Field(
         "auto",
@@ -88,17 +99,19 @@ class RangeImageConfig(BaseModel):
         if self.beam_elevations_deg is not None:
             elev = np.asarray(self.beam_elevations_deg)
             if elev.size != self.rows or np.any(np.diff(elev) >= 0):
-                raise ValueError(f"beam_elevations_deg needs {self.rows} strictly decreasing angles")
+                raise ValueError(
+                    f"beam_elevations_deg needs {self.rows} strictly decreasing angles (None: evenly spaced)"
+                )
         return self
 
     @classmethod
     def for_sensor(cls, sensor: Literal["hdl64", "vlp16"], **overrides: object) -> RangeImageConfig:
-        """The preset for a sensor: 'hdl64' (64 beams, +2..-24.8 deg, 40-row window rows 17..56) or
-        'vlp16' (16 beams, +15..-15 deg, the window is all 16 rows)."""
+        """The preset for a sensor: 'hdl64' (the defaults: KITTI's 64 beams, +2..-24.8 deg, 40-row window
+        rows 17..56) or 'vlp16' (16 beams evenly spaced over +15..-15 deg, the window is all 16 rows)."""
         presets: dict[str, dict[str, object]] = {
             "hdl64": {},
             "vlp16": {"rows": 16, "window_start": 0, "window_rows": 16, "fov_up_deg": 15.0,
-                      "fov_down_deg": -15.0},
+                      "fov_down_deg": -15.0, "beam_elevations_deg": None},
         }
         if sensor not in presets:
             raise ValueError(f"unknown sensor {sensor!r}; choose one of {sorted(presets)}")

@@ -103,7 +103,9 @@ def test_shapes_per_sensor(sensor: str, rows: int, window: int) -> None:
 
 
 def test_cells_hold_the_mean_of_their_points() -> None:
-    config = RangeImageConfig(rows=2, cols=8, window_start=0, window_rows=2, min_points=1)
+    config = RangeImageConfig(
+        rows=2, cols=8, window_start=0, window_rows=2, min_points=1, beam_elevations_deg=None
+    )
     # two points in row 1 straight ahead (column 4), one in row 0 just behind (column 0)
     points = np.array([[10.0, 0.1, -1.0], [12.0, 0.3, -1.0], [-5.0, -0.01, 0.0]])
     grid, mask = to_range_image(points, np.array([1, 1, 0]), config)
@@ -169,3 +171,18 @@ def test_config_rejects_inconsistent_geometry() -> None:
         RangeImageConfig(rows=2, window_start=0, window_rows=2, beam_elevations_deg=(1.0, 2.0))
     with pytest.raises(ValueError, match="unknown sensor"):
         RangeImageConfig.for_sensor("hdl32")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("sensor", ["hdl64", "vlp16"])
+def test_elevation_rings_are_exact_for_simtown_rays(sensor: str) -> None:
+    from slameval.data.lidar import lidar_preset, ray_directions  # tests may use slameval; dslr may not
+
+    lidar = lidar_preset(sensor)
+    config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
+    np.testing.assert_allclose(config.elevations_deg(), lidar.elevations_deg, atol=1e-3)
+    directions, rings = ray_directions(lidar)
+    ranges = np.random.default_rng(0).uniform(1.5, 100.0, len(directions))
+    points = (directions * ranges[:, None]).astype(np.float32)
+    np.testing.assert_array_equal(rings_from_elevation(points, config), rings)
+    grid, mask = to_range_image(points, rings, config)
+    assert grid.shape == (len(lidar.elevations_deg), 512, 3) and mask.all()
