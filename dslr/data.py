@@ -1,0 +1,270 @@
+"""Training and evaluation data: SimTown sequences (KITTI layout) as range-image tensors.
+
+Read directly with numpy (dslr never imports slameval):
+
+    ROOT/sequences/NN/velodyne/000000.bin         float32 x y z reflectance (metres, sensor frame)
+    ROOT/sequences/NN/velodyne_static/000000.bin  the same pose's static counterpart (no movable object)
+    ROOT/sequences/NN/labels/000000.label         uint32 SemanticKITTI labels (low 16 bits class)
+    ROOT/sequences/NN/metadata.json               the generator's record, with the sensor preset
+
+Each frame becomes, in the network window (dslr.range_image: rows 17..56 of 64 for hdl64, all 16 rows for
+vlp16), normalised (metres / 120) with holes filled by the nearest occupied cell:
+dynamic image (3, R, C), static image (3, R, C), their occupancy masks (R, C), and the dynamic mask (R, C):
+True where the dynamic scan's cell holds at least one point of a movable class (parked cars too, matching
+velodyne_static, which removes every movable object). Per-sequence results are cached as .npz (float16
+images) under the cache directory, keyed by the sequence, its metadata and the range-image settings.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydantic import BaseModel, Field
+
+from dslr.range_image import (
+    RangeImageConfig,
+    RangeImageError,
+    fill_holes,
+    infer_rings,
+    network_window,
+    normalise,
+    to_range_image,
+)
+
+# SemanticKITTI movable classes (car, bicycle, bus, motorcycle, on-rails, truck, other-vehicle, person,
+# bicyclist, motorcyclist) and the moving classes 252-259; the same sets as slameval.data.scan.
+DYNAMIC_CLASSES = np.array([10, 11, 13, 15, 16, 18, 20, 30, 31, 32, *range(252, 260)], dtype=np.uint32)
+CACHE_VERSION = 1
+
+
+class DataError(ValueError):
+    """A training/evaluation file that is missing or malformed; the message names the file."""
+
+
+class DataConfig(BaseModel):
+    """Which frames of a sequence become range images."""
+
+    stride: int = Field(1, ge=1, description="use every stride-th frame (consecutive 10 Hz scans are alike)")
+    max_frames: int | None = Field(
+        None, ge=1, description="at most this many frames per sequence (None: all)"
+    )
+    sensor: str | None = Field(None, description="hdl64 or vlp16; None: read from metadata.json")
+
+
+def read_bin(path: Path) -> np.ndarray:
+    """(N, 3) float32 points of a KITTI .bin (x y z reflectance float32 records), metres."""
+    try:
+        raw = np.fromfile(path, dtype=np.float32)
+    except FileNotFoundError:
+        raise DataError(f"{path}: missing scan file") from None
+    if raw.size % 4:
+        raise DataError(f"{path}: size {raw.size * 4} bytes is not a multiple of 16 (x y z r float32)")
+    return raw.reshape(-1, 4)[:, :3]
+
+
+def read_labels(path: Path, n_points: int) -> np.ndarray:
+    """(N,) uint32 SemanticKITTI labels; checks the count against the scan's."""
+    try:
+        labels = np.fromfile(path, dtype=np.uint32)
+    except FileNotFoundError:
+        raise DataError(f"{path}: missing label file") from None
+    if labels.size != n_points:
+        raise DataError(f"{path}: {labels.size} labels for a scan of {n_points} points")
+    return labels
+
+
+def read_metadata(seq_dir: Path) -> dict:
+    """The sequence's metadata.json ({} when there is none)."""
+    path = seq_dir / "metadata.json"
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise DataError(f"{path}: not valid JSON ({err.msg})") from None
+
+
+def sensor_of(metadata: dict) -> str:
+    """The sensor preset a sequence was recorded with ('hdl64' when metadata does not say)."""
+    sensor = metadata.get("sensor", "hdl64")
+    if isinstance(sensor, dict):
+        sensor = sensor.get("preset", sensor.get("name", "hdl64"))
+    return str(sensor)
+
+
+def range_config_for(sensor: str) -> RangeImageConfig:
+    """The range-image geometry for a sensor preset (ring inference by elevation: SimTown rays are exact)."""
+    try:
+        return RangeImageConfig.for_sensor(sensor, ring_method="elevation")  # type: ignore[arg-type]
+    except ValueError as err:
+        raise DataError(str(err)) from None
+
+
+def scan_image(points: np.ndarray, config: RangeImageConfig) -> tuple[np.ndarray, np.ndarray]:
+    """A scan (N, 3) metres -> network image (3, R, C) float32 (normalised, holes filled) and mask (R, C)."""
+    grid, mask = to_range_image(points, infer_rings(points, config), config)
+    grid, mask = network_window(grid, mask, config)
+    return normalise(fill_holes(grid, mask), config), mask
+
+
+def dynamic_cells(points: np.ndarray, labels: np.ndarray, config: RangeImageConfig) -> np.ndarray:
+    """(R, C) bool: window cells holding at least one point of a movable or moving class."""
+    moving = np.isin(labels & 0xFFFF, DYNAMIC_CLASSES)
+    if not moving.any():
+        return np.zeros((config.window_rows, config.cols), dtype=bool)
+    rings = infer_rings(points, config)
+    # the cells of the dynamic points: a range image of the dynamic points alone
+    dyn_config = config.model_copy(update={"min_points": 1})
+    try:
+        grid, mask = to_range_image(points[moving], rings[moving], dyn_config)
+    except RangeImageError:  # all dynamic points out of range
+        return np.zeros((config.window_rows, config.cols), dtype=bool)
+    return network_window(grid, mask, config)[1]
+
+
+@dataclass
+class SequenceImages:
+    """The frames of one sequence as network images; arrays are numpy, index k = frames[k]."""
+
+    seq: str
+    sensor: str
+    frames: np.ndarray  # (N,) int frame indices
+    dynamic: np.ndarray  # (N, 3, R, C) float32 network units
+    static: np.ndarray  # (N, 3, R, C) float32 network units
+    dynamic_valid: np.ndarray  # (N, R, C) bool occupied cells of the dynamic scan
+    static_valid: np.ndarray  # (N, R, C) bool occupied cells of the static scan
+    dynamic_mask: np.ndarray  # (N, R, C) bool dynamic cells
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def _frame_list(seq_dir: Path, config: DataConfig) -> list[str]:
+    scans = sorted(p.stem for p in (seq_dir / "velodyne").glob("*.bin"))
+    if not scans:
+        raise DataError(f"{seq_dir / 'velodyne'}: no .bin scans")
+    scans = scans[:: config.stride]
+    return scans[: config.max_frames] if config.max_frames else scans
+
+
+def _cache_key(seq_dir: Path, metadata: dict, frames: list[str], sensor: str) -> str:
+    text = json.dumps(
+        [CACHE_VERSION, str(seq_dir.resolve()), metadata, frames, range_config_for(sensor).model_dump()],
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | None = None) -> SequenceImages:
+    """Range images of one SimTown sequence ROOT/sequences/SEQ (needs velodyne_static/ and labels/)."""
+    seq_dir = Path(root) / "sequences" / seq
+    if not seq_dir.is_dir():
+        raise DataError(f"{seq_dir}: no such sequence directory")
+    metadata = read_metadata(seq_dir)
+    sensor = config.sensor or sensor_of(metadata)
+    frames = _frame_list(seq_dir, config)
+    cache = None
+    if cache_dir is not None:
+        cache = Path(cache_dir) / f"{seq}-{_cache_key(seq_dir, metadata, frames, sensor)}.npz"
+        if cache.exists():
+            with np.load(cache) as z:
+                return SequenceImages(
+                    seq,
+                    sensor,
+                    z["frames"],
+                    z["dynamic"].astype(np.float32),
+                    z["static"].astype(np.float32),
+                    z["dynamic_valid"],
+                    z["static_valid"],
+                    z["dynamic_mask"],
+                )
+    ri = range_config_for(sensor)
+    out: dict[str, list[np.ndarray]] = {k: [] for k in ("dynamic", "static", "dv", "sv", "dm")}
+    for name in frames:
+        points = read_bin(seq_dir / "velodyne" / f"{name}.bin")
+        static_points = read_bin(seq_dir / "velodyne_static" / f"{name}.bin")
+        labels = read_labels(seq_dir / "labels" / f"{name}.label", len(points))
+        try:
+            image, valid = scan_image(points, ri)
+            static_image, static_valid = scan_image(static_points, ri)
+        except RangeImageError as err:
+            raise DataError(f"{seq_dir / 'velodyne' / name}.bin: {err}") from None
+        values = (image, static_image, valid, static_valid, dynamic_cells(points, labels, ri))
+        for key, value in zip(out, values, strict=True):
+            out[key].append(value)
+    images = SequenceImages(
+        seq, sensor, np.array([int(f) for f in frames]), *(np.stack(v) for v in out.values())
+    )
+    if cache is not None:
+        _save_cache(cache, images)
+    return images
+
+
+def _save_cache(path: Path, images: SequenceImages) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                frames=images.frames,
+                dynamic=images.dynamic.astype(np.float16),
+                static=images.static.astype(np.float16),
+                dynamic_valid=images.dynamic_valid,
+                static_valid=images.static_valid,
+                dynamic_mask=images.dynamic_mask,
+            )
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@dataclass
+class TrainingSet:
+    """Paired training tensors: dynamic[k] and static[k] (N, 3, R, C) network units are one pair,
+    dynamic_mask[k] (N, R, C) float its dynamic cells; target_dynamic (M, 3, R, C) unpaired target-domain
+    dynamic scans for DSLR-UDA (or None); sources names the sequences."""
+
+    dynamic: torch.Tensor
+    static: torch.Tensor
+    dynamic_mask: torch.Tensor
+    target_dynamic: torch.Tensor | None = None
+    sources: dict[str, list[str]] = field(default_factory=dict)
+
+    @classmethod
+    def from_sequences(
+        cls, train: list[SequenceImages], target: list[SequenceImages] | None = None
+    ) -> TrainingSet:
+        """Concatenate sequences' frames into one set (all must share the window size)."""
+        if not train:
+            raise DataError("no training sequences given")
+        target_images = torch.from_numpy(np.concatenate([t.dynamic for t in target])) if target else None
+        return cls(
+            dynamic=torch.from_numpy(np.concatenate([s.dynamic for s in train])),
+            static=torch.from_numpy(np.concatenate([s.static for s in train])),
+            dynamic_mask=torch.from_numpy(np.concatenate([s.dynamic_mask for s in train])).float(),
+            target_dynamic=target_images,
+            sources={
+                "train": [f"{s.seq} ({len(s)} frames)" for s in train],
+                "target": [f"{t.seq} ({len(t)} frames)" for t in target or []],
+            },
+        )
+
+    def describe(self) -> dict:
+        """Sizes and sources, for logs and model cards."""
+        return {
+            "pairs": len(self.dynamic),
+            "image_shape": list(self.dynamic.shape[1:]),
+            "dynamic_cell_fraction": round(float(self.dynamic_mask.mean()), 4),
+            "target_scans": 0 if self.target_dynamic is None else len(self.target_dynamic),
+            **self.sources,
+        }

@@ -1,0 +1,447 @@
+"""The DSLR training stages, on range-image tensors in network units (see dslr.models).
+
+Stages (the paper's method and appendix; `STAGES` lists them in the order `all` runs them):
+
+- ae:      autoencoder G on static scans, MSE(G(s), s).
+- disc:    pair discriminator DI trained jointly with G (the paper's dual loss):
+           alpha * [BCE(DI(r(s_i), r(s_j)), 1) + BCE(DI(r(s_i), r(d_j)), 0)] + MSE(G(s), s) + MSE(G(d), d),
+           with s_i a random other static scan of the batch.
+- adv:     G1 = the disc-stage G (frozen), G2 = a copy of it with only its encoder trainable:
+           alpha * BCE(DI(r1(s_i), r2(d_j)), 1) + MSE(G2(d_j), s_j), s_j the static scan paired with d_j.
+           DSLR = G2.
+- chcp-ae: the baseline of Caccia et al.: a fresh autoencoder trained dynamic -> static, MSE(G(d), s) only.
+- seg:     U-Net on dynamic scans against the labels' dynamic cells, BCE (positives up-weighted).
+- dslr++:  the adv stage on pairs refined with segmentation: target = mask * s + (1 - mask) * d, so only the
+           dynamic regions come from the static scan (labels' mask).
+- uda:     the adv stage plus lambda * MMD^2 (Gaussian kernels) between G2's latents of source-dynamic and
+           target-domain dynamic scans, and alpha * BCE(DI(r1(s_i), r2(k)), 1) for target scans k.
+- lqi:     dslr.lqi.train_lqi on clean static scans.
+
+Every optimiser is Adam(lr 6e-4, betas (0.1, 0.999), weight decay 1e-5), the paper's. Each stage writes,
+under the run directory, `<stage>/checkpoint.pt` every `checkpoint_every` steps (resumed from when present),
+`<stage>/log.csv` (step and losses) and, when done, `<stage>.pt` (the trained networks, `dslr.models`
+format); a stage whose `<stage>.pt` exists is loaded instead of trained. All files are written atomically.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import os
+import tempfile
+import zlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from pydantic import BaseModel, Field
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from torch import nn
+
+from dslr.data import TrainingSet
+from dslr.lqi import LQIConfig, lqi_from_state, lqi_state, train_lqi
+from dslr.models import (
+    Autoencoder,
+    AutoencoderConfig,
+    DiscriminatorConfig,
+    PairDiscriminator,
+    UNet,
+    UNetConfig,
+    model_from_state,
+    model_state,
+)
+
+STAGES: tuple[str, ...] = ("ae", "disc", "adv", "chcp-ae", "seg", "dslr++", "uda", "lqi")
+
+
+class OptimizerConfig(BaseModel):
+    """Adam, as in the paper's appendix."""
+
+    lr: float = Field(6e-4, gt=0, description="learning rate")
+    beta1: float = Field(0.1, ge=0, lt=1, description="Adam beta1 (the paper's 'momentum')")
+    beta2: float = Field(0.999, ge=0, lt=1, description="Adam beta2")
+    weight_decay: float = Field(1e-5, ge=0, description="L2 weight decay")
+
+
+class StageSteps(BaseModel):
+    """Optimiser steps per stage (one step = one batch)."""
+
+    ae: int = Field(1500, ge=0)
+    disc: int = Field(400, ge=0)
+    adv: int = Field(600, ge=0)
+    chcp_ae: int = Field(1500, ge=0, description="the baseline gets the same budget as the ae stage")
+    seg: int = Field(400, ge=0)
+    dslr_pp: int = Field(600, ge=0)
+    uda: int = Field(600, ge=0)
+    lqi: int = Field(600, ge=0)
+
+
+class TrainConfig(BaseModel):
+    """Everything a training run needs besides the data."""
+
+    autoencoder: AutoencoderConfig = AutoencoderConfig()
+    discriminator: DiscriminatorConfig = DiscriminatorConfig()
+    unet: UNetConfig = UNetConfig()
+    lqi: LQIConfig = LQIConfig()
+    optimizer: OptimizerConfig = OptimizerConfig()
+    steps: StageSteps = StageSteps()
+    batch_size: int = Field(16, ge=2, description="range images per step")
+    alpha: float = Field(10.0, ge=0, description="weight of the discriminator's BCE in the dual losses")
+    mmd_lambda: float = Field(0.01, ge=0, description="weight of the MMD^2 term of the uda stage")
+    mmd_bandwidths: tuple[float, ...] = Field(
+        (0.25, 1.0, 4.0),
+        description="Gaussian kernel widths, multiples of the median squared latent distance",
+    )
+    seed: int = Field(0, description="seeds initialisation and batch sampling")
+    threads: int = Field(2, ge=1, description="torch CPU threads")
+    checkpoint_every: int = Field(100, ge=1, description="steps between checkpoints")
+    log_every: int = Field(10, ge=1, description="steps between log.csv rows")
+
+
+@dataclass
+class RunContext:
+    """Where a run keeps its files (None: nothing written, nothing resumed) and whether to draw progress."""
+
+    run_dir: Path | None = None
+    progress: bool = True
+
+
+def _atomic_save(obj: object, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _adam(params: list[nn.Parameter], config: OptimizerConfig) -> torch.optim.Adam:
+    return torch.optim.Adam(
+        params, lr=config.lr, betas=(config.beta1, config.beta2), weight_decay=config.weight_decay
+    )
+
+
+def _batch(n: int, size: int, generator: torch.Generator) -> torch.Tensor:
+    return torch.randint(n, (size,), generator=generator)
+
+
+StepFn = Callable[[torch.Generator], tuple[torch.Tensor, dict[str, float]]]
+
+
+def _optimise(
+    name: str,
+    modules: dict[str, nn.Module],
+    params: list[nn.Parameter],
+    step_fn: StepFn,
+    steps: int,
+    config: TrainConfig,
+    ctx: RunContext,
+) -> None:
+    """Run `steps` optimiser steps of `step_fn` (it returns the loss and its named parts), resuming from and
+    writing `<run_dir>/<name>/checkpoint.pt`; a rich progress bar shows the running (EMA) losses."""
+    optimizer = _adam(params, config.optimizer)
+    start = 0
+    stage_dir = ctx.run_dir / name if ctx.run_dir is not None else None
+    checkpoint = stage_dir / "checkpoint.pt" if stage_dir is not None else None
+    if checkpoint is not None and checkpoint.exists():
+        state = torch.load(checkpoint, weights_only=True)
+        for key, module in modules.items():
+            module.load_state_dict(state["modules"][key])
+        optimizer.load_state_dict(state["optimizer"])
+        start = int(state["step"])
+    running: dict[str, float] = {}
+    log_rows: list[dict[str, float]] = []
+
+    def save(step: int) -> None:
+        if stage_dir is None:
+            return
+        state = {
+            "modules": {k: m.state_dict() for k, m in modules.items()},
+            "optimizer": optimizer.state_dict(),
+        }
+        _atomic_save({**state, "step": step}, checkpoint)
+        if log_rows:
+            log = stage_dir / "log.csv"
+            new = not log.exists()
+            with log.open("a", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=list(log_rows[0]))
+                if new:
+                    writer.writeheader()
+                writer.writerows(log_rows)
+            log_rows.clear()
+
+    columns = (
+        TextColumn(f"[bold]{name}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[losses]}"),
+    )
+    with Progress(*columns, disable=not ctx.progress) as bar:
+        task = bar.add_task(name, total=steps, completed=start, losses="")
+        for step in range(start, steps):
+            generator = torch.Generator().manual_seed(config.seed * 1_000_003 + step)
+            loss, parts = step_fn(generator)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            for key, value in parts.items():
+                running[key] = value if key not in running else 0.95 * running[key] + 0.05 * value
+            if (step + 1) % config.log_every == 0:
+                log_rows.append({"step": step + 1, **parts})
+            text = " ".join(f"{k} {v:.4g}" for k, v in running.items())
+            bar.update(task, advance=1, losses=text)
+            if (step + 1) % config.checkpoint_every == 0 or step + 1 == steps:
+                save(step + 1)
+
+
+def _finished(name: str, ctx: RunContext) -> dict | None:
+    """The saved networks of a finished stage, or None."""
+    if ctx.run_dir is None or not (ctx.run_dir / f"{name}.pt").exists():
+        return None
+    return torch.load(ctx.run_dir / f"{name}.pt", weights_only=True)
+
+
+def _publish(name: str, networks: dict[str, tuple[nn.Module, str]], ctx: RunContext, meta: dict) -> None:
+    if ctx.run_dir is None:
+        return
+    state = {"models": {k: model_state(m, kind) for k, (m, kind) in networks.items()}, "meta": meta}
+    _atomic_save(state, ctx.run_dir / f"{name}.pt")
+
+
+def mse(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The paper's pixel-wise loss ||x - x_bar||^2: squared error summed over the channels and cells of each
+    image (network units squared), averaged over the batch. Summing, not averaging, over the cells keeps it
+    on the scale of the discriminator's BCE in the dual losses (a per-cell mean would be ~1e4 times smaller
+    and alpha * BCE would swamp it)."""
+    return (a - b).pow(2).flatten(1).sum(1).mean()
+
+
+def _seeded(config: TrainConfig, offset: int) -> None:
+    torch.manual_seed(config.seed * 7919 + offset)
+    torch.set_num_threads(config.threads)
+
+
+def train_autoencoder(
+    inputs: torch.Tensor, targets: torch.Tensor, config: TrainConfig, ctx: RunContext, name: str, steps: int
+) -> Autoencoder:
+    """A fresh autoencoder trained to map `inputs` (N, 3, R, C) to `targets` (same shape) with MSE: the ae
+    stage (inputs = targets = static scans) and the chcp-ae baseline (dynamic -> static)."""
+    _seeded(config, zlib.crc32(name.encode()) % 1000)
+    model = Autoencoder(config.autoencoder).train()
+
+    def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+        idx = _batch(len(inputs), config.batch_size, gen)
+        loss = mse(model(inputs[idx]), targets[idx])
+        return loss, {"mse": loss.item()}
+
+    _optimise(name, {"g": model}, list(model.parameters()), step, steps, config, ctx)
+    return model.eval()
+
+
+def train_discriminator(
+    autoencoder: Autoencoder,
+    static: torch.Tensor,
+    dynamic: torch.Tensor,
+    config: TrainConfig,
+    ctx: RunContext,
+) -> tuple[Autoencoder, PairDiscriminator]:
+    """The disc stage: DI and a copy of the pre-trained G trained jointly with the dual loss (see the module
+    docstring). static[k] and dynamic[k] (N, 3, R, C) are a pair. Returns (G, DI) in eval mode."""
+    _seeded(config, 2)
+    g = copy.deepcopy(autoencoder).train()
+    di = PairDiscriminator(config.discriminator).train()
+
+    def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+        idx = _batch(len(static), config.batch_size, gen)
+        partner = _batch(len(static), config.batch_size, gen)
+        s, d, s_other = static[idx], dynamic[idx], static[partner]
+        z = g.encoder(torch.cat([s, d, s_other]))
+        z_s, z_d, z_other = z.chunk(3)
+        recon = g.decoder(z)
+        ae_loss = mse(recon, torch.cat([s, d, s_other]))
+        ones, zeros = torch.ones(len(idx)), torch.zeros(len(idx))
+        logit_ss, logit_sd = di(z_other, z_s), di(z_other, z_d)
+        di_loss = F.binary_cross_entropy_with_logits(logit_ss, ones) + F.binary_cross_entropy_with_logits(
+            logit_sd, zeros
+        )
+        acc = 0.5 * ((logit_ss > 0).float().mean() + (logit_sd < 0).float().mean())
+        return config.alpha * di_loss + ae_loss, {
+            "mse": ae_loss.item(),
+            "bce": di_loss.item(),
+            "acc": acc.item(),
+        }
+
+    params = list(g.parameters()) + list(di.parameters())
+    _optimise("disc", {"g": g, "di": di}, params, step, config.steps.disc, config, ctx)
+    return g.eval(), di.eval()
+
+
+def mmd2(x: torch.Tensor, y: torch.Tensor, bandwidths: tuple[float, ...]) -> torch.Tensor:
+    """Unbiased estimate of MMD^2 between samples x (n, k) and y (m, k), n, m >= 2, with a sum of Gaussian
+    kernels exp(-|a - b|^2 / (w * m2)), m2 = the median squared pairwise distance of the pooled samples
+    (detached), w over `bandwidths`. Near 0 (either sign) for samples of one distribution."""
+    pooled = torch.cat([x, y])
+    d2 = torch.cdist(pooled, pooled).pow(2)
+    scale = d2.detach().median().clamp_min(1e-8)
+    k = sum(torch.exp(-d2 / (w * scale)) for w in bandwidths)
+    n, m = len(x), len(y)
+    k_xx = (k[:n, :n].sum() - k[:n, :n].diagonal().sum()) / (n * (n - 1))
+    k_yy = (k[n:, n:].sum() - k[n:, n:].diagonal().sum()) / (m * (m - 1))
+    return k_xx + k_yy - 2 * k[:n, n:].mean()
+
+
+def train_adversarial(
+    autoencoder: Autoencoder,
+    discriminator: PairDiscriminator,
+    static: torch.Tensor,
+    dynamic: torch.Tensor,
+    config: TrainConfig,
+    ctx: RunContext,
+    name: str = "adv",
+    target_dynamic: torch.Tensor | None = None,
+) -> Autoencoder:
+    """The adv stage (and dslr++ / uda): G2 = a copy of `autoencoder` whose encoder alone trains so that
+    DI(r1(s_i), r2(d)) says "static" and G2(d) reproduces the paired static[k] of dynamic[k].
+
+    With `target_dynamic` (M, 3, R, C), unpaired target-domain dynamic scans (DSLR-UDA), each step adds
+    lambda * MMD^2(r2(d), r2(k)) and alpha * BCE(DI(r1(s_i), r2(k)), 1). Returns G2 in eval mode.
+    """
+    _seeded(config, 3)
+    g1 = autoencoder.eval()
+    g2 = copy.deepcopy(autoencoder)
+    g2.decoder.eval().requires_grad_(False)
+    g2.encoder.train()
+    discriminator.eval().requires_grad_(False)
+    steps = {"adv": config.steps.adv, "dslr++": config.steps.dslr_pp, "uda": config.steps.uda}[name]
+
+    def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+        idx = _batch(len(static), config.batch_size, gen)
+        partner = _batch(len(static), config.batch_size, gen)
+        with torch.no_grad():
+            z1 = g1.encoder(static[partner])
+        d = dynamic[idx]
+        if target_dynamic is not None:
+            d = torch.cat([d, target_dynamic[_batch(len(target_dynamic), config.batch_size, gen)]])
+        z2 = g2.encoder(d)
+        z_d = z2[: len(idx)]
+        recon = mse(g2.decoder(z_d), static[idx])
+        logits = discriminator(z1.repeat(len(z2) // len(z1), 1), z2)
+        adv = F.binary_cross_entropy_with_logits(logits, torch.ones(len(z2)))
+        loss = config.alpha * adv + recon
+        parts = {"mse": recon.item(), "bce": adv.item()}
+        if target_dynamic is not None:
+            mmd = mmd2(z_d, z2[len(idx) :], config.mmd_bandwidths)
+            loss = loss + config.mmd_lambda * mmd
+            parts["mmd2"] = mmd.item()
+        return loss, parts
+
+    _optimise(name, {"g2": g2}, list(g2.encoder.parameters()), step, steps, config, ctx)
+    return g2.eval()
+
+
+def refine_pairs(static: torch.Tensor, dynamic: torch.Tensor, dynamic_mask: torch.Tensor) -> torch.Tensor:
+    """DSLR++ training targets (N, 3, R, C): the static scan inside the dynamic mask (N, R, C; 1 = dynamic
+    cell), the dynamic scan itself elsewhere."""
+    mask = dynamic_mask.unsqueeze(1).to(static.dtype)
+    return mask * static + (1 - mask) * dynamic
+
+
+def train_segmenter(
+    dynamic: torch.Tensor, dynamic_mask: torch.Tensor, config: TrainConfig, ctx: RunContext
+) -> UNet:
+    """The seg stage: a U-Net (N, 3, R, C) -> (N, R, C) logits, BCE against `dynamic_mask` (1 = dynamic cell),
+    positives weighted by the negative/positive ratio of the training set (at most 20)."""
+    _seeded(config, 4)
+    unet = UNet(config.unet).train()
+    target = dynamic_mask.float()
+    positive = float(target.mean())
+    pos_weight = torch.tensor(min(20.0, (1 - positive) / max(positive, 1e-6)))
+
+    def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
+        idx = _batch(len(dynamic), config.batch_size, gen)
+        logits = unet(dynamic[idx])
+        loss = F.binary_cross_entropy_with_logits(logits, target[idx], pos_weight=pos_weight)
+        pred, truth = logits > 0, target[idx] > 0.5
+        iou = (pred & truth).sum() / (pred | truth).sum().clamp_min(1)
+        return loss, {"bce": loss.item(), "iou": iou.item()}
+
+    _optimise("seg", {"unet": unet}, list(unet.parameters()), step, config.steps.seg, config, ctx)
+    return unet.eval()
+
+
+def _train_lqi(static: torch.Tensor, config: TrainConfig, ctx: RunContext) -> nn.Module:
+    """The lqi stage: dslr.lqi.train_lqi on the clean static scans, with a progress bar (not resumable: it is
+    the shortest stage)."""
+    columns = (
+        TextColumn("[bold]lqi"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[losses]}"),
+    )
+    with Progress(*columns, disable=not ctx.progress) as bar:
+        task = bar.add_task("lqi", total=config.steps.lqi, losses="")
+        running: list[float] = []
+
+        def progress(step: int, loss: float) -> None:
+            running.append(loss if not running else 0.95 * running[-1] + 0.05 * loss)
+            bar.update(task, completed=step, losses=f"l1 {running[-1]:.4g}")
+
+        return train_lqi(static, config.lqi, config.steps.lqi, progress)
+
+
+def run_stage(stage: str, data: TrainingSet, config: TrainConfig, ctx: RunContext) -> dict[str, nn.Module]:
+    """Train one stage (its prerequisites first, or load them when finished) and return its networks by role:
+    ae -> {autoencoder}; disc -> {autoencoder, discriminator}; adv, dslr++, uda, chcp-ae -> {autoencoder};
+    seg -> {unet}; lqi -> {lqi}; `all` trains every stage and returns {}."""
+    if stage == "all":
+        for name in STAGES:
+            run_stage(name, data, config, ctx)
+        return {}
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage {stage!r}; choose one of {', '.join(STAGES)} or all")
+    done = _finished(stage, ctx)
+    if done is not None:
+        if stage == "lqi":
+            return {"lqi": lqi_from_state(done["models"]["lqi"])}
+        return {role: model_from_state(state) for role, state in done["models"].items()}
+    meta = {"stage": stage, "config": config.model_dump(mode="json"), "data": data.describe()}
+    if stage == "ae":
+        g = train_autoencoder(data.static, data.static, config, ctx, "ae", config.steps.ae)
+        nets = {"autoencoder": (g, "autoencoder")}
+    elif stage == "chcp-ae":
+        g = train_autoencoder(data.dynamic, data.static, config, ctx, "chcp-ae", config.steps.chcp_ae)
+        nets = {"autoencoder": (g, "autoencoder")}
+    elif stage == "disc":
+        ae = run_stage("ae", data, config, ctx)["autoencoder"]
+        g, di = train_discriminator(ae, data.static, data.dynamic, config, ctx)
+        nets = {"autoencoder": (g, "autoencoder"), "discriminator": (di, "discriminator")}
+    elif stage in ("adv", "dslr++", "uda"):
+        disc = run_stage("disc", data, config, ctx)
+        static = data.static
+        if stage == "dslr++":
+            static = refine_pairs(data.static, data.dynamic, data.dynamic_mask)
+        target = None
+        if stage == "uda":
+            if data.target_dynamic is None:
+                raise ValueError("stage uda needs target-domain dynamic scans (TrainingSet.target_dynamic)")
+            target = data.target_dynamic
+        g2 = train_adversarial(
+            disc["autoencoder"], disc["discriminator"], static, data.dynamic, config, ctx, stage, target
+        )
+        nets = {"autoencoder": (g2, "autoencoder")}
+    elif stage == "seg":
+        nets = {"unet": (train_segmenter(data.dynamic, data.dynamic_mask, config, ctx), "unet")}
+    else:
+        model = _train_lqi(data.static, config, ctx)
+        if ctx.run_dir is not None:
+            _atomic_save({"models": {"lqi": lqi_state(model)}, "meta": meta}, ctx.run_dir / "lqi.pt")
+        return {"lqi": model}
+    _publish(stage, nets, ctx, meta)
+    return {role: net for role, (net, _) in nets.items()}

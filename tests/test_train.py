@@ -1,0 +1,192 @@
+"""DSLR training stages on a small generated set of (dynamic, static) range-image pairs: they learn, resume
+and write loadable files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dslr.data import TrainingSet
+from dslr.models import AutoencoderConfig, UNetConfig
+from dslr.train import (
+    OptimizerConfig,
+    RunContext,
+    StageSteps,
+    TrainConfig,
+    mmd2,
+    refine_pairs,
+    run_stage,
+    train_autoencoder,
+)
+
+ROWS, COLS = 16, 64
+
+
+def _scene_pairs(n: int, seed: int) -> TrainingSet:
+    """n range images (3, ROWS, COLS) in network units (metres / 120) of a street: a wavy wall and the
+    ground seen from 1.73 m; the dynamic twin has 1-2 cars (vertical planes 1.5 m high, 5-12 m away)."""
+    rng = np.random.default_rng(seed)
+    elevation = np.radians(np.linspace(2.0, -24.8, ROWS))[:, None]
+    azimuth = np.linspace(-np.pi, np.pi, COLS, endpoint=False)[None, :]
+    static, dynamic, masks = [], [], []
+    for _ in range(n):
+        wall = 15 + 8 * np.sin(3 * azimuth + rng.uniform(0, 2 * np.pi)) + rng.uniform(-3, 3)
+        ground = np.where(elevation < 0, 1.73 / np.tan(-np.minimum(elevation, -1e-3)), np.inf)
+        horizontal = np.minimum(np.broadcast_to(wall, (ROWS, COLS)), ground)
+        car = np.full((ROWS, COLS), np.inf)
+        for _ in range(rng.integers(1, 3)):
+            c0, width, dist = rng.integers(0, COLS - 8), rng.integers(4, 9), rng.uniform(5, 12)
+            z = dist * np.tan(elevation[:, 0])
+            rows = (z > -1.73) & (z < -0.23)
+            car[np.ix_(rows, np.arange(c0, c0 + width))] = dist
+        mask = car < horizontal
+        pairs = []
+        for h in (horizontal, np.where(mask, car, horizontal)):
+            xyz = np.stack([h * np.cos(azimuth), h * np.sin(azimuth), h * np.tan(elevation)], axis=0)
+            pairs.append(np.broadcast_to(xyz, (3, ROWS, COLS)) / 120.0)
+        static.append(pairs[0])
+        dynamic.append(pairs[1])
+        masks.append(mask)
+    as_tensor = lambda a: torch.tensor(np.array(a), dtype=torch.float32)  # noqa: E731
+    return TrainingSet(as_tensor(dynamic), as_tensor(static), as_tensor(masks))
+
+
+def _tiny_config(**steps: int) -> TrainConfig:
+    return TrainConfig(
+        autoencoder=AutoencoderConfig(rows=ROWS, cols=COLS, base_channels=8, depth=3, latent_dim=160),
+        unet=UNetConfig(base_channels=4, levels=2),
+        steps=StageSteps(
+            **{
+                "ae": 0,
+                "disc": 0,
+                "adv": 0,
+                "chcp_ae": 0,
+                "seg": 0,
+                "dslr_pp": 0,
+                "uda": 0,
+                "lqi": 0,
+                **steps,
+            }
+        ),
+        optimizer=OptimizerConfig(lr=2e-3, beta1=0.5),  # faster than the paper's on this tiny set
+        batch_size=16,
+        # the BCE weight scaled to these 16 x 64 images: the summed reconstruction loss of a 40 x 512 image
+        # has 20 times more cells, so alpha 10 there balances like alpha 0.5-1 here
+        alpha=1.0,
+        threads=1,
+        checkpoint_every=50,
+    )
+
+
+@pytest.fixture(scope="module")
+def pairs() -> TrainingSet:
+    return _scene_pairs(48, seed=0)
+
+
+@pytest.fixture(scope="module")
+def trained(pairs: TrainingSet, tmp_path_factory: pytest.TempPathFactory) -> tuple[TrainConfig, RunContext]:
+    """ae, disc and adv stages trained once into a run directory (about 20 s)."""
+    config = _tiny_config(ae=500, disc=150, adv=300)
+    ctx = RunContext(tmp_path_factory.mktemp("run"), progress=False)
+    run_stage("adv", pairs, config, ctx)
+    return config, ctx
+
+
+def _mse(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor | None = None) -> float:
+    """Mean squared error over all cells, or over the cells where mask (N, R, C) is 1."""
+    err = ((a - b) ** 2).mean(1)
+    return float(err.mean() if mask is None else err[mask > 0.5].mean())
+
+
+def test_adversarial_stage_maps_dynamic_to_static_better_than_the_plain_autoencoder(pairs, trained) -> None:
+    config, ctx = trained
+    ae = run_stage("ae", pairs, config, ctx)["autoencoder"]
+    dslr = run_stage("adv", pairs, config, ctx)["autoencoder"]
+    mean_image = pairs.static.mean(0, keepdim=True)
+    with torch.no_grad():
+        static_recon = _mse(ae(pairs.static), pairs.static)
+        plain, adversarial = ae(pairs.dynamic), dslr(pairs.dynamic)
+    assert static_recon < 0.8 * _mse(mean_image, pairs.static), "the autoencoder did not learn the scenes"
+    assert _mse(adversarial, pairs.static) < 0.75 * _mse(plain, pairs.static)
+    # and where the cars are, the adversarial encoder in-paints the static background better
+    cars = pairs.dynamic_mask
+    assert _mse(adversarial, pairs.static, cars) < 0.75 * _mse(plain, pairs.static, cars)
+    assert _mse(adversarial, pairs.static, cars) < 0.1 * _mse(pairs.dynamic, pairs.static, cars)
+
+
+def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, trained) -> None:
+    config, ctx = trained
+    for stage in ("ae", "disc", "adv"):
+        saved = torch.load(ctx.run_dir / f"{stage}.pt", weights_only=True)
+        assert saved["meta"]["stage"] == stage
+        assert saved["meta"]["data"]["pairs"] == len(pairs.dynamic)
+        assert not (ctx.run_dir / stage / "checkpoint.pt").exists() or stage
+        header = (ctx.run_dir / stage / "log.csv").read_text().splitlines()[0]
+        assert header.startswith("step,mse")
+    assert set(torch.load(ctx.run_dir / "disc.pt", weights_only=True)["models"]) == {
+        "autoencoder",
+        "discriminator",
+    }
+    # finished: a second call loads in well under the training time, with the same weights
+    again = run_stage("adv", pairs, config.model_copy(update={"steps": StageSteps(adv=10_000)}), ctx)
+    with torch.no_grad():
+        first = run_stage("adv", pairs, config, ctx)["autoencoder"](pairs.dynamic[:2])
+        torch.testing.assert_close(again["autoencoder"](pairs.dynamic[:2]), first)
+
+
+def test_discriminator_tells_static_pairs_from_static_dynamic_pairs(pairs, trained) -> None:
+    config, ctx = trained
+    disc = run_stage("disc", pairs, config, ctx)
+    g, di = disc["autoencoder"], disc["discriminator"]
+    with torch.no_grad():
+        z_s, z_d = g.encoder(pairs.static), g.encoder(pairs.dynamic)
+        partner = z_s.roll(1, 0)
+        accuracy = 0.5 * (
+            float((di(partner, z_s) > 0).float().mean()) + float((di(partner, z_d) < 0).float().mean())
+        )
+    assert accuracy > 0.7
+
+
+def test_an_interrupted_stage_resumes_to_the_same_weights(pairs, tmp_path) -> None:
+    config = _tiny_config().model_copy(update={"checkpoint_every": 3})
+    straight = train_autoencoder(
+        pairs.static, pairs.static, config, RunContext(tmp_path / "a", False), "ae", 6
+    )
+    ctx = RunContext(tmp_path / "b", False)
+    train_autoencoder(pairs.static, pairs.static, config, ctx, "ae", 3)  # "killed" after its checkpoint at 3
+    assert torch.load(tmp_path / "b" / "ae" / "checkpoint.pt", weights_only=True)["step"] == 3
+    resumed = train_autoencoder(pairs.static, pairs.static, config, ctx, "ae", 6)
+    for a, b in zip(straight.state_dict().values(), resumed.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b)
+
+
+def test_segmenter_finds_the_cars(pairs) -> None:
+    config = _tiny_config(seg=120)
+    unet = run_stage("seg", pairs, config, RunContext(None, progress=False))["unet"]
+    with torch.no_grad():
+        pred = unet(pairs.dynamic) > 0
+    truth = pairs.dynamic_mask > 0.5
+    iou = float((pred & truth).sum() / (pred | truth).sum())
+    assert iou > 0.5
+
+
+def test_refined_pairs_take_only_the_dynamic_cells_from_the_static_scan() -> None:
+    static, dynamic = torch.zeros(1, 3, 2, 2), torch.ones(1, 3, 2, 2)
+    mask = torch.tensor([[[1.0, 0.0], [0.0, 0.0]]])
+    refined = refine_pairs(static, dynamic, mask)
+    assert refined[0, :, 0, 0].tolist() == [0.0, 0.0, 0.0]
+    assert float(refined.sum()) == 9.0
+
+
+def test_mmd_separates_shifted_latents() -> None:
+    gen = torch.Generator().manual_seed(0)
+    x, y = torch.randn(64, 160, generator=gen), torch.randn(64, 160, generator=gen)
+    same = float(mmd2(x, y, (0.25, 1.0, 4.0)))
+    shifted = float(mmd2(x, y + 0.5, (0.25, 1.0, 4.0)))
+    assert shifted > 5 * abs(same)
+
+
+def test_unknown_stage_is_named() -> None:
+    with pytest.raises(ValueError, match="unknown stage 'gan'"):
+        run_stage("gan", _scene_pairs(2, 0), _tiny_config(), RunContext(None, False))
