@@ -31,7 +31,7 @@ class PreprocessConfig(BaseModel):
         description="which labels count as dynamic: 'moving' (252-259) or 'movable' (also parked cars etc.)",
     )
     noise_sigma_m: float = Field(
-        0.0, ge=0.0, description="corruption gaussian-noise: std of the noise added to each coordinate, metres"
+        0.0, ge=0.0, description="corruption gaussian-noise: noise std on each coordinate, metres"
     )
     static_keep_fraction: float = Field(
         1.0, ge=0.0, le=1.0, description="corruption static-subsample: fraction of static points kept, [0, 1]"
