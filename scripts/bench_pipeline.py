@@ -28,17 +28,12 @@ import numpy as np
 import torch
 from kiss_icp.kiss_icp import KissICP
 
-from slameval.data.kitti import KittiSequence
-from slameval.data.location import data_root
+from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam import SlamConfig
 from slameval.slam.odometry import kiss_config
 
 TARGET_FPS = 20.0
-
-
-def open_sequence(seq: str, data: Path | None) -> KittiSequence:
-    return KittiSequence(data_root(data), seq)
 
 
 class Clock:

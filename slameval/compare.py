@@ -15,20 +15,12 @@ from pydantic import BaseModel, Field
 from rich.console import Console
 
 from slameval import rundir
-from slameval.data.kitti import KittiSequence
-from slameval.data.location import data_root
+from slameval.data.dynamism import Dynamism, sequence_dynamism
+from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, RunMetrics, evaluate
 from slameval.plots import compare_figure
 from slameval.preprocess import make_preprocessor
 from slameval.trajectory_files import read_tum_trajectory
-
-
-class Dynamism(BaseModel):
-    """How dynamic a sequence is: percent of all points (the paper's S% / SD% / MD%)."""
-
-    static_pct: float = Field(description="S%: points on static structure")
-    stationary_dynamic_pct: float = Field(description="SD%: points on movable objects that stand still")
-    moving_dynamic_pct: float = Field(description="MD%: points on moving objects")
 
 
 class CompareRow(BaseModel):
@@ -146,8 +138,8 @@ def compare_runs(
     figures: list[Path] = []
     skipped: list[str] = []
     for seq in seqs:
-        sequence = KittiSequence(data_root(base.data), seq)
-        shares = None
+        sequence = open_sequence(seq, base.data)
+        shares = sequence_dynamism(sequence)
         trajectories: dict[str, np.ndarray] = {}
         gt = None
         for name in preprocessors:

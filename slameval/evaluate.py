@@ -31,6 +31,7 @@ from slameval import rundir
 from slameval.data.kitti import KittiSequence
 from slameval.data.location import data_root
 from slameval.data.scan import Scan
+from slameval.data.sources import open_sequence
 from slameval.errors import InputError
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
 from slameval.plots import trajectory_figure
@@ -187,7 +188,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     without ground-truth poses runs and is written, with `no_score_reason` set instead of scores.
     `console`: where the progress bar goes (None: no progress bar).
     """
-    sequence = KittiSequence(data_root(config.data), config.seq)
+    sequence = open_sequence(config.seq, config.data)
     preprocessor = make_preprocessor(config.preprocess)
     if preprocessor.needs_labels and not sequence.has_labels:
         raise InputError(

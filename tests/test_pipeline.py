@@ -132,6 +132,10 @@ def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys)
     csv_lines = (out / "compare.csv").read_text().splitlines()
     assert csv_lines[0].startswith("sequence,preprocessor,frames,ate_m")
     assert len(csv_lines) == 3
+    # The made-up labels put a few percent of the points on a parked and a moving "car".
+    row = dict(zip(csv_lines[0].split(","), csv_lines[1].split(","), strict=True))
+    s, sd, md = (float(row[k]) for k in ("static_pct", "stationary_dynamic_pct", "moving_dynamic_pct"))
+    assert 0 < sd < 20 and 0 < md < 20 and s + sd + md == pytest.approx(100.0)
     assert (out / "00" / "compare.png").stat().st_size > 10_000
     assert len(finished_runs(out)) == 2
     # The runs exist now: a rerun (as after an interruption) reuses them.
