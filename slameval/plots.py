@@ -90,3 +90,46 @@ def compare_figure(
         _draw(ax, poses, color=COLORS[i % len(COLORS)], lw=1.2, label=name)
     _finish(ax, title)
     _save(fig, path)
+
+
+def sweep_figure(
+    path: Path,
+    title: str,
+    x: Sequence[float],
+    ate: Sequence[float],
+    xlabel: str,
+    threshold_ate: float,
+    crossing: float | None,
+    crossing_label: str | None = None,
+    marks: Mapping[str, float] | None = None,
+    reverse_x: bool = False,
+) -> None:
+    """A corruption sweep: ATE (m) against the corruption measure `x` (one point per sweep level).
+
+    Draws the horizontal threshold line (k x the clean ATE), the crossing of the curve with it as a red
+    vertical line (the SRT in a noise sweep) or a note that the curve never crosses, and one dotted
+    vertical line per entry of `marks` (name -> x, e.g. a preprocessor's measured Chamfer distance), labelled
+    below or above the threshold. `reverse_x` puts large x on the left (fraction kept: 1.0 first).
+    """
+    fig = Figure(figsize=(8, 5))
+    ax = fig.add_subplot()
+    ax.plot(x, ate, "o-", color="tab:blue", lw=1.5, label="SLAM ATE")
+    ax.axhline(threshold_ate, color="gray", ls="--", lw=1.0, label=f"threshold ATE {threshold_ate:.3f} m")
+    if crossing is not None:
+        ax.axvline(crossing, color="tab:red", lw=1.5, label=crossing_label)
+    else:
+        note = "ATE never exceeds the threshold"
+        ax.text(0.02, 0.95, note, transform=ax.transAxes, va="top", color="tab:red")
+    for i, (name, value) in enumerate((marks or {}).items()):
+        side = "" if crossing is None else (" (below SRT)" if value < crossing else " (above SRT)")
+        color = COLORS[(i + 2) % len(COLORS)]
+        ax.axvline(value, color=color, ls=":", lw=1.5, label=f"{name}: {value:.3g}{side}")
+    if reverse_x:
+        ax.invert_xaxis()
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("ATE (m)")
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    _save(fig, path)

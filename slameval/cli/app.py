@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "slameval.cli.run",
     "slameval.cli.compare",
     "slameval.cli.simulate",
+    "slameval.cli.sweep",
 )
 
 

@@ -1,0 +1,184 @@
+"""`slameval srt-sweep`: ATE under growing Gaussian noise (the SRT) or static-point deletion."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from dslr.metrics import Reduction
+from slameval.cli.app import app
+from slameval.cli.options import (
+    DataOption,
+    DynamicClassesOption,
+    ForceOption,
+    FramesOption,
+    MultiValueCommand,
+    NoLoopClosureOption,
+    OutOption,
+    SeqOption,
+)
+from slameval.errors import InputError
+from slameval.sweeps import (
+    DEFAULT_LEVELS,
+    LEVEL_COLUMN,
+    SweepConfig,
+    SweepMode,
+    SweepPoint,
+    SweepResult,
+    chamfer_column,
+    default_jobs,
+    run_sweep,
+)
+
+
+class SweepCommand(MultiValueCommand):
+    """--levels and --mark take several space-separated values."""
+
+    multi_value_options = ("--levels", "--mark")
+
+
+def parse_marks(marks: list[str]) -> dict[str, float]:
+    """NAME=CD pairs as a dict; InputError for a malformed one."""
+    parsed: dict[str, float] = {}
+    for mark in marks:
+        name, sep, value = mark.rpartition("=")
+        try:
+            if not sep or not name:
+                raise ValueError
+            parsed[name] = float(value)
+        except ValueError:
+            raise InputError(f"--mark {mark!r}: expected NAME=CD, e.g. dslr-seg=0.05") from None
+    return parsed
+
+
+def sweep_table(result: SweepResult) -> Table:
+    """One row per level: the corruption measure and the SLAM scores."""
+    config = result.config
+    noise = config.mode == "noise"
+    table = Table(title=f"sequence {config.seq}, {config.mode} sweep ({result.points[0].run.name} ...)")
+    headers = [LEVEL_COLUMN[config.mode], *([chamfer_column(config.chamfer_reduction)] if noise else [])]
+    headers += ["ATE (m)", "ATE odom. (m)", "drift (m)", "RPE trans (m)", "RPE rot (deg)", "closures / wrong"]
+    for header in headers:
+        table.add_column(header, justify="right")
+    for p in result.points:
+        cells = [f"{p.level:g}", *([f"{p.chamfer:.4g}"] if p.chamfer is not None else [])]
+        cells += [f"{p.ate_m:.3f}", f"{p.odometry_ate_m:.3f}", f"{p.drift_m:.3f}"]
+        cells += [f"{p.rpe_trans_m:.4f}", f"{p.rpe_rot_deg:.4f}", f"{p.closures} / {p.wrong_closures}"]
+        table.add_row(*cells)
+    return table
+
+
+def threshold_line(result: SweepResult) -> str:
+    """The threshold, its rule, or that the curve never crosses."""
+    t, config = result.threshold, result.config
+    if config.mode == "noise":
+        found = f"SRT = {t.value:.4g} m² ({chamfer_column(config.chamfer_reduction)})" if t.crossed else None
+    else:
+        found = f"ATE exceeds {config.k:g} x below {t.value:.3f} of static points kept" if t.crossed else None
+    if found is None:
+        found = f"no crossing: ATE stays at or below {t.threshold_ate_m:.3f} m over the swept levels"
+    return f"{found}\n  rule: {t.rule}"
+
+
+@app.command("srt-sweep", cls=SweepCommand)
+def srt_sweep(
+    seq: SeqOption = "05",
+    mode: Annotated[
+        SweepMode,
+        typer.Option(
+            "--mode",
+            help="noise = Gaussian noise of sigma metres on every point (ATE vs Chamfer, the SRT); "
+            "static-fraction = keep a random fraction of each scan's static points (needs labels).",
+        ),
+    ] = "noise",
+    levels: Annotated[
+        list[float] | None,
+        typer.Option(
+            "--levels",
+            help="Sweep levels, several space-separated: noise sigmas in metres (default "
+            f"{' '.join(f'{v:g}' for v in DEFAULT_LEVELS['noise'])}) or fractions of static points kept "
+            f"(default {' '.join(f'{v:g}' for v in DEFAULT_LEVELS['static-fraction'])}). The clean level "
+            "(0 m / 1.0) is always run as the reference.",
+            show_default=False,
+        ),
+    ] = None,
+    jobs: Annotated[
+        int,
+        typer.Option("--jobs", min=1, help="Sweep points run in parallel (processes). Default: CPU count."),
+    ] = default_jobs(),
+    frames: FramesOption = None,
+    data: DataOption = None,
+    out: OutOption = Path("runs"),
+    force: ForceOption = False,
+    mark: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--mark",
+            help="Noise mode: NAME=CD, several space-separated, a preprocessor's measured Chamfer distance "
+            "(same convention as --chamfer, m²) drawn as a vertical line on the figure.",
+            show_default=False,
+        ),
+    ] = None,
+    k: Annotated[
+        float,
+        typer.Option("--k", help="Threshold rule: ATE first exceeds K (> 1) x the clean ATE."),
+    ] = 2.0,
+    chamfer: Annotated[
+        Reduction,
+        typer.Option(
+            "--chamfer",
+            help="Chamfer convention, squared nearest-neighbour distances in m², both directions added: "
+            "mean = each direction averaged over its points; sum = summed (the paper's, grows with points).",
+        ),
+    ] = "mean",
+    chamfer_frames: Annotated[
+        int,
+        typer.Option("--chamfer-frames", min=1, help="Noise mode: frames sampled (seeded) for the Chamfer."),
+    ] = 20,
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seed of the corruptions and of the Chamfer frame sample.")
+    ] = 0,
+    dynamic_classes: DynamicClassesOption = "movable",
+    no_loop_closure: NoLoopClosureOption = False,
+) -> None:
+    """Sweep a corruption over levels, one resumable run per level, and find where ATE crosses K x clean.
+
+    Noise mode: the SLAM Reconstruction Threshold (SRT), the Chamfer distance at which ATE first exceeds
+    K x the clean ATE (linearly interpolated). Static-fraction mode: the fraction of static points kept
+    below which ATE first exceeds K x. Writes OUT/SEQ/sweep-MODE[-odometry][-firstN]/ (sweep.csv,
+    sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). Bad input exits 2.
+    """
+    if k <= 1.0:
+        raise InputError(f"--k {k:g}: the threshold factor must be above 1")
+    config = SweepConfig(
+        mode=mode,
+        levels=levels or None,
+        jobs=jobs,
+        seq=seq,
+        data=data,
+        out=out,
+        frames=frames,
+        force=force,
+        k=k,
+        chamfer_frames=chamfer_frames,
+        chamfer_reduction=chamfer,
+        seed=seed,
+        dynamic_classes=dynamic_classes,
+        loop_closure=not no_loop_closure,
+        marks=parse_marks(mark or []),
+    )
+    stderr = Console(stderr=True)
+
+    def report(point: SweepPoint) -> None:
+        how = "reused" if point.reused else "ran"
+        stderr.print(f"{LEVEL_COLUMN[mode]} {point.level:g}: ATE {point.ate_m:.3f} m ({how} {point.run})")
+
+    result = run_sweep(config, report=report)
+    console = Console()
+    console.print(sweep_table(result))
+    console.print(threshold_line(result))
+    stderr.print(f"sweep: {result.csv}, {result.figure}")

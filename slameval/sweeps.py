@@ -1,0 +1,375 @@
+"""Corruption sweeps: how SLAM error grows as scans get worse, and where it crosses a threshold.
+
+Two modes, each a list of levels, each level one ordinary run (slameval.evaluate) with a corruption
+preprocessor (slameval.corruption), so finished points are reused and an interrupted sweep resumes:
+
+- "noise": Gaussian noise of sigma metres on every coordinate of every point. For each level the mean
+  Chamfer distance between corrupted and clean scans is measured on a seeded subsample of frames
+  (dslr.metrics.chamfer_distance, squared; the reduction is configurable, default "mean": the sum of both
+  directions' mean squared nearest-neighbour distances, m^2). The SLAM Reconstruction Threshold (SRT) is
+  the Chamfer distance at which ATE first exceeds k x the clean (sigma 0) ATE, linearly interpolated
+  between the two sweep points around the crossing.
+- "static-fraction": keep a random fraction of each scan's static points (dynamic ones untouched). The
+  threshold is the fraction kept below which ATE first exceeds k x the ATE with every point kept,
+  interpolated the same way.
+
+Outputs, written together in one atomic rename: OUT/SEQ/sweep-MODE[-odometry][-firstN]/ with sweep.csv
+(one row per level), sweep.json (config, threshold, rows) and sweep.png (ATE against the corruption measure,
+threshold marked).
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+import slameval.corruption  # noqa: F401 (registers the corruption preprocessors)
+from dslr.metrics import Reduction, chamfer_distance
+from slameval import rundir
+from slameval.data.kitti import KittiSequence
+from slameval.data.location import data_root
+from slameval.data.scan import Scan
+from slameval.data.sources import open_sequence
+from slameval.errors import InputError
+from slameval.evaluate import RunConfig, evaluate
+from slameval.plots import sweep_figure
+from slameval.preprocess import DynamicClasses, PreprocessConfig, make_preprocessor
+from slameval.slam import LoopClosureConfig, SlamConfig
+
+SweepMode = Literal["noise", "static-fraction"]
+
+DEFAULT_LEVELS: dict[str, tuple[float, ...]] = {
+    "noise": (0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0),
+    "static-fraction": (1.0, 0.9, 0.75, 0.5, 0.3, 0.2, 0.1),
+}
+# The uncorrupted level of each mode: the reference ATE, always run.
+CLEAN_LEVEL: dict[str, float] = {"noise": 0.0, "static-fraction": 1.0}
+CORRUPTION: dict[str, str] = {"noise": "gaussian-noise", "static-fraction": "static-subsample"}
+LEVEL_COLUMN: dict[str, str] = {"noise": "sigma_m", "static-fraction": "static_fraction_kept"}
+
+CSV_FILE = "sweep.csv"
+JSON_FILE = "sweep.json"
+PLOT_FILE = "sweep.png"
+
+
+def chamfer_column(reduction: Reduction) -> str:
+    """The CSV column of the Chamfer distance, naming its convention (squared distances, m^2)."""
+    return f"chamfer_{reduction}_sq_m2"
+
+
+def chamfer_label(reduction: Reduction) -> str:
+    """The Chamfer convention in words, for axis labels and help texts."""
+    how = "mean" if reduction == "mean" else "sum"
+    return f"Chamfer distance, corrupted vs clean ({how} of squared NN distances, both directions added; m²)"
+
+
+def default_jobs() -> int:
+    """The number of CPU cores (at least 1)."""
+    return os.cpu_count() or 1
+
+
+class SweepConfig(BaseModel):
+    """One sweep (each field is one `slameval srt-sweep` flag)."""
+
+    mode: SweepMode = Field("noise", description="'noise' (Gaussian noise, the SRT) or 'static-fraction'")
+    levels: list[float] | None = Field(
+        None,
+        description="noise: sigmas in metres; static-fraction: fractions of static points kept in [0, 1]; "
+        "None: DEFAULT_LEVELS of the mode. The clean level (0 / 1.0) is always added.",
+    )
+    jobs: int = Field(default_factory=default_jobs, ge=1, description="sweep points run in parallel")
+    seq: str = Field("05", description="sequence id (KITTI id under `data`, or a built-in SimTown id)")
+    data: Path | None = Field(None, description="KITTI odometry root; None: the default data root")
+    out: Path = Field(Path("runs"), description="folder for run directories (OUT/SEQ/NAME) and the sweep")
+    frames: int | None = Field(None, ge=2, description="use only the first N frames; None: all")
+    force: bool = Field(False, description="recompute every sweep point even when its run exists")
+    k: float = Field(2.0, gt=1.0, description="threshold rule: ATE first exceeds k x the clean ATE")
+    chamfer_frames: int = Field(20, ge=1, description="noise mode: frames sampled (seeded) for the Chamfer")
+    chamfer_reduction: Reduction = Field("mean", description="Chamfer convention, see dslr.metrics")
+    seed: int = Field(0, description="seed of the corruptions and of the Chamfer frame sample")
+    dynamic_classes: DynamicClasses = Field(
+        "movable", description="static-fraction: which labels are dynamic"
+    )
+    loop_closure: bool = Field(True, description="False: odometry alone")
+    marks: dict[str, float] = Field(
+        default_factory=dict,
+        description="noise mode: name -> measured Chamfer distance, marked on the figure",
+    )
+
+
+class SweepPoint(BaseModel):
+    """One level of a sweep: its corruption measure and the run's scores (SLAM trajectory)."""
+
+    level: float = Field(description="noise sigma (m) or fraction of static points kept")
+    chamfer: float | None = Field(description="noise mode: mean Chamfer distance corrupted vs clean (m^2)")
+    ate_m: float
+    odometry_ate_m: float
+    drift_m: float
+    rpe_trans_m: float
+    rpe_rot_deg: float
+    closures: int = Field(description="loop closures accepted")
+    wrong_closures: int = Field(description="accepted closures more than 1 m off the ground truth")
+    run: Path = Field(description="the level's run directory")
+    reused: bool = Field(description="the run directory existed and was reused")
+
+
+class Threshold(BaseModel):
+    """Where the ATE curve crosses k x its clean value."""
+
+    rule: str = Field(description="the rule, in words")
+    reference_ate_m: float = Field(description="ATE of the clean level, metres")
+    threshold_ate_m: float = Field(description="k x reference_ate_m")
+    value: float | None = Field(description="noise: Chamfer (m^2), the SRT; static-fraction: fraction kept")
+    crossed: bool = Field(description="False: ATE never exceeds the threshold over the swept levels")
+
+
+class SweepResult(BaseModel):
+    """What a sweep produced."""
+
+    config: SweepConfig
+    points: list[SweepPoint]
+    threshold: Threshold
+    folder: Path
+    csv: Path
+    figure: Path
+
+
+def sweep_levels(config: SweepConfig) -> list[float]:
+    """The levels to run, clean one first, then increasingly corrupted; InputError for out-of-range ones."""
+    levels = set(DEFAULT_LEVELS[config.mode] if config.levels is None else config.levels)
+    if config.mode == "noise":
+        bad = [v for v in levels if not v >= 0.0]
+        if bad:
+            raise InputError(f"--levels: noise sigmas must be >= 0 m, got {bad[0]}")
+    else:
+        bad = [v for v in levels if not 0.0 <= v <= 1.0]
+        if bad:
+            raise InputError(f"--levels: fractions of static points kept must be in [0, 1], got {bad[0]}")
+    levels.add(CLEAN_LEVEL[config.mode])
+    return sorted(levels, reverse=config.mode == "static-fraction")
+
+
+def level_run_config(config: SweepConfig, level: float) -> RunConfig:
+    """The run of one sweep level: the mode's corruption preprocessor at `level`."""
+    preprocess = PreprocessConfig(
+        name=CORRUPTION[config.mode],
+        dynamic_classes=config.dynamic_classes,
+        corruption_seed=config.seed,
+        **({"noise_sigma_m": level} if config.mode == "noise" else {"static_keep_fraction": level}),
+    )
+    return RunConfig(
+        seq=config.seq,
+        data=config.data,
+        out=config.out,
+        frames=config.frames,
+        force=config.force,
+        preprocess=preprocess,
+        slam=SlamConfig(loops=LoopClosureConfig(enabled=config.loop_closure)),
+    )
+
+
+def chamfer_frame_indices(n_frames: int, count: int, seed: int) -> list[int]:
+    """A seeded sample of min(count, n_frames) distinct frame indices out of 0..n_frames-1, ascending."""
+    chosen = np.random.default_rng(seed).choice(n_frames, size=min(count, n_frames), replace=False)
+    return sorted(int(i) for i in chosen)
+
+
+def mean_corruption_chamfer(
+    scans: Iterable[Scan], preprocess: PreprocessConfig, reduction: Reduction
+) -> float:
+    """Mean over `scans` of chamfer_distance(corrupted points, clean points, reduction, squared), in m^2."""
+    corrupt = make_preprocessor(preprocess)
+    distances = [chamfer_distance(corrupt(scan).points, scan.points, reduction=reduction) for scan in scans]
+    return float(np.mean(distances))
+
+
+def run_level(config: SweepConfig, level: float) -> SweepPoint:
+    """Run (or reuse) one sweep level and score it; in noise mode also measure its Chamfer distance."""
+    run_config = level_run_config(config, level)
+    outcome = evaluate(run_config)
+    slam, odometry = outcome.metrics.slam, outcome.metrics.odometry
+    if slam is None or odometry is None:
+        raise InputError(f"{outcome.path}: the run has no scores ({outcome.metrics.no_score_reason})")
+    chamfer = None
+    if config.mode == "noise":
+        sequence = KittiSequence(data_root(config.data), config.seq)
+        frames = chamfer_frame_indices(outcome.metrics.frames, config.chamfer_frames, config.seed)
+        scans = (sequence[i] for i in frames)
+        chamfer = mean_corruption_chamfer(scans, run_config.preprocess, config.chamfer_reduction)
+    return SweepPoint(
+        level=level,
+        chamfer=chamfer,
+        ate_m=slam.ate_m,
+        odometry_ate_m=odometry.ate_m,
+        drift_m=slam.drift_m,
+        rpe_trans_m=slam.rpe_trans_m,
+        rpe_rot_deg=slam.rpe_rot_deg,
+        closures=outcome.metrics.closures_accepted,
+        wrong_closures=outcome.metrics.closures_wrong or 0,
+        run=outcome.path,
+        reused=outcome.reused,
+    )
+
+
+def first_crossing(x: Sequence[float], y: Sequence[float], threshold: float) -> float | None:
+    """The x at which y first exceeds `threshold`, walking the points in the order given.
+
+    Linear interpolation between the last point at or below the threshold and the first one above it;
+    x[0] if the first point is already above; None if no point is above.
+    """
+    for i, (xi, yi) in enumerate(zip(x, y, strict=True)):
+        if yi > threshold:
+            if i == 0:
+                return float(xi)
+            x0, y0 = x[i - 1], y[i - 1]
+            return float(x0 + (threshold - y0) * (xi - x0) / (yi - y0))
+    return None
+
+
+def estimate_threshold(points: Sequence[SweepPoint], mode: SweepMode, k: float) -> Threshold:
+    """The threshold rule on a sweep's points (clean level first, as `sweep_levels` orders them)."""
+    reference = points[0].ate_m
+    limit = k * reference
+    ate = [p.ate_m for p in points]
+    if mode == "noise":
+        x = [p.chamfer if p.chamfer is not None else float("nan") for p in points]
+        rule = (
+            f"SRT: the Chamfer distance at which ATE first exceeds {k:g} x the clean ATE "
+            f"({reference:.3f} m), linearly interpolated between sweep points"
+        )
+    else:
+        x = [p.level for p in points]
+        rule = (
+            f"the fraction of static points kept below which ATE first exceeds {k:g} x the ATE with every "
+            f"point kept ({reference:.3f} m), linearly interpolated between sweep points"
+        )
+    value = first_crossing(x, ate, limit)
+    return Threshold(
+        rule=rule, reference_ate_m=reference, threshold_ate_m=limit, value=value, crossed=value is not None
+    )
+
+
+def sweep_folder(config: SweepConfig) -> Path:
+    """OUT/SEQ/sweep-MODE[-odometry][-firstN]."""
+    name = f"sweep-{config.mode}"
+    if not config.loop_closure:
+        name += "-odometry"
+    if config.frames is not None:
+        name += f"-first{config.frames}"
+    return rundir.run_dir_path(config.out, KittiSequence(data_root(config.data), config.seq).seq, name)
+
+
+def _write_csv(path: Path, points: Sequence[SweepPoint], config: SweepConfig) -> None:
+    columns = [
+        "ate_m",
+        "odometry_ate_m",
+        "drift_m",
+        "rpe_trans_m",
+        "rpe_rot_deg",
+        "closures",
+        "wrong_closures",
+    ]
+    header = [LEVEL_COLUMN[config.mode]]
+    if config.mode == "noise":
+        header.append(chamfer_column(config.chamfer_reduction))
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow([*header, *columns, "run"])
+        for p in points:
+            values = p.model_dump()
+            row = [p.level, *([p.chamfer] if config.mode == "noise" else []), *(values[c] for c in columns)]
+            writer.writerow([*row, p.run.name])
+
+
+def _crossing_label(config: SweepConfig, threshold: Threshold) -> str | None:
+    if threshold.value is None:
+        return None
+    if config.mode == "noise":
+        return f"SRT: CD = {threshold.value:.3g} m²"
+    return f"ATE > {config.k:g} x clean below {threshold.value:.2f} kept"
+
+
+def _write_outputs(folder: Path, result: SweepResult) -> None:
+    config, points, threshold = result.config, result.points, result.threshold
+    _write_csv(folder / CSV_FILE, points, config)
+    rundir.write_json(
+        folder / JSON_FILE,
+        {
+            "config": config.model_dump(mode="json"),
+            "threshold": threshold.model_dump(mode="json"),
+            "points": [p.model_dump(mode="json") for p in points],
+            "versions": rundir.package_versions(),
+        },
+    )
+    noise = config.mode == "noise"
+    sweep_figure(
+        folder / PLOT_FILE,
+        title=f"sequence {config.seq}: ATE under {'Gaussian noise' if noise else 'static-point deletion'}",
+        x=[p.chamfer if noise else p.level for p in points],
+        ate=[p.ate_m for p in points],
+        xlabel=chamfer_label(config.chamfer_reduction) if noise else "fraction of static points kept",
+        threshold_ate=threshold.threshold_ate_m,
+        crossing=threshold.value,
+        crossing_label=_crossing_label(config, threshold),
+        marks=config.marks if noise else {},
+        reverse_x=not noise,
+    )
+
+
+def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None = None) -> SweepResult:
+    """Run every level of the sweep (in parallel over `config.jobs` processes), estimate the threshold and
+    write the sweep folder. `report(point)` is called as each level finishes (in completion order).
+
+    InputError for a bad level, an unknown sequence, a sequence without ground-truth poses, or (in
+    static-fraction mode) one without labels. A built-in SimTown sequence is generated first if missing.
+    """
+    levels = sweep_levels(config)
+    sequence = open_sequence(config.seq, config.data)
+    if sequence.poses is None:
+        raise InputError(
+            f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"
+        )
+    if config.mode == "static-fraction" and not sequence.has_labels:
+        raise InputError(
+            f"{sequence.path}: sequence {sequence.seq} has no labels, which the static-fraction "
+            "sweep needs to tell static points from dynamic ones"
+        )
+    done: dict[float, SweepPoint] = {}
+    jobs = min(config.jobs, len(levels))
+    if jobs == 1:
+        for level in levels:
+            done[level] = run_level(config, level)
+            if report is not None:
+                report(done[level])
+    else:
+        # spawn, not fork: the parent may already run KISS-ICP's / Open3D's thread pools.
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+            futures: dict[Future[SweepPoint], float] = {
+                pool.submit(run_level, config, level): level for level in levels
+            }
+            for future in as_completed(futures):
+                done[futures[future]] = future.result()
+                if report is not None:
+                    report(done[futures[future]])
+    points = [done[level] for level in levels]
+    threshold = estimate_threshold(points, config.mode, config.k)
+    folder = sweep_folder(config)
+    result = SweepResult(
+        config=config,
+        points=points,
+        threshold=threshold,
+        folder=folder,
+        csv=folder / CSV_FILE,
+        figure=folder / PLOT_FILE,
+    )
+    with rundir.staged_run_dir(folder) as staging:
+        _write_outputs(staging, result)
+    return result
