@@ -1,8 +1,29 @@
-"""The `dslr` command line: train the models, evaluate reconstruction."""
+"""The `dslr` command line: train the models (`dslr train STAGE`), the reconstruction table (`dslr eval`), and
+copying a run's weights into the package with model cards (`dslr export`)."""
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+from typing import Annotated
+
+import platformdirs
+import torch
 import typer
+from rich.console import Console
+from rich.table import Table
+
+from dslr.data import DataConfig, DataError, SequenceImages, TrainingSet, concat_sequences, load_sequence
+from dslr.evaluate import PAPER_CARLA64, EvalConfig, evaluate
+from dslr.infer import MODELS, STAGE_FILES, WEIGHTS_DIR, WeightsError, load_model
+from dslr.lqi import LQIError
+from dslr.models import AutoencoderConfig
+from dslr.range_image import RangeImageConfig, RangeImageError
+from dslr.train import STAGES, OptimizerConfig, RunContext, StageSteps, TrainConfig, run_stage
 
 app = typer.Typer(
     name="dslr",
@@ -12,7 +33,311 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+TRAIN_IDS = ",".join(f"train{k:02d}" for k in range(10))
+DEFAULTS = TrainConfig()
+
+DataDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--data",
+        help="KITTI-layout root holding the SimTown sequences (sequences/NN/velodyne, velodyne_static, "
+        "labels). "
+        "Default: $SLAMEVAL_DATA, else the per-user cache where `slameval simulate` writes them.",
+        show_default=False,
+    ),
+]
+FramesOpt = Annotated[
+    int | None, typer.Option("--frames", min=1, help="At most this many frames per sequence. Default: all.")
+]
+StrideOpt = Annotated[int, typer.Option("--stride", min=1, help="Use every N-th frame of each sequence.")]
+CacheOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--cache",
+        help="Folder for cached range-image tensors (.npz). Default: <data>/dslr-cache.",
+        show_default=False,
+    ),
+]
+
+
+def _data_root(data: Path | None) -> Path:
+    # the same rule as slameval.data.location.data_root (dslr does not import slameval)
+    if data is not None:
+        return data
+    env = os.environ.get("SLAMEVAL_DATA")
+    return Path(env) if env else Path(platformdirs.user_cache_dir("slameval")) / "simtown"
+
+
+def _ids(text: str) -> list[str]:
+    return [s.strip() for s in text.split(",") if s.strip()]
+
+
+def _load(root: Path, ids: list[str], config: DataConfig, cache: Path | None) -> list[SequenceImages]:
+    return [load_sequence(root, seq, config, cache or root / "dslr-cache") for seq in ids]
+
+
+@app.command()
+def train(
+    stage: Annotated[
+        str, typer.Argument(help=f"Stage to train: {', '.join(STAGES)}, or all (in that order).")
+    ],
+    data: DataDir = None,
+    seq: Annotated[
+        str, typer.Option("--seq", help="Comma-separated training sequences (paired dynamic/static scans).")
+    ] = TRAIN_IDS,
+    uda_seq: Annotated[
+        str,
+        typer.Option(
+            "--uda-seq", help="Comma-separated target-domain sequences for the uda stage (unpaired)."
+        ),
+    ] = "uda00,uda01,uda02,uda03",
+    run_dir: Annotated[
+        Path, typer.Option("--run-dir", help="Folder for checkpoints, logs and each stage's <stage>.pt.")
+    ] = Path("runs/dslr"),
+    frames: FramesOpt = None,
+    stride: StrideOpt = 1,
+    cache: CacheOpt = None,
+    base_channels: Annotated[
+        int, typer.Option("--base-channels", min=1, help="Channels of the autoencoder's first conv layer.")
+    ] = DEFAULTS.autoencoder.base_channels,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=2, help="Range images per step.")] = (
+        DEFAULTS.batch_size
+    ),
+    lr: Annotated[
+        float, typer.Option("--lr", help="Adam learning rate (paper: 6e-4).")
+    ] = DEFAULTS.optimizer.lr,
+    alpha: Annotated[
+        float, typer.Option("--alpha", help="Weight of the discriminator BCE in the dual losses (paper: 10).")
+    ] = DEFAULTS.alpha,
+    mmd_lambda: Annotated[
+        float, typer.Option("--mmd-lambda", help="Weight of the MMD^2 term in the uda stage (paper: 0.01).")
+    ] = DEFAULTS.mmd_lambda,
+    ae_steps: Annotated[
+        int, typer.Option("--ae-steps", min=0, help="Steps of the ae stage.")
+    ] = DEFAULTS.steps.ae,
+    disc_steps: Annotated[int, typer.Option("--disc-steps", min=0, help="Steps of the disc stage.")] = (
+        DEFAULTS.steps.disc
+    ),
+    adv_steps: Annotated[int, typer.Option("--adv-steps", min=0, help="Steps of the adv stage.")] = (
+        DEFAULTS.steps.adv
+    ),
+    chcp_steps: Annotated[int, typer.Option("--chcp-steps", min=0, help="Steps of the chcp-ae baseline.")] = (
+        DEFAULTS.steps.chcp_ae
+    ),
+    seg_steps: Annotated[int, typer.Option("--seg-steps", min=0, help="Steps of the seg stage (U-Net).")] = (
+        DEFAULTS.steps.seg
+    ),
+    dslr_pp_steps: Annotated[
+        int, typer.Option("--dslr-pp-steps", min=0, help="Steps of the dslr++ stage.")
+    ] = (DEFAULTS.steps.dslr_pp),
+    uda_steps: Annotated[int, typer.Option("--uda-steps", min=0, help="Steps of the uda stage.")] = (
+        DEFAULTS.steps.uda
+    ),
+    lqi_steps: Annotated[int, typer.Option("--lqi-steps", min=0, help="Steps of the lqi stage.")] = (
+        DEFAULTS.steps.lqi
+    ),
+    seed: Annotated[
+        int, typer.Option("--seed", help="Seeds initialisation and batch sampling.")
+    ] = DEFAULTS.seed,
+    threads: Annotated[int, typer.Option("--threads", min=1, help="torch CPU threads.")] = DEFAULTS.threads,
+    checkpoint_every: Annotated[
+        int, typer.Option("--checkpoint-every", min=1, help="Steps between checkpoints (resume points).")
+    ] = DEFAULTS.checkpoint_every,
+    progress: Annotated[bool, typer.Option(help="Draw progress bars with the running losses.")] = True,
+) -> None:
+    """Train one stage (and any prerequisite not yet in RUN_DIR) on SimTown training sequences. A stage whose
+    RUN_DIR/<stage>.pt exists is reused; an interrupted stage resumes from its last checkpoint."""
+    if stage != "all" and stage not in STAGES:
+        raise typer.BadParameter(f"{stage!r}; choose one of {', '.join(STAGES)} or all", param_hint="STAGE")
+    root = _data_root(data)
+    data_config = DataConfig(stride=stride, max_frames=frames)
+    train_images = _load(root, _ids(seq), data_config, cache)
+    target = _load(root, _ids(uda_seq), data_config, cache) if stage in ("uda", "all") else None
+    config = TrainConfig(
+        autoencoder=AutoencoderConfig(
+            rows=train_images[0].dynamic.shape[2],
+            cols=train_images[0].dynamic.shape[3],
+            base_channels=base_channels,
+        ),
+        optimizer=OptimizerConfig(lr=lr),
+        steps=StageSteps(
+            ae=ae_steps,
+            disc=disc_steps,
+            adv=adv_steps,
+            chcp_ae=chcp_steps,
+            seg=seg_steps,
+            dslr_pp=dslr_pp_steps,
+            uda=uda_steps,
+            lqi=lqi_steps,
+        ),
+        batch_size=batch_size,
+        alpha=alpha,
+        mmd_lambda=mmd_lambda,
+        seed=seed,
+        threads=threads,
+        checkpoint_every=checkpoint_every,
+    )
+    training = TrainingSet.from_sequences(train_images, target)
+    Console(stderr=True).print(f"training {stage} on {training.describe()}")
+    run_stage(stage, training, config, RunContext(run_dir, progress))
+
+
+def _models(weights_dir: Path | None) -> dict:
+    """Every network of MODELS whose file exists in `weights_dir` (shipped weights when None)."""
+    folder = weights_dir or WEIGHTS_DIR
+    stage_of = {file: stage for stage, file in STAGE_FILES.items()}
+    models = {}
+    for name, (file, _) in MODELS.items():
+        for path in (folder / file, folder / f"{stage_of[file]}.pt"):  # shipped name, or a run dir's
+            if path.exists():
+                models[name] = load_model(name, path)
+                break
+    if not models:
+        raise WeightsError(
+            f"{folder}: no weights files ({', '.join(sorted({f for f, _ in MODELS.values()}))})"
+        )
+    return models
+
+
+def _print_report(report: dict, console: Console) -> None:
+    table = Table(title=f"Reconstruction on {report['frames']} held-out frames (paper: CARLA-64)")
+    for col in (
+        "method",
+        "Chamfer m^2/pt",
+        "Chamfer sum (paper conv., net units)",
+        "EMD m/pt",
+        "paper Chamfer",
+        "paper EMD",
+    ):
+        table.add_column(col, justify="right")
+    for name, row in report["table"].items():
+        paper = PAPER_CARLA64.get(name.split(" (")[0], {}) if "GT-Seg" not in name else {}
+        table.add_row(
+            name,
+            f"{row['chamfer_m2']:.4f}",
+            f"{row['chamfer_sum']:.3f}",
+            f"{row['emd_m']:.3f}",
+            str(paper.get("chamfer", "-")),
+            str(paper.get("emd", "-")),
+        )
+    console.print(table)
+    if "discriminator" in report:
+        d = report["discriminator"]
+        console.print(
+            f"DI accuracy on {d['pairs']} held-out pairs: (static, static) {d['static_static']:.3f}, "
+            f"(static, dynamic) {d['static_dynamic']:.3f}, balanced {d['balanced']:.3f}"
+        )
+    if "lqi" in report:
+        q = report["lqi"]
+        console.print(
+            f"LQI Spearman: with noise sigma {q['spearman_noise']:.3f}; with Chamfer of the outputs "
+            f"{q['spearman_chamfer']:.3f} ({q['samples_chamfer']} outputs)"
+        )
+    if "target_lqi" in report:
+        console.print(
+            "LQI on the target domain (m^2, lower is better): "
+            + ", ".join(f"{k} {v:.4f}" for k, v in report["target_lqi"].items())
+        )
+
+
+@app.command(name="eval")
+def eval_command(
+    data: DataDir = None,
+    seq: Annotated[
+        str,
+        typer.Option("--seq", help="Comma-separated held-out evaluation sequences (with velodyne_static)."),
+    ] = "00,05,08",
+    uda_seq: Annotated[
+        str,
+        typer.Option("--uda-seq", help="Comma-separated held-out target-domain sequences for the LQI rows."),
+    ] = "uda04",
+    weights_dir: Annotated[
+        Path | None,
+        typer.Option(
+            "--weights-dir", help="Folder of weights files (a run dir works). Default: the shipped ones."
+        ),
+    ] = None,
+    frames: FramesOpt = 60,
+    stride: StrideOpt = 5,
+    cache: CacheOpt = None,
+    emd_points: Annotated[
+        int, typer.Option("--emd-points", min=16, help="Points per seeded subsample for the EMD.")
+    ] = EvalConfig().emd_points,
+    json_out: Annotated[
+        Path | None, typer.Option("--json", help="Also write the report as JSON here.", show_default=False)
+    ] = None,
+) -> None:
+    """The paper's reconstruction table (Chamfer, EMD: identity, CHCP-AE, DSLR, DSLR++, DSLR-Seg) on held-out
+    SimTown sequences, DI accuracy, LQI correlations and the target-domain LQI of DSLR vs DSLR-UDA."""
+    root = _data_root(data)
+    data_config = DataConfig(stride=stride, max_frames=frames)
+    images = concat_sequences(_load(root, _ids(seq), data_config, cache))
+    target = concat_sequences(_load(root, _ids(uda_seq), data_config, cache)) if _ids(uda_seq) else None
+    models = _models(weights_dir)
+    config = EvalConfig(emd_points=emd_points)
+    report = evaluate(images, target, models, RangeImageConfig.for_sensor(images.sensor), config)  # type: ignore[arg-type]
+    report["sequences"] = {"eval": _ids(seq), "target": _ids(uda_seq), "frames": frames, "stride": stride}
+    _print_report(report, Console())
+    if json_out is not None:
+        _write_text(json_out, json.dumps(report, indent=2) + "\n")
+
+
+def _write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+@app.command()
+def export(
+    run_dir: Annotated[Path, typer.Option("--run-dir", help="The training run to export.")] = Path(
+        "runs/dslr"
+    ),
+    out: Annotated[Path, typer.Option("--out", help="Destination folder.")] = WEIGHTS_DIR,
+    report: Annotated[
+        Path | None, typer.Option("--report", help="`dslr eval --json` output to quote in the model cards.")
+    ] = None,
+    command: Annotated[
+        str, typer.Option("--command", help="The command that trained the run, for the model cards.")
+    ] = "bash scripts/train_weights.sh",
+) -> None:
+    """Copy a run's final weights (adv -> dslr.pt, dslr++, uda, chcp-ae, disc, seg, lqi) into OUT and write a
+    model card (<name>.md) beside each: training command, data ids, config, metrics."""
+    metrics = json.loads(report.read_text()) if report is not None else {}
+    for stage, file in STAGE_FILES.items():
+        src = run_dir / f"{stage}.pt"
+        if not src.exists():
+            raise WeightsError(f"{src}: missing; train it with `dslr train {stage} --run-dir {run_dir}`")
+        meta = torch.load(src, weights_only=True)["meta"]
+        tmp = out / f".{file}.partial"
+        out.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, out / file)
+        card = [
+            f"# {file}: the `{stage}` stage of DSLR (Kumar et al., AAAI 2021), trained on SimTown",
+            "",
+            f"- Training command: `{command}`",
+            f"- Data: {json.dumps(meta['data'])}",
+            f"- Config: `{json.dumps(meta['config'])}`",
+            f"- Load: `dslr.infer.load_model(name)` (torch.load(..., weights_only=True)); networks: "
+            f"{', '.join(n for n, (f, _) in MODELS.items() if f == file)}",
+        ]
+        if metrics:
+            card.append(f"- Evaluation (`dslr eval`, {json.dumps(metrics.get('sequences', {}))}):")
+            card.append("")
+            card.append("```json")
+            card.append(json.dumps({k: v for k, v in metrics.items() if k != "sequences"}, indent=2))
+            card.append("```")
+        _write_text(out / file.replace(".pt", ".md"), "\n".join(card) + "\n")
+    Console().print(f"exported {len(STAGE_FILES)} weights files and model cards to {out}")
+
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point: bad input is one line on stderr and exit code 2."""
+    try:
+        app()
+    except (DataError, WeightsError, RangeImageError, LQIError) as err:
+        print(f"dslr: error: {err}", file=sys.stderr)
+        sys.exit(2)

@@ -208,6 +208,19 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     return images
 
 
+def concat_sequences(sequences: list[SequenceImages]) -> SequenceImages:
+    """The frames of several sequences as one (seq = their ids joined by '+'); all share one sensor."""
+    if not sequences:
+        raise DataError("no sequences given")
+    if len({s.sensor for s in sequences}) > 1:
+        raise DataError(f"sequences {', '.join(s.seq for s in sequences)} mix sensors")
+    arrays = [
+        np.concatenate([getattr(s, f) for s in sequences])
+        for f in ("frames", "dynamic", "static", "dynamic_valid", "static_valid", "dynamic_mask")
+    ]
+    return SequenceImages("+".join(s.seq for s in sequences), sequences[0].sensor, *arrays)
+
+
 def _save_cache(path: Path, images: SequenceImages) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)

@@ -1,0 +1,225 @@
+"""Inference with trained DSLR networks: load weights, reconstruct a scan's static counterpart, segment it.
+
+Weights files are what `dslr train` writes per stage (`<stage>.pt`) and what ships in dslr/weights/:
+``{"models": {role: dslr.models state}, "meta": {...}}``, read with ``torch.load(..., weights_only=True)``.
+`MODELS` names the shipped ones. Scans are (N, 3) float32 metres in the sensor frame; outputs too.
+
+- `reconstruct(points)`: DSLR. The scan's network window (rows 17..56 of 64 for hdl64, all 16 for vlp16) is
+  reconstructed by the autoencoder; the output holds one point per window cell the input occupied (the
+  reconstruction's x, y, z there), plus, with `outer_rows`, the input's own points of the rows outside the
+  window.
+- `segment(points)`: the U-Net's dynamic mask per input point (points outside the window rows: False).
+- `reconstruct_seg(points)`: DSLR-Seg, the paper's composition in the range image:
+  mask * reconstruction + (1 - mask) * input, mask = the U-Net's (or a given per-point mask's) cells.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from dslr.lqi import LQIError, lqi_from_state
+from dslr.models import model_from_state
+from dslr.range_image import (
+    RangeImageConfig,
+    denormalise,
+    fill_holes,
+    infer_rings,
+    network_window,
+    normalise,
+    to_range_image,
+)
+
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+# shipped model name -> (file in WEIGHTS_DIR, role of the network in it)
+MODELS: dict[str, tuple[str, str]] = {
+    "dslr": ("dslr.pt", "autoencoder"),
+    "dslr++": ("dslr_pp.pt", "autoencoder"),
+    "dslr-uda": ("dslr_uda.pt", "autoencoder"),
+    "chcp-ae": ("chcp_ae.pt", "autoencoder"),
+    "disc-ae": ("disc.pt", "autoencoder"),
+    "disc": ("disc.pt", "discriminator"),
+    "seg": ("seg.pt", "unet"),
+    "lqi": ("lqi.pt", "lqi"),
+}
+STAGE_FILES: dict[str, str] = {
+    "adv": "dslr.pt",
+    "dslr++": "dslr_pp.pt",
+    "uda": "dslr_uda.pt",
+    "chcp-ae": "chcp_ae.pt",
+    "disc": "disc.pt",
+    "seg": "seg.pt",
+    "lqi": "lqi.pt",
+}
+
+
+class WeightsError(ValueError):
+    """A weights file that is missing, unreadable (e.g. truncated) or made for another network."""
+
+
+def weights_path(name: str, weights: Path | None = None) -> Path:
+    """The file holding model `name` (a key of MODELS): `weights` when given, else the shipped file."""
+    if name not in MODELS:
+        raise WeightsError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
+    return Path(weights) if weights is not None else WEIGHTS_DIR / MODELS[name][0]
+
+
+@functools.lru_cache(maxsize=16)
+def _load(path: Path, role: str, mtime: float) -> nn.Module:
+    if not path.is_file():
+        raise WeightsError(f"{path}: weights file not found")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # torch raises RuntimeError, EOFError, UnpicklingError ... for damaged files
+        raise WeightsError(
+            f"{path}: not a readable weights file, truncated or corrupt ({type(err).__name__})"
+        ) from None
+    models = state.get("models") if isinstance(state, dict) else None
+    if not isinstance(models, dict) or role not in models:
+        found = ", ".join(models) if isinstance(models, dict) else "none"
+        raise WeightsError(f"{path}: holds no {role} network (found: {found})")
+    try:
+        net = lqi_from_state(models[role]) if role == "lqi" else model_from_state(models[role])
+    except (KeyError, ValueError, RuntimeError, LQIError) as err:
+        raise WeightsError(
+            f"{path}: the {role} weights do not fit the architecture ({str(err).splitlines()[0]})"
+        ) from None
+    return net.eval()
+
+
+def load_model(name: str, weights: Path | None = None) -> nn.Module:
+    """Network `name` (see MODELS) in eval mode from `weights` or the shipped file; cached per file.
+    Raises WeightsError naming the file when it is missing, truncated or of another architecture."""
+    path = weights_path(name, weights)
+    mtime = path.stat().st_mtime if path.exists() else 0.0
+    return _load(path.resolve(), MODELS[name][1], mtime)
+
+
+@dataclass
+class WindowImage:
+    """A scan in the network window: image (1, 3, R, C) network units (holes filled), occupancy (R, C),
+    and each point's window cell (N,) as a flat index, -1 for points outside the window or range."""
+
+    image: torch.Tensor
+    valid: np.ndarray
+    cell: np.ndarray
+
+
+def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImageConfig) -> WindowImage:
+    """Project a scan (N, 3) metres (rings (N,) 0 = top beam, or None to infer them) into the network window.
+    Raises dslr.range_image.RangeImageError for a scan with too few points."""
+    points = np.asarray(points, dtype=np.float32)[:, :3]
+    rings = infer_rings(points, config) if rings is None else np.asarray(rings)
+    grid, mask = to_range_image(points, rings, config)
+    grid, mask = network_window(grid, mask, config)
+    image = torch.from_numpy(normalise(fill_holes(grid, mask), config)).unsqueeze(0)
+    distance = np.linalg.norm(points, axis=1)
+    row = rings.astype(np.int64) - config.window_start
+    col = np.floor((np.arctan2(points[:, 1], points[:, 0]) + np.pi) * (config.cols / (2 * np.pi))).astype(
+        np.int64
+    )
+    col = np.clip(col, 0, config.cols - 1)
+    inside = (
+        (row >= 0)
+        & (row < config.window_rows)
+        & (distance >= config.min_range)
+        & (distance <= config.max_range)
+    )
+    cell = np.where(inside, row * config.cols + col, -1)
+    return WindowImage(image, mask, cell)
+
+
+def _check_fits(model: nn.Module, image: torch.Tensor) -> None:
+    rows, cols = model.config.rows, model.config.cols
+    if image.shape[-2:] != (rows, cols):
+        raise WeightsError(
+            f"the weights expect {rows} x {cols} range images; this sensor's window is "
+            f"{image.shape[-2]} x {image.shape[-1]} (train weights for it with `dslr train`)"
+        )
+
+
+def reconstruct_image(model: nn.Module, image: torch.Tensor) -> torch.Tensor:
+    """An autoencoder's output for images (B, 3, R, C) in network units, without gradients."""
+    _check_fits(model, image)
+    with torch.no_grad():
+        return model(image)
+
+
+def segment_image(unet: nn.Module, image: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
+    """(B, R, C) bool dynamic cells of images (B, 3, R, C): U-Net probability above `threshold`."""
+    with torch.no_grad():
+        return torch.sigmoid(unet(image)) > threshold
+
+
+def compose(reconstruction: torch.Tensor, image: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """DSLR-Seg: mask * reconstruction + (1 - mask) * input, images (B, 3, R, C), mask (B, R, C)."""
+    m = mask.unsqueeze(1).to(image.dtype)
+    return m * reconstruction + (1 - m) * image
+
+
+def _points_out(
+    output: torch.Tensor, win: WindowImage, points: np.ndarray, config: RangeImageConfig, outer_rows: bool
+) -> np.ndarray:
+    grid = denormalise(output[0].numpy(), config)
+    recon = grid[win.valid].astype(np.float32)
+    if not outer_rows:
+        return recon
+    return np.concatenate([recon, np.asarray(points, np.float32)[win.cell < 0, :3]])
+
+
+def reconstruct(
+    points: np.ndarray,
+    rings: np.ndarray | None = None,
+    sensor: str = "hdl64",
+    weights: Path | None = None,
+    outer_rows: bool = False,
+    model: str = "dslr",
+) -> np.ndarray:
+    """DSLR: the static reconstruction (M, 3) float32 metres of a dynamic scan (N, 3) metres, sensor frame.
+    `model` picks the autoencoder (dslr, dslr++, dslr-uda, chcp-ae); the module docstring: which points."""
+    config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
+    win = window_image(points, rings, config)
+    output = reconstruct_image(load_model(model, weights), win.image)
+    return _points_out(output, win, points, config, outer_rows)
+
+
+def segment(
+    points: np.ndarray,
+    rings: np.ndarray | None = None,
+    sensor: str = "hdl64",
+    weights: Path | None = None,
+    threshold: float = 0.5,
+) -> np.ndarray:
+    """(N,) bool: True for points the U-Net calls dynamic (outside the window rows: False)."""
+    config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
+    win = window_image(points, rings, config)
+    cells = segment_image(load_model("seg", weights), win.image, threshold)[0].numpy().ravel()
+    return np.where(win.cell >= 0, cells[np.maximum(win.cell, 0)], False)
+
+
+def reconstruct_seg(
+    points: np.ndarray,
+    rings: np.ndarray | None = None,
+    sensor: str = "hdl64",
+    dynamic: np.ndarray | None = None,
+    weights: Path | None = None,
+    seg_weights: Path | None = None,
+    outer_rows: bool = False,
+) -> np.ndarray:
+    """DSLR-Seg (M, 3) float32 metres: the reconstruction in the dynamic cells, the input elsewhere. The cells
+    come from `dynamic` (N,) bool per point (from labels: GT-Seg) or, when None, the U-Net (Model-Seg)."""
+    config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
+    win = window_image(points, rings, config)
+    if dynamic is None:
+        mask = segment_image(load_model("seg", seg_weights), win.image)
+    else:
+        flat = np.zeros(config.window_rows * config.cols, dtype=bool)
+        flat[win.cell[(win.cell >= 0) & np.asarray(dynamic, bool)]] = True
+        mask = torch.from_numpy(flat.reshape(1, config.window_rows, config.cols))
+    recon = reconstruct_image(load_model("dslr", weights), win.image)
+    return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
