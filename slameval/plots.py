@@ -20,6 +20,8 @@ from slameval.errors import InputError
 from slameval.rundir import atomic_file
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
+# Sweep figures: blue is the curve, red the threshold crossing; measured values get the others.
+MARK_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:orange")
 
 
 def anchored(poses: np.ndarray) -> np.ndarray:
@@ -119,10 +121,10 @@ def sweep_figure(
         ax.axvline(crossing, color="tab:red", lw=1.5, label=crossing_label)
     else:
         note = "ATE never exceeds the threshold"
-        ax.text(0.02, 0.95, note, transform=ax.transAxes, va="top", color="tab:red")
+        ax.text(0.02, 0.03, note, transform=ax.transAxes, va="bottom", color="tab:red")
     for i, (name, value) in enumerate((marks or {}).items()):
         side = "" if crossing is None else (" (below SRT)" if value < crossing else " (above SRT)")
-        color = COLORS[(i + 2) % len(COLORS)]
+        color = MARK_COLORS[i % len(MARK_COLORS)]
         ax.axvline(value, color=color, ls=":", lw=1.5, label=f"{name}: {value:.3g}{side}")
     if reverse_x:
         ax.invert_xaxis()

@@ -60,7 +60,7 @@ def sweep_table(result: SweepResult) -> Table:
     config = result.config
     noise = config.mode == "noise"
     table = Table(title=f"sequence {config.seq}, {config.mode} sweep ({result.points[0].run.name} ...)")
-    headers = [LEVEL_COLUMN[config.mode], *([chamfer_column(config.chamfer_reduction)] if noise else [])]
+    headers = ["sigma (m)", f"CD {config.chamfer_reduction} (m²)"] if noise else ["static kept"]
     headers += ["ATE (m)", "ATE odom. (m)", "drift (m)", "RPE trans (m)", "RPE rot (deg)", "closures / wrong"]
     for header in headers:
         table.add_column(header, justify="right")

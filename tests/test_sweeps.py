@@ -1,0 +1,211 @@
+"""Corruption preprocessors, the threshold rule, and `slameval srt-sweep` end to end on real KITTI scans."""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+from slameval.cli import main
+from slameval.corruption import GaussianNoise, StaticSubsample
+from slameval.data.kitti import KittiSequence, KittiSequenceWriter
+from slameval.data.scan import Scan
+from slameval.errors import InputError
+from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
+from slameval.rundir import METRICS_FILE
+from slameval.sweeps import (
+    CSV_FILE,
+    JSON_FILE,
+    PLOT_FILE,
+    SweepConfig,
+    SweepPoint,
+    estimate_threshold,
+    first_crossing,
+    run_sweep,
+    sweep_levels,
+)
+
+ROAD, CAR, MOVING_CAR = 40, 10, 252
+
+
+def labelled_scan(n: int = 20_000, seed: int = 1) -> Scan:
+    """Random points: 60% road, 30% parked car, 10% moving car."""
+    rng = np.random.default_rng(seed)
+    labels = rng.choice(np.array([ROAD, CAR, MOVING_CAR], np.uint32), size=n, p=[0.6, 0.3, 0.1])
+    points = rng.uniform(-50, 50, size=(n, 3)).astype(np.float32)
+    return Scan(points, rng.uniform(0, 1, n).astype(np.float32), labels, rings=np.arange(n, dtype=np.int16))
+
+
+def test_gaussian_noise_has_the_right_sigma_and_is_seeded() -> None:
+    scan = labelled_scan()
+    config = PreprocessConfig(name="gaussian-noise", noise_sigma_m=0.1, corruption_seed=3)
+    noisy = make_preprocessor(config)(scan)
+    delta = (noisy.points - scan.points).astype(np.float64)
+    assert noisy.points.dtype == np.float32 and noisy.points.shape == scan.points.shape
+    assert np.std(delta, axis=0) == pytest.approx([0.1, 0.1, 0.1], rel=0.03)
+    assert np.abs(delta.mean(axis=0)).max() < 0.005
+    assert np.array_equal(noisy.labels, scan.labels) and np.array_equal(noisy.intensity, scan.intensity)
+    again = GaussianNoise(config)(scan)
+    assert np.array_equal(again.points, noisy.points)  # same seed, same noise
+    other = GaussianNoise(config.model_copy(update={"corruption_seed": 4}))(scan)
+    assert not np.array_equal(other.points, noisy.points)
+    assert GaussianNoise(PreprocessConfig(name="gaussian-noise"))(scan) is scan  # sigma 0: untouched
+
+
+@pytest.mark.parametrize("dynamic_classes", ["movable", "moving"])
+def test_static_subsample_keeps_the_fraction_of_static_points_and_every_dynamic_one(dynamic_classes) -> None:
+    scan = labelled_scan()
+    config = PreprocessConfig(
+        name="static-subsample", static_keep_fraction=0.3, dynamic_classes=dynamic_classes, corruption_seed=5
+    )
+    kept = StaticSubsample(config)(scan)
+    dynamic = {MOVING_CAR} if dynamic_classes == "moving" else {CAR, MOVING_CAR}
+    is_dynamic = np.isin(scan.labels, list(dynamic))
+    kept_dynamic = np.isin(kept.labels, list(dynamic))
+    assert kept_dynamic.sum() == is_dynamic.sum()
+    assert np.array_equal(kept.points[kept_dynamic], scan.points[is_dynamic])  # untouched, in order
+    assert (~kept_dynamic).sum() == round(0.3 * (~is_dynamic).sum())
+    assert np.all(np.diff(kept.rings.astype(np.int64)) > 0)  # original order kept
+    assert np.array_equal(StaticSubsample(config)(scan).points, kept.points)  # seeded
+
+
+def test_static_subsample_extremes_and_missing_labels() -> None:
+    scan = labelled_scan(2_000)
+    everything = StaticSubsample(PreprocessConfig(name="static-subsample", static_keep_fraction=1.0))(scan)
+    assert np.array_equal(everything.points, scan.points)
+    nothing = StaticSubsample(PreprocessConfig(name="static-subsample", static_keep_fraction=0.0))(scan)
+    assert set(np.unique(nothing.labels)) == {CAR, MOVING_CAR}
+    with pytest.raises(InputError, match="needs per-point labels"):
+        StaticSubsample(PreprocessConfig(name="static-subsample"))(Scan(scan.points, scan.intensity))
+
+
+def test_corruptions_are_registered_but_left_out_of_all() -> None:
+    assert "gaussian-noise" not in preprocessor_names() and "static-subsample" not in preprocessor_names()
+    assert {"gaussian-noise", "static-subsample"} <= set(preprocessor_names(include_corruptions=True))
+    assert make_preprocessor(PreprocessConfig(name="static-subsample")).needs_labels
+
+
+def test_first_crossing_interpolates_and_reports_no_crossing() -> None:
+    # Rising curve: crosses 2.0 between (1, 1.5) and (2, 3.0), at 1 + 0.5 / 1.5.
+    assert first_crossing([0, 1, 2, 3], [1.0, 1.5, 3.0, 4.0], 2.0) == pytest.approx(4 / 3)
+    # Only the first crossing counts, even if the curve falls back later.
+    assert first_crossing([0, 1, 2, 3], [1.0, 2.5, 1.0, 5.0], 2.0) == pytest.approx(2 / 3)
+    # Walking x downwards (fractions kept 1 -> 0.25): crosses between 0.5 and 0.25.
+    assert first_crossing([1.0, 0.5, 0.25], [1.0, 1.5, 2.5], 2.0) == pytest.approx(0.375)
+    assert first_crossing([0, 1, 2], [1.0, 1.9, 2.0], 2.0) is None  # reaching the threshold is not exceeding
+    assert first_crossing([0, 1], [3.0, 4.0], 2.0) == 0.0
+
+
+def _point(level: float, chamfer: float | None, ate: float) -> SweepPoint:
+    return SweepPoint(
+        level=level, chamfer=chamfer, ate_m=ate, odometry_ate_m=ate, drift_m=ate, rpe_trans_m=0.1,
+        rpe_rot_deg=0.1, closures=0, wrong_closures=0, run=Path("r"), reused=False,
+    )  # fmt: skip
+
+
+def test_threshold_rule_on_synthetic_sweeps() -> None:
+    noise = [_point(0.0, 0.0, 0.5), _point(0.1, 0.06, 0.6), _point(0.5, 1.5, 2.0), _point(1.0, 6.0, 3.0)]
+    srt = estimate_threshold(noise, "noise", k=2.0)
+    assert srt.crossed and srt.threshold_ate_m == pytest.approx(1.0)
+    assert srt.value == pytest.approx(0.06 + (1.0 - 0.6) / (2.0 - 0.6) * (1.5 - 0.06))
+    assert estimate_threshold(noise, "noise", k=10.0).value is None
+    assert not estimate_threshold(noise, "noise", k=10.0).crossed
+    fractions = [_point(1.0, None, 0.2), _point(0.5, None, 0.3), _point(0.2, None, 0.6)]
+    half = estimate_threshold(fractions, "static-fraction", k=2.0)
+    assert half.value == pytest.approx(0.5 - (0.4 - 0.3) / (0.6 - 0.3) * 0.3)
+
+
+def test_sweep_levels_add_the_clean_level_and_reject_bad_ones() -> None:
+    assert sweep_levels(SweepConfig(levels=[0.5, 0.1])) == [0.0, 0.1, 0.5]
+    assert sweep_levels(SweepConfig(mode="static-fraction", levels=[0.2, 0.5])) == [1.0, 0.5, 0.2]
+    assert sweep_levels(SweepConfig())[0] == 0.0 and len(sweep_levels(SweepConfig())) == 9
+    with pytest.raises(InputError, match=r"in \[0, 1\]"):
+        sweep_levels(SweepConfig(mode="static-fraction", levels=[1.5]))
+    with pytest.raises(InputError, match=">= 0 m"):
+        sweep_levels(SweepConfig(levels=[-0.1]))
+
+
+def slameval(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *args: str):
+    monkeypatch.setattr(sys, "argv", ["slameval", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    out, err = capsys.readouterr()
+    return exit_info.value.code, out, err
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+    out = tmp_path / "runs"
+    args = ["srt-sweep", "--seq", "00", "--data", str(kitti_head), "--out", str(out), "--levels", "0.3"]
+    args += ["--jobs", "2", "--chamfer-frames", "2", "--mark", "dslr=0.01", "chcp-ae=0.4"]
+    code, stdout, err = slameval(monkeypatch, capsys, *args)
+    assert code == 0, err
+    assert "sigma" in stdout and "rule: SRT" in stdout
+    folder = out / "00" / "sweep-noise"
+    rows = read_csv(folder / CSV_FILE)
+    assert list(rows[0])[:3] == ["sigma_m", "chamfer_mean_sq_m2", "ate_m"]
+    assert [float(r["sigma_m"]) for r in rows] == [0.0, 0.3]
+    assert float(rows[0]["chamfer_mean_sq_m2"]) == 0.0
+    # Dense real scans: nearest neighbours sit closer than the noise, so CD is below 2 x 3 sigma^2.
+    assert 0.01 < float(rows[1]["chamfer_mean_sq_m2"]) < 6 * 0.3**2
+    runs = [out / "00" / r["run"] for r in rows]
+    for row, run in zip(rows, runs, strict=True):
+        assert float(row["ate_m"]) == pytest.approx(
+            json.loads((run / METRICS_FILE).read_text())["slam"]["ate_m"]
+        )
+    assert matplotlib.image.imread(folder / PLOT_FILE).shape[2] in (3, 4)
+    assert (folder / JSON_FILE).is_file()
+
+    stamps = [(run / METRICS_FILE).stat().st_mtime_ns for run in runs]
+    again = run_sweep(SweepConfig(seq="00", data=kitti_head, out=out, levels=[0.3], jobs=1, chamfer_frames=2))
+    assert all(p.reused for p in again.points)
+    assert [p.run for p in again.points] == runs
+    assert [(run / METRICS_FILE).stat().st_mtime_ns for run in runs] == stamps
+    assert [p.ate_m for p in again.points] == pytest.approx([float(r["ate_m"]) for r in rows])
+
+
+@pytest.fixture(scope="module")
+def labelled_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The real KITTI scans with made-up labels: points 4-9 m ahead are a parked car, the rest road."""
+    root = tmp_path_factory.mktemp("labelled-head")
+    source = KittiSequence(kitti_head, "00")
+    with KittiSequenceWriter(root, "00", source.Tr, metadata={"generator": "test", "version": "1"}) as writer:
+        for i, scan in enumerate(source):
+            labels = np.where((scan.points[:, 0] > 4) & (scan.points[:, 0] < 9), CAR, ROAD).astype(np.uint32)
+            writer.add(Scan(scan.points, scan.intensity, labels), source.poses[i], float(source.times[i]))
+    return root
+
+
+def test_static_fraction_sweep_end_to_end(labelled_head, tmp_path) -> None:
+    config = SweepConfig(
+        mode="static-fraction", seq="00", data=labelled_head, out=tmp_path, levels=[0.5], jobs=1, frames=4
+    )
+    result = run_sweep(config)
+    rows = read_csv(result.csv)
+    assert list(rows[0])[:2] == ["static_fraction_kept", "ate_m"]
+    assert [float(r["static_fraction_kept"]) for r in rows] == [1.0, 0.5]
+    assert result.folder == tmp_path / "00" / "sweep-static-fraction-first4"
+    assert result.threshold.reference_ate_m == pytest.approx(float(rows[0]["ate_m"]))
+    assert result.threshold.crossed == (result.threshold.value is not None)
+
+
+def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+    base = ["srt-sweep", "--seq", "00", "--data", str(kitti_head), "--out", str(tmp_path)]
+    code, _, err = slameval(monkeypatch, capsys, *base, "--mode", "static-fraction")
+    assert code == 2 and "has no labels" in err and "Traceback" not in err
+    code, _, err = slameval(monkeypatch, capsys, *base, "--mode", "static-fraction", "--levels", "1.5")
+    assert code == 2 and "[0, 1]" in err
+    code, _, err = slameval(monkeypatch, capsys, *base, "--mark", "dslr")
+    assert code == 2 and "NAME=CD" in err
+    code, _, err = slameval(monkeypatch, capsys, *base, "--k", "1")
+    assert code == 2 and "above 1" in err
+    assert not list(tmp_path.rglob(CSV_FILE))
