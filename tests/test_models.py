@@ -1,10 +1,15 @@
-"""DSLR networks: shapes for the 64- and 16-beam windows, and save/load round trips."""
+"""DSLR networks: shapes for the 64- and 16-beam windows, save/load round trips, inference and its errors."""
 
 from __future__ import annotations
 
+import sys
+
+import numpy as np
 import pytest
 import torch
 
+from dslr.cli import main
+from dslr.infer import WeightsError, load_model, reconstruct, reconstruct_seg, segment
 from dslr.models import (
     Autoencoder,
     AutoencoderConfig,
@@ -15,6 +20,7 @@ from dslr.models import (
     model_from_state,
     model_state,
 )
+from dslr.range_image import RangeImageConfig, RangeImageError
 
 
 @pytest.mark.parametrize("rows", [40, 16])
@@ -82,3 +88,107 @@ def test_weights_of_another_architecture_do_not_load() -> None:
     state["config"]["base_channels"] = 8
     with pytest.raises(RuntimeError, match="size mismatch"):
         model_from_state(state)
+
+
+# --- inference: weights files, scans, the DSLR-Seg composition ---------------------------------------------
+
+
+def _wall_scan(sensor: str, distance: float = 20.0) -> np.ndarray:
+    """A scan (N, 3) metres of a cylinder wall `distance` m around a sensor's beams, 1024 azimuth steps."""
+    elevation = np.radians(RangeImageConfig.for_sensor(sensor).elevations_deg())[:, None]
+    azimuth = np.linspace(-np.pi, np.pi, 1024, endpoint=False)[None, :] + 1e-3
+    xyz = [
+        distance * np.cos(azimuth) + 0 * elevation,
+        distance * np.sin(azimuth) + 0 * elevation,
+        distance * np.tan(elevation) + 0 * azimuth,
+    ]
+    return np.stack([c.ravel() for c in xyz], axis=1).astype(np.float32)
+
+
+def _weights_file(path, rows: int) -> None:
+    g = Autoencoder(AutoencoderConfig(rows=rows, base_channels=4))
+    unet = UNet(UNetConfig(base_channels=4))
+    torch.save(
+        {
+            "models": {"autoencoder": model_state(g, "autoencoder"), "unet": model_state(unet, "unet")},
+            "meta": {},
+        },
+        path,
+    )
+
+
+@pytest.mark.parametrize(("sensor", "rows"), [("hdl64", 40), ("vlp16", 16)])
+def test_reconstruct_gives_a_point_per_occupied_window_cell(tmp_path, sensor: str, rows: int) -> None:
+    path = tmp_path / "w.pt"
+    _weights_file(path, rows)
+    points = _wall_scan(sensor)
+    recon = reconstruct(points, sensor=sensor, weights=path)
+    assert recon.shape == (rows * 512, 3)  # the wall fills every window cell
+    with_outer = reconstruct(points, sensor=sensor, weights=path, outer_rows=True)
+    assert len(with_outer) == rows * 512 + (64 - rows) * 1024 * (sensor == "hdl64")
+    assert segment(points, sensor=sensor, weights=path).shape == (len(points),)
+
+
+def test_dslr_seg_with_an_empty_mask_returns_the_input_cells(tmp_path) -> None:
+    path = tmp_path / "w.pt"
+    _weights_file(path, 40)
+    points = _wall_scan("hdl64")
+    out = reconstruct_seg(points, dynamic=np.zeros(len(points), bool), weights=path)
+    assert np.allclose(np.linalg.norm(out[:, :2], axis=1), 20.0, atol=1e-3)  # the wall itself, untouched
+    everything = reconstruct_seg(points, dynamic=np.ones(len(points), bool), weights=path)
+    np.testing.assert_allclose(everything, reconstruct(points, weights=path), atol=1e-6)
+
+
+def test_weights_for_another_sensor_are_refused(tmp_path) -> None:
+    path = tmp_path / "w.pt"
+    _weights_file(path, 40)
+    with pytest.raises(WeightsError, match="expect 40 x 512 range images; this sensor's window is 16 x 512"):
+        reconstruct(_wall_scan("vlp16"), sensor="vlp16", weights=path)
+
+
+def test_bad_weights_files_give_one_line_naming_the_file(tmp_path) -> None:
+    with pytest.raises(WeightsError, match=r"missing\.pt: weights file not found"):
+        load_model("dslr", tmp_path / "missing.pt")
+    good = tmp_path / "good.pt"
+    _weights_file(good, 40)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(good.read_bytes()[:5000])
+    with pytest.raises(WeightsError, match=r"truncated\.pt: not a readable weights file"):
+        load_model("dslr", truncated)
+    other = tmp_path / "other.pt"
+    torch.save({"models": {"discriminator": model_state(PairDiscriminator(), "discriminator")}}, other)
+    with pytest.raises(
+        WeightsError, match=r"other\.pt: holds no autoencoder network \(found: discriminator\)"
+    ):
+        load_model("dslr", other)
+    resized = tmp_path / "resized.pt"
+    state = torch.load(good, weights_only=True)
+    state["models"]["autoencoder"]["config"]["base_channels"] = 8
+    torch.save(state, resized)
+    with pytest.raises(
+        WeightsError, match=r"resized\.pt: the autoencoder weights do not fit the architecture"
+    ):
+        load_model("dslr", resized)
+
+
+def test_a_scan_too_small_for_a_range_image_is_named(tmp_path) -> None:
+    path = tmp_path / "w.pt"
+    _weights_file(path, 40)
+    with pytest.raises(RangeImageError, match="scan has 10 points"):
+        reconstruct(_wall_scan("hdl64")[:10], weights=path)
+
+
+def test_cli_errors_are_one_line_and_exit_2(tmp_path, monkeypatch, capsys) -> None:
+    for argv, message in (
+        (
+            ["eval", "--weights-dir", str(tmp_path), "--data", str(tmp_path), "--seq", "05", "--uda-seq", ""],
+            "no such sequence directory",
+        ),
+        (["train", "ae", "--data", str(tmp_path), "--seq", "train00"], "no such sequence directory"),
+    ):
+        monkeypatch.setattr(sys, "argv", ["dslr", *argv])
+        with pytest.raises(SystemExit) as exit_info:
+            main()
+        assert exit_info.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("dslr: error: ") and message in err and "\n" not in err
