@@ -102,7 +102,7 @@ def route_birdseye(
     `cell_m` cell coloured by class, and the `route` (T, 4, 4) world poses drawn as a line."""
     xyz, colours = [], []
     for scan, pose in zip(scans, poses, strict=True):
-        pts = scan.points @ pose[:3, :3].T + pose[:3, 3]
+        pts = np.einsum("ij,kj->ik", scan.points, pose[:3, :3]) + pose[:3, 3]
         xyz.append(pts)
         colours.append(
             class_colours(scan.labels)

@@ -88,42 +88,40 @@ class Lidar:
         Labels come from the hit triangles; intensity = reflectivity x (0.35 + 0.65 |cos incidence|) + noise.
         """
         cfg = self.config
-        world_dirs = self.directions @ pose[:3, :3].T
-        rays = np.empty((len(world_dirs), 6), np.float32)
+        n = len(self.directions)
+        # einsum, not `@`: a threaded BLAS call on a busy machine costs tens of ms here.
+        world_dirs = np.einsum("ij,kj->ik", self.directions, pose[:3, :3]).astype(np.float32)
+        rays = np.empty((n, 6), np.float32)
         rays[:, :3] = pose[:3, 3]
         rays[:, 3:] = world_dirs
-        rays_t = o3d.core.Tensor(rays)
-        hit_static = self._scene.cast_rays(rays_t)
-        t_static = hit_static["t_hit"].numpy()
-        prim_static = hit_static["primitive_ids"].numpy()
-        normal_static = hit_static["primitive_normals"].numpy()
-        n = len(rays)
-        range_noise = rng.normal(0.0, cfg.range_noise_m, n).astype(np.float32)
-        kept = rng.random(n) >= cfg.dropout
-        intensity_noise = rng.normal(0.0, cfg.intensity_noise, n).astype(np.float32)
+        hit = self._scene.cast_rays(o3d.core.Tensor(rays))
+        t = hit["t_hit"].numpy()
+        prim = np.where(np.isfinite(t), hit["primitive_ids"].numpy(), 0)
+        labels = self.static.labels[prim]
+        refl = self.static.reflectivity[prim]
+        normals = hit["primitive_normals"].numpy()
+        range_noise = rng.standard_normal(n, dtype=np.float32) * np.float32(cfg.range_noise_m)
+        kept = rng.random(n, dtype=np.float32) >= cfg.dropout
+        intensity_noise = rng.standard_normal(n, dtype=np.float32) * np.float32(cfg.intensity_noise)
 
-        def finish(t, labels, refl, normals) -> Scan:
-            valid = kept & np.isfinite(t) & (t >= cfg.min_range_m) & (t <= cfg.max_range_m)
+        def finish(t: np.ndarray, labels: np.ndarray, refl: np.ndarray, normals: np.ndarray) -> Scan:
+            valid = np.flatnonzero(kept & (t >= cfg.min_range_m) & (t <= cfg.max_range_m))
             r = t[valid] + range_noise[valid]
             cos = np.abs(np.einsum("ij,ij->i", normals[valid], world_dirs[valid]))
             inten = np.clip(refl[valid] * (0.35 + 0.65 * cos) + intensity_noise[valid], 0.0, 1.0)
             points = (self.directions[valid] * r[:, None]).astype(np.float32)
-            return Scan(
-                points, inten.astype(np.float32), labels[valid].astype(np.uint32), rings=self.rings[valid]
-            )
+            return Scan(points, inten.astype(np.float32), labels[valid], rings=self.rings[valid])
 
-        safe_static = np.where(np.isfinite(t_static), prim_static, 0)
-        static_scan = finish(
-            t_static, self.static.labels[safe_static], self.static.reflectivity[safe_static], normal_static
-        )
+        static_scan = finish(t, labels, refl, normals)
         if movable is None or len(movable.triangles) == 0:
             return static_scan, static_scan
-        hit_mov = _scene(movable).cast_rays(rays_t)
+        hit_mov = _scene(movable).cast_rays(o3d.core.Tensor(rays))
         t_mov = hit_mov["t_hit"].numpy()
-        nearer = t_mov < t_static
-        prim_mov = np.where(nearer, hit_mov["primitive_ids"].numpy(), 0)
-        t = np.where(nearer, t_mov, t_static)
-        labels = np.where(nearer, movable.labels[prim_mov], self.static.labels[safe_static])
-        refl = np.where(nearer, movable.reflectivity[prim_mov], self.static.reflectivity[safe_static])
-        normals = np.where(nearer[:, None], hit_mov["primitive_normals"].numpy(), normal_static)
+        nearer = t_mov < t
+        idx, prim_mov = np.flatnonzero(nearer), hit_mov["primitive_ids"].numpy()[nearer]
+        t, labels, refl, normals = t.copy(), labels.copy(), refl.copy(), normals.copy()
+        t[idx] = t_mov[nearer]
+        labels[idx] = movable.labels[prim_mov]
+        refl[idx] = movable.reflectivity[prim_mov]
+        normals[idx] = hit_mov["primitive_normals"].numpy()[nearer]
         return finish(t, labels, refl, normals), static_scan

@@ -24,6 +24,7 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
+from scipy.spatial.transform import Rotation
 
 from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
@@ -280,7 +281,7 @@ def _speed_profile(
     stops = np.sort(rng.uniform(0.15, 0.85, route.stops)) * cum[-1]
     stop_len = rng.uniform(*route.stop_s, route.stops)
     dt = 1.0 / rate_hz
-    s, v, out, stopped_for, k_stop = 0.0, route.speed_mps * 0.6, [], 0.0, 0
+    s, v, out, stopped_for, k_stop = 0.0, 0.0, [], 0.0, 0
     phase = rng.uniform(0, 2 * np.pi)
     while s < cum[-1]:
         out.append(s)
@@ -299,9 +300,18 @@ def _speed_profile(
     return np.asarray(out)
 
 
-def ego_poses(town: Town, path: np.ndarray, s: np.ndarray, mount_height_m: float) -> np.ndarray:
-    """T_town_sensor (T, 4, 4) at arc lengths s along the lane path: yaw along the path, pitch and roll
-    following the ground under the car, the sensor `mount_height_m` above it."""
+def ego_poses(
+    town: Town,
+    path: np.ndarray,
+    s: np.ndarray,
+    mount_height_m: float,
+    rate_hz: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """T_town_sensor (T, 4, 4) at arc lengths s (m, one per frame at rate_hz) along the lane path: yaw along
+    the path; pitch and roll follow the ground under the car plus the body's response to acceleration
+    (0.4 deg per m/s^2, nose up when speeding up, leaning out of turns) and a small suspension sway (0.15 deg,
+    1 cm at 1-2 Hz); the sensor `mount_height_m` above the ground."""
     cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
     xy = np.c_[np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])]
     tangent = np.gradient(path, axis=0)
@@ -309,23 +319,21 @@ def ego_poses(town: Town, path: np.ndarray, s: np.ndarray, mount_height_m: float
     fwd = np.c_[np.cos(yaw), np.sin(yaw)]
     left = np.c_[-fwd[:, 1], fwd[:, 0]]
     h = town.terrain.base_height
-    pitch = np.arctan((h(xy + 1.5 * fwd) - h(xy - 1.5 * fwd)) / 3.0)
-    roll = np.arctan((h(xy + 0.8 * left) - h(xy - 0.8 * left)) / 1.6)
+    t = np.arange(len(s)) / rate_hz
+    dt = 1.0 / rate_hz
+    v = np.gradient(s, dt) if len(s) > 1 else np.zeros(len(s))
+    accel = np.gradient(v, dt) if len(s) > 1 else np.zeros(len(s))
+    lateral = v * (np.gradient(yaw, dt) if len(s) > 1 else np.zeros(len(s)))
+    freq = rng.uniform(1.0, 2.0, 3)
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    sway = np.deg2rad(0.15) * np.sin(2 * np.pi * freq[:2, None] * t[None, :] + phase[:2, None])
+    pitch = np.arctan((h(xy + 1.5 * fwd) - h(xy - 1.5 * fwd)) / 3.0) + np.deg2rad(0.4) * accel + sway[0]
+    roll = np.arctan((h(xy + 0.8 * left) - h(xy - 0.8 * left)) / 1.6) + np.deg2rad(0.4) * lateral + sway[1]
+    bounce = 0.01 * np.sin(2 * np.pi * freq[2] * t + phase[2])
     poses = np.tile(np.eye(4), (len(s), 1, 1))
-    for k in range(len(s)):
-        cy, sy, cp, sp, cr, sr = (
-            np.cos(yaw[k]),
-            np.sin(yaw[k]),
-            np.cos(-pitch[k]),
-            np.sin(-pitch[k]),
-            np.cos(roll[k]),
-            np.sin(roll[k]),
-        )
-        rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-        ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-        rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-        poses[k, :3, :3] = rz @ ry @ rx
-        poses[k, :3, 3] = np.r_[xy[k], h(xy[k : k + 1])[0]] + poses[k, :3, :3] @ [0.0, 0.0, mount_height_m]
+    poses[:, :3, :3] = Rotation.from_euler("ZYX", np.c_[yaw, -pitch, roll]).as_matrix()
+    up = poses[:, :3, 2] * mount_height_m
+    poses[:, :3, 3] = np.c_[xy, h(xy) + bounce] + up
     return poses
 
 
@@ -374,7 +382,9 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     s = _speed_profile(lane, config.route, rate, np.random.default_rng([config.seed, 2]))
     if config.frames is not None:
         s = s[: config.frames]
-    poses = ego_poses(town, lane, s, config.sensor.mount_height_m)
+    poses = ego_poses(
+        town, lane, s, config.sensor.mount_height_m, rate, np.random.default_rng([config.seed, 7])
+    )
     town_from_world = poses[0].copy()
     world_from_town = np.linalg.inv(town_from_world)
     times = np.arange(len(s)) / rate
@@ -398,7 +408,7 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         s_static = _speed_profile(static_lane, route, rate, rng)
         if config.frames is not None:
             s_static = s_static[: config.frames]
-        static_poses = ego_poses(town, static_lane, s_static, config.sensor.mount_height_m)
+        static_poses = ego_poses(town, static_lane, s_static, config.sensor.mount_height_m, rate, rng)
     total = len(s) + (0 if static_poses is None else len(static_poses))
     done = 0
     meta_extra = {"static_run": static_run_id(config.seq) if config.static_run else None}

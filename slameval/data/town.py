@@ -21,7 +21,7 @@ from scipy.spatial import cKDTree
 CAR, TRUCK, PERSON = 10, 18, 30
 MOVING_CAR, MOVING_TRUCK, MOVING_PERSON = 252, 258, 254
 ROAD, SIDEWALK, BUILDING, FENCE = 40, 48, 50, 51
-VEGETATION, TRUNK, TERRAIN, POLE, TRAFFIC_SIGN = 70, 71, 72, 80, 81
+VEGETATION, TRUNK, TERRAIN, POLE, TRAFFIC_SIGN, OTHER_OBJECT = 70, 71, 72, 80, 81, 99
 
 
 class TownStyle(BaseModel):
@@ -41,13 +41,15 @@ class TownStyle(BaseModel):
     building_yaw_jitter_deg: float = 6.0
     building_reflectivity: tuple[float, float] = (0.25, 0.6)
     interior_buildings: int = 60
+    facade_recess_prob: float = 0.5
     empty_lot_prob: float = 0.15
     l_shape_prob: float = 0.3
     fence_prob: float = 0.5
     street_tree_prob: float = 0.6
     tree_spacing_m: tuple[float, float] = (7.0, 16.0)
     park_trees: int = 150
-    pole_spacing_m: tuple[float, float] = (18.0, 35.0)
+    pole_spacing_m: tuple[float, float] = (12.0, 25.0)
+    clutter_spacing_m: tuple[float, float] = (6.0, 18.0)
     sign_prob: float = 0.3
     parked_side_prob: float = 0.55
     parked_gap_m: tuple[float, float] = (0.8, 9.0)
@@ -200,8 +202,12 @@ def _cylinder(
     return _part(verts, tris, label, refl)
 
 
-def _ellipsoid(center: np.ndarray, radii: tuple[float, float, float], label: int, refl: float) -> Mesh:
-    return _part(_SPHERE_VERTS * np.asarray(radii) + center, _SPHERE_TRIS, label, refl)
+def _ellipsoid(
+    center: np.ndarray, radii: tuple[float, float, float], label: int, refl: float, rng: np.random.Generator
+) -> Mesh:
+    """An ellipsoid with a bumpy surface (each vertex's radius scaled by 0.75-1.25), for foliage."""
+    bumps = rng.uniform(0.75, 1.25, (len(_SPHERE_VERTS), 1))
+    return _part(_SPHERE_VERTS * bumps * np.asarray(radii) + center, _SPHERE_TRIS, label, refl)
 
 
 @dataclass(frozen=True)
@@ -219,8 +225,10 @@ class Terrain:
         """Street-level height (N,) at points xy (N, 2)."""
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         kx, ky = 2 * np.pi / self.wavelengths_m
-        return xy @ self.slope + self.relief_m * np.sin(kx * xy[:, 0] + self.phases[0]) * np.sin(
-            ky * xy[:, 1] + self.phases[1]
+        return (
+            xy[:, 0] * self.slope[0]
+            + xy[:, 1] * self.slope[1]
+            + self.relief_m * np.sin(kx * xy[:, 0] + self.phases[0]) * np.sin(ky * xy[:, 1] + self.phases[1])
         )
 
     def undulation(self, xy: np.ndarray) -> np.ndarray:
@@ -376,7 +384,7 @@ class _Occupancy:
         gx, gy = np.meshgrid(np.arange(i0[0], i1[0]), np.arange(i0[1], i1[1]), indexing="ij")
         rel = np.c_[gx.ravel(), gy.ravel()] + self.lo - center
         c, s = np.cos(yaw), np.sin(yaw)
-        u, v = rel @ np.array([c, s]), rel @ np.array([-s, c])
+        u, v = rel[:, 0] * c + rel[:, 1] * s, rel[:, 1] * c - rel[:, 0] * s
         inside = (np.abs(u) <= half[0]) & (np.abs(v) <= half[1])
         return gx.ravel()[inside], gy.ravel()[inside]
 
@@ -438,8 +446,10 @@ def _ground_mesh(
     hi: np.ndarray,
     rng: np.random.Generator,
 ) -> Mesh:
-    """The ground as a regular grid: road, then a 0.15 m curb up to the sidewalk, then undulating terrain."""
-    cell = style.ground_cell_m
+    """The ground as a regular grid: road, then a 0.15 m curb up to the sidewalk, then undulating terrain.
+
+    Terrain more than 3 m beyond the sidewalks is meshed 3x coarser (fewer triangles, faster ray casts)."""
+    cell, block = style.ground_cell_m, 3
     gx = np.arange(lo[0], hi[0] + cell, cell)
     gy = np.arange(lo[1], hi[1] + cell, cell)
     xx, yy = np.meshgrid(gx, gy, indexing="ij")
@@ -448,10 +458,27 @@ def _ground_mesh(
     half, side = style.road_half_width_m, style.sidewalk_width_m
     off_street = np.clip((d - half - side) / 6.0, 0.0, 1.0)
     z = terrain.base_height(xy) + 0.15 * (d > half) + off_street * terrain.undulation(xy)
+    z += rng.normal(0.0, 0.01, len(z))  # surface roughness
     verts = np.c_[xy, z]
-    n1 = len(gy)
-    i = (np.arange(len(gx) - 1)[:, None] * n1 + np.arange(n1 - 1)[None, :]).ravel()
-    tris = np.r_[np.c_[i, i + n1, i + 1], np.c_[i + 1, i + n1, i + n1 + 1]].astype(np.uint32)
+    n0, n1 = len(gx), len(gy)
+    far_v = (d > half + side + 3.0).reshape(n0, n1)
+    nb0, nb1 = (n0 - 1) // block, (n1 - 1) // block
+    far_block = np.ones((nb0, nb1), bool)
+    for a in range(block + 1):
+        for b in range(block + 1):
+            far_block &= far_v[a : a + nb0 * block : block, b : b + nb1 * block : block]
+    ci, cj = np.meshgrid(np.arange(n0 - 1), np.arange(n1 - 1), indexing="ij")
+    bi, bj = ci // block, cj // block
+    in_far = (bi < nb0) & (bj < nb1)
+    in_far[in_far] = far_block[bi[in_far], bj[in_far]]
+    i = (ci * n1 + cj)[~in_far]
+    k = (np.argwhere(far_block) * block) @ np.array([n1, 1])
+    tris = np.r_[
+        np.c_[i, i + n1, i + 1],
+        np.c_[i + 1, i + n1, i + n1 + 1],
+        np.c_[k, k + block * n1, k + block],
+        np.c_[k + block, k + block * n1, k + block * (n1 + 1)],
+    ].astype(np.uint32)
     dc, _ = streets.query(verts[tris].mean(axis=1)[:, :2])
     labels = np.where(dc < half, ROAD, np.where(dc < half + side, SIDEWALK, TERRAIN)).astype(np.uint32)
     base_refl = np.select([labels == ROAD, labels == SIDEWALK], [0.12, 0.3], 0.22)
@@ -485,13 +512,23 @@ def _buildings(
     curb = style.road_half_width_m + style.sidewalk_width_m
     clear = curb + 4.0
 
-    def building(center: np.ndarray, yaw: float, w: float, dep: float) -> bool:
+    def building(center: np.ndarray, yaw: float, w: float, dep: float, front: float = 1.0) -> bool:
+        """A building whose front (towards local -front * y) is articulated: bays 3-8 m wide, some
+        recessed up to 1.5 m, of slightly different heights."""
         if not occ.claim(center, (w / 2 + 0.25, dep / 2 + 0.25), yaw):
             return False
         h = rng.uniform(*style.building_height_m)
         z0 = float(terrain.base_height(center)[0]) - 1.0
         refl = rng.uniform(*style.building_reflectivity)
-        parts.append(_box(np.r_[center, z0], (w, dep, h + 1.0), yaw, BUILDING, refl))
+        rot = _rot_z(yaw)[:2, :2]
+        u = -w / 2
+        while u < w / 2 - 0.5:
+            bay = min(rng.uniform(3.0, 8.0), w / 2 - u)
+            recess = rng.uniform(0.3, 1.5) if rng.random() < style.facade_recess_prob else 0.0
+            bay_h = h * rng.uniform(0.85, 1.15) if rng.random() < 0.5 else h
+            bay_c = center + rot @ np.array([u + bay / 2, front * recess / 2])
+            parts.append(_box(np.r_[bay_c, z0], (bay, dep - recess, bay_h + 1.0), yaw, BUILDING, refl))
+            u += bay
         footprints.append(box_vertices(np.r_[center, 0.0], (w, dep, 1.0), yaw)[:4, :2][[0, 1, 3, 2]])
         if rng.random() < style.l_shape_prob:
             # A wing: a lower or taller box overlapping one corner (an L-shaped footprint).
@@ -538,7 +575,7 @@ def _buildings(
                     # Shrink the building until it fits the lot (deep blocks meet the other side's houses).
                     for shrink_w, shrink_d in ((1.0, 1.0), (1.0, 0.6), (0.7, 0.45)):
                         center = p + side * n * (curb + setback + shrink_d * dep / 2)
-                        if building(center, yaw, shrink_w * w_lot, shrink_d * dep):
+                        if building(center, yaw, shrink_w * w_lot, shrink_d * dep, side):
                             break
                 s += w_lot + rng.uniform(*style.building_gap_m)
     placed = 0
@@ -564,14 +601,38 @@ def _tree(base: np.ndarray, rng: np.random.Generator) -> list[Mesh]:
             (crown, crown * rng.uniform(0.8, 1.2), crown * rng.uniform(0.7, 1.1)),
             VEGETATION,
             rng.uniform(0.35, 0.6),
+            rng,
         ),
     ]
+
+
+def _clutter(
+    poly: np.ndarray, s: float, side: float, style: TownStyle, terrain: Terrain, rng: np.random.Generator
+) -> Mesh:
+    """One piece of sidewalk clutter at arc length s: a bin, a bench, a bollard or a utility box."""
+    p, t, n = _at(poly, s)
+    kind = rng.choice(["bin", "bench", "bollard", "box"])
+    offset = style.road_half_width_m + (
+        rng.uniform(0.3, 0.8) if kind == "bollard" else style.sidewalk_width_m - rng.uniform(0.4, 0.9)
+    )
+    xy = p + side * n * offset
+    base = np.r_[xy, terrain.base_height(xy)[0] + 0.1]
+    yaw = float(np.arctan2(t[1], t[0])) + rng.normal(0, 0.1)
+    if kind == "bollard":
+        return _cylinder(base, rng.uniform(0.06, 0.12), rng.uniform(0.7, 1.1), POLE, rng.uniform(0.4, 0.8))
+    size = {
+        "bin": (rng.uniform(0.5, 0.8), rng.uniform(0.5, 0.8), rng.uniform(0.9, 1.2)),
+        "bench": (rng.uniform(1.5, 2.2), rng.uniform(0.45, 0.6), rng.uniform(0.45, 0.9)),
+        "box": (rng.uniform(0.6, 1.4), rng.uniform(0.4, 0.7), rng.uniform(1.0, 1.6)),
+    }[kind]
+    return _box(base, size, yaw, OTHER_OBJECT, rng.uniform(0.2, 0.7))
 
 
 def _street_furniture(
     style: TownStyle, terrain: Terrain, roads: list[np.ndarray], occ: _Occupancy, rng: np.random.Generator
 ) -> list[Mesh]:
-    """Poles (some with a sign) at the curb and street trees at the outer sidewalk edge."""
+    """Poles (some with a sign) and bollards at the curb, bins, benches and utility boxes on the sidewalk,
+    street trees at its outer edge."""
     parts: list[Mesh] = []
     half, side_w = style.road_half_width_m, style.sidewalk_width_m
     clear = half + side_w + 2.0
@@ -598,6 +659,10 @@ def _street_furniture(
                         )
                     )
                 s += rng.uniform(*style.pole_spacing_m)
+            s = clear + rng.uniform(0, 8)
+            while s < length - clear:
+                parts.append(_clutter(poly, s, side, style, terrain, rng))
+                s += rng.uniform(*style.clutter_spacing_m)
             if rng.random() < style.street_tree_prob:
                 s = clear + rng.uniform(0, 5)
                 while s < length - clear:
@@ -622,7 +687,9 @@ def _park_trees(
         if rng.random() < 0.3:
             r = rng.uniform(0.6, 1.4)
             parts.append(
-                _ellipsoid(np.r_[xy, z + 0.5 * r], (r * 1.3, r, r * 0.8), VEGETATION, rng.uniform(0.35, 0.6))
+                _ellipsoid(
+                    np.r_[xy, z + 0.5 * r], (r * 1.3, r, r * 0.8), VEGETATION, rng.uniform(0.35, 0.6), rng
+                )
             )
         else:
             parts += _tree(np.r_[xy, z], rng)

@@ -1,0 +1,183 @@
+"""SimTown: the synthetic town, its LiDAR, the built-in sequences and the simulate / render commands."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+from typer.testing import CliRunner
+
+from slameval.cli.app import _register_commands, app
+from slameval.data.dynamism import dynamism, scan_shares
+from slameval.data.kitti import KittiSequence, path_length
+from slameval.data.lidar import lidar_preset
+from slameval.data.scan import MOVABLE_CLASSES, MOVING_CLASSES, instance_id, semantic_class
+from slameval.data.simtown import (
+    BUILTIN_IDS,
+    EVAL_IDS,
+    GENERATOR_VERSION,
+    TRAIN_IDS,
+    UDA_IDS,
+    builtin_config,
+    generate_sequence,
+    static_run_id,
+)
+from slameval.data.sources import open_sequence
+from slameval.errors import InputError
+from slameval.metrics import kitti_segment_errors
+from slameval.slam.odometry import Odometry, OdometryConfig
+
+SHORT = 60  # frames of 05 generated once for the module (about 50 m of driving)
+
+
+@pytest.fixture(scope="module")
+def root05(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    root = tmp_path_factory.mktemp("simtown")
+    generate_sequence(builtin_config("05", frames=SHORT), root)
+    return root
+
+
+def test_catalogue_roles_and_disjoint_seeds() -> None:
+    assert EVAL_IDS == tuple(f"{k:02d}" for k in range(11))
+    configs = [builtin_config(s) for s in BUILTIN_IDS]
+    assert len({c.seed for c in configs}) == len(configs)
+    assert {c.role for c in configs if c.seq in TRAIN_IDS} == {"train"}
+    assert {c.role for c in configs if c.seq in UDA_IDS} == {"uda"}
+    loops = {c.seq for c in configs if c.role == "eval" and c.route.kind == "loop"}
+    assert loops == {"00", "02", "05", "06", "07", "09"}
+    assert all(c.route.laps > 1.0 for c in configs if c.route.kind == "loop")  # every loop revisits
+    uda = builtin_config("uda00")
+    assert uda.sensor.range_noise_m > builtin_config("05").sensor.range_noise_m
+    assert uda.style != builtin_config("05").style
+    assert builtin_config("5").seq == "05"
+    with pytest.raises(InputError, match="not a built-in SimTown sequence.*00, 01"):
+        builtin_config("99")
+
+
+def test_presets() -> None:
+    hdl = lidar_preset("hdl64")
+    assert len(hdl.elevations_deg) == 64 and hdl.azimuth_steps == 1024 and hdl.max_range_m == 120
+    assert hdl.elevations_deg[0] == pytest.approx(2.0) and hdl.elevations_deg[-1] == pytest.approx(-24.8)
+    vlp = lidar_preset("vlp16")
+    assert len(vlp.elevations_deg) == 16 and max(vlp.elevations_deg) == 15 and min(vlp.elevations_deg) == -15
+
+
+def test_scans_labels_and_static_counterpart(root05: Path) -> None:
+    seq = KittiSequence(root05, "05")
+    assert len(seq) == SHORT
+    meta = seq.metadata
+    assert meta["generator"] == "simtown" and meta["generator_version"] == GENERATOR_VERSION
+    assert meta["role"] == "eval" and meta["seq"] == "05"
+    assert meta["sensor"]["elevations_deg"] == lidar_preset("hdl64").elevations_deg
+    assert meta["config"]["seed"] == builtin_config("05").seed
+    np.testing.assert_allclose(seq.poses[0], np.eye(4), atol=1e-9)
+    assert np.allclose(np.diff(seq.times), 0.1)
+    static = seq.static()
+    scan, still = seq[30], static[30]
+    assert 50_000 < len(scan) <= 64 * 1024 and 50_000 < len(still) <= 64 * 1024
+    r = np.linalg.norm(scan.points, axis=1)
+    assert r.min() >= 0.9 and r.max() <= 120.2
+    # Every point lies on one of the 64 beams (Gaussian range noise only moves it along the ray).
+    elevation = np.degrees(np.arctan2(scan.points[:, 2], np.hypot(scan.points[:, 0], scan.points[:, 1])))
+    beams = np.asarray(meta["sensor"]["elevations_deg"])
+    assert np.abs(elevation[:, None] - beams[None, :]).min(axis=1).max() < 0.01
+    cls = semantic_class(scan.labels)
+    assert {40, 48, 50, 72}.issubset(set(np.unique(cls)))
+    movable = np.isin(cls, list(MOVABLE_CLASSES | MOVING_CLASSES))
+    assert movable.any() and np.isin(cls, list(MOVING_CLASSES)).any()
+    assert (instance_id(scan.labels)[movable] > 0).all() and (instance_id(scan.labels)[~movable] == 0).all()
+    assert not np.isin(semantic_class(still.labels), list(MOVABLE_CLASSES | MOVING_CLASSES)).any()
+    assert 0.0 <= scan.intensity.min() and scan.intensity.max() <= 1.0 and scan.intensity.std() > 0.05
+    # Rays that miss every movable object give the same point in the scan and its static counterpart.
+    still_points = {p.tobytes() for p in still.points}
+    same = np.mean([p.tobytes() in still_points for p in scan.points[~movable]])
+    assert same > 0.97
+
+
+def test_same_id_same_bytes_and_static_run(tmp_path: Path) -> None:
+    config = builtin_config("05", frames=3, static_run=True)
+    generate_sequence(config, tmp_path / "a")
+    generate_sequence(config, tmp_path / "b")
+    files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    assert any(f.suffix == ".bin" for f in files) and any(f.suffix == ".label" for f in files)
+    for f in files:
+        assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
+    run = KittiSequence(tmp_path / "a", static_run_id("05"))
+    dyn = KittiSequence(tmp_path / "a", "05")
+    assert run.metadata["static_run_of"] == "05" and dyn.metadata["static_run"] == "05_static"
+    assert not np.isin(semantic_class(run[1].labels), list(MOVABLE_CLASSES | MOVING_CLASSES)).any()
+    offset = np.linalg.norm(run.poses[:, :3, 3] - dyn.poses[:, :3, 3], axis=1)
+    assert 0.0 < offset.max() < 1.5  # the same route, poses slightly different
+
+
+def test_static_scans_odometry_does_not_drift(root05: Path) -> None:
+    """The world is not degenerate: KISS-ICP on the static scans follows the ground truth (the full 05
+    gives well under 1 %; here about 50 m, so a looser bound)."""
+    seq = KittiSequence(root05, "05")
+    odometry = Odometry(OdometryConfig(max_range=120.0))
+    est = np.stack([odometry.register(scan.points)[0] for scan in seq.static()])
+    gt = seq.poses
+    length = path_length(gt)
+    assert length > 30.0
+    final = np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3])
+    assert final / length < 0.03
+    assert kitti_segment_errors(gt, est) == (None, None)  # segments need 100 m
+
+
+def test_dynamism_shares() -> None:
+    labels = np.array([40] * 90 + [10] * 6 + [252 | (3 << 16)] * 3 + [254], dtype=np.uint32)
+    assert scan_shares(labels) == pytest.approx((90.0, 6.0, 4.0))
+    d = dynamism([labels, np.full(10, 50, np.uint32)])
+    assert (d.static_pct, d.stationary_dynamic_pct, d.moving_dynamic_pct) == pytest.approx((95.0, 3.0, 2.0))
+
+
+def test_open_sequence_sources(root05: Path, tmp_path: Path) -> None:
+    assert len(open_sequence("05", root05)) == SHORT  # exists: opened, not regenerated
+    with pytest.raises(InputError, match="not a built-in SimTown id.*train00"):
+        open_sequence("42", root05)
+    kitti_root = tmp_path / "kitti"
+    (kitti_root / "sequences" / "00" / "velodyne").mkdir(parents=True)
+    with pytest.raises(InputError, match=f"no sequence 05 under {kitti_root}"):
+        open_sequence("05", kitti_root)
+    assert not (kitti_root / "sequences" / "05").exists()
+
+
+def test_interrupted_generation_leaves_no_sequence(tmp_path: Path) -> None:
+    def interrupt(done: int, total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        generate_sequence(builtin_config("05", frames=4), tmp_path, interrupt)
+    assert not (tmp_path / "sequences" / "05").exists()
+    assert not (tmp_path / "poses" / "05.txt").exists()
+
+
+def test_cli_simulate_stats_and_render(root05: Path, tmp_path: Path) -> None:
+    _register_commands()
+    runner = CliRunner()
+    result = runner.invoke(app, ["simulate", "--seq", "05", "--data", str(root05), "--stats"])
+    assert result.exit_code == 0, result.output
+    assert "exists" in result.output and "S%" in result.output and "05" in result.output
+    out = tmp_path / "pics"
+    result = runner.invoke(app, ["render", "--seq", "05", "--data", str(root05), "--frame", "5", "--out",
+                                 str(out), "--every", "20"])
+    assert result.exit_code == 0, result.output
+    for name in ("05_scan000005.png", "05_route.png"):
+        with Image.open(out / name) as img:
+            assert img.format == "PNG" and img.size[0] > 500
+    assert not list(out.glob(".*partial*"))
+
+
+def test_cli_bad_id_exits_2(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "slameval", "simulate", "--seq", "77", "--data", str(tmp_path)],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "not a built-in SimTown sequence" in proc.stderr
+    assert "Traceback" not in proc.stderr
