@@ -38,7 +38,7 @@ def compare(
         typer.Option(
             "--preproc",
             help=f"Preprocessors, one or several, or '{ALL}' (every one of: "
-            f"{', '.join(preprocessor_names())}; those that need labels are skipped for unlabelled sequences).",
+            f"{', '.join(preprocessor_names())}; those needing labels are skipped for unlabelled sequences).",
         ),
     ] = [ALL],  # noqa: B006
     data: DataOption = None,
