@@ -17,7 +17,7 @@ from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.kitti import KittiSequence, sequence_dir
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config, static_run_id
-from slameval.data.sources import foreign_sequences, generate_with_progress, open_sequence
+from slameval.data.sources import foreign_sequences, generate_with_progress, is_current_simtown, open_sequence
 from slameval.errors import InputError
 
 
@@ -95,12 +95,14 @@ def simulate(
                 "give another --data folder"
             )
         wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
-        if force or not all(sequence_dir(root, w).is_dir() for w in wanted):
+        if force or not all(is_current_simtown(root, w) for w in wanted):
             written = generate_with_progress(config, root)
             for w in written:
                 console.print(f"wrote {sequence_dir(root, w)} ({len(KittiSequence(root, w))} scans)")
         else:
-            console.print(f"{sequence_dir(root, config.seq)} exists (--force regenerates it)")
+            console.print(
+                f"{sequence_dir(root, config.seq)} exists, same generator version (--force regenerates)"
+            )
         if stats:
             rows[config.seq] = sequence_dynamism(KittiSequence(root, config.seq))
     if stats:

@@ -34,6 +34,7 @@ CLASS_COLOURS: dict[int, tuple[str, tuple[int, int, int]]] = {
     72: ("terrain", (150, 240, 80)),
     80: ("pole", (255, 240, 150)),
     81: ("traffic-sign", (255, 0, 0)),
+    99: ("other-object", (255, 255, 50)),
     252: ("moving-car", (245, 150, 100)),
     254: ("moving-person", (200, 40, 255)),
     258: ("moving-truck", (180, 30, 80)),

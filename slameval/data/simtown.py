@@ -33,7 +33,7 @@ from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_t
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
-GENERATOR_VERSION = "1"
+GENERATOR_VERSION = "2"
 
 # KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
 KITTI_TR = np.array(
@@ -60,7 +60,7 @@ class RouteConfig(BaseModel):
     moves: str = "xyxy"
     speed_mps: float = 8.0
     lateral_accel_mps2: float = 3.0
-    accel_mps2: float = 2.0
+    accel_mps2: float = 2.5
     stops: int = 1
     stop_s: tuple[float, float] = (2.0, 5.0)
 
@@ -126,46 +126,48 @@ _NOISY_HDL64 = lidar_preset("hdl64").model_copy(
 )
 
 _EVAL: dict[str, dict] = {
-    "00": dict(style=_CITY, traffic=_MEDIUM, route=RouteConfig(blocks=(1, 1), laps=1.35, speed_mps=10.0)),
+    "00": dict(style=_CITY, traffic=_MEDIUM, route=RouteConfig(blocks=(1, 1), laps=1.25, speed_mps=10.0)),
     "01": dict(
         style=_ARTERIAL,
         traffic=TrafficConfig(cars=35, pedestrians=4, car_speed_mps=(9.0, 16.0)),
         route=RouteConfig(kind="open", start=(0, 2), moves="xxxx", speed_mps=14.0, stops=0),
     ),
     "02": dict(
-        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(1, 0), blocks=(1, 2), laps=1.1, speed_mps=11.0)
+        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(1, 0), blocks=(1, 1), laps=1.3, speed_mps=11.0)
     ),
     "03": dict(
         style=_SUBURB,
         traffic=_LIGHT,
-        route=RouteConfig(kind="open", start=(0, 0), moves="xyxy", speed_mps=8.0),
+        route=RouteConfig(kind="open", start=(0, 0), moves="xyx", speed_mps=8.0),
     ),
     "04": dict(
         style=_CITY,
         traffic=TrafficConfig(cars=30, pedestrians=20),
         route=RouteConfig(kind="open", start=(0, 1), moves="xxx", speed_mps=10.0, stops=0),
     ),
-    "05": dict(style=_DENSE, traffic=_HEAVY, route=RouteConfig(blocks=(2, 1), laps=1.15, speed_mps=11.0)),
+    "05": dict(style=_DENSE, traffic=_HEAVY, route=RouteConfig(blocks=(2, 1), laps=1.08, speed_mps=12.0)),
     "06": dict(
-        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(2, 1), blocks=(1, 1), laps=1.3, speed_mps=10.0)
+        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(2, 1), blocks=(1, 1), laps=1.2, speed_mps=10.0)
     ),
     "07": dict(
         style=_DENSE,
         traffic=TrafficConfig(cars=12, pedestrians=30),
-        route=RouteConfig(start=(1, 2), blocks=(1, 1), laps=1.3, speed_mps=9.0, stops=1),
+        route=RouteConfig(start=(1, 2), blocks=(1, 1), laps=1.2, speed_mps=9.0, stops=1),
     ),
     "08": dict(
         style=_CITY,
         traffic=_MEDIUM,
-        route=RouteConfig(kind="open", start=(0, 0), moves="xyxyx", speed_mps=10.0),
+        route=RouteConfig(kind="open", start=(0, 0), moves="xyxy", speed_mps=10.0),
     ),
     "09": dict(
-        style=_CITY, traffic=_MEDIUM, route=RouteConfig(start=(2, 0), blocks=(1, 2), laps=1.1, speed_mps=11.0)
+        style=_CITY,
+        traffic=_MEDIUM,
+        route=RouteConfig(start=(2, 0), blocks=(1, 2), laps=1.05, speed_mps=12.0),
     ),
     "10": dict(
         style=_SUBURB,
         traffic=_LIGHT,
-        route=RouteConfig(kind="open", start=(1, 0), moves="yxyx", speed_mps=9.0),
+        route=RouteConfig(kind="open", start=(1, 0), moves="yxy", speed_mps=9.0),
     ),
 }
 _TRAIN_STYLES = (_CITY, _DENSE, _CITY, _ARTERIAL, _DENSE)
@@ -256,7 +258,7 @@ def route_centreline(town: Town, route: RouteConfig) -> np.ndarray:
     path = np.concatenate(
         [town.road_between(p, q)[:-1] for p, q in hops] + ([] if closed else [town.nodes[nodes[-1:]]])
     )
-    path = smooth_path(path, closed=closed)
+    path = smooth_path(path, closed=closed, sigma_m=5.0)
     if closed:
         # Start halfway along the first block side, then unroll `laps` times round.
         start = len(path) // (2 * (route.blocks[0] + route.blocks[1]))

@@ -5,12 +5,34 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from slameval.data.kitti import METADATA_FILE, KittiSequence, normalize_sequence_id, sequence_dir
 from slameval.data.location import data_root
-from slameval.data.simtown import BUILTIN_IDS, GENERATOR, SimTownConfig, builtin_config, generate_sequence
+from slameval.data.simtown import (
+    BUILTIN_IDS,
+    GENERATOR,
+    GENERATOR_VERSION,
+    SimTownConfig,
+    builtin_config,
+    generate_sequence,
+)
 from slameval.errors import InputError
+
+
+def _generator_of(seq_dir: Path) -> tuple[str | None, str | None]:
+    """(generator, generator_version) from a sequence folder's metadata.json, (None, None) if it has none."""
+    try:
+        meta = json.loads((seq_dir / METADATA_FILE).read_text())
+        return meta.get("generator"), meta.get("generator_version")
+    except (OSError, ValueError, AttributeError):
+        return None, None
+
+
+def is_current_simtown(root: Path, seq: str) -> bool:
+    """Whether sequence `seq` under root exists and was written by this version of the SimTown generator."""
+    return _generator_of(sequence_dir(root, seq)) == (GENERATOR, GENERATOR_VERSION)
 
 
 def foreign_sequences(root: Path) -> list[str]:
@@ -20,11 +42,7 @@ def foreign_sequences(root: Path) -> list[str]:
         return []
     foreign = []
     for seq_dir in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        try:
-            generator = json.loads((seq_dir / METADATA_FILE).read_text()).get("generator")
-        except (OSError, ValueError, AttributeError):
-            generator = None
-        if generator != GENERATOR:
+        if _generator_of(seq_dir)[0] != GENERATOR:
             foreign.append(seq_dir.name)
     return foreign
 
@@ -38,7 +56,7 @@ def generate_with_progress(config: SimTownConfig, root: Path) -> list[str]:
         TextColumn("scans"),
         TimeRemainingColumn(),
     )
-    with Progress(*columns, transient=True) as bar:
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(config.seq, total=None)
         return generate_sequence(
             config, root, lambda done, total: bar.update(task, completed=done, total=total)
@@ -46,14 +64,18 @@ def generate_with_progress(config: SimTownConfig, root: Path) -> list[str]:
 
 
 def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
-    """The sequence `seq` under the data root (data_root(data)). A missing built-in SimTown id is generated
-    there first (with a progress bar), unless the root holds sequences SimTown did not write (a real KITTI
-    root: then InputError). The static run "<id>_static" of a built-in id is generated with its sequence."""
+    """The sequence `seq` under the data root (data_root(data)). A built-in SimTown id that is missing, or
+    was written by another generator version, is generated there first (with a progress bar), unless the
+    root holds sequences SimTown did not write (a real KITTI root: then InputError). The static run
+    "<id>_static" of a built-in id is generated with its sequence."""
     root = data_root(data)
     sid = normalize_sequence_id(seq)
-    if sequence_dir(root, sid).is_dir():
-        return KittiSequence(root, sid)
     base = sid.removesuffix("_static")
+    seq_dir = sequence_dir(root, sid)
+    if seq_dir.is_dir():
+        generator, version = _generator_of(seq_dir)
+        if base not in BUILTIN_IDS or generator != GENERATOR or version == GENERATOR_VERSION:
+            return KittiSequence(root, sid)
     if base not in BUILTIN_IDS:
         raise InputError(
             f"no sequence {sid} under {root}, and {sid!r} is not a built-in SimTown id "
