@@ -33,7 +33,7 @@ from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_t
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
-GENERATOR_VERSION = "2"
+GENERATOR_VERSION = "3"
 
 # KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
 KITTI_TR = np.array(
@@ -118,9 +118,9 @@ _SUBURB = TownStyle(
     relief_m=3.0,
     roughness_m=0.2,
 )
-_HEAVY = TrafficConfig(cars=80, pedestrians=160)
-_MEDIUM = TrafficConfig(cars=40, pedestrians=70)
-_LIGHT = TrafficConfig(cars=15, pedestrians=20)
+_HEAVY = TrafficConfig(cars=80, pedestrians=160, focus=0.75)
+_MEDIUM = TrafficConfig(cars=40, pedestrians=70, focus=0.3)
+_LIGHT = TrafficConfig(cars=15, pedestrians=20, focus=0.2)
 _NOISY_HDL64 = lidar_preset("hdl64").model_copy(
     update={"range_noise_m": 0.04, "dropout": 0.05, "intensity_noise": 0.06}
 )
@@ -231,8 +231,8 @@ def builtin_config(
 # --- the ego drive ----------------------------------------------------------------------------------------
 
 
-def route_centreline(town: Town, route: RouteConfig) -> np.ndarray:
-    """The road centreline (K, 2) m the ego follows, corners rounded, laps unrolled, 1 m apart."""
+def route_nodes(town: Town, route: RouteConfig) -> list[int]:
+    """The town nodes the ego route passes, in order (a loop's first node is not repeated at its end)."""
     c0, r0 = route.start
     if route.kind == "loop":
         a, b = route.blocks
@@ -248,9 +248,14 @@ def route_centreline(town: Town, route: RouteConfig) -> np.ndarray:
             c, r = ring[-1]
             ring.append((c + 1, r) if m == "x" else (c, r + 1))
     try:
-        nodes = [town.node_at(c, r) for c, r in ring]
+        return [town.node_at(c, r) for c, r in ring]
     except IndexError:
         raise ValueError(f"route {route} leaves the town grid {town.style.grid_nodes}") from None
+
+
+def route_centreline(town: Town, route: RouteConfig) -> np.ndarray:
+    """The road centreline (K, 2) m the ego follows, corners rounded, laps unrolled, 1 m apart."""
+    nodes = route_nodes(town, route)
     closed = route.kind == "loop"
     hops = list(
         zip(nodes if closed else nodes[:-1], nodes[1:] + nodes[:1] if closed else nodes[1:], strict=True)
@@ -396,6 +401,7 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         times,
         np.random.default_rng([config.seed, 3]),
         first_instance=len(town.parked.objects) + 1,
+        focus_nodes=route_nodes(town, config.route),
     )
     lidar = Lidar(config.sensor, town.static)
     static_poses = None

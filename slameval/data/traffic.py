@@ -44,6 +44,7 @@ class TrafficConfig(BaseModel):
     walk_speed_mps: tuple[float, float] = (0.8, 1.7)
     standing_fraction: float = 0.25
     pedestrian_stop_prob: float = 0.2
+    focus: float = 0.5  # share of movers whose walk starts at a node of the ego route
 
 
 @dataclass(frozen=True)
@@ -56,9 +57,12 @@ class Movers:
     moving: np.ndarray
 
 
-def random_route(town: Town, rng: np.random.Generator, min_length_m: float) -> np.ndarray:
-    """Centreline (K, 2) m of a random walk over the road graph, no U-turns, at least `min_length_m` long."""
-    a = int(rng.integers(len(town.nodes)))
+def random_route(
+    town: Town, rng: np.random.Generator, min_length_m: float, start: int | None = None
+) -> np.ndarray:
+    """Centreline (K, 2) m of a random walk over the road graph from node `start` (None: a random node),
+    no U-turns, at least `min_length_m` long."""
+    a = int(rng.integers(len(town.nodes))) if start is None else start
     prev = -1
     pieces: list[np.ndarray] = []
     length = 0.0
@@ -107,9 +111,16 @@ def _follow(path: np.ndarray, s: np.ndarray, town: Town, lift_m: float) -> tuple
 
 
 def plan_traffic(
-    town: Town, config: TrafficConfig, times: np.ndarray, rng: np.random.Generator, first_instance: int
+    town: Town,
+    config: TrafficConfig,
+    times: np.ndarray,
+    rng: np.random.Generator,
+    first_instance: int,
+    focus_nodes: list[int],
 ) -> list[Movers]:
-    """Moving cars and pedestrians for the frame times (T,) s; instance ids count up from first_instance."""
+    """Moving cars and pedestrians for the frame times (T,) s; a share config.focus of them start their
+    walks at one of `focus_nodes` (the ego route's), the others anywhere; instance ids count up from
+    first_instance."""
     style = town.style
     groups = []
     for kind in ("car", "person"):
@@ -131,7 +142,9 @@ def plan_traffic(
                     times, rng, config.walk_speed_mps, (5.0, 30.0), config.pedestrian_stop_prob, (2.0, 15.0)
                 )
                 offset, lift = style.road_half_width_m + rng.uniform(0.8, style.sidewalk_width_m - 0.6), 0.15
-            path = lane_offset(smooth_path(random_route(town, rng, s[-1] + 300.0), closed=False), offset)
+            start_node = int(rng.choice(focus_nodes)) if rng.random() < config.focus else None
+            walk = random_route(town, rng, s[-1] + 300.0, start_node)
+            path = lane_offset(smooth_path(walk, closed=False), offset)
             start = rng.uniform(0.0, 150.0)
             positions[:, k], yaws[:, k] = _follow(path, start + s, town, lift)
             moving[:, k] = mov
