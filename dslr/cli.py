@@ -104,8 +104,15 @@ def train(
         DEFAULTS.batch_size
     ),
     lr: Annotated[
-        float, typer.Option("--lr", help="Adam learning rate (paper: 6e-4).")
+        float,
+        typer.Option(
+            "--lr", help="Adam learning rate of the stages trained from scratch (ae, chcp-ae, seg)."
+        ),
     ] = DEFAULTS.optimizer.lr,
+    finetune_lr: Annotated[
+        float,
+        typer.Option("--finetune-lr", help="Adam learning rate of disc, adv, dslr++, uda (paper: 6e-4)."),
+    ] = DEFAULTS.optimizer.finetune_lr,
     alpha: Annotated[
         float, typer.Option("--alpha", help="Weight of the discriminator BCE in the dual losses (paper: 10).")
     ] = DEFAULTS.alpha,
@@ -159,7 +166,7 @@ def train(
             cols=train_images[0].dynamic.shape[3],
             base_channels=base_channels,
         ),
-        optimizer=OptimizerConfig(lr=lr),
+        optimizer=OptimizerConfig(lr=lr, finetune_lr=finetune_lr),
         steps=StageSteps(
             ae=ae_steps,
             disc=disc_steps,
@@ -246,7 +253,7 @@ def eval_command(
     seq: Annotated[
         str,
         typer.Option("--seq", help="Comma-separated held-out evaluation sequences (with velodyne_static)."),
-    ] = "00,05,08",
+    ] = "05,00",
     uda_seq: Annotated[
         str,
         typer.Option("--uda-seq", help="Comma-separated held-out target-domain sequences for the LQI rows."),
@@ -257,8 +264,8 @@ def eval_command(
             "--weights-dir", help="Folder of weights files (a run dir works). Default: the shipped ones."
         ),
     ] = None,
-    frames: FramesOpt = 60,
-    stride: StrideOpt = 5,
+    frames: FramesOpt = 30,
+    stride: StrideOpt = 10,
     cache: CacheOpt = None,
     emd_points: Annotated[
         int, typer.Option("--emd-points", min=16, help="Points per seeded subsample for the EMD.")

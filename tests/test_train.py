@@ -69,7 +69,7 @@ def _tiny_config(**steps: int) -> TrainConfig:
                 **steps,
             }
         ),
-        optimizer=OptimizerConfig(lr=2e-3, beta1=0.5),  # faster than the paper's on this tiny set
+        optimizer=OptimizerConfig(finetune_lr=2e-3, finetune_beta1=0.5),  # faster on this tiny set
         batch_size=16,
         # the BCE weight scaled to these 16 x 64 images: the summed reconstruction loss of a 40 x 512 image
         # has 20 times more cells, so alpha 10 there balances like alpha 0.5-1 here

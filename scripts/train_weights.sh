@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# The one command that trains the shipped DSLR weights (dslr/weights/) from SimTown training sequences only:
+#   1. generates the training and target-domain sequences (first 160 frames each, with their static
+#      counterparts) and the held-out evaluation sequences (whole) with `slameval simulate`, into the data
+#      root ($SLAMEVAL_DATA or the per-user cache); existing sequences are reused;
+#   2. trains every stage into runs/dslr-weights/ in two processes of one torch thread each (measured: on
+#      the shared 2 cores one thread is ~5x faster per step than two): ae -> disc -> adv -> uda, and
+#      chcp-ae -> seg -> lqi -> (once disc is done) dslr++. An interrupted run resumes where it stopped;
+#   3. evaluates on held-out SimTown evaluation sequences and the held-out target sequence (`dslr eval`);
+#   4. copies the weights with their model cards into dslr/weights/ (`dslr export`).
+# Extra arguments go to every `dslr train` call (e.g. --ae-steps 100 for a quick try).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+TRAIN=train00,train01,train02,train03,train04,train05
+TARGET=uda00,uda01
+HELD_OUT_TARGET=uda02
+EVAL=${DSLR_EVAL_SEQ:-05,00}
+RUN=runs/dslr-weights
+COMMON=(--seq "$TRAIN" --uda-seq "$TARGET" --stride 2 --run-dir "$RUN" --no-progress)
+mkdir -p "$RUN"
+start=$(date +%s)
+
+.venv/bin/slameval simulate --seq ${TRAIN//,/ } ${TARGET//,/ } $HELD_OUT_TARGET --frames 160
+.venv/bin/slameval simulate --seq ${EVAL//,/ }
+
+train() { .venv/bin/dslr train "$1" "${COMMON[@]}" "${@:2}"; }
+( train adv "$@" && train uda "$@" ) > "$RUN/chain.log" 2>&1 &
+chain=$!
+( train chcp-ae "$@" && train seg "$@" && train lqi "$@" \
+    && while [ ! -f "$RUN/disc.pt" ]; do sleep 10; done && train dslr++ "$@" ) > "$RUN/side.log" 2>&1 &
+side=$!
+wait "$chain" || { echo "training failed: see $RUN/chain.log" >&2; exit 1; }
+wait "$side" || { echo "training failed: see $RUN/side.log" >&2; exit 1; }
+train all "$@"   # nothing left to train: checks every stage is there
+echo "training wall time: $(( $(date +%s) - start )) s" | tee "$RUN/wall_time.txt"
+
+.venv/bin/dslr eval --seq "$EVAL" --uda-seq "$HELD_OUT_TARGET" --weights-dir "$RUN" --json "$RUN/eval.json"
+.venv/bin/dslr export --run-dir "$RUN" --report "$RUN/eval.json" --command "bash scripts/train_weights.sh $*"
