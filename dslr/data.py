@@ -141,6 +141,7 @@ class SequenceImages:
     dynamic_valid: np.ndarray  # (N, R, C) bool occupied cells of the dynamic scan
     static_valid: np.ndarray  # (N, R, C) bool occupied cells of the static scan
     dynamic_mask: np.ndarray  # (N, R, C) bool dynamic cells
+    version: str = "?"  # the generator and its version in metadata.json
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -170,6 +171,7 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
         raise DataError(f"{seq_dir}: no such sequence directory")
     metadata = read_metadata(seq_dir)
     sensor = config.sensor or sensor_of(metadata)
+    version = f"{metadata.get('generator', '?')} {metadata.get('generator_version', '?')}"
     frames = _frame_list(seq_dir, config)
     cache = None
     if cache_dir is not None:
@@ -185,6 +187,7 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
                     z["dynamic_valid"],
                     z["static_valid"],
                     z["dynamic_mask"],
+                    version,
                 )
     ri = range_config_for(sensor)
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("dynamic", "static", "dv", "sv", "dm")}
@@ -201,7 +204,7 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
         for key, value in zip(out, values, strict=True):
             out[key].append(value)
     images = SequenceImages(
-        seq, sensor, np.array([int(f) for f in frames]), *(np.stack(v) for v in out.values())
+        seq, sensor, np.array([int(f) for f in frames]), *(np.stack(v) for v in out.values()), version
     )
     if cache is not None:
         _save_cache(cache, images)
@@ -267,8 +270,8 @@ class TrainingSet:
             dynamic_mask=torch.from_numpy(np.concatenate([s.dynamic_mask for s in train])).float(),
             target_dynamic=target_images,
             sources={
-                "train": [f"{s.seq} ({len(s)} frames)" for s in train],
-                "target": [f"{t.seq} ({len(t)} frames)" for t in target or []],
+                "train": [f"{s.seq} ({len(s)} frames, {s.version})" for s in train],
+                "target": [f"{t.seq} ({len(t)} frames, {t.version})" for t in target or []],
             },
         )
 
