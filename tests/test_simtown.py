@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from slameval.cli.app import _register_commands, app
 from slameval.data.dynamism import dynamism, scan_shares
 from slameval.data.kitti import KittiSequence, path_length
-from slameval.data.lidar import lidar_preset
+from slameval.data.lidar import Lidar, lidar_preset
 from slameval.data.scan import MOVABLE_CLASSES, MOVING_CLASSES, instance_id, semantic_class
 from slameval.data.simtown import (
     BUILTIN_IDS,
@@ -27,6 +27,7 @@ from slameval.data.simtown import (
     static_run_id,
 )
 from slameval.data.sources import open_sequence
+from slameval.data.town import CAR_TRIANGLES, Mesh, box_vertices
 from slameval.errors import InputError
 from slameval.metrics import kitti_segment_errors
 from slameval.slam.odometry import Odometry, OdometryConfig
@@ -164,8 +165,10 @@ def test_cli_simulate_stats_and_render(root05: Path, tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert "exists" in result.output and "S%" in result.output and "05" in result.output
     out = tmp_path / "pics"
-    result = runner.invoke(app, ["render", "--seq", "05", "--data", str(root05), "--frame", "5", "--out",
-                                 str(out), "--every", "20"])
+    result = runner.invoke(
+        app,
+        ["render", "--seq", "05", "--data", str(root05), "--frame", "5", "--out", str(out), "--every", "20"],
+    )
     assert result.exit_code == 0, result.output
     for name in ("05_scan000005.png", "05_route.png"):
         with Image.open(out / name) as img:
@@ -176,8 +179,61 @@ def test_cli_simulate_stats_and_render(root05: Path, tmp_path: Path) -> None:
 def test_cli_bad_id_exits_2(tmp_path: Path) -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "slameval", "simulate", "--seq", "77", "--data", str(tmp_path)],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "not a built-in SimTown sequence" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def _plane_world() -> tuple[Mesh, Mesh]:
+    """A 400 m ground square (road, reflectivity 0.1), a wall at x = 20 m (building, 0.5) and, as the
+    movable mesh, a 2 m box (car, instance 7, 0.8) at x = 10 m."""
+    ground = Mesh(
+        np.array([[-200, -200, 0], [200, -200, 0], [200, 200, 0], [-200, 200, 0]], np.float32),
+        np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+        np.full(2, 40, np.uint32),
+        np.full(2, 0.1, np.float32),
+    )
+    wall = Mesh(
+        np.array([[20, -50, -1], [20, 50, -1], [20, 50, 30], [20, -50, 30]], np.float32),
+        np.array([[0, 1, 2], [0, 2, 3]], np.uint32),
+        np.full(2, 50, np.uint32),
+        np.full(2, 0.5, np.float32),
+    )
+    car = box_vertices(np.array([10.0, 0.0, 0.0]), (2.0, 2.0, 2.0), 0.0).astype(np.float32)
+    box = Mesh(car, CAR_TRIANGLES[:12], np.full(12, 10 | (7 << 16), np.uint32), np.full(12, 0.8, np.float32))
+    return Mesh.concat([ground, wall]), box
+
+
+def test_lidar_noise_dropout_intensity_and_nearer_hit() -> None:
+    static, movable = _plane_world()
+    pose = np.eye(4)
+    pose[2, 3] = 1.73
+    clean = lidar_preset("hdl64").model_copy(update={"dropout": 0.0})
+    lidar = Lidar(clean, static)
+    dynamic, still = lidar.scan(pose, movable, np.random.default_rng(0))
+    wall = semantic_class(still.labels) == 50
+    # Range noise: N(0, 2 cm) along each ray; on the wall x = 20 m that is about 2 cm in x.
+    assert np.std(still.points[wall, 0] - 20.0) == pytest.approx(0.02, rel=0.2)
+    assert abs(np.mean(still.points[wall, 0] - 20.0)) < 0.003
+    # Intensity: reflectivity x (0.35 + 0.65 |cos incidence|): about 0.5 on the wall seen head-on.
+    head_on = wall & (np.abs(still.points[:, 1]) < 2.0) & (np.abs(still.points[:, 2]) < 1.0)
+    assert np.mean(still.intensity[head_on]) == pytest.approx(0.5, abs=0.02)
+    assert np.mean(still.intensity[semantic_class(still.labels) == 40]) < 0.1
+    # The box hides part of the wall in the dynamic scan; the static counterpart sees the wall there.
+    car = semantic_class(dynamic.labels) == 10
+    assert car.sum() > 200 and (instance_id(dynamic.labels[car]) == 7).all()
+    assert np.all(np.abs(dynamic.points[car, 0] - 10.0) < 1.1)
+    assert wall.sum() - (semantic_class(dynamic.labels) == 50).sum() > 100
+    assert len(dynamic) == len(still)  # every ray returns in both
+    dropped = Lidar(lidar_preset("hdl64").model_copy(update={"dropout": 0.1}), static)
+    fewer, _ = dropped.scan(pose, movable, np.random.default_rng(0))
+    assert len(fewer) / len(dynamic) == pytest.approx(0.9, abs=0.01)
+    vlp = Lidar(lidar_preset("vlp16"), static).scan(pose, None, np.random.default_rng(0))[0]
+    elevation = np.degrees(np.arctan2(vlp.points[:, 2], np.hypot(vlp.points[:, 0], vlp.points[:, 1])))
+    assert (
+        set(np.unique(vlp.rings)) <= set(range(16)) and elevation.max() < 15.05 and elevation.min() > -15.05
+    )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+import sys
 from enum import Enum
 from pathlib import Path
 from typing import Annotated
@@ -15,15 +17,18 @@ from slameval.cli.options import DataOption, FramesOption, MultiValueCommand, Se
 from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.kitti import KittiSequence, sequence_dir
+from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config, static_run_id
 from slameval.data.sources import foreign_sequences, generate_with_progress, is_current_simtown, open_sequence
 from slameval.errors import InputError
 
+Sensor = Enum("Sensor", {name: name for name in LIDAR_PRESETS}, type=str)
 
-class Sensor(str, Enum):
-    hdl64 = "hdl64"
-    vlp16 = "vlp16"
+
+def _exit_on_sigterm() -> None:
+    """Turn SIGTERM into SystemExit so that a killed run removes its temporary folders on the way out."""
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 
 
 def dynamism_table(rows: dict[str, Dynamism]) -> Table:
@@ -56,7 +61,7 @@ def simulate(
             help="LiDAR preset: hdl64 (64 beams, +2..-24.8 deg, 1024 azimuth "
             "steps, 120 m) or vlp16 (16 beams, +-15 deg, 100 m); both 10 Hz.",
         ),
-    ] = Sensor.hdl64,
+    ] = Sensor["hdl64"],
     frames: FramesOption = None,
     stats: Annotated[
         bool,
@@ -83,6 +88,7 @@ def simulate(
     """Generate built-in SimTown sequences into the data root in the KITTI layout (scans, labels, static
     counterparts in velodyne_static/, poses, times, calib, metadata.json). Existing sequences are kept
     unless --force. Never writes into a root holding sequences SimTown did not write (exit code 2)."""
+    _exit_on_sigterm()
     root = data_root(data)
     console = Console(stderr=True)
     rows: dict[str, Dynamism] = {}

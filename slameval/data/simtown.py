@@ -33,7 +33,7 @@ from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_t
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
-GENERATOR_VERSION = "3"
+GENERATOR_VERSION = "4"
 
 # KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
 KITTI_TR = np.array(

@@ -18,8 +18,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
 # SemanticKITTI classes used by SimTown.
-CAR, TRUCK, PERSON = 10, 18, 30
-MOVING_CAR, MOVING_TRUCK, MOVING_PERSON = 252, 258, 254
+CAR, PERSON, MOVING_CAR, MOVING_PERSON = 10, 30, 252, 254
 ROAD, SIDEWALK, BUILDING, FENCE = 40, 48, 50, 51
 VEGETATION, TRUNK, TERRAIN, POLE, TRAFFIC_SIGN, OTHER_OBJECT = 70, 71, 72, 80, 81, 99
 
@@ -306,8 +305,7 @@ class Town:
     """A generated town: road graph, street-level terrain, the static mesh and the parked cars.
 
     nodes (N, 2) m; edges (E, 2) node indices; roads: per edge its centreline polyline (K, 2) m from
-    edges[e, 0] to edges[e, 1]; grid_index (N, 2) the (column, row) of each node in the jittered grid;
-    footprints: building footprints (4, 2) m, for maps.
+    edges[e, 0] to edges[e, 1]; grid_index (N, 2) the (column, row) of each node in the jittered grid.
     """
 
     style: TownStyle
@@ -318,7 +316,6 @@ class Town:
     terrain: Terrain
     static: Mesh
     parked: Placed
-    footprints: list[np.ndarray]
 
     def node_at(self, col: int, row: int) -> int:
         """The node index at grid position (col, row)."""
@@ -425,11 +422,11 @@ def generate_town(style: TownStyle, seed: int) -> Town:
     ground = _ground_mesh(style, terrain, streets, lo, hi, rng)
     occupancy = _Occupancy(lo, hi, streets, style.road_half_width_m + style.sidewalk_width_m + 0.3)
     blocks = nodes.reshape(ny, nx, 2)
-    parts, footprints = _buildings(style, terrain, roads, blocks, occupancy, rng)
+    parts = _buildings(style, terrain, roads, blocks, occupancy, rng)
     parts += _street_furniture(style, terrain, roads, occupancy, rng)
     parts += _park_trees(style, terrain, blocks, occupancy, rng)
     parked = _parked_cars(style, terrain, roads, rng)
-    return Town(style, nodes, gi, edges, roads, terrain, Mesh.concat([ground, *parts]), parked, footprints)
+    return Town(style, nodes, gi, edges, roads, terrain, Mesh.concat([ground, *parts]), parked)
 
 
 def _densify(poly: np.ndarray, step: float) -> np.ndarray:
@@ -505,10 +502,9 @@ def _buildings(
     grid: np.ndarray,
     occ: _Occupancy,
     rng: np.random.Generator,
-) -> tuple[list[Mesh], list[np.ndarray]]:
+) -> list[Mesh]:
     """Frontage buildings along both sides of every road (fences on some empty lots), then interior ones."""
     parts: list[Mesh] = []
-    footprints: list[np.ndarray] = []
     curb = style.road_half_width_m + style.sidewalk_width_m
     clear = curb + 4.0
 
@@ -529,19 +525,17 @@ def _buildings(
             bay_c = center + rot @ np.array([u + bay / 2, front * recess / 2])
             parts.append(_box(np.r_[bay_c, z0], (bay, dep - recess, bay_h + 1.0), yaw, BUILDING, refl))
             u += bay
-        footprints.append(box_vertices(np.r_[center, 0.0], (w, dep, 1.0), yaw)[:4, :2][[0, 1, 3, 2]])
         if rng.random() < style.l_shape_prob:
-            # A wing: a lower or taller box overlapping one corner (an L-shaped footprint).
-            wing_w, wing_d = w * rng.uniform(0.3, 0.5), dep * rng.uniform(0.8, 1.6)
-            sign = rng.choice([-1.0, 1.0])
-            offset = _rot_z(yaw)[:2, :2] @ np.array([sign * (w - wing_w) / 2, -(wing_d - dep) / 2 - 0.1])
-            wing_c = center + offset
-            if occ.claim(wing_c + _rot_z(yaw)[:2, 1] * -dep / 2, (wing_w / 2, (wing_d - dep) / 2), yaw):
+            # A wing reaching back from one end (an L-shaped footprint), lower or taller than the front.
+            wing_w, wing_d = w * rng.uniform(0.3, 0.5), dep * rng.uniform(1.2, 1.8)
+            end = rng.choice([-1.0, 1.0]) * (w - wing_w) / 2
+            back = wing_d - dep
+            if occ.claim(
+                center + rot @ np.array([end, front * (dep + back) / 2]), (wing_w / 2, back / 2), yaw
+            ):
+                wing_c = center + rot @ np.array([end, front * back / 2])
                 hw = h * rng.uniform(0.5, 1.3)
                 parts.append(_box(np.r_[wing_c, z0], (wing_w, wing_d, hw + 1.0), yaw, BUILDING, refl))
-                footprints.append(
-                    box_vertices(np.r_[wing_c, 0.0], (wing_w, wing_d, 1.0), yaw)[:4, :2][[0, 1, 3, 2]]
-                )
         return True
 
     for poly in roads:
@@ -588,7 +582,7 @@ def _buildings(
             rng.uniform(*style.building_frontage_m),
             rng.uniform(*style.building_depth_m),
         )
-    return parts, footprints
+    return parts
 
 
 def _tree(base: np.ndarray, rng: np.random.Generator) -> list[Mesh]:
