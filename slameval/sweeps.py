@@ -34,7 +34,7 @@ from pydantic import BaseModel, Field
 import slameval.corruption  # noqa: F401 (registers the corruption preprocessors)
 from dslr.metrics import Reduction, chamfer_distance
 from slameval import rundir
-from slameval.data.kitti import KittiSequence
+from slameval.data.kitti import KittiSequence, normalize_sequence_id
 from slameval.data.location import data_root
 from slameval.data.scan import Scan
 from slameval.data.sources import open_sequence
@@ -185,7 +185,11 @@ def chamfer_frame_indices(n_frames: int, count: int, seed: int) -> list[int]:
 def mean_corruption_chamfer(
     scans: Iterable[Scan], preprocess: PreprocessConfig, reduction: Reduction
 ) -> float:
-    """Mean over `scans` of chamfer_distance(corrupted points, clean points, reduction, squared), in m^2."""
+    """Mean over `scans` of chamfer_distance(corrupted points, clean points, reduction, squared), in m^2.
+
+    The corruption is a fresh `make_preprocessor(preprocess)`, so its noise is drawn like a run's (same
+    distribution and seed) but is not the very noise the run's frames got.
+    """
     corrupt = make_preprocessor(preprocess)
     distances = [chamfer_distance(corrupt(scan).points, scan.points, reduction=reduction) for scan in scans]
     return float(np.mean(distances))
@@ -264,7 +268,7 @@ def sweep_folder(config: SweepConfig) -> Path:
         name += "-odometry"
     if config.frames is not None:
         name += f"-first{config.frames}"
-    return rundir.run_dir_path(config.out, KittiSequence(data_root(config.data), config.seq).seq, name)
+    return rundir.run_dir_path(config.out, normalize_sequence_id(config.seq), name)
 
 
 def _write_csv(path: Path, points: Sequence[SweepPoint], config: SweepConfig) -> None:

@@ -149,7 +149,7 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
     args += ["--jobs", "2", "--chamfer-frames", "2", "--mark", "dslr=0.01", "chcp-ae=0.4"]
     code, stdout, err = slameval(monkeypatch, capsys, *args)
     assert code == 0, err
-    assert "sigma" in stdout and "rule: SRT" in stdout
+    assert "sigma" in stdout and "rule: SRT" in stdout and "dslr: CD 0.01 m²" in stdout
     folder = out / "00" / "sweep-noise"
     rows = read_csv(folder / CSV_FILE)
     assert list(rows[0])[:3] == ["sigma_m", "chamfer_mean_sq_m2", "ate_m"]

@@ -73,7 +73,7 @@ def sweep_table(result: SweepResult) -> Table:
 
 
 def threshold_line(result: SweepResult) -> str:
-    """The threshold, its rule, or that the curve never crosses."""
+    """The threshold, its rule, or that the curve never crosses; where each --mark falls against the SRT."""
     t, config = result.threshold, result.config
     if config.mode == "noise":
         found = f"SRT = {t.value:.4g} m² ({chamfer_column(config.chamfer_reduction)})" if t.crossed else None
@@ -81,7 +81,14 @@ def threshold_line(result: SweepResult) -> str:
         found = f"ATE exceeds {config.k:g} x below {t.value:.3f} of static points kept" if t.crossed else None
     if found is None:
         found = f"no crossing: ATE stays at or below {t.threshold_ate_m:.3f} m over the swept levels"
-    return f"{found}\n  rule: {t.rule}"
+    lines = [found, f"  rule: {t.rule}"]
+    for name, cd in config.marks.items() if config.mode == "noise" else ():
+        if t.value is None:
+            side = "no SRT to compare with"
+        else:
+            side = "below the SRT" if cd < t.value else "at or above the SRT"
+        lines.append(f"  {name}: CD {cd:.4g} m², {side}")
+    return "\n".join(lines)
 
 
 @app.command("srt-sweep", cls=SweepCommand)
