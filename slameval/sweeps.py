@@ -203,7 +203,9 @@ def run_level(config: SweepConfig, level: float) -> SweepPoint:
     if slam is None or odometry is None:
         raise InputError(f"{outcome.path}: the run has no scores ({outcome.metrics.no_score_reason})")
     chamfer = None
-    if config.mode == "noise":
+    if config.mode == "noise" and level == CLEAN_LEVEL["noise"]:
+        chamfer = 0.0  # the clean scans themselves
+    elif config.mode == "noise":
         sequence = KittiSequence(data_root(config.data), config.seq)
         frames = chamfer_frame_indices(outcome.metrics.frames, config.chamfer_frames, config.seed)
         scans = (sequence[i] for i in frames)

@@ -146,11 +146,11 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, monkeypatch, capsys) -> None:
     out = tmp_path / "runs"
     args = ["srt-sweep", "--seq", "00", "--data", str(kitti_head), "--out", str(out), "--levels", "0.3"]
-    args += ["--jobs", "2", "--chamfer-frames", "2", "--mark", "dslr=0.01", "chcp-ae=0.4"]
+    args += ["--frames", "4", "--jobs", "2", "--chamfer-frames", "2", "--mark", "dslr=0.01", "chcp-ae=0.4"]
     code, stdout, err = slameval(monkeypatch, capsys, *args)
     assert code == 0, err
     assert "sigma" in stdout and "rule: SRT" in stdout and "dslr: CD 0.01 m²" in stdout
-    folder = out / "00" / "sweep-noise"
+    folder = out / "00" / "sweep-noise-first4"
     rows = read_csv(folder / CSV_FILE)
     assert list(rows[0])[:3] == ["sigma_m", "chamfer_mean_sq_m2", "ate_m"]
     assert [float(r["sigma_m"]) for r in rows] == [0.0, 0.3]
@@ -166,7 +166,9 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
     assert (folder / JSON_FILE).is_file()
 
     stamps = [(run / METRICS_FILE).stat().st_mtime_ns for run in runs]
-    again = run_sweep(SweepConfig(seq="00", data=kitti_head, out=out, levels=[0.3], jobs=1, chamfer_frames=2))
+    again = run_sweep(
+        SweepConfig(seq="00", data=kitti_head, out=out, levels=[0.3], jobs=1, frames=4, chamfer_frames=2)
+    )
     assert all(p.reused for p in again.points)
     assert [p.run for p in again.points] == runs
     assert [(run / METRICS_FILE).stat().st_mtime_ns for run in runs] == stamps
