@@ -118,7 +118,7 @@ def test_pose_graph_uses_good_closures_and_resists_a_wrong_one(kernel):
     gt, odometry = _square_loop(np.random.default_rng(0), bias=5e-4)
     good = [(0, 99, np.linalg.inv(gt[0]) @ gt[99]), (2, 97, np.linalg.inv(gt[2]) @ gt[97])]
     wrong = [(10, 60, _se3([0, 0, 1.0], [5.0, 3.0, 0.0]))]
-    config = PoseGraphConfig(robust_kernel=kernel, kernel_parameter=3.0)
+    config = PoseGraphConfig(robust_kernel=kernel, kernel_parameter=3.0, startup_frames=0)
     odometry_error = _rmse(odometry, gt)
     assert odometry_error > 0.3
     corrected = optimize_pose_graph(odometry, good, config)
@@ -126,8 +126,27 @@ def test_pose_graph_uses_good_closures_and_resists_a_wrong_one(kernel):
     assert _rmse(corrected, gt) < 0.65 * odometry_error
     with_wrong = optimize_pose_graph(odometry, good + wrong, config)
     assert _rmse(with_wrong, gt) < (0.65 if kernel in ("gnc", "cauchy", "dcs") else 2.5) * odometry_error
-    gaussian = optimize_pose_graph(odometry, good + wrong, PoseGraphConfig(robust_kernel="none"))
+    gaussian = optimize_pose_graph(
+        odometry, good + wrong, PoseGraphConfig(robust_kernel="none", startup_frames=0)
+    )
     assert _rmse(gaussian, gt) > 10 * odometry_error
+
+
+def test_pose_graph_lets_closures_fix_the_odometry_startup():
+    """KISS-ICP's slow start: the first 10 steps measured at half length, the rest exact. Closures from the
+    end back to the start frames must stretch the soft startup edges, not bend the whole loop."""
+    gt, _ = _square_loop(np.random.default_rng(2), bias=0.0)
+    steps = [np.linalg.inv(gt[i - 1]) @ gt[i] for i in range(1, len(gt))]
+    for step in steps[:10]:
+        step[:3, 3] *= 0.5
+    odometry = [np.eye(4)]
+    for step in steps:
+        odometry.append(odometry[-1] @ step)
+    odometry = np.stack(odometry)
+    closures = [(t, q, np.linalg.inv(gt[t]) @ gt[q]) for t, q in ((0, 95), (5, 97), (12, 99))]
+    soft = optimize_pose_graph(odometry, closures, PoseGraphConfig(startup_frames=10))
+    stiff = optimize_pose_graph(odometry, closures, PoseGraphConfig(startup_frames=0))
+    assert _rmse(soft, gt) < 0.05 < 0.3 * _rmse(stiff, gt)
 
 
 def test_pose_graph_without_closures_returns_odometry():

@@ -19,6 +19,14 @@ class PoseGraphConfig(BaseModel):
     odometry_sigma_rotation: float = Field(
         0.002, gt=0, description="Std. dev. of one frame-to-frame odometry edge, per axis (rad)."
     )
+    startup_frames: int = Field(
+        15,
+        ge=0,
+        description="The first this many odometry edges get startup_sigma_scale times the sigmas: KISS-ICP "
+        "underestimates the motion of its first scans (measured: 3.7 m of 8.6 m lost over the first 15 "
+        "frames of SimTown 05, 19% per frame on the real KITTI scans), so loop closures may correct them.",
+    )
+    startup_sigma_scale: float = Field(100.0, ge=1, description="Sigma factor of the startup odometry edges.")
     loop_sigma_translation: float = Field(
         0.1, gt=0, description="Std. dev. of a loop-closure edge, per axis (m)."
     )
@@ -78,13 +86,16 @@ def optimize_pose_graph(
         return poses.copy()
     graph = gtsam.NonlinearFactorGraph()
     initial = gtsam.Values()
-    odometry_noise = _diagonal(config.odometry_sigma_translation, config.odometry_sigma_rotation)
     graph.add(gtsam.PriorFactorPose3(0, _pose3(poses[0]), gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)))
     for i, pose in enumerate(poses):
         initial.insert(i, _pose3(pose))
         if i > 0:
             relative = np.linalg.inv(poses[i - 1]) @ pose
-            graph.add(gtsam.BetweenFactorPose3(i - 1, i, _pose3(relative), odometry_noise))
+            scale = config.startup_sigma_scale if i <= config.startup_frames else 1.0
+            noise = _diagonal(
+                config.odometry_sigma_translation * scale, config.odometry_sigma_rotation * scale
+            )
+            graph.add(gtsam.BetweenFactorPose3(i - 1, i, _pose3(relative), noise))
     known_inliers = list(range(graph.size()))
     loop_noise = _loop_noise(config)
     for target, query, relative in loop_edges:

@@ -1,10 +1,13 @@
-"""Loop closures: local maps every N metres, MapClosures candidates, geometric verification by ICP.
+"""Loop closures: local maps every N metres, MapClosures candidates, ICP verification, scan-level constraints.
 
 Frames of reference: a local map is stored in the LiDAR frame of its first scan (its anchor frame).
-MapClosures (package map-closures) matches a completed local map against all earlier ones (except the 3
+MapClosures (package map-closures) matches each completed local map against all earlier ones (except the 3
 most recent) by their ground-aligned density images and returns the reference map's points -> query map
-transform; each candidate is refined with point-to-plane ICP (Open3D) on the voxelised maps and accepted
-when the ICP fitness and the voxel overlap after alignment are high enough.
+transform. A candidate is registered whole with point-to-plane ICP (Open3D) on the voxelised maps and kept
+when the ICP fitness and the voxel overlap after alignment are high enough. The constraints themselves are
+then measured scan to scan: each map keeps a voxelised copy of one scan every keyscan_distance metres, and
+where the two drives meet, one pair of those scans every closure_spacing metres is registered directly. The
+odometry's error inside a map (e.g. KISS-ICP's slow start) so never enters a constraint.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from typing import Literal
 import numpy as np
 import open3d as o3d
 from map_closures.config import MapClosuresConfig
-from map_closures.map_closures import MapClosures
+from map_closures.map_closures import ClosureCandidate, MapClosures
 from map_closures.voxel_map import VoxelMap
 from pydantic import BaseModel, Field
 
@@ -23,7 +26,8 @@ from slameval.slam.seeding import seeded_ransac
 
 
 class LoopClosureConfig(BaseModel):
-    """Loop-closure detection (local maps + MapClosures) and verification (ICP fitness, voxel overlap)."""
+    """Loop-closure detection (local maps + MapClosures), verification (ICP fitness, voxel overlap) and the
+    scan-to-scan constraints."""
 
     enabled: bool = Field(True, description="Detect loop closures; False: odometry alone.")
     detector: Literal["map-closures"] = Field("map-closures", description="Candidate detector.")
@@ -40,6 +44,9 @@ class LoopClosureConfig(BaseModel):
     hamming_distance_threshold: int = Field(
         50, ge=0, description="MapClosures: ORB descriptor matches farther than this are dropped (bits)."
     )
+    keyframe_distance: float = Field(
+        1.0, ge=0, description="A scan enters the local map only this far from the last one that did (m)."
+    )
     min_inliers: int = Field(
         5, ge=1, description="A candidate needs at least this many RANSAC inliers (density-image keypoints)."
     )
@@ -49,13 +56,13 @@ class LoopClosureConfig(BaseModel):
     icp_max_distance: float = Field(
         2.0, gt=0, description="Verification ICP: correspondences farther than this are ignored (m)."
     )
-    icp_max_iterations: int = Field(50, ge=1, description="Verification ICP iterations at most.")
+    icp_max_iterations: int = Field(50, ge=1, description="ICP iterations at most (maps and scans).")
     min_fitness: float = Field(
         0.3,
         ge=0,
         le=1,
         description="Accept only if this fraction of the reference map's voxels has a query-map point "
-        "within icp_max_distance after ICP.",
+        "within icp_max_distance after ICP (and likewise for each scan pair).",
     )
     min_overlap: float = Field(
         0.4,
@@ -64,16 +71,34 @@ class LoopClosureConfig(BaseModel):
         description="Accept only if this fraction of the smaller map's voxels is occupied in both maps "
         "after alignment.",
     )
+    keyscan_distance: float = Field(
+        5.0, gt=0, description="Each local map keeps one voxelised scan every this many metres (m)."
+    )
+    scan_voxel_size: float = Field(0.5, gt=0, description="Voxel size of the kept scans (m).")
+    pair_max_distance: float = Field(
+        5.0, gt=0, description="Kept scans of two aligned maps this near each other make a closure (m)."
+    )
+    closure_spacing: float = Field(
+        20.0,
+        gt=0,
+        description="One closure every this many metres along the stretch where two maps meet (m).",
+    )
+    scan_icp_max_distance: float = Field(
+        1.0, gt=0, description="Scan-to-scan ICP: correspondences farther than this are ignored (m)."
+    )
     seed: int = Field(0, description="Seed of MapClosures' RANSAC, so that runs repeat exactly.")
 
 
 @dataclass
 class LoopClosure:
-    """One loop-closure candidate between two local maps, expressed between their anchor frames.
+    """One loop closure between two scans: query_frame (in the newer local map, id query_map) and
+    target_frame (in the older one, target_map).
 
     relative_pose: (4, 4) float64 T_target<-query in the LiDAR frame, i.e. pose_target^-1 @ pose_query as
-    estimated (after ICP). inliers: MapClosures RANSAC inliers. fitness, overlap: verification scores
-    in [0, 1].
+    measured by scan-to-scan ICP. inliers: MapClosures RANSAC inliers of the map pair. fitness, overlap:
+    scores in [0, 1] of the two maps registered whole; scan_fitness: of the two scans. A map pair that
+    agrees gives one closure every closure_spacing metres along the stretch where the drives meet; one that
+    does not, a single rejected closure.
     """
 
     query_frame: int
@@ -85,14 +110,39 @@ class LoopClosure:
     accepted: bool
     query_map: int
     target_map: int
+    scan_fitness: float
+
+
+@dataclass
+class LocalMap:
+    """A completed local map.
+
+    points: (N, 3) voxelised map (m, anchor frame). frames: (k,) its scans' indices; poses: (k, 4, 4) their
+    poses relative to the anchor (anchor^-1 @ pose). keyscans: indices into `frames` of the kept scans;
+    scans: those scans, voxelised, (M_i, 3) float32 m in their own sensor frame.
+    """
+
+    points: np.ndarray
+    frames: np.ndarray
+    poses: np.ndarray
+    keyscans: np.ndarray
+    scans: list[np.ndarray]
 
 
 def _cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
 
 
+def _voxelised(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    return np.asarray(_cloud(points).voxel_down_sample(voxel_size).points)
+
+
 def _voxel_keys(points: np.ndarray, voxel_size: float) -> np.ndarray:
     return np.unique(np.floor(points / voxel_size).astype(np.int64), axis=0)
+
+
+def _transformed(points: np.ndarray, transform: np.ndarray) -> np.ndarray:
+    return points @ transform[:3, :3].T + transform[:3, 3]
 
 
 def voxel_overlap(points_a: np.ndarray, points_b: np.ndarray, voxel_size: float) -> float:
@@ -106,37 +156,110 @@ def voxel_overlap(points_a: np.ndarray, points_b: np.ndarray, voxel_size: float)
     return shared / min(len(keys_a), len(keys_b))
 
 
-def verify_closure(
-    reference: np.ndarray, query: np.ndarray, initial: np.ndarray, config: LoopClosureConfig
-) -> tuple[np.ndarray, float, float]:
-    """Refine a candidate with point-to-plane ICP and score it.
+def register(
+    source: np.ndarray,
+    target: np.ndarray,
+    initial: np.ndarray,
+    voxel_size: float,
+    max_distance: float,
+    max_iterations: int,
+) -> tuple[np.ndarray, float]:
+    """Point-to-plane ICP (Open3D) of `source` onto `target`, (N, 3) clouds voxelised at voxel_size (m).
 
-    reference, query: (N, 3) voxelised local maps (m), each in its anchor frame. initial: 4x4 guess of
-    T_query<-reference. Returns the refined T_query<-reference, the ICP fitness (fraction of reference points
-    with a query point within icp_max_distance) and the voxel overlap after alignment.
+    initial: 4x4 guess of T_target<-source. Returns the refined T_target<-source and the fitness (fraction
+    of source points with a target point within max_distance, m).
     """
-    source = _cloud(reference)
-    target = _cloud(query)
-    search = o3d.geometry.KDTreeSearchParamHybrid(radius=3 * config.verify_voxel_size, max_nn=20)
-    target.estimate_normals(search)
+    target_cloud = _cloud(target)
+    target_cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel_size, max_nn=20))
     result = o3d.pipelines.registration.registration_icp(
-        source,
-        target,
-        config.icp_max_distance,
+        _cloud(source),
+        target_cloud,
+        max_distance,
         np.asarray(initial, dtype=np.float64),
         o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=config.icp_max_iterations),
+        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=max_iterations),
     )
-    transform = np.asarray(result.transformation)
-    aligned = reference @ transform[:3, :3].T + transform[:3, 3]
-    return transform, float(result.fitness), voxel_overlap(aligned, query, config.verify_voxel_size)
+    return np.asarray(result.transformation).copy(), float(result.fitness)
+
+
+def verify_maps(
+    reference: LocalMap, query: LocalMap, initial: np.ndarray, config: LoopClosureConfig
+) -> tuple[np.ndarray, float, float]:
+    """Register two local maps whole and score the result.
+
+    initial: 4x4 guess of T_query<-reference (MapClosures' alignment of the anchor frames). Returns the
+    refined T_query<-reference, the ICP fitness and the voxel overlap after alignment.
+    """
+    transform, fitness = register(
+        reference.points,
+        query.points,
+        initial,
+        config.verify_voxel_size,
+        config.icp_max_distance,
+        config.icp_max_iterations,
+    )
+    overlap = voxel_overlap(_transformed(reference.points, transform), query.points, config.verify_voxel_size)
+    return transform, fitness, overlap
+
+
+def meeting_pairs(
+    reference: LocalMap, query: LocalMap, transform: np.ndarray, config: LoopClosureConfig
+) -> list[tuple[int, int]]:
+    """Where two aligned maps' drives meet: pairs (index into reference.keyscans, into query.keyscans).
+
+    transform: T_query<-reference. Kept query scans whose nearest kept reference scan lies within
+    pair_max_distance are taken, one every closure_spacing metres of the query drive; if none is that
+    near, the nearest pair.
+    """
+    reference_xyz = _transformed(reference.poses[reference.keyscans, :3, 3], transform)
+    query_xyz = query.poses[query.keyscans, :3, 3]
+    distances = np.linalg.norm(query_xyz[:, None, :] - reference_xyz[None, :, :], axis=2)
+    nearest = distances.argmin(axis=1)
+    nearest_distance = distances[np.arange(len(query_xyz)), nearest]
+    all_xyz = query.poses[:, :3, 3]
+    travelled = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(all_xyz, axis=0), axis=1))][query.keyscans]
+    pairs: list[tuple[int, int]] = []
+    last = -np.inf
+    for q in np.flatnonzero(nearest_distance < config.pair_max_distance):
+        if travelled[q] - last >= config.closure_spacing:
+            pairs.append((int(nearest[q]), int(q)))
+            last = travelled[q]
+    if not pairs:
+        q = int(nearest_distance.argmin())
+        pairs.append((int(nearest[q]), q))
+    return pairs
+
+
+def scan_constraint(
+    reference: LocalMap,
+    query: LocalMap,
+    transform: np.ndarray,
+    pair: tuple[int, int],
+    config: LoopClosureConfig,
+) -> tuple[int, int, np.ndarray, float]:
+    """Register one pair of kept scans directly, starting from the maps' alignment.
+
+    transform: T_query<-reference of the whole maps. Returns (reference frame, query frame,
+    T_reference_scan<-query_scan (4x4), scan ICP fitness).
+    """
+    r, q = reference.keyscans[pair[0]], query.keyscans[pair[1]]
+    initial = np.linalg.inv(reference.poses[r]) @ np.linalg.inv(transform) @ query.poses[q]
+    relative, fitness = register(
+        query.scans[pair[1]],
+        reference.scans[pair[0]],
+        initial,
+        config.scan_voxel_size,
+        config.scan_icp_max_distance,
+        config.icp_max_iterations,
+    )
+    return int(reference.frames[r]), int(query.frames[q]), relative, fitness
 
 
 class LoopDetector:
     """Builds local maps from registered scans and finds verified loop closures between them (streaming).
 
-    Feed every scan with `add_frame` in order; call `finish` after the last one. Only the voxelised local maps
-    are kept (for verification), never the raw scans.
+    Feed every scan with `add_frame` in order; call `finish` after the last one. Kept: the voxelised local
+    maps, the scans' odometry poses and one voxelised scan every keyscan_distance metres, never all scans.
     """
 
     def __init__(self, config: LoopClosureConfig) -> None:
@@ -149,69 +272,103 @@ class LoopDetector:
                 inliers_threshold=config.min_inliers,
             )
         )
-        self._anchor_frames: list[int] = []
-        self._verification_maps: list[np.ndarray] = []
+        self.maps: list[LocalMap] = []
         self._map = VoxelMap(config.density_resolution, config.map_max_range)
-        self._anchor_pose: np.ndarray | None = None
-        self._anchor_frame = 0
+        self._anchor_inverse: np.ndarray | None = None
+        self._frames: list[int] = []
+        self._poses: list[np.ndarray] = []
+        self._keyscans: list[int] = []
+        self._scans: list[np.ndarray] = []
         self._last_position: np.ndarray | None = None
+        self._last_keyframe: np.ndarray | None = None
+        self._last_keyscan: np.ndarray | None = None
         self._travelled = 0.0
 
     def add_frame(self, frame: int, pose: np.ndarray, points: np.ndarray) -> list[LoopClosure]:
         """Add one registered scan: its index, pose (4x4 sensor -> world) and points ((N, 3) m, sensor frame).
 
-        Returns the loop-closure candidates (accepted and rejected) when this scan completes a local map.
+        Returns the loop closures (accepted and rejected) when this scan completes a local map.
         """
-        if self._anchor_pose is None:
-            self._anchor_pose = pose.copy()
-            self._anchor_frame = frame
+        if self._anchor_inverse is None:
+            self._anchor_inverse = np.linalg.inv(pose)
+        position = pose[:3, 3].copy()
         if self._last_position is not None:
-            self._travelled += float(np.linalg.norm(pose[:3, 3] - self._last_position))
-        self._last_position = pose[:3, 3].copy()
-        self._map.integrate_frame(points, np.linalg.inv(self._anchor_pose) @ pose)
+            self._travelled += float(np.linalg.norm(position - self._last_position))
+        self._last_position = position
+        relative = self._anchor_inverse @ pose
+        if (
+            self._last_keyscan is None
+            or np.linalg.norm(position - self._last_keyscan) >= self.config.keyscan_distance
+        ):
+            self._keyscans.append(len(self._frames))
+            self._scans.append(_voxelised(points, self.config.scan_voxel_size).astype(np.float32))
+            self._last_keyscan = position
+        self._frames.append(frame)
+        self._poses.append(relative)
+        if (
+            self._last_keyframe is None
+            or np.linalg.norm(position - self._last_keyframe) >= self.config.keyframe_distance
+        ):
+            self._map.integrate_frame(points, relative)
+            self._last_keyframe = position
         if self._travelled < self.config.map_distance:
             return []
         return self._complete_map()
 
     def finish(self) -> list[LoopClosure]:
-        """Complete the last (partial) local map and return its loop-closure candidates."""
-        if self._anchor_pose is None:
+        """Complete the last (partial) local map and return its loop closures."""
+        if self._anchor_inverse is None:
             return []
         return self._complete_map()
 
     def _complete_map(self) -> list[LoopClosure]:
         points = self._map.point_cloud()
-        map_id = len(self._anchor_frames)
+        map_id = len(self.maps)
         with seeded_ransac(self.config.seed + map_id):
             candidates = self._closures.get_closures(map_id, points)
-        voxelised = np.asarray(_cloud(points).voxel_down_sample(self.config.verify_voxel_size).points)
-        self._anchor_frames.append(self._anchor_frame)
-        self._verification_maps.append(voxelised)
+        self.maps.append(
+            LocalMap(
+                points=_voxelised(points, self.config.verify_voxel_size),
+                frames=np.array(self._frames),
+                poses=np.stack(self._poses),
+                keyscans=np.array(self._keyscans),
+                scans=self._scans,
+            )
+        )
         self._map.clear()
-        self._anchor_pose = None
+        self._anchor_inverse = None
+        self._frames, self._poses, self._keyscans, self._scans = [], [], [], []
+        self._last_keyframe = self._last_keyscan = None
         self._travelled = 0.0
         closures = []
         for candidate in candidates:
-            if candidate.number_of_inliers < self.config.min_inliers:
-                continue
-            reference_id, query_id = int(candidate.source_id), int(candidate.target_id)
-            transform, fitness, overlap = verify_closure(
-                self._verification_maps[reference_id],
-                self._verification_maps[query_id],
-                np.asarray(candidate.pose),
-                self.config,
+            if candidate.number_of_inliers >= self.config.min_inliers:
+                closures += self._verify(int(candidate.source_id), int(candidate.target_id), candidate)
+        return closures
+
+    def _verify(self, reference_id: int, query_id: int, candidate: ClosureCandidate) -> list[LoopClosure]:
+        reference, query = self.maps[reference_id], self.maps[query_id]
+        transform, fitness, overlap = verify_maps(reference, query, np.asarray(candidate.pose), self.config)
+        maps_agree = fitness >= self.config.min_fitness and overlap >= self.config.min_overlap
+        closures = []
+        for pair in meeting_pairs(reference, query, transform, self.config):
+            target_frame, query_frame, relative, scan_fitness = scan_constraint(
+                reference, query, transform, pair, self.config
             )
             closures.append(
                 LoopClosure(
-                    query_frame=self._anchor_frames[query_id],
-                    target_frame=self._anchor_frames[reference_id],
-                    relative_pose=np.linalg.inv(transform),
+                    query_frame=query_frame,
+                    target_frame=target_frame,
+                    relative_pose=relative,
                     inliers=int(candidate.number_of_inliers),
                     fitness=fitness,
                     overlap=overlap,
-                    accepted=fitness >= self.config.min_fitness and overlap >= self.config.min_overlap,
+                    accepted=maps_agree and scan_fitness >= self.config.min_fitness,
                     query_map=query_id,
                     target_map=reference_id,
+                    scan_fitness=scan_fitness,
                 )
             )
+            if not maps_agree:
+                break
         return closures

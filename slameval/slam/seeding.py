@@ -29,7 +29,7 @@ def _got_offset(library: str, symbol: bytes) -> int | None:
     with open(library, "rb") as file, mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as elf:
         if elf[:4] != b"\x7fELF" or elf[4] != 2:
             return None
-        section_offset, = struct.unpack_from("<Q", elf, 0x28)
+        (section_offset,) = struct.unpack_from("<Q", elf, 0x28)
         entry_size, count = struct.unpack_from("<HH", elf, 0x3A)
         sections = [
             struct.unpack_from("<IIQQQQIIQQ", elf, section_offset + i * entry_size) for i in range(count)
@@ -43,7 +43,7 @@ def _got_offset(library: str, symbol: bytes) -> int | None:
                 slot, info, _ = struct.unpack_from("<QQq", elf, start)
                 if info & 0xFFFFFFFF not in _SLOT_RELOCATIONS:
                     continue
-                name_offset, = struct.unpack_from("<I", elf, symbols_offset + (info >> 32) * symbols_entry)
+                (name_offset,) = struct.unpack_from("<I", elf, symbols_offset + (info >> 32) * symbols_entry)
                 end = elf.find(b"\0", names_offset + name_offset)
                 if elf[names_offset + name_offset : end] == symbol:
                     return slot
