@@ -33,7 +33,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-TRAIN_IDS = ",".join(f"train{k:02d}" for k in range(10))
+TRAIN_IDS = ",".join(f"train{k:02d}" for k in range(6))
 DEFAULTS = TrainConfig()
 
 DataDir = Annotated[
@@ -90,7 +90,7 @@ def train(
         typer.Option(
             "--uda-seq", help="Comma-separated target-domain sequences for the uda stage (unpaired)."
         ),
-    ] = "uda00,uda01,uda02,uda03",
+    ] = "uda00,uda01",
     run_dir: Annotated[
         Path, typer.Option("--run-dir", help="Folder for checkpoints, logs and each stage's <stage>.pt.")
     ] = Path("runs/dslr"),
@@ -152,8 +152,9 @@ def train(
     ] = DEFAULTS.checkpoint_every,
     progress: Annotated[bool, typer.Option(help="Draw progress bars with the running losses.")] = True,
 ) -> None:
-    """Train one stage (and any prerequisite not yet in RUN_DIR) on SimTown training sequences. A stage whose
-    RUN_DIR/<stage>.pt exists is reused; an interrupted stage resumes from its last checkpoint."""
+    """Train STAGE (ae, disc, adv, chcp-ae, seg, dslr++, uda, lqi, or all of them in that order), and any
+    prerequisite not yet in RUN_DIR, on SimTown training sequences. A stage whose RUN_DIR/<stage>.pt exists is
+    reused; an interrupted stage resumes from its last checkpoint."""
     if stage != "all" and stage not in STAGES:
         raise typer.BadParameter(f"{stage!r}; choose one of {', '.join(STAGES)} or all", param_hint="STAGE")
     root = _data_root(data)
@@ -257,7 +258,7 @@ def eval_command(
     uda_seq: Annotated[
         str,
         typer.Option("--uda-seq", help="Comma-separated held-out target-domain sequences for the LQI rows."),
-    ] = "uda04",
+    ] = "uda02",
     weights_dir: Annotated[
         Path | None,
         typer.Option(
