@@ -5,13 +5,15 @@ for hdl64 at 1024 azimuth steps, writing included).
 
 Prints a table: the one-off set-up (town, route, traffic, static scene), then the steady frame rate of the
 whole generator (movable objects, two ray casts, noise, writing the scan, its static counterpart and their
-labels) and of the sensor alone (the casts and noise, nothing written), and the projected time for the whole
-sequence. Generates into a temporary folder that is removed afterwards.
+labels) with its CPU time per scan (all threads), and of the sensor alone (the static cast and noise, nothing
+written). Generates into a temporary folder that is removed afterwards. The machine's load average is
+printed too: on a shared machine scans/s falls with it, the CPU time per scan does not.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 
@@ -26,12 +28,15 @@ from slameval.data.town import generate_town
 
 def bench(seq: str, sensor: str, frames: int) -> dict[str, float]:
     config = builtin_config(seq, sensor=sensor, frames=frames, static_run=False)
-    stamps: list[float] = []
+    stamps: list[tuple[float, float]] = []
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as root:
-        generate_sequence(config, root, lambda done, total: stamps.append(time.perf_counter()))
+        generate_sequence(
+            config, root, lambda done, total: stamps.append((time.perf_counter(), time.process_time()))
+        )
     total = time.perf_counter() - start
-    steady = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    steady = (len(stamps) - 1) / (stamps[-1][0] - stamps[0][0])
+    cpu_ms = 1000 * (stamps[-1][1] - stamps[0][1]) / (len(stamps) - 1)
     town = generate_town(config.style, config.seed)
     lidar = Lidar(config.sensor, town.static)
     pose = np.eye(4)
@@ -42,7 +47,13 @@ def bench(seq: str, sensor: str, frames: int) -> dict[str, float]:
     for _ in range(20):
         lidar.scan(pose, None, rng)
     cast_only = 20 / (time.perf_counter() - t0)
-    return {"setup_s": stamps[0] - start, "scans_per_s": steady, "cast_per_s": cast_only, "total_s": total}
+    return {
+        "setup_s": stamps[0][0] - start,
+        "scans_per_s": steady,
+        "cpu_ms": cpu_ms,
+        "cast_per_s": cast_only,
+        "total_s": total,
+    }
 
 
 def main() -> None:
@@ -53,16 +64,34 @@ def main() -> None:
     parser.add_argument("--sensor", nargs="+", default=["hdl64", "vlp16"], help="presets (default both)")
     args = parser.parse_args()
     table = Table(title=f"SimTown {args.seq}: generation speed ({args.frames} frames)")
-    for col in ("sensor", "rays/scan", "set-up (s)", "scans/s (all)", "scans/s (cast only)", "time (s)"):
+    cols = (
+        "sensor",
+        "rays/scan",
+        "set-up (s)",
+        "scans/s (all)",
+        "CPU ms/scan (all)",
+        "scans/s (cast only)",
+        "time (s)",
+    )
+    for col in cols:
         table.add_column(col, justify="right")
     for sensor in args.sensor:
         cfg = builtin_config(args.seq, sensor=sensor).sensor
         r = bench(args.seq, sensor, args.frames)
         table.add_row(
-            sensor, f"{len(cfg.elevations_deg) * cfg.azimuth_steps:,}", f"{r['setup_s']:.1f}",
-            f"{r['scans_per_s']:.1f}", f"{r['cast_per_s']:.1f}", f"{r['total_s']:.1f}",
+            sensor,
+            f"{len(cfg.elevations_deg) * cfg.azimuth_steps:,}",
+            f"{r['setup_s']:.1f}",
+            f"{r['scans_per_s']:.1f}",
+            f"{r['cpu_ms']:.0f}",
+            f"{r['cast_per_s']:.1f}",
+            f"{r['total_s']:.1f}",
         )
     Console().print(table)
+    load = os.getloadavg()[0]
+    print(
+        f"{os.cpu_count()} CPUs, load average {load:.1f} (other processes share them: scans/s falls with it)"
+    )
 
 
 if __name__ == "__main__":
