@@ -22,6 +22,7 @@ import csv
 import json
 import os
 import shutil
+import subprocess
 import tempfile
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -52,6 +53,22 @@ def package_versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return versions
+
+
+def source_revision() -> str | None:
+    """The git commit of the slameval source tree ('+dirty' when it has uncommitted changes), or None."""
+    here = Path(__file__).resolve().parent
+
+    def git(*args: str) -> str:
+        result = subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, check=True)
+        return result.stdout.strip()
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return commit + ("+dirty" if dirty else "")
 
 
 def run_dir_path(out: Path, seq: str, name: str) -> Path:
@@ -92,8 +109,9 @@ def write_json(path: Path, content: Any) -> None:
 
 
 def write_config(path: Path, run_config: dict[str, Any]) -> None:
-    """config.json: the run configuration plus the versions of the packages that computed it."""
-    write_json(path / CONFIG_FILE, {"run": run_config, "versions": package_versions()})
+    """config.json: the run configuration plus the versions of the packages (and source) that computed it."""
+    versions = {**package_versions(), "slameval_source": source_revision()}
+    write_json(path / CONFIG_FILE, {"run": run_config, "versions": versions})
 
 
 def write_csv(path: Path, rows: Sequence[BaseModel], columns: Sequence[str]) -> None:
