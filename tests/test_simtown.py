@@ -100,13 +100,17 @@ def test_scans_labels_and_static_counterpart(root05: Path) -> None:
 
 
 def test_same_id_same_bytes_and_static_run(tmp_path: Path) -> None:
-    config = builtin_config("05", frames=3, static_run=True)
-    generate_sequence(config, tmp_path / "a")
-    generate_sequence(config, tmp_path / "b")
+    """Same id, same version: the same bytes; and a --frames version is the start of the longer one."""
+    generate_sequence(builtin_config("05", frames=3, static_run=True), tmp_path / "a")
+    generate_sequence(builtin_config("05", frames=4, static_run=True), tmp_path / "b")
     files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
-    assert any(f.suffix == ".bin" for f in files) and any(f.suffix == ".label" for f in files)
-    for f in files:
+    scans = [f for f in files if f.suffix in (".bin", ".label")]
+    assert len(scans) == (4 + 2) * 3  # (scan, labels, static scan and labels) + the static run's scan, labels
+    for f in scans:
         assert (tmp_path / "a" / f).read_bytes() == (tmp_path / "b" / f).read_bytes(), f
+    for f in (Path("poses/05.txt"), Path("sequences/05/times.txt"), Path("poses/05_static.txt")):
+        longer = (tmp_path / "b" / f).read_text().splitlines()
+        assert (tmp_path / "a" / f).read_text().splitlines() == longer[:3], f
     run = KittiSequence(tmp_path / "a", static_run_id("05"))
     dyn = KittiSequence(tmp_path / "a", "05")
     assert run.metadata["static_run_of"] == "05" and dyn.metadata["static_run"] == "05_static"

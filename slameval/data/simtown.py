@@ -33,7 +33,7 @@ from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_t
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
-GENERATOR_VERSION = "4"
+GENERATOR_VERSION = "5"
 
 # KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
 KITTI_TR = np.array(
@@ -81,7 +81,7 @@ class SimTownConfig(BaseModel):
     object_keep_out_m: float = Field(3.5, description="movers closer than this to the sensor are left out")
 
 
-_CITY = TownStyle(block_size_m=(65.0, 95.0))
+_CITY = TownStyle(block_size_m=(65.0, 95.0), parked_side_prob=0.45)
 _DENSE = TownStyle(
     block_size_m=(60.0, 85.0),
     building_height_m=(8.0, 32.0),
@@ -386,9 +386,9 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     path = route_centreline(town, config.route)
     lane = lane_offset(path, config.traffic.lane_offset_m)
     rate = config.sensor.rate_hz
+    # The whole route is planned (ego, traffic, static run) and then cut to config.frames, so that a short
+    # version is the start of the full sequence, byte for byte.
     s = _speed_profile(lane, config.route, rate, np.random.default_rng([config.seed, 2]))
-    if config.frames is not None:
-        s = s[: config.frames]
     poses = ego_poses(
         town, lane, s, config.sensor.mount_height_m, rate, np.random.default_rng([config.seed, 7])
     )
@@ -414,16 +414,16 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
             update={"speed_mps": config.route.speed_mps * rng.uniform(0.85, 1.1), "stops": 0}
         )
         s_static = _speed_profile(static_lane, route, rate, rng)
-        if config.frames is not None:
-            s_static = s_static[: config.frames]
         static_poses = ego_poses(town, static_lane, s_static, config.sensor.mount_height_m, rate, rng)
-    total = len(s) + (0 if static_poses is None else len(static_poses))
+        static_poses = static_poses[: config.frames]
+    poses = poses[: config.frames]
+    total = len(poses) + (0 if static_poses is None else len(static_poses))
     done = 0
     meta_extra = {"static_run": static_run_id(config.seq) if config.static_run else None}
     with KittiSequenceWriter(
-        root, config.seq, KITTI_TR, _metadata(config, config.seq, len(s), town_from_world, **meta_extra)
+        root, config.seq, KITTI_TR, _metadata(config, config.seq, len(poses), town_from_world, **meta_extra)
     ) as writer:
-        for k in range(len(s)):
+        for k in range(len(poses)):
             rng = np.random.default_rng([config.seed, 5, k])
             mesh = movable_mesh(
                 [(town.parked, np.zeros(len(town.parked.objects), bool)), *movers_at(movers, k)],
