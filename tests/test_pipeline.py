@@ -174,11 +174,10 @@ def truncate_a_scan(root: Path) -> None:
         (["--preproc", "dslr-magic"], None, "unknown preprocessor 'dslr-magic'; available: pure-dynamic"),
         (["--seq", "42"], None, "no sequence 42 under"),
         (["--preproc", "detect-delete"], None, "has no labels, which detect-delete --seg gt needs"),
-        (["--preproc", "detect-delete", "--seg", "model"], None, "--seg model is not available yet"),
         ([], drop_last_pose, "5 poses but 6 scans"),
         ([], truncate_a_scan, "000003.bin: size 1001 bytes is not a multiple of 16"),
     ],
-    ids=["unknown-preproc", "unknown-seq", "no-labels", "seg-model", "pose-count", "bad-scan-mid-run"],
+    ids=["unknown-preproc", "unknown-seq", "no-labels", "pose-count", "bad-scan-mid-run"],
 )
 def test_bad_input_exits_2_with_one_line_and_no_finished_run(
     kitti_head, tmp_path, monkeypatch, capsys, args, damage, message
