@@ -223,3 +223,30 @@ def reconstruct_seg(
         mask = torch.from_numpy(flat.reshape(1, config.window_rows, config.cols))
     recon = reconstruct_image(load_model("dslr", weights), win.image)
     return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
+
+
+def inpaint_dynamic(
+    points: np.ndarray,
+    rings: np.ndarray | None = None,
+    sensor: str = "hdl64",
+    dynamic: np.ndarray | None = None,
+    weights: Path | None = None,
+    seg_weights: Path | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Full-resolution DSLR-Seg, the parts: (dynamic (N,) bool per input point, added (M, 3) float32 metres).
+
+    `dynamic` is the given per-point mask (GT-Seg) or, when None, the U-Net's (Model-Seg; points outside the
+    window rows count as static). `added` is the DSLR reconstruction at the window cells that hold a dynamic
+    point. The caller keeps every static input point as it is and adds `added`: no resolution is lost outside
+    the dynamic regions, and rows outside the network window keep their points. One range-image projection.
+    """
+    config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
+    win = window_image(points, rings, config)
+    inside = win.cell >= 0
+    if dynamic is None:
+        cells = segment_image(load_model("seg", seg_weights), win.image)[0].numpy().ravel()
+        dynamic = np.where(inside, cells[np.maximum(win.cell, 0)], False)
+    dynamic = np.asarray(dynamic, dtype=bool)
+    recon = reconstruct_image(load_model("dslr", weights), win.image)
+    grid = denormalise(recon[0].numpy(), config).reshape(-1, 3)
+    return dynamic, grid[np.unique(win.cell[inside & dynamic])].astype(np.float32)

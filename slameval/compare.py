@@ -19,7 +19,7 @@ from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, RunMetrics, evaluate
 from slameval.plots import compare_figure
-from slameval.preprocess import make_preprocessor
+from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.trajectory_files import read_tum_trajectory
 
 
@@ -36,6 +36,7 @@ class CompareRow(BaseModel):
     rpe_rot_deg: float | None
     loop_closures: int
     wrong_closures: int | None
+    chamfer_m2: float | None = Field(description="Chamfer distance of the output to the static ground truth")
     static_pct: float | None
     stationary_dynamic_pct: float | None
     moving_dynamic_pct: float | None
@@ -53,11 +54,12 @@ HEADERS = {
     "rpe_rot_deg": "RPE rot (deg)",
     "loop_closures": "closures",
     "wrong_closures": "wrong",
+    "chamfer_m2": "CD to static (m²)",
     "static_pct": "S%",
     "stationary_dynamic_pct": "SD%",
     "moving_dynamic_pct": "MD%",
 }
-DIGITS = {"ate_m": 3, "odometry_ate_m": 3, "drift_m": 3, "rpe_trans_m": 4, "rpe_rot_deg": 4}
+DIGITS = {"chamfer_m2": 3, "ate_m": 3, "odometry_ate_m": 3, "drift_m": 3, "rpe_trans_m": 4, "rpe_rot_deg": 4}
 
 
 def compare_row(metrics: RunMetrics, dynamism: Dynamism | None) -> CompareRow:
@@ -75,6 +77,7 @@ def compare_row(metrics: RunMetrics, dynamism: Dynamism | None) -> CompareRow:
         rpe_rot_deg=None if slam is None else slam.rpe_rot_deg,
         loop_closures=metrics.closures_accepted,
         wrong_closures=metrics.closures_wrong,
+        chamfer_m2=metrics.static_chamfer_m2,
         **shares,
     )
 
@@ -123,7 +126,7 @@ def _trajectory(path: Path) -> np.ndarray | None:
 
 def compare_runs(
     seqs: Sequence[str],
-    preprocessors: Sequence[str],
+    preprocessors: Sequence[PreprocessConfig],
     base: RunConfig,
     console: Console | None = None,
     skip_unlabelled: bool = False,
@@ -131,8 +134,9 @@ def compare_runs(
     """Run (or reuse) every sequence x preprocessor, then write OUT/compare.md, OUT/compare.csv and one
     overlay figure per sequence, OUT/SEQ/compare.png.
 
-    `base` gives everything but the sequence and the preprocessor name. With `skip_unlabelled`, preprocessors
-    that need labels are left out (and listed in `skipped`) for sequences without labels instead of failing.
+    `base` gives everything but the sequence and the preprocessor config. With `skip_unlabelled`,
+    preprocessors that need labels are left out (and listed in `skipped`) for sequences without labels
+    instead of failing.
     """
     rows: list[CompareRow] = []
     figures: list[Path] = []
@@ -142,13 +146,11 @@ def compare_runs(
         shares = sequence_dynamism(sequence)
         trajectories: dict[str, np.ndarray] = {}
         gt = None
-        for name in preprocessors:
-            config = base.model_copy(
-                update={"seq": seq, "preprocess": base.preprocess.model_copy(update={"name": name})}
-            )
-            needs_labels = make_preprocessor(config.preprocess).needs_labels
+        for preprocess in preprocessors:
+            config = base.model_copy(update={"seq": seq, "preprocess": preprocess})
+            needs_labels = make_preprocessor(preprocess).needs_labels
             if skip_unlabelled and needs_labels and not sequence.has_labels:
-                skipped.append(f"{sequence.seq} {name}: the sequence has no labels")
+                skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
                 continue
             outcome = evaluate(config, console)
             rows.append(compare_row(outcome.metrics, shares))

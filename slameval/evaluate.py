@@ -36,6 +36,7 @@ from slameval.errors import InputError
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
 from slameval.plots import trajectory_figure
 from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
+from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
@@ -51,6 +52,9 @@ class RunConfig(BaseModel):
     out: Path = Field(Path("runs"), description="folder that run directories go into (OUT/SEQ/NAME)")
     frames: int | None = Field(None, ge=2, description="use only the first N frames; None: all")
     force: bool = Field(False, description="recompute even when a finished run with this config exists")
+    chamfer_frames: int = Field(
+        10, ge=0, description="frames sampled (seeded) for the Chamfer distance to the static ground truth"
+    )
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
     slam: SlamConfig = Field(default_factory=SlamConfig)
 
@@ -86,6 +90,11 @@ class RunMetrics(BaseModel):
     closures_rejected: int
     closures_wrong: int | None = Field(description=f"accepted closures off by more than {WRONG_CLOSURE_M} m")
     no_score_reason: str | None = None
+    static_chamfer_m2: float | None = Field(
+        None,
+        description="mean Chamfer distance (dslr.metrics, reduction 'mean', m^2) of the preprocessed scans "
+        "to their static counterparts on `chamfer_frames` sampled frames; None without static counterparts",
+    )
 
 
 class RunOutcome(BaseModel):
@@ -189,7 +198,10 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     `console`: where the progress bar goes (None: no progress bar).
     """
     sequence = open_sequence(config.seq, config.data)
-    preprocessor = make_preprocessor(config.preprocess)
+    preprocess = config.preprocess
+    if preprocess.sensor is None:
+        preprocess = preprocess.model_copy(update={"sensor": sequence.sensor_preset})
+    preprocessor = make_preprocessor(preprocess)
     if preprocessor.needs_labels and not sequence.has_labels:
         raise InputError(
             f"{sequence.path}: sequence {config.seq} has no labels, which {preprocessor.name} "
@@ -236,6 +248,9 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
             closures_rejected=len(closures) - len(accepted),
             closures_wrong=None if gt is None else sum(bool(c.wrong) for c in accepted),
             no_score_reason=None if gt is not None else f"no ground-truth poses for sequence {sequence.seq}",
+            static_chamfer_m2=static_chamfer(
+                sequence, preprocessor, sample_frames(n, config.chamfer_frames, seed=0)
+            ),
         )
         _write_run(staging, sequence, result, gt, metrics, closures, run_config)
     return RunOutcome(path=path, metrics=metrics, reused=False)

@@ -8,8 +8,12 @@ config its output depends on (what a run directory records). A new preprocessor 
 
 from __future__ import annotations
 
+import hashlib
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, ClassVar, Literal
 
+import numpy as np
 from pydantic import BaseModel, Field
 
 from slameval.data.scan import Scan, dynamic_mask
@@ -17,6 +21,8 @@ from slameval.errors import InputError
 
 SegSource = Literal["gt", "model"]
 DynamicClasses = Literal["moving", "movable"]
+Composition = Literal["full-resolution", "range-image"]
+Sensor = Literal["hdl64", "vlp16"]
 
 
 class PreprocessConfig(BaseModel):
@@ -37,6 +43,16 @@ class PreprocessConfig(BaseModel):
         1.0, ge=0.0, le=1.0, description="corruption static-subsample: fraction of static points kept, [0, 1]"
     )
     corruption_seed: int = Field(0, description="seed of the corruptions' random numbers")
+    weights: Path | None = Field(None, description="DSLR autoencoder weights file; None: the shipped ones")
+    seg_weights: Path | None = Field(None, description="U-Net weights file (--seg model); None: the shipped")
+    composition: Composition = Field(
+        "full-resolution",
+        description="dslr-seg: 'full-resolution' keeps every static input point, adds reconstructed "
+        "points in the dynamic cells; 'range-image': the paper's mask * reconstruction + (1 - mask) * input",
+    )
+    sensor: Sensor | None = Field(
+        None, description="LiDAR preset for range images; None: the sequence's metadata.json, else hdl64"
+    )
 
 
 class Preprocessor:
@@ -53,6 +69,11 @@ class Preprocessor:
     def settings(self) -> dict[str, Any]:
         """The options this preprocessor's output depends on (recorded with every run)."""
         return {"name": self.name}
+
+    @property
+    def sensor(self) -> str:
+        """The LiDAR preset the range-image models assume."""
+        return self.config.sensor or "hdl64"
 
     def __call__(self, scan: Scan) -> Scan:
         raise NotImplementedError
@@ -92,25 +113,156 @@ class PureDynamic(Preprocessor):
         return scan
 
 
-@register
-class DetectDelete(Preprocessor):
-    """Detect & Delete: drop every point the segmentation marks dynamic (the paper's second baseline)."""
-
-    name = "detect-delete"
-    needs_labels = True
+class Segmenting(Preprocessor):
+    """Base of the preprocessors that need a dynamic/static segmentation: GT labels or the U-Net."""
 
     def __init__(self, config: PreprocessConfig) -> None:
         super().__init__(config)
         if config.seg == "model":
-            raise InputError(
-                "--seg model is not available yet (the segmentation U-Net comes in a later issue); "
-                "use --seg gt"
-            )
+            _check_weights("seg", config.seg_weights)
+
+    @property
+    def needs_labels(self) -> bool:  # type: ignore[override]
+        return self.config.seg == "gt"
 
     def settings(self) -> dict[str, Any]:
-        return {"name": self.name, "seg": self.config.seg, "dynamic_classes": self.config.dynamic_classes}
+        settings = {"name": self.name, "seg": self.config.seg}
+        if self.config.seg == "gt":
+            settings["dynamic_classes"] = self.config.dynamic_classes
+        else:
+            settings["seg_weights"] = weights_tag("seg", self.config.seg_weights)
+        return settings
+
+    def gt_dynamic(self, scan: Scan) -> np.ndarray:
+        """(N,) bool: the points the labels call dynamic (`dynamic_classes`)."""
+        if scan.labels is None:
+            raise InputError(f"{self.name} --seg gt needs per-point labels, and a scan has none")
+        return dynamic_mask(scan.labels, self.config.dynamic_classes)
+
+    def dynamic(self, scan: Scan) -> np.ndarray:
+        """(N,) bool: the points the chosen segmentation calls dynamic."""
+        if self.config.seg == "gt":
+            return self.gt_dynamic(scan)
+        from dslr.infer import segment
+
+        return _dslr_call(
+            segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights
+        )
+
+
+# dslr (and torch) are imported where used: runs without a learned model should not pay torch's import.
+def _check_weights(model: str, weights: Path | None) -> None:
+    """Load `model`'s weights now, so a missing or incompatible file fails before any run starts."""
+    from dslr.infer import WeightsError, load_model
+
+    try:
+        load_model(model, weights)
+    except WeightsError as err:
+        raise InputError(str(err)) from None
+
+
+def weights_tag(model: str, weights: Path | None) -> str:
+    """'<file stem>-<first 8 hex of its SHA-256>': names the weights a run used, so that a run made with other
+    weights (a retrained file at the same path included) is never reused for this one."""
+    from dslr.infer import weights_path
+
+    path = weights_path(model, weights)
+    return f"{path.stem}-{hashlib.sha256(path.read_bytes()).hexdigest()[:8]}"
+
+
+def _dslr_call(function: Any, *args: Any, **kwargs: Any) -> Any:
+    """Call a dslr.infer function; its ValueErrors (bad weights, a scan too small) become InputErrors."""
+    try:
+        return function(*args, **kwargs)
+    except ValueError as err:
+        raise InputError(str(err).splitlines()[0]) from None
+
+
+def _reconstructed_scan(points: np.ndarray, kept: Scan | None = None) -> Scan:
+    """A scan of `kept`'s points (if any) followed by reconstructed `points`, which have intensity 0."""
+    points = np.asarray(points, dtype=np.float32)
+    if kept is None:
+        return Scan(points=points, intensity=np.zeros(len(points), np.float32))
+    return Scan(
+        points=np.concatenate([kept.points, points]),
+        intensity=np.concatenate([kept.intensity, np.zeros(len(points), np.float32)]),
+    )
+
+
+@register
+class DetectDelete(Segmenting):
+    """Detect & Delete: drop every point the segmentation marks dynamic (the paper's second baseline)."""
+
+    name = "detect-delete"
 
     def __call__(self, scan: Scan) -> Scan:
-        if scan.labels is None:
-            raise InputError("detect-delete --seg gt needs per-point labels, and a scan has none")
-        return scan.select(~dynamic_mask(scan.labels, self.config.dynamic_classes))
+        return scan.select(~self.dynamic(scan))
+
+
+@register
+class Dslr(Preprocessor):
+    """DSLR: the scan's network window replaced by the autoencoder's static reconstruction; the rows outside
+    the window keep their input points. Needs no segmentation."""
+
+    name = "dslr"
+
+    def __init__(self, config: PreprocessConfig) -> None:
+        super().__init__(config)
+        _check_weights("dslr", config.weights)
+
+    def settings(self) -> dict[str, Any]:
+        return {"name": self.name, "weights": weights_tag("dslr", self.config.weights)}
+
+    def __call__(self, scan: Scan) -> Scan:
+        from dslr.infer import reconstruct
+
+        points = _dslr_call(
+            reconstruct, scan.points, scan.rings, self.sensor, weights=self.config.weights, outer_rows=True
+        )
+        return _reconstructed_scan(points)
+
+
+@register
+class DslrSeg(Segmenting):
+    """DSLR-Seg: the reconstruction only where the segmentation finds dynamic points (paper's DSLR-Seg).
+
+    composition 'full-resolution': every static input point kept, reconstructed points added in the window
+    cells that held dynamic points. 'range-image': the paper's mask * reconstruction + (1 - mask) * input on
+    the 40-row window (one point per occupied cell), the rows outside the window kept.
+    """
+
+    name = "dslr-seg"
+
+    def __init__(self, config: PreprocessConfig) -> None:
+        super().__init__(config)
+        _check_weights("dslr", config.weights)
+
+    def settings(self) -> dict[str, Any]:
+        weights = weights_tag("dslr", self.config.weights)
+        return {**super().settings(), "composition": self.config.composition, "weights": weights}
+
+    def __call__(self, scan: Scan) -> Scan:
+        from dslr.infer import inpaint_dynamic, reconstruct_seg
+
+        given = self.gt_dynamic(scan) if self.config.seg == "gt" else None
+        weights = {"weights": self.config.weights, "seg_weights": self.config.seg_weights}
+        if self.config.composition == "range-image":
+            points = _dslr_call(
+                reconstruct_seg, scan.points, scan.rings, self.sensor, given, outer_rows=True, **weights
+            )
+            return _reconstructed_scan(points)
+        dynamic, added = _dslr_call(inpaint_dynamic, scan.points, scan.rings, self.sensor, given, **weights)
+        return _reconstructed_scan(added, kept=scan.select(~dynamic))
+
+
+def preprocess_variants(
+    names: Sequence[str], segs: Sequence[SegSource], base: PreprocessConfig
+) -> list[PreprocessConfig]:
+    """`base` with each name, once per segmentation source in `segs` for those that segment (the paper's
+    Model-Seg and GT-Seg rows), once for the others."""
+    variants = []
+    for name in names:
+        segmenting = issubclass(_REGISTRY.get(name, Preprocessor), Segmenting)
+        for seg in segs if segmenting else [base.seg]:
+            variants.append(base.model_copy(update={"name": name, "seg": seg}))
+    return variants

@@ -15,3 +15,28 @@ def kitti_head() -> Path:
     if not (KITTI_HEAD / "sequences/00/velodyne").is_dir():
         pytest.skip(f"real KITTI scans not found at {KITTI_HEAD}")
     return KITTI_HEAD
+
+
+CAR, ROAD = 10, 40  # SemanticKITTI classes
+
+
+@pytest.fixture(scope="session")
+def labelled_kitti_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The real KITTI scans with made-up labels (points 4-9 m ahead are a parked car, the rest road) and a
+    static counterpart per scan (the same scan without the car), written as a KITTI root with sequence 00."""
+    import numpy as np
+
+    from slameval.data.kitti import KittiSequence, KittiSequenceWriter
+    from slameval.data.scan import Scan
+
+    root = tmp_path_factory.mktemp("labelled-head")
+    source = KittiSequence(kitti_head, "00")
+    with KittiSequenceWriter(root, "00", source.Tr, metadata={"generator": "test", "version": "1"}) as writer:
+        for i, scan in enumerate(source):
+            car = (scan.points[:, 0] > 4) & (scan.points[:, 0] < 9)
+            labels = np.where(car, CAR, ROAD).astype(np.uint32)
+            static = Scan(scan.points[~car], scan.intensity[~car], labels[~car])
+            writer.add(
+                Scan(scan.points, scan.intensity, labels), source.poses[i], float(source.times[i]), static
+            )
+    return root

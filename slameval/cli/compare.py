@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, get_args
 
 import typer
 from rich.console import Console
 
 from slameval.cli.app import app
 from slameval.cli.options import (
+    CompositionOption,
     DataOption,
     DynamicClassesOption,
     ForceOption,
@@ -17,12 +18,14 @@ from slameval.cli.options import (
     MultiValueCommand,
     NoLoopClosureOption,
     OutOption,
-    SegOption,
+    SegWeightsOption,
+    SensorOption,
+    WeightsOption,
 )
 from slameval.cli.run import build_run_config
 from slameval.compare import compare_runs, markdown_table
 from slameval.errors import InputError
-from slameval.preprocess import preprocessor_names
+from slameval.preprocess import PreprocessConfig, SegSource, preprocess_variants, preprocessor_names
 
 ALL = "all"
 
@@ -43,8 +46,19 @@ def compare(
     ] = [ALL],  # noqa: B006
     data: DataOption = None,
     out: OutOption = Path("runs"),
-    seg: SegOption = "gt",
+    seg: Annotated[
+        list[str],
+        typer.Option(
+            "--seg",
+            help="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one or "
+            "both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
+        ),
+    ] = ["gt"],  # noqa: B006
     dynamic_classes: DynamicClassesOption = "movable",
+    weights: WeightsOption = None,
+    seg_weights: SegWeightsOption = None,
+    composition: CompositionOption = "full-resolution",
+    sensor: SensorOption = None,
     no_loop_closure: NoLoopClosureOption = False,
     force: ForceOption = False,
     frames: FramesOption = None,
@@ -60,9 +74,22 @@ def compare(
     if use_all and len(preproc) > 1:
         raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(preproc)})")
     names = preprocessor_names() if use_all else list(dict.fromkeys(preproc))
-    base = build_run_config(seq[0], names[0], data, out, seg, dynamic_classes, no_loop_closure, force, frames)
+    preprocess = PreprocessConfig(
+        dynamic_classes=dynamic_classes,
+        weights=weights,
+        seg_weights=seg_weights,
+        composition=composition,
+        sensor=sensor,
+    )
+    segs = list(dict.fromkeys(seg))
+    unknown = [s for s in segs if s not in get_args(SegSource)]
+    if unknown:
+        raise InputError(f"--seg {unknown[0]!r}: not a segmentation source; use gt, model or both")
+    variants = preprocess_variants(names, segs, preprocess)  # type: ignore[arg-type]
+    base = build_run_config(seq[0], preprocess, data, out, no_loop_closure, force, frames)
     stderr = Console(stderr=True)
-    comparison = compare_runs(list(dict.fromkeys(seq)), names, base, console=stderr, skip_unlabelled=use_all)
+    seqs = list(dict.fromkeys(seq))
+    comparison = compare_runs(seqs, variants, base, console=stderr, skip_unlabelled=use_all)
     for note in comparison.skipped:
         stderr.print(f"skipped {note}")
     print(markdown_table(comparison.rows), end="")

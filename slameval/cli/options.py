@@ -9,7 +9,7 @@ import click
 import typer
 from typer.core import TyperCommand
 
-from slameval.preprocess import DynamicClasses, SegSource
+from slameval.preprocess import Composition, DynamicClasses, SegSource, Sensor
 
 DataOption = Annotated[
     Path | None,
@@ -34,8 +34,8 @@ SegOption = Annotated[
     SegSource,
     typer.Option(
         "--seg",
-        help="Where detect-delete's dynamic/static segmentation comes from: gt = the per-point labels, "
-        "model = the segmentation network (not available yet).",
+        help="Where detect-delete's and dslr-seg's dynamic/static segmentation comes from: gt = the "
+        "per-point labels (GT-Seg), model = the shipped U-Net or --seg-weights (Model-Seg).",
     ),
 ]
 
@@ -45,6 +45,46 @@ DynamicClassesOption = Annotated[
         "--dynamic-classes",
         help="Which labels count as dynamic: moving = the moving classes 252-259 only; movable = also every "
         "movable class (parked cars, standing people), as in the paper.",
+    ),
+]
+
+WeightsOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--weights",
+        help="DSLR autoencoder weights file for dslr and dslr-seg (what `dslr train adv` writes). "
+        "Default: the shipped dslr/weights/dslr.pt.",
+        show_default=False,
+    ),
+]
+
+SegWeightsOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--seg-weights",
+        help="U-Net weights file for --seg model (what `dslr train seg` writes). "
+        "Default: the shipped dslr/weights/seg.pt.",
+        show_default=False,
+    ),
+]
+
+CompositionOption = Annotated[
+    Composition,
+    typer.Option(
+        "--composition",
+        help="dslr-seg output: full-resolution = every static input point kept, reconstructed points added "
+        "only in the dynamic cells; range-image = the paper's mask * reconstruction + (1 - mask) * input "
+        "on the 40 x 512 window (rows outside the window keep their points).",
+    ),
+]
+
+SensorOption = Annotated[
+    Sensor | None,
+    typer.Option(
+        "--sensor",
+        help="LiDAR preset the range-image models assume (hdl64 or vlp16). "
+        "Default: the sequence's metadata.json, else hdl64 (KITTI).",
+        show_default=False,
     ),
 ]
 
@@ -99,9 +139,9 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 
 class MultiValueCommand(TyperCommand):
-    """A command whose --seq and --preproc options take several space-separated values (--seq 00 05 07)."""
+    """A command whose --seq, --preproc and --seg options take several space-separated values."""
 
-    multi_value_options: tuple[str, ...] = ("--seq", "--preproc")
+    multi_value_options: tuple[str, ...] = ("--seq", "--preproc", "--seg")
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))

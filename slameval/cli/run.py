@@ -11,6 +11,7 @@ from rich.table import Table
 
 from slameval.cli.app import app
 from slameval.cli.options import (
+    CompositionOption,
     DataOption,
     DynamicClassesOption,
     ForceOption,
@@ -18,21 +19,22 @@ from slameval.cli.options import (
     NoLoopClosureOption,
     OutOption,
     SegOption,
+    SegWeightsOption,
+    SensorOption,
     SeqOption,
+    WeightsOption,
 )
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.metrics import TrajectoryMetrics
-from slameval.preprocess import DynamicClasses, PreprocessConfig, SegSource, preprocessor_names
+from slameval.preprocess import PreprocessConfig, preprocessor_names
 from slameval.slam import LoopClosureConfig, SlamConfig
 
 
 def build_run_config(
     seq: str,
-    preproc: str,
+    preprocess: PreprocessConfig,
     data: Path | None,
     out: Path,
-    seg: SegSource,
-    dynamic_classes: DynamicClasses,
     no_loop_closure: bool,
     force: bool,
     frames: int | None,
@@ -40,13 +42,7 @@ def build_run_config(
     """The RunConfig the shared `run` / `compare` flags describe."""
     slam = SlamConfig(loops=LoopClosureConfig(enabled=not no_loop_closure))
     return RunConfig(
-        seq=seq,
-        data=data,
-        out=out,
-        frames=frames,
-        force=force,
-        preprocess=PreprocessConfig(name=preproc, seg=seg, dynamic_classes=dynamic_classes),
-        slam=slam,
+        seq=seq, data=data, out=out, frames=frames, force=force, preprocess=preprocess, slam=slam
     )
 
 
@@ -92,6 +88,10 @@ def run(
     out: OutOption = Path("runs"),
     seg: SegOption = "gt",
     dynamic_classes: DynamicClassesOption = "movable",
+    weights: WeightsOption = None,
+    seg_weights: SegWeightsOption = None,
+    composition: CompositionOption = "full-resolution",
+    sensor: SensorOption = None,
     no_loop_closure: NoLoopClosureOption = False,
     force: ForceOption = False,
     frames: FramesOption = None,
@@ -102,7 +102,16 @@ def run(
     trajectory.png) atomically and prints the scores. A finished run with the same config is reused.
     Without ground-truth poses the run is written but not scored. Bad input exits with code 2.
     """
-    config = build_run_config(seq, preproc, data, out, seg, dynamic_classes, no_loop_closure, force, frames)
+    preprocess = PreprocessConfig(
+        name=preproc,
+        seg=seg,
+        dynamic_classes=dynamic_classes,
+        weights=weights,
+        seg_weights=seg_weights,
+        composition=composition,
+        sensor=sensor,
+    )
+    config = build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames)
     stderr = Console(stderr=True)
     outcome = evaluate(config, console=stderr)
     Console().print(outcome_table(outcome))

@@ -318,6 +318,12 @@ class KittiSequence:
     def __iter__(self) -> Iterator[Scan]:
         return (self[i] for i in range(len(self)))
 
+    @property
+    def sensor_preset(self) -> str:
+        """The LiDAR preset ('hdl64', 'vlp16') in metadata.json (SimTown), else 'hdl64' (KITTI's HDL-64E)."""
+        sensor = (self.metadata or {}).get("sensor")
+        return sensor.get("preset", "hdl64") if isinstance(sensor, dict) else "hdl64"
+
     def static(self) -> KittiSequence | None:
         """The same sequence reading velodyne_static/ (the static counterpart of each scan), if present."""
         if self.velodyne == STATIC_SCAN_DIR or not (self.path / STATIC_SCAN_DIR).is_dir():

@@ -58,7 +58,7 @@ def dynamic_mask(labels: np.ndarray, dynamic: str = "movable") -> np.ndarray:
     """Bool (N,) mask of dynamic points.
 
     dynamic="moving": only the moving classes 252-259.
-    dynamic="movable": moving classes plus every movable class (parked cars count as dynamic), as in the paper.
+    dynamic="movable": moving classes plus every movable class (parked cars count as dynamic), as the paper.
     """
     cls = semantic_class(labels)
     moving = np.isin(cls, list(MOVING_CLASSES))
