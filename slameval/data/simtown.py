@@ -10,10 +10,10 @@ Built-in ids (seeds are disjoint between roles):
 
 Each sequence is written with `KittiSequenceWriter` (scans with labels, the static counterpart of every scan
 at the identical pose in velodyne_static/, times, calib, poses) and a metadata.json holding the generator
-version and every parameter. Training and UDA ids also get a separate static run of the same route (own
-sequence "<id>_static", a slightly different lateral line and speed profile, no movable objects), the input
-of the paper's pairing algorithm. Poses (LiDAR frame) are relative to the first pose of the dynamic run;
-both runs share that frame. Same id + same GENERATOR_VERSION = same bytes.
+version and every parameter. Training and UDA ids (any id, on request) also get a separate static run of
+the same route (own sequence "<id>_static", a slightly different lateral line and speed profile, no movable
+objects), the input of the paper's pairing algorithm. Poses (LiDAR frame) are relative to the first pose
+of the dynamic run; both runs share that frame. Same id + same GENERATOR_VERSION = same bytes.
 """
 
 from __future__ import annotations
