@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -69,6 +69,19 @@ def chamfer_label(reduction: Reduction) -> str:
     """The Chamfer convention in words, for axis labels and help texts."""
     how = "mean" if reduction == "mean" else "sum"
     return f"Chamfer distance, corrupted vs clean ({how} of squared NN distances, both directions added; m²)"
+
+
+def marks_from_dslr_report(report: Any, source: str) -> dict[str, float]:
+    """Method name -> mean Chamfer (m^2, convention "mean") from a `dslr eval --json` report's table.
+
+    Those Chamfers are between reconstructed and static network-window points (see dslr.evaluate): the same
+    convention as this sweep's default, on the window's cells instead of the raw points. `source` names the
+    file in the InputError raised for a report without a table of chamfer_m2 values.
+    """
+    try:
+        return {name: float(row["chamfer_m2"]) for name, row in report["table"].items()}
+    except (KeyError, TypeError, AttributeError, ValueError):
+        raise InputError(f"{source}: not a `dslr eval --json` report (no table of chamfer_m2)") from None
 
 
 def default_jobs() -> int:

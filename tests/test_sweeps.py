@@ -147,9 +147,13 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
     out = tmp_path / "runs"
     args = ["srt-sweep", "--seq", "00", "--data", str(kitti_head), "--out", str(out), "--levels", "0.3"]
     args += ["--frames", "4", "--jobs", "2", "--chamfer-frames", "2", "--mark", "dslr=0.01", "chcp-ae=0.4"]
+    report = tmp_path / "eval.json"  # the shape `dslr eval --json` writes
+    report.write_text(json.dumps({"frames": 3, "table": {"DSLR-Seg": {"chamfer_m2": 0.02, "emd_m": 0.1}}}))
+    args += ["--marks-from", str(report)]
     code, stdout, err = slameval(monkeypatch, capsys, *args)
     assert code == 0, err
     assert "sigma" in stdout and "rule: SRT" in stdout and "dslr: CD 0.01 m²" in stdout
+    assert "DSLR-Seg: CD 0.02 m²" in stdout
     folder = out / "00" / "sweep-noise-first4"
     rows = read_csv(folder / CSV_FILE)
     assert list(rows[0])[:3] == ["sigma_m", "chamfer_mean_sq_m2", "ate_m"]
@@ -210,4 +214,10 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
     assert code == 2 and "NAME=CD" in err
     code, _, err = slameval(monkeypatch, capsys, *base, "--k", "1")
     assert code == 2 and "above 1" in err
+    report = tmp_path / "not-a-report.json"
+    report.write_text('{"frames": 3}')
+    code, _, err = slameval(monkeypatch, capsys, *base, "--marks-from", str(report))
+    assert code == 2 and f"{report}: not a `dslr eval --json` report" in err
+    code, _, err = slameval(monkeypatch, capsys, *base, "--marks-from", str(tmp_path / "missing.json"))
+    assert code == 2 and "missing.json: missing" in err
     assert not list(tmp_path.rglob(CSV_FILE))

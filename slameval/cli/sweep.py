@@ -10,6 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from dslr.metrics import Reduction
+from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import (
     DataOption,
@@ -31,6 +32,7 @@ from slameval.sweeps import (
     SweepResult,
     chamfer_column,
     default_jobs,
+    marks_from_dslr_report,
     run_sweep,
 )
 
@@ -53,6 +55,14 @@ def parse_marks(marks: list[str]) -> dict[str, float]:
         except ValueError:
             raise InputError(f"--mark {mark!r}: expected NAME=CD, e.g. dslr-seg=0.05") from None
     return parsed
+
+
+def _marks(report: Path | None, chamfer: Reduction) -> dict[str, float]:
+    if report is None:
+        return {}
+    if chamfer != "mean":
+        raise InputError(f"--marks-from {report}: its Chamfers use the mean convention; use --chamfer mean")
+    return marks_from_dslr_report(rundir.read_json(report), str(report))
 
 
 def sweep_table(result: SweepResult) -> Table:
@@ -130,6 +140,15 @@ def srt_sweep(
             show_default=False,
         ),
     ] = None,
+    marks_from: Annotated[
+        Path | None,
+        typer.Option(
+            "--marks-from",
+            help="Noise mode: a `dslr eval --json` report; each method's chamfer_m2 is marked like --mark "
+            "(needs --chamfer mean; --mark overrides a method of the same name).",
+            show_default=False,
+        ),
+    ] = None,
     k: Annotated[
         float,
         typer.Option("--k", help="Threshold rule: ATE first exceeds K (> 1) x the clean ATE."),
@@ -176,7 +195,7 @@ def srt_sweep(
         seed=seed,
         dynamic_classes=dynamic_classes,
         loop_closure=not no_loop_closure,
-        marks=parse_marks(mark or []),
+        marks=_marks(marks_from, chamfer) | parse_marks(mark or []),
     )
     stderr = Console(stderr=True)
 
