@@ -109,6 +109,16 @@ class WindowImage:
     valid: np.ndarray
     cell: np.ndarray
 
+    def point_mask(self, cells: np.ndarray) -> np.ndarray:
+        """(N,) bool per point from a (R * C,) bool per window cell (points outside the window: False)."""
+        return np.where(self.cell >= 0, cells[np.maximum(self.cell, 0)], False)
+
+    def cell_mask(self, points: np.ndarray) -> np.ndarray:
+        """(R * C,) bool per window cell: True where a point with `points` (N,) bool True falls."""
+        cells = np.zeros(self.valid.size, dtype=bool)
+        cells[self.cell[(self.cell >= 0) & np.asarray(points, bool)]] = True
+        return cells
+
 
 def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImageConfig) -> WindowImage:
     """Project a scan (N, 3) metres (rings (N,) 0 = top beam, or None to infer them) into the network window.
@@ -198,8 +208,7 @@ def segment(
     """(N,) bool: True for points the U-Net calls dynamic (outside the window rows: False)."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
-    cells = segment_image(load_model("seg", weights), win.image, threshold)[0].numpy().ravel()
-    return np.where(win.cell >= 0, cells[np.maximum(win.cell, 0)], False)
+    return win.point_mask(segment_image(load_model("seg", weights), win.image, threshold)[0].numpy().ravel())
 
 
 def reconstruct_seg(
@@ -218,9 +227,7 @@ def reconstruct_seg(
     if dynamic is None:
         mask = segment_image(load_model("seg", seg_weights), win.image)
     else:
-        flat = np.zeros(config.window_rows * config.cols, dtype=bool)
-        flat[win.cell[(win.cell >= 0) & np.asarray(dynamic, bool)]] = True
-        mask = torch.from_numpy(flat.reshape(1, config.window_rows, config.cols))
+        mask = torch.from_numpy(win.cell_mask(dynamic).reshape(1, config.window_rows, config.cols))
     recon = reconstruct_image(load_model("dslr", weights), win.image)
     return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
 
@@ -242,11 +249,9 @@ def inpaint_dynamic(
     """
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
-    inside = win.cell >= 0
     if dynamic is None:
-        cells = segment_image(load_model("seg", seg_weights), win.image)[0].numpy().ravel()
-        dynamic = np.where(inside, cells[np.maximum(win.cell, 0)], False)
+        dynamic = win.point_mask(segment_image(load_model("seg", seg_weights), win.image)[0].numpy().ravel())
     dynamic = np.asarray(dynamic, dtype=bool)
     recon = reconstruct_image(load_model("dslr", weights), win.image)
     grid = denormalise(recon[0].numpy(), config).reshape(-1, 3)
-    return dynamic, grid[np.unique(win.cell[inside & dynamic])].astype(np.float32)
+    return dynamic, grid[win.cell_mask(dynamic)].astype(np.float32)
