@@ -42,6 +42,7 @@ from slameval.errors import InputError
 from slameval.evaluate import RunConfig, evaluate
 from slameval.plots import sweep_figure
 from slameval.preprocess import DynamicClasses, PreprocessConfig, make_preprocessor
+from slameval.reconstruction_error import sample_frames
 from slameval.slam import LoopClosureConfig, SlamConfig
 
 SweepMode = Literal["noise", "static-fraction"]
@@ -189,12 +190,6 @@ def level_run_config(config: SweepConfig, level: float) -> RunConfig:
     )
 
 
-def chamfer_frame_indices(n_frames: int, count: int, seed: int) -> list[int]:
-    """A seeded sample of min(count, n_frames) distinct frame indices out of 0..n_frames-1, ascending."""
-    chosen = np.random.default_rng(seed).choice(n_frames, size=min(count, n_frames), replace=False)
-    return sorted(int(i) for i in chosen)
-
-
 def mean_corruption_chamfer(
     scans: Iterable[Scan], preprocess: PreprocessConfig, reduction: Reduction
 ) -> float:
@@ -220,7 +215,7 @@ def run_level(config: SweepConfig, level: float) -> SweepPoint:
         chamfer = 0.0  # the clean scans themselves
     elif config.mode == "noise":
         sequence = KittiSequence(data_root(config.data), config.seq)
-        frames = chamfer_frame_indices(outcome.metrics.frames, config.chamfer_frames, config.seed)
+        frames = sample_frames(outcome.metrics.frames, config.chamfer_frames, config.seed)
         scans = (sequence[i] for i in frames)
         chamfer = mean_corruption_chamfer(scans, run_config.preprocess, config.chamfer_reduction)
     return SweepPoint(
