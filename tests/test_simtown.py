@@ -165,9 +165,15 @@ def test_interrupted_generation_leaves_no_sequence(tmp_path: Path) -> None:
 def test_cli_simulate_stats_and_render(root05: Path, tmp_path: Path) -> None:
     _register_commands()
     runner = CliRunner()
-    result = runner.invoke(app, ["simulate", "--seq", "05", "--data", str(root05), "--stats"])
+    args = ["simulate", "--seq", "05", "--data", str(root05), "--frames", str(SHORT), "--stats"]
+    result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    assert "exists" in result.output and "S%" in result.output and "05" in result.output
+    assert (
+        "exists" in result.output
+        and "wrote" not in result.output
+        and "S%" in result.output
+        and "05" in result.output
+    )
     out = tmp_path / "pics"
     result = runner.invoke(
         app,

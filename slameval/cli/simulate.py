@@ -20,7 +20,7 @@ from slameval.data.kitti import KittiSequence, sequence_dir
 from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config, static_run_id
-from slameval.data.sources import foreign_sequences, generate_with_progress, is_current_simtown, open_sequence
+from slameval.data.sources import foreign_sequences, generate_with_progress, open_sequence, written_from
 from slameval.errors import InputError
 
 Sensor = Enum("Sensor", {name: name for name in LIDAR_PRESETS}, type=str)
@@ -86,8 +86,9 @@ def simulate(
     ] = None,
 ) -> None:
     """Generate built-in SimTown sequences into the data root in the KITTI layout (scans, labels, static
-    counterparts in velodyne_static/, poses, times, calib, metadata.json). Existing sequences are kept
-    unless --force. Never writes into a root holding sequences SimTown did not write (exit code 2)."""
+    counterparts in velodyne_static/, poses, times, calib, metadata.json). A sequence already written by
+    this generator version with the same settings is kept unless --force. Never writes into a root holding
+    sequences SimTown did not write (exit code 2)."""
     _exit_on_sigterm()
     root = data_root(data)
     console = Console(stderr=True)
@@ -101,13 +102,13 @@ def simulate(
                 "give another --data folder"
             )
         wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
-        if force or not all(is_current_simtown(root, w) for w in wanted):
+        if force or not all(written_from(root, w, config) for w in wanted):
             written = generate_with_progress(config, root)
             for w in written:
                 console.print(f"wrote {sequence_dir(root, w)} ({len(KittiSequence(root, w))} scans)")
         else:
             console.print(
-                f"{sequence_dir(root, config.seq)} exists, same generator version (--force regenerates)"
+                f"{sequence_dir(root, config.seq)} exists, same generator and settings (--force regenerates)"
             )
         if stats:
             rows[config.seq] = sequence_dynamism(KittiSequence(root, config.seq))

@@ -21,18 +21,26 @@ from slameval.data.simtown import (
 from slameval.errors import InputError
 
 
-def _generator_of(seq_dir: Path) -> tuple[str | None, str | None]:
-    """(generator, generator_version) from a sequence folder's metadata.json, (None, None) if it has none."""
+def _metadata_of(seq_dir: Path) -> dict:
+    """A sequence folder's metadata.json ({} if it has none or it is unreadable)."""
     try:
         meta = json.loads((seq_dir / METADATA_FILE).read_text())
-        return meta.get("generator"), meta.get("generator_version")
-    except (OSError, ValueError, AttributeError):
-        return None, None
+    except (OSError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
 
 
-def is_current_simtown(root: Path, seq: str) -> bool:
-    """Whether sequence `seq` under root exists and was written by this version of the SimTown generator."""
-    return _generator_of(sequence_dir(root, seq)) == (GENERATOR, GENERATOR_VERSION)
+def _generator_of(seq_dir: Path) -> tuple[str | None, str | None]:
+    """(generator, generator_version) from a sequence folder's metadata.json, (None, None) if it has none."""
+    meta = _metadata_of(seq_dir)
+    return meta.get("generator"), meta.get("generator_version")
+
+
+def written_from(root: Path, seq: str, config: SimTownConfig) -> bool:
+    """Whether sequence `seq` under root was written by this SimTown version from exactly `config`."""
+    meta = _metadata_of(sequence_dir(root, seq))
+    same_version = (meta.get("generator"), meta.get("generator_version")) == (GENERATOR, GENERATOR_VERSION)
+    return same_version and meta.get("config") == config.model_dump(mode="json")
 
 
 def foreign_sequences(root: Path) -> list[str]:
