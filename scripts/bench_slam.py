@@ -1,7 +1,8 @@
 """Benchmark the SLAM backend on one sequence: KISS-ICP alone, then the full SLAM (loops + pose graph).
 
-Prints one table row per run: frames, frames/s, ATE (m, SE(3)-aligned RMSE via slameval.metrics), closures
-accepted and wrong among them (GT relative pose off by more than 1 m), and the loop/graph time.
+Prints one table row per run: frames/s (wall), CPU ms per frame (all threads), ATE (m, SE(3)-aligned RMSE
+via slameval.metrics), closures accepted and wrong among them (GT relative pose off by more than 1 m), and
+the loop / graph time (s); then every closure with its GT error, and the peak RSS.
 
     .venv/bin/python scripts/bench_slam.py --data ROOT --seq 05 [--frames N] [--config '{"loops": {...}}']
 """
@@ -11,10 +12,10 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from slameval.data.kitti import KittiSequence
 from slameval.metrics import relative_pose_error, trajectory_metrics
@@ -32,7 +33,6 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None, help="first N frames only (default: all)")
     parser.add_argument("--config", default="{}", help="SlamConfig overrides as JSON (default: none)")
     args = parser.parse_args()
-    torch.set_num_threads(1)
 
     sequence = KittiSequence(args.data, args.seq)
     n = len(sequence) if args.frames is None else min(args.frames, len(sequence))
@@ -42,10 +42,15 @@ def main() -> None:
     odometry_only.loops.enabled = False
 
     print(f"sequence {args.seq}, {n} frames, config {base.model_dump_json()}")
-    header = f"{'run':<14}{'frames/s':>9}{'ATE m':>9}{'accepted':>9}{'wrong':>6}{'loops s':>9}{'graph s':>9}"
+    header = (
+        f"{'run':<14}{'frames/s':>9}{'CPU ms/f':>9}{'ATE m':>9}{'accepted':>9}{'wrong':>6}{'loops s':>9}"
+        f"{'graph s':>9}"
+    )
     print(header)
     for name, config in (("kiss-icp", odometry_only), ("slam", base)):
+        cpu = time.process_time()
         result = run_slam((sequence[i] for i in range(n)), config)
+        cpu_ms = (time.process_time() - cpu) * 1000 / n
         ate = float("nan") if gt is None else trajectory_metrics(gt, result.poses).ate_m
         accepted = result.accepted_closures
         wrong = 0
@@ -56,7 +61,7 @@ def main() -> None:
             )
         t = result.timings
         print(
-            f"{name:<14}{t['frames_per_second']:>9.1f}{ate:>9.3f}{len(accepted):>9d}{wrong:>6d}"
+            f"{name:<14}{t['frames_per_second']:>9.1f}{cpu_ms:>9.1f}{ate:>9.3f}{len(accepted):>9d}{wrong:>6d}"
             f"{t['loops']:>9.2f}{t['graph']:>9.2f}"
         )
         if name == "slam" and gt is not None:
@@ -64,7 +69,8 @@ def main() -> None:
                 t_err, r_err = relative_pose_error(gt, c.query_frame, c.target_frame, c.relative_pose)
                 print(
                     f"    closure {c.target_frame:>5d} <- {c.query_frame:>5d}  inliers {c.inliers:>4d}  "
-                    f"fitness {c.fitness:.2f}  overlap {c.overlap:.2f}  accepted {c.accepted!s:<5}  "
+                    f"fitness {c.fitness:.2f}  overlap {c.overlap:.2f}  scan {c.scan_fitness:.2f}  "
+                    f"accepted {c.accepted!s:<5}  "
                     f"GT error {t_err:.2f} m {r_err:.2f} deg"
                 )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

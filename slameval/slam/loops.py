@@ -45,7 +45,7 @@ class LoopClosureConfig(BaseModel):
         50, ge=0, description="MapClosures: ORB descriptor matches farther than this are dropped (bits)."
     )
     keyframe_distance: float = Field(
-        1.0, ge=0, description="A scan enters the local map only this far from the last one that did (m)."
+        2.0, ge=0, description="A scan enters the local map only this far from the last one that did (m)."
     )
     min_inliers: int = Field(
         5, ge=1, description="A candidate needs at least this many RANSAC inliers (density-image keypoints)."

@@ -29,8 +29,8 @@ class SlamResult:
 
     odometry_poses, poses: (n, 4, 4) float64 LiDAR poses (sensor -> world, world = the first scan's frame);
     `poses` after the pose graph, equal to `odometry_poses` when no closure was accepted or loops are off.
-    closures: every verified candidate, accepted or not. timings: seconds spent per stage ("odometry",
-    "loops", "graph", "total") and "frames_per_second".
+    closures: every loop closure measured, accepted or not (see LoopClosure). timings: seconds spent per
+    stage ("odometry", "loops", "graph", "total") and "frames_per_second".
     """
 
     odometry_poses: np.ndarray
@@ -47,7 +47,7 @@ class SlamResult:
 def run_slam(
     scans: Iterable[Scan], config: SlamConfig, progress: Callable[[int], None] | None = None
 ) -> SlamResult:
-    """Run SLAM over `scans`, consumed one at a time (no raw scan is kept).
+    """Run SLAM over `scans`, consumed one at a time (raw scans are not kept: see LoopDetector).
 
     Each scan is registered by KISS-ICP; when loops are enabled it also goes into the current local map, and
     every completed local map is matched against the earlier ones. The pose graph is optimised once, at the
