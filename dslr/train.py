@@ -75,7 +75,7 @@ class StageSteps(BaseModel):
     """Optimiser steps per stage (one step = one batch)."""
 
     ae: int = Field(1200, ge=0)
-    disc: int = Field(300, ge=0)
+    disc: int = Field(600, ge=0)
     adv: int = Field(500, ge=0)
     chcp_ae: int = Field(1700, ge=0, description="the baseline's budget: ae + adv steps")
     seg: int = Field(300, ge=0)

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from dslr.data import TrainingSet
+from dslr.data import SequenceImages, TrainingSet
+from dslr.evaluate import EvalConfig, evaluate
 from dslr.models import AutoencoderConfig, UNetConfig
+from dslr.range_image import RangeImageConfig
 from dslr.train import (
     OptimizerConfig,
     RunContext,
@@ -190,3 +192,46 @@ def test_mmd_separates_shifted_latents() -> None:
 def test_unknown_stage_is_named() -> None:
     with pytest.raises(ValueError, match="unknown stage 'gan'"):
         run_stage("gan", _scene_pairs(2, 0), _tiny_config(), RunContext(None, False))
+
+
+def _as_sequence(pairs: TrainingSet) -> SequenceImages:
+    n = len(pairs.dynamic)
+    valid = np.ones((n, ROWS, COLS), bool)
+    return SequenceImages(
+        "synthetic",
+        "test",
+        np.arange(n),
+        pairs.dynamic.numpy(),
+        pairs.static.numpy(),
+        valid,
+        valid,
+        pairs.dynamic_mask.numpy() > 0.5,
+    )
+
+
+def test_evaluation_table_rows_and_the_gt_seg_composition(pairs) -> None:
+    images = _as_sequence(TrainingSet(pairs.dynamic[:4], pairs.static[:4], pairs.dynamic_mask[:4]))
+    ri = RangeImageConfig.for_sensor("vlp16", cols=COLS)  # a 16 x 64 window; only max_range matters here
+    config = EvalConfig(emd_points=64)
+    # a reconstruction that is exactly the static scan: DSLR and DSLR-Seg (GT) are perfect, identity is not
+    oracle = _Oracle(images)
+    report = evaluate(images, None, {"dslr": oracle}, ri, config)
+    table = report["table"]
+    assert set(table) == {"identity", "DSLR", "DSLR-Seg (GT-Seg)"}
+    assert table["DSLR"]["chamfer_m2"] == 0.0 and table["DSLR"]["emd_m"] == 0.0
+    assert table["DSLR-Seg (GT-Seg)"]["chamfer_m2"] < 0.01 * table["identity"]["chamfer_m2"]
+    assert table["identity"]["chamfer_m2"] > 0.1  # cars 3-20 m in front of the wall
+
+
+class _Oracle(torch.nn.Module):
+    """Returns the static image of each dynamic input (looked up by identity of the tensor rows)."""
+
+    def __init__(self, images: SequenceImages) -> None:
+        super().__init__()
+        self.config = AutoencoderConfig(rows=ROWS, cols=COLS, depth=3)
+        self.dynamic = torch.from_numpy(images.dynamic)
+        self.static = torch.from_numpy(images.static)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        match = (x[:, None] == self.dynamic[None]).flatten(2).all(2).float().argmax(1)
+        return self.static[match]
