@@ -23,11 +23,13 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
+from dslr.pairs import PairingConfig, match_poses, transform_points
 from dslr.range_image import (
     RangeImageConfig,
     RangeImageError,
@@ -56,6 +58,14 @@ class DataConfig(BaseModel):
         None, ge=1, description="at most this many frames per sequence (None: all)"
     )
     sensor: str | None = Field(None, description="hdl64 or vlp16; None: read from metadata.json")
+    pairing: Literal["same-pose", "static-run"] = Field(
+        "same-pose",
+        description="static partner of each dynamic scan: 'same-pose' = velodyne_static/ (rendered at the "
+        "identical pose); 'static-run' = the paper's algorithm on the separate static run <seq>_static "
+        "(dslr.pairs: nearest static pose within the thresholds, moved into the dynamic sensor frame; "
+        "dynamic frames without a partner are dropped)",
+    )
+    thresholds: PairingConfig = PairingConfig()
 
 
 def read_bin(path: Path) -> np.ndarray:
@@ -155,13 +165,51 @@ def _frame_list(seq_dir: Path, config: DataConfig) -> list[str]:
     return scans[: config.max_frames] if config.max_frames else scans
 
 
-def _cache_key(seq_dir: Path, metadata: dict, frames: list[str], sensor: str) -> str:
-    text = json.dumps(
-        [CACHE_VERSION, str(seq_dir.resolve()), metadata, frames, range_config_for(sensor).model_dump()],
-        sort_keys=True,
-        default=str,
-    )
+def _cache_key(seq_dir: Path, metadata: dict, frames: list[str], sensor: str, config: DataConfig) -> str:
+    key = [CACHE_VERSION, str(seq_dir.resolve()), metadata, frames, range_config_for(sensor).model_dump()]
+    if config.pairing != "same-pose":
+        key += [config.pairing, config.thresholds.model_dump()]
+    text = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def read_lidar_poses(root: Path, seq: str) -> np.ndarray:
+    """(N, 4, 4) LiDAR-frame poses of ROOT/poses/SEQ.txt (KITTI camera frame: T_lidar = inv(Tr) T_cam Tr,
+    Tr from sequences/SEQ/calib.txt), metres."""
+    path, calib = root / "poses" / f"{seq}.txt", root / "sequences" / seq / "calib.txt"
+    try:
+        rows = np.loadtxt(path, ndmin=2)
+        tr_line = next(line for line in calib.read_text().splitlines() if line.startswith("Tr:"))
+    except (OSError, ValueError, StopIteration) as err:
+        raise DataError(f"{path} / {calib}: cannot read poses and Tr ({type(err).__name__})") from None
+    if rows.shape[1] != 12:
+        raise DataError(f"{path}: expected 12 numbers per line, found {rows.shape[1]}")
+    tr = np.eye(4)
+    tr[:3] = np.array(tr_line.split()[1:], dtype=np.float64).reshape(3, 4)
+    poses = np.tile(np.eye(4), (len(rows), 1, 1))
+    poses[:, :3] = rows.reshape(-1, 3, 4)
+    return np.linalg.inv(tr) @ poses @ tr
+
+
+def _static_partners(root: Path, seq: str, frames: list[str], config: DataConfig) -> dict:
+    """Frame name -> a function reading its static partner's points (N, 3) in the dynamic sensor frame."""
+    seq_dir = root / "sequences" / seq
+    if config.pairing == "same-pose":
+        return {
+            name: (lambda name=name: read_bin(seq_dir / "velodyne_static" / f"{name}.bin")) for name in frames
+        }
+    static_seq = f"{seq}_static"
+    dynamic_poses = read_lidar_poses(root, seq)
+    static_poses = read_lidar_poses(root, static_seq)
+    index = np.array([int(f) for f in frames])
+    if index.max() >= len(dynamic_poses):
+        raise DataError(f"{root / 'poses' / seq}.txt: {len(dynamic_poses)} poses for frame {index.max()}")
+    matches = match_poses(dynamic_poses[index], static_poses, config.thresholds)
+    static_dir = root / "sequences" / static_seq / "velodyne"
+    return {
+        frames[i]: (lambda j=j, pose=pose: transform_points(read_bin(static_dir / f"{j:06d}.bin"), pose))
+        for i, j, pose in zip(matches.dynamic_index, matches.static_index, matches.relative_pose, strict=True)
+    }
 
 
 def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | None = None) -> SequenceImages:
@@ -175,7 +223,7 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     frames = _frame_list(seq_dir, config)
     cache = None
     if cache_dir is not None:
-        cache = Path(cache_dir) / f"{seq}-{_cache_key(seq_dir, metadata, frames, sensor)}.npz"
+        cache = Path(cache_dir) / f"{seq}-{_cache_key(seq_dir, metadata, frames, sensor, config)}.npz"
         if cache.exists():
             with np.load(cache) as z:
                 return SequenceImages(
@@ -190,10 +238,12 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
                     version,
                 )
     ri = range_config_for(sensor)
+    partners = _static_partners(Path(root), seq, frames, config)
+    frames = [f for f in frames if f in partners]
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("dynamic", "static", "dv", "sv", "dm")}
     for name in frames:
         points = read_bin(seq_dir / "velodyne" / f"{name}.bin")
-        static_points = read_bin(seq_dir / "velodyne_static" / f"{name}.bin")
+        static_points = partners[name]()
         labels = read_labels(seq_dir / "labels" / f"{name}.label", len(points))
         try:
             image, valid = scan_image(points, ri)
