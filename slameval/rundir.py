@@ -124,6 +124,17 @@ def write_csv(path: Path, rows: Sequence[BaseModel], columns: Sequence[str]) -> 
             writer.writerow(["" if values[c] is None else values[c] for c in columns])
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def usual_mode(path: Path, directory: bool) -> None:
+    """Give a temp file/folder the mode a plain open()/mkdir() would (mkstemp/mkdtemp make them private)."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 @contextmanager
 def atomic_file(path: Path) -> Iterator[Path]:
     """Yield a temp file name beside `path`; on a clean exit it is renamed to `path`, else removed."""
@@ -132,6 +143,7 @@ def atomic_file(path: Path) -> Iterator[Path]:
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp_name)
+    usual_mode(tmp, directory=False)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -151,6 +163,7 @@ def staged_run_dir(path: Path) -> Iterator[Path]:
     path.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_partials(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
+    usual_mode(tmp, directory=True)
     try:
         yield tmp
         old = None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -255,3 +256,16 @@ def test_sequence_ids() -> None:
     for bad in ("", "../00", ".05.partial-x"):
         with pytest.raises(InputError, match="is not a sequence id"):
             normalize_sequence_id(bad)
+
+
+def test_written_files_and_folders_get_the_usual_permissions(tmp_path: Path) -> None:
+    from slameval.rundir import atomic_file, staged_run_dir
+
+    with atomic_file(tmp_path / "a.txt") as tmp:
+        tmp.write_text("x")
+    with staged_run_dir(tmp_path / "run") as staging:
+        (staging / "f").write_text("y")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o666 & ~mask
+    assert (tmp_path / "run").stat().st_mode & 0o777 == 0o777 & ~mask

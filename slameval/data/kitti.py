@@ -32,7 +32,7 @@ from pydantic import BaseModel
 
 from slameval.data.scan import Scan
 from slameval.errors import InputError
-from slameval.rundir import PARTIAL_MARK, atomic_file
+from slameval.rundir import PARTIAL_MARK, atomic_file, usual_mode
 
 SCAN_DIR = "velodyne"
 STATIC_SCAN_DIR = "velodyne_static"
@@ -359,6 +359,7 @@ class KittiSequenceWriter:
     def __enter__(self) -> KittiSequenceWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.seq}{PARTIAL_MARK}", dir=self.path.parent))
+        usual_mode(self._tmp, directory=True)
         (self._tmp / SCAN_DIR).mkdir()
         return self
 
