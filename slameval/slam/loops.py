@@ -32,7 +32,11 @@ class LoopClosureConfig(BaseModel):
     enabled: bool = Field(True, description="Detect loop closures; False: odometry alone.")
     detector: Literal["map-closures"] = Field("map-closures", description="Candidate detector.")
     map_distance: float = Field(
-        100.0, gt=0, description="A local map is completed every this many metres of travel (m)."
+        50.0,
+        gt=0,
+        description="A local map is completed every this many metres of travel (m). kiss-slam uses 100 m "
+        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (closures on SimTown 00/05/07: "
+        "3/4/3 at 50 m, 1/8/0 at 100 m, none wrong).",
     )
     map_max_range: float = Field(
         100.0, gt=0, description="Points farther than this from the map's anchor are dropped (m)."
