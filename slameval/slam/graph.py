@@ -22,9 +22,10 @@ class PoseGraphConfig(BaseModel):
     startup_frames: int = Field(
         15,
         ge=0,
-        description="The first this many odometry edges get startup_sigma_scale times the sigmas: KISS-ICP "
-        "underestimates the motion of its first scans (measured: 3.7 m of 8.6 m lost over the first 15 "
-        "frames of SimTown 05, 19% per frame on the real KITTI scans), so loop closures may correct them.",
+        description="The first this many odometry edges get startup_sigma_scale times the sigmas: KISS-ICP's "
+        "first registrations, against a map of one or a few scans, are unreliable (measured: SimTown 05 "
+        "steps off by up to 0.3 m in the first 15 frames, about 0.02 m later; the 6 real KITTI scans "
+        "register 19% short), so loop closures may correct them.",
     )
     startup_sigma_scale: float = Field(100.0, ge=1, description="Sigma factor of the startup odometry edges.")
     loop_sigma_translation: float = Field(
