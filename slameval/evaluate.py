@@ -40,6 +40,9 @@ from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
+# The source this process runs (looked up now, at import, not when a long run ends).
+rundir.source_revision()
+
 # A closure whose relative pose is farther than this from the ground truth's is a wrong closure (metres).
 WRONG_CLOSURE_M = 1.0
 

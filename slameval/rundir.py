@@ -19,6 +19,7 @@ named NAME with config.json and metrics.json is always a finished run; an interr
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import os
 import shutil
@@ -55,8 +56,11 @@ def package_versions() -> dict[str, str | None]:
     return versions
 
 
+@functools.cache
 def source_revision() -> str | None:
-    """The git commit of the slameval source tree ('+dirty' when it has uncommitted changes), or None."""
+    """The git commit of the slameval source tree ('+dirty' when it has uncommitted changes), or None.
+
+    Cached: the first call (evaluate does it at import) names the code this process loaded."""
     here = Path(__file__).resolve().parent
 
     def git(*args: str) -> str:
