@@ -3,12 +3,15 @@
 Speed (one process, the same scans from disk, the same odometry settings), as wall frames/s and as CPU
 milliseconds per frame (all threads; the honest number when other jobs share the cores):
 - kiss-icp alone: read each scan, `KissICP.register_frame` (the kiss-icp package directly);
-- pipeline:       `slameval.evaluate.evaluate` with pure-dynamic: read, preprocess, KISS-ICP, local maps +
-                  loop closure, pose graph, metrics, pose files, trajectory.png, all of `slameval run`.
+- pipeline:       `slameval.evaluate.evaluate` with each --preproc (default pure-dynamic and dslr-seg, GT-Seg,
+                  shipped weights): read, preprocess, KISS-ICP, local maps + loop closure, pose graph,
+                  metrics, pose files, trajectory.png, all of `slameval run`; and each one's time against
+                  pure-dynamic's (targets: >= 20 frames/s pure-dynamic, >= 10 frames/s dslr-seg).
 Memory: the pipeline on the first N1 and the first N2 frames, each in a fresh process: peak RSS (MB) and the
 tracemalloc peak of Python/NumPy allocations (MB). Flat means scans are streamed, not held.
 
     .venv/bin/python scripts/bench_pipeline.py --seq 05 [--data ROOT] [--frames 200] [--memory-frames 50 200]
+        [--preproc pure-dynamic dslr-seg]
 """
 
 from __future__ import annotations
@@ -30,10 +33,11 @@ from kiss_icp.kiss_icp import KissICP
 
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
+from slameval.preprocess import PreprocessConfig
 from slameval.slam import SlamConfig
 from slameval.slam.odometry import kiss_config
 
-TARGET_FPS = 20.0
+TARGET_FPS = {"pure-dynamic": 20.0, "dslr-seg": 10.0}
 
 
 class Clock:
@@ -57,10 +61,14 @@ def kiss_icp_alone(seq: str, data: Path | None, n: int, config: SlamConfig) -> t
     return clock.elapsed()
 
 
-def pipeline(seq: str, data: Path | None, n: int, out: Path) -> tuple[float, float]:
-    """(wall s, CPU s) of one forced `run` of the first n frames, end to end (files and figure included)."""
+def pipeline(seq: str, data: Path | None, n: int, out: Path, preproc: str) -> tuple[float, float]:
+    """(wall s, CPU s) of one forced `run` of the first n frames, end to end (files and figure included).
+    The Chamfer distance to the static ground truth is left out: it is scoring, not the pipeline."""
     clock = Clock()
-    evaluate(RunConfig(seq=seq, data=data, out=out, frames=n, force=True))
+    preprocess = PreprocessConfig(name=preproc)
+    evaluate(
+        RunConfig(seq=seq, data=data, out=out, frames=n, force=True, chamfer_frames=0, preprocess=preprocess)
+    )
     return clock.elapsed()
 
 
@@ -83,6 +91,12 @@ def main() -> None:
     parser.add_argument(
         "--memory-frames", type=int, nargs=2, default=(50, 200), help="two lengths (default 50 200)"
     )
+    parser.add_argument(
+        "--preproc",
+        nargs="+",
+        default=["pure-dynamic", "dslr-seg"],
+        help="preprocessors to time (first: the base)",
+    )
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -94,16 +108,22 @@ def main() -> None:
     n = min(args.frames, len(sequence))
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as out:
-        timings = {
-            "kiss-icp alone": kiss_icp_alone(args.seq, args.data, n, SlamConfig()),
-            "pipeline, end to end": pipeline(args.seq, args.data, n, Path(out)),
-        }
-    print(f"sequence {args.seq}: {n} frames, {len(sequence[0])} points in the first scan; "
-          f"{os.cpu_count()} cores, load average {load:.1f} at start; target >= {TARGET_FPS:.0f} frames/s")
-    print(f"{'run':<24}{'frames/s':>10}{'CPU ms/frame':>14}{'time vs KISS-ICP':>18}")
+        timings = {"kiss-icp alone": kiss_icp_alone(args.seq, args.data, n, SlamConfig())}
+        for preproc in args.preproc:
+            timings[f"run {preproc}"] = pipeline(args.seq, args.data, n, Path(out), preproc)
+    targets = ", ".join(f"{name} >= {fps:.0f}" for name, fps in TARGET_FPS.items())
+    print(
+        f"sequence {args.seq}: {n} frames, {len(sequence[0])} points in the first scan; "
+        f"{os.cpu_count()} cores, load average {load:.1f} at start; targets (frames/s): {targets}"
+    )
+    base = f"run {args.preproc[0]}"
+    print(f"{'run':<24}{'frames/s':>10}{'CPU ms/frame':>14}{'time vs KISS-ICP':>18}{'time vs ' + base:>28}")
     kiss_wall = timings["kiss-icp alone"][0]
     for name, (wall, cpu) in timings.items():
-        print(f"{name:<24}{n / wall:>10.1f}{1000 * cpu / n:>14.1f}{wall / kiss_wall:>18.2f}")
+        print(
+            f"{name:<24}{n / wall:>10.1f}{1000 * cpu / n:>14.1f}{wall / kiss_wall:>18.2f}"
+            f"{wall / timings[base][0]:>28.2f}"
+        )
 
     print(f"\n{'frames':>8}{'peak RSS MB':>13}{'traced peak MB':>16}")
     for frames in args.memory_frames:
