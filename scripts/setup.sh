@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
+# grep without -q reads all of ldconfig's output (with pipefail, -q's early exit would fail the pipe)
+if ! ldconfig -p 2>/dev/null | grep 'libusb-1.0.so.0' >/dev/null; then
     echo "setup: installing Debian package libusb-1.0-0 (needed by Open3D)"
     SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
     $SUDO apt-get install -y -q libusb-1.0-0 >/dev/null 2>&1 \
