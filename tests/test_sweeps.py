@@ -13,7 +13,6 @@ import pytest
 
 from slameval.cli import main
 from slameval.corruption import GaussianNoise, StaticSubsample
-from slameval.data.kitti import KittiSequence, KittiSequenceWriter
 from slameval.data.scan import Scan
 from slameval.errors import InputError
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
@@ -179,21 +178,10 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
     assert [p.ate_m for p in again.points] == pytest.approx([float(r["ate_m"]) for r in rows])
 
 
-@pytest.fixture(scope="module")
-def labelled_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The real KITTI scans with made-up labels: points 4-9 m ahead are a parked car, the rest road."""
-    root = tmp_path_factory.mktemp("labelled-head")
-    source = KittiSequence(kitti_head, "00")
-    with KittiSequenceWriter(root, "00", source.Tr, metadata={"generator": "test", "version": "1"}) as writer:
-        for i, scan in enumerate(source):
-            labels = np.where((scan.points[:, 0] > 4) & (scan.points[:, 0] < 9), CAR, ROAD).astype(np.uint32)
-            writer.add(Scan(scan.points, scan.intensity, labels), source.poses[i], float(source.times[i]))
-    return root
-
-
-def test_static_fraction_sweep_end_to_end(labelled_head, tmp_path) -> None:
+def test_static_fraction_sweep_end_to_end(labelled_kitti_head, tmp_path) -> None:
     config = SweepConfig(
-        mode="static-fraction", seq="00", data=labelled_head, out=tmp_path, levels=[0.5], jobs=1, frames=4
+        mode="static-fraction", seq="00", data=labelled_kitti_head, out=tmp_path, levels=[0.5], jobs=1,
+        frames=4,
     )
     result = run_sweep(config)
     rows = read_csv(result.csv)
