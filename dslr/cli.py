@@ -19,7 +19,7 @@ from rich.table import Table
 
 from dslr.data import DataConfig, DataError, SequenceImages, TrainingSet, concat_sequences, load_sequence
 from dslr.evaluate import PAPER_CARLA64, EvalConfig, evaluate
-from dslr.infer import MODELS, STAGE_FILES, WEIGHTS_DIR, WeightsError, load_model
+from dslr.infer import MODELS, STAGE_FILES, WEIGHTS_DIR, WeightsError, load_model, shipped_weights_dir
 from dslr.lqi import LQIError
 from dslr.models import AutoencoderConfig
 from dslr.range_image import RangeImageConfig, RangeImageError
@@ -190,9 +190,9 @@ def train(
     run_stage(stage, training, config, RunContext(run_dir, progress))
 
 
-def _models(weights_dir: Path | None) -> dict:
-    """Every network of MODELS whose file exists in `weights_dir` (shipped weights when None)."""
-    folder = weights_dir or WEIGHTS_DIR
+def _models(weights_dir: Path | None, sensor: str) -> dict:
+    """Every network of MODELS whose file exists in `weights_dir` (the sensor's shipped weights when None)."""
+    folder = weights_dir or shipped_weights_dir(sensor)
     stage_of = {file: stage for stage, file in STAGE_FILES.items()}
     models = {}
     for name, (file, _) in MODELS.items():
@@ -262,7 +262,9 @@ def eval_command(
     weights_dir: Annotated[
         Path | None,
         typer.Option(
-            "--weights-dir", help="Folder of weights files (a run dir works). Default: the shipped ones."
+            "--weights-dir",
+            help="Folder of weights files (a run dir works). Default: the shipped ones for the "
+            "sequences' sensor (dslr/weights/, or dslr/weights/vlp16/ for 16 beams).",
         ),
     ] = None,
     frames: FramesOpt = 30,
@@ -281,7 +283,7 @@ def eval_command(
     data_config = DataConfig(stride=stride, max_frames=frames)
     images = concat_sequences(_load(root, _ids(seq), data_config, cache))
     target = concat_sequences(_load(root, _ids(uda_seq), data_config, cache)) if _ids(uda_seq) else None
-    models = _models(weights_dir)
+    models = _models(weights_dir, images.sensor)
     config = EvalConfig(emd_points=emd_points)
     report = evaluate(images, target, models, RangeImageConfig.for_sensor(images.sensor), config)  # type: ignore[arg-type]
     report["sequences"] = {"eval": _ids(seq), "target": _ids(uda_seq), "frames": frames, "stride": stride}

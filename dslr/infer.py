@@ -1,8 +1,10 @@
 """Inference with trained DSLR networks: load weights, reconstruct a scan's static counterpart, segment it.
 
-Weights files are what `dslr train` writes per stage (`<stage>.pt`) and what ships in dslr/weights/:
+Weights files are what `dslr train` writes per stage (`<stage>.pt`) and what ships in dslr/weights/ (the
+64-beam hdl64 networks) and dslr/weights/vlp16/ (the 16-beam ones):
 ``{"models": {role: dslr.models state}, "meta": {...}}``, read with ``torch.load(..., weights_only=True)``.
-`MODELS` names the shipped ones. Scans are (N, 3) float32 metres in the sensor frame; outputs too.
+`MODELS` names the shipped ones; `shipped_weights_dir(sensor)` says where a sensor's are. Scans are (N, 3)
+float32 metres in the sensor frame; outputs too.
 
 - `reconstruct(points)`: DSLR. The scan's network window (rows 17..56 of 64 for hdl64, all 16 for vlp16) is
   reconstructed by the autoencoder; the output holds one point per window cell the input occupied (the
@@ -62,11 +64,18 @@ class WeightsError(ValueError):
     """A weights file that is missing, unreadable (e.g. truncated) or made for another network."""
 
 
-def weights_path(name: str, weights: Path | None = None) -> Path:
-    """The file holding model `name` (a key of MODELS): `weights` when given, else the shipped file."""
+def shipped_weights_dir(sensor: str = "hdl64") -> Path:
+    """The folder of the shipped weights for a sensor preset: dslr/weights/ for hdl64 (KITTI's 64 beams, the
+    paper's 40 x 512 window), dslr/weights/<sensor>/ for any other (vlp16: 16 x 512)."""
+    return WEIGHTS_DIR if sensor == "hdl64" else WEIGHTS_DIR / sensor
+
+
+def weights_path(name: str, weights: Path | None = None, sensor: str = "hdl64") -> Path:
+    """The file holding model `name` (a key of MODELS): `weights` when given, else the shipped file for the
+    sensor preset."""
     if name not in MODELS:
         raise WeightsError(f"unknown model {name!r}; known: {', '.join(MODELS)}")
-    return Path(weights) if weights is not None else WEIGHTS_DIR / MODELS[name][0]
+    return Path(weights) if weights is not None else shipped_weights_dir(sensor) / MODELS[name][0]
 
 
 @functools.lru_cache(maxsize=16)
@@ -92,10 +101,10 @@ def _load(path: Path, role: str, mtime: float) -> nn.Module:
     return net.eval()
 
 
-def load_model(name: str, weights: Path | None = None) -> nn.Module:
-    """Network `name` (see MODELS) in eval mode from `weights` or the shipped file; cached per file.
+def load_model(name: str, weights: Path | None = None, sensor: str = "hdl64") -> nn.Module:
+    """Network `name` (see MODELS) in eval mode from `weights` or the sensor's shipped file; cached per file.
     Raises WeightsError naming the file when it is missing, truncated or of another architecture."""
-    path = weights_path(name, weights)
+    path = weights_path(name, weights, sensor)
     mtime = path.stat().st_mtime if path.exists() else 0.0
     return _load(path.resolve(), MODELS[name][1], mtime)
 
@@ -194,7 +203,7 @@ def reconstruct(
     `model` picks the autoencoder (dslr, dslr++, dslr-uda, chcp-ae); the module docstring: which points."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
-    output = reconstruct_image(load_model(model, weights), win.image)
+    output = reconstruct_image(load_model(model, weights, sensor), win.image)
     return _points_out(output, win, points, config, outer_rows)
 
 
@@ -208,7 +217,9 @@ def segment(
     """(N,) bool: True for points the U-Net calls dynamic (outside the window rows: False)."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
-    return win.point_mask(segment_image(load_model("seg", weights), win.image, threshold)[0].numpy().ravel())
+    return win.point_mask(
+        segment_image(load_model("seg", weights, sensor), win.image, threshold)[0].numpy().ravel()
+    )
 
 
 def reconstruct_seg(
@@ -225,10 +236,10 @@ def reconstruct_seg(
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
     if dynamic is None:
-        mask = segment_image(load_model("seg", seg_weights), win.image)
+        mask = segment_image(load_model("seg", seg_weights, sensor), win.image)
     else:
         mask = torch.from_numpy(win.cell_mask(dynamic).reshape(1, config.window_rows, config.cols))
-    recon = reconstruct_image(load_model("dslr", weights), win.image)
+    recon = reconstruct_image(load_model("dslr", weights, sensor), win.image)
     return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
 
 
@@ -250,8 +261,10 @@ def inpaint_dynamic(
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
     if dynamic is None:
-        dynamic = win.point_mask(segment_image(load_model("seg", seg_weights), win.image)[0].numpy().ravel())
+        dynamic = win.point_mask(
+            segment_image(load_model("seg", seg_weights, sensor), win.image)[0].numpy().ravel()
+        )
     dynamic = np.asarray(dynamic, dtype=bool)
-    recon = reconstruct_image(load_model("dslr", weights), win.image)
+    recon = reconstruct_image(load_model("dslr", weights, sensor), win.image)
     grid = denormalise(recon[0].numpy(), config).reshape(-1, 3)
     return dynamic, grid[win.cell_mask(dynamic)].astype(np.float32)

@@ -9,6 +9,9 @@
 #   3. evaluates on held-out SimTown evaluation sequences and the held-out target sequence (`dslr eval`);
 #   4. copies the weights with their model cards into dslr/weights/ (`dslr export`).
 # Extra arguments go to every `dslr train` call (e.g. --ae-steps 100 for a quick try).
+# DSLR_SENSOR=vlp16 trains the 16-beam weights instead (16 x 512 window): the same sequences simulated with
+# the vlp16 preset into their own data root (<data root>-vlp16), run dir runs/dslr-weights-vlp16, exported to
+# dslr/weights/vlp16/ (where the preprocessors look for a vlp16 sequence's weights).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -16,13 +19,22 @@ TRAIN=train00,train01,train02,train03,train04,train05
 TARGET=uda00,uda01
 HELD_OUT_TARGET=uda02
 EVAL=${DSLR_EVAL_SEQ:-05,00}
+SENSOR=${DSLR_SENSOR:-hdl64}
+DATA=$(.venv/bin/python -c "from slameval.data.location import data_root; print(data_root())")
 RUN=runs/dslr-weights
-COMMON=(--seq "$TRAIN" --uda-seq "$TARGET" --stride 2 --run-dir "$RUN" --no-progress)
+OUT=dslr/weights
+if [ "$SENSOR" != hdl64 ]; then
+    DATA=$DATA-$SENSOR
+    RUN=$RUN-$SENSOR
+    OUT=$OUT/$SENSOR
+fi
+SIM=(--sensor "$SENSOR" --data "$DATA")
+COMMON=(--data "$DATA" --seq "$TRAIN" --uda-seq "$TARGET" --stride 2 --run-dir "$RUN" --no-progress)
 mkdir -p "$RUN"
 start=$(date +%s)
 
-.venv/bin/slameval simulate --seq ${TRAIN//,/ } ${TARGET//,/ } $HELD_OUT_TARGET --frames 160
-.venv/bin/slameval simulate --seq ${EVAL//,/ }
+.venv/bin/slameval simulate "${SIM[@]}" --seq ${TRAIN//,/ } ${TARGET//,/ } $HELD_OUT_TARGET --frames 160
+.venv/bin/slameval simulate "${SIM[@]}" --seq ${EVAL//,/ }
 
 train() { .venv/bin/dslr train "$1" "${COMMON[@]}" "${@:2}"; }
 ( train adv "$@" && train uda "$@" ) > "$RUN/chain.log" 2>&1 &
@@ -35,5 +47,7 @@ wait "$side" || { echo "training failed: see $RUN/side.log" >&2; exit 1; }
 train all "$@"   # nothing left to train: checks every stage is there
 echo "training wall time: $(( $(date +%s) - start )) s" | tee "$RUN/wall_time.txt"
 
-.venv/bin/dslr eval --seq "$EVAL" --uda-seq "$HELD_OUT_TARGET" --weights-dir "$RUN" --json "$RUN/eval.json"
-.venv/bin/dslr export --run-dir "$RUN" --report "$RUN/eval.json" --command "bash scripts/train_weights.sh $*"
+.venv/bin/dslr eval --data "$DATA" --seq "$EVAL" --uda-seq "$HELD_OUT_TARGET" --weights-dir "$RUN" \
+    --json "$RUN/eval.json"
+.venv/bin/dslr export --run-dir "$RUN" --out "$OUT" --report "$RUN/eval.json" \
+    --command "DSLR_SENSOR=$SENSOR bash scripts/train_weights.sh $*"

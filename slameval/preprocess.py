@@ -119,7 +119,7 @@ class Segmenting(Preprocessor):
     def __init__(self, config: PreprocessConfig) -> None:
         super().__init__(config)
         if config.seg == "model":
-            _check_weights("seg", config.seg_weights)
+            _check_weights("seg", config.seg_weights, self.sensor)
 
     @property
     def needs_labels(self) -> bool:  # type: ignore[override]
@@ -130,7 +130,7 @@ class Segmenting(Preprocessor):
         if self.config.seg == "gt":
             settings["dynamic_classes"] = self.config.dynamic_classes
         else:
-            settings["seg_weights"] = weights_tag("seg", self.config.seg_weights)
+            settings["seg_weights"] = weights_tag("seg", self.config.seg_weights, self.sensor)
         return settings
 
     def gt_dynamic(self, scan: Scan) -> np.ndarray:
@@ -145,28 +145,26 @@ class Segmenting(Preprocessor):
             return self.gt_dynamic(scan)
         from dslr.infer import segment
 
-        return _dslr_call(
-            segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights
-        )
+        return _dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
 
 
 # dslr (and torch) are imported where used: runs without a learned model should not pay torch's import.
-def _check_weights(model: str, weights: Path | None) -> None:
+def _check_weights(model: str, weights: Path | None, sensor: str) -> None:
     """Load `model`'s weights now, so a missing or incompatible file fails before any run starts."""
     from dslr.infer import WeightsError, load_model
 
     try:
-        load_model(model, weights)
+        load_model(model, weights, sensor)
     except WeightsError as err:
         raise InputError(str(err)) from None
 
 
-def weights_tag(model: str, weights: Path | None) -> str:
+def weights_tag(model: str, weights: Path | None, sensor: str) -> str:
     """'<file stem>-<first 8 hex of its SHA-256>': names the weights a run used, so that a run made with other
     weights (a retrained file at the same path included) is never reused for this one."""
     from dslr.infer import weights_path
 
-    path = weights_path(model, weights)
+    path = weights_path(model, weights, sensor)
     return f"{path.stem}-{hashlib.sha256(path.read_bytes()).hexdigest()[:8]}"
 
 
@@ -208,10 +206,10 @@ class Dslr(Preprocessor):
 
     def __init__(self, config: PreprocessConfig) -> None:
         super().__init__(config)
-        _check_weights("dslr", config.weights)
+        _check_weights("dslr", config.weights, self.sensor)
 
     def settings(self) -> dict[str, Any]:
-        return {"name": self.name, "weights": weights_tag("dslr", self.config.weights)}
+        return {"name": self.name, "weights": weights_tag("dslr", self.config.weights, self.sensor)}
 
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import reconstruct
@@ -235,10 +233,10 @@ class DslrSeg(Segmenting):
 
     def __init__(self, config: PreprocessConfig) -> None:
         super().__init__(config)
-        _check_weights("dslr", config.weights)
+        _check_weights("dslr", config.weights, self.sensor)
 
     def settings(self) -> dict[str, Any]:
-        weights = weights_tag("dslr", self.config.weights)
+        weights = weights_tag("dslr", self.config.weights, self.sensor)
         return {**super().settings(), "composition": self.config.composition, "weights": weights}
 
     def __call__(self, scan: Scan) -> Scan:
