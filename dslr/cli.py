@@ -7,7 +7,6 @@ import json
 import os
 import shutil
 import sys
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
@@ -17,6 +16,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from dslr.atomic_files import atomic_file
 from dslr.data import DataConfig, DataError, SequenceImages, TrainingSet, concat_sequences, load_sequence
 from dslr.evaluate import PAPER_CARLA64, EvalConfig, evaluate
 from dslr.infer import MODELS, STAGE_FILES, WEIGHTS_DIR, WeightsError, load_model, shipped_weights_dir
@@ -293,12 +293,8 @@ def eval_command(
 
 
 def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)  # mkstemp makes it private; these are shipped files
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        tmp.write_text(text)
 
 
 @app.command()
@@ -322,10 +318,8 @@ def export(
         if not src.exists():
             raise WeightsError(f"{src}: missing; train it with `dslr train {stage} --run-dir {run_dir}`")
         meta = torch.load(src, weights_only=True)["meta"]
-        tmp = out / f".{file}.partial"
-        out.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, out / file)
+        with atomic_file(out / file) as tmp:
+            shutil.copyfile(src, tmp)
         card = [
             f"# {file}: the `{stage}` stage of DSLR (Kumar et al., AAAI 2021), trained on SimTown",
             "",

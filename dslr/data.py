@@ -19,8 +19,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -29,6 +27,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
+from dslr.atomic_files import atomic_file
 from dslr.pairs import PairingConfig, match_poses, transform_points
 from dslr.range_image import (
     RangeImageConfig,
@@ -275,23 +274,16 @@ def concat_sequences(sequences: list[SequenceImages]) -> SequenceImages:
 
 
 def _save_cache(path: Path, images: SequenceImages) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                frames=images.frames,
-                dynamic=images.dynamic.astype(np.float16),
-                static=images.static.astype(np.float16),
-                dynamic_valid=images.dynamic_valid,
-                static_valid=images.static_valid,
-                dynamic_mask=images.dynamic_mask,
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp, open(tmp, "wb") as f:  # a file object: np.savez adds no suffix
+        np.savez(
+            f,
+            frames=images.frames,
+            dynamic=images.dynamic.astype(np.float16),
+            static=images.static.astype(np.float16),
+            dynamic_valid=images.dynamic_valid,
+            static_valid=images.static_valid,
+            dynamic_mask=images.dynamic_mask,
+        )
 
 
 @dataclass

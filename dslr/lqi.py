@@ -26,8 +26,6 @@ LQI in its own unstated scale; compare our numbers only with each other.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -36,6 +34,7 @@ import torch
 from pydantic import BaseModel, Field
 from torch import nn
 
+from dslr.atomic_files import atomic_file
 from dslr.models import model_state
 
 ARCHITECTURE = "lqi"
@@ -190,16 +189,8 @@ def lqi_from_state(state: dict) -> LQINet:
 
 def save_lqi(model: LQINet, path: Path) -> None:
     """Write the network to `path` atomically (a temporary file in the same folder, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        torch.save(lqi_state(model), temporary)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        torch.save(lqi_state(model), tmp)
 
 
 def load_lqi(path: Path) -> LQINet:

@@ -110,8 +110,14 @@ class RangeImageConfig(BaseModel):
         rows 17..56) or 'vlp16' (16 beams evenly spaced over +15..-15 deg, the window is all 16 rows)."""
         presets: dict[str, dict[str, object]] = {
             "hdl64": {},
-            "vlp16": {"rows": 16, "window_start": 0, "window_rows": 16, "fov_up_deg": 15.0,
-                      "fov_down_deg": -15.0, "beam_elevations_deg": None},
+            "vlp16": {
+                "rows": 16,
+                "window_start": 0,
+                "window_rows": 16,
+                "fov_up_deg": 15.0,
+                "fov_down_deg": -15.0,
+                "beam_elevations_deg": None,
+            },
         }
         if sensor not in presets:
             raise ValueError(f"unknown sensor {sensor!r}; choose one of {sorted(presets)}")

@@ -27,8 +27,6 @@ from __future__ import annotations
 
 import copy
 import csv
-import os
-import tempfile
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,6 +38,7 @@ from pydantic import BaseModel, Field
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from torch import nn
 
+from dslr.atomic_files import atomic_file
 from dslr.data import TrainingSet
 from dslr.lqi import LQIConfig, lqi_from_state, lqi_state, train_lqi
 from dslr.models import (
@@ -116,15 +115,8 @@ class RunContext:
 
 
 def _atomic_save(obj: object, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_file(path) as tmp:
         torch.save(obj, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _adam(params: list[nn.Parameter], config: OptimizerConfig, finetune: bool) -> torch.optim.Adam:

@@ -86,8 +86,10 @@ def main() -> None:
     rows = [
         ("range image (points -> 40 x 512 window)", lambda: window_image(points, None, config)),
         ("DSLR network (1 x 3 x 40 x 512)", lambda: reconstruct_image(ae, win.image)),
-        ("DSLR-Seg networks (U-Net + DSLR + compose)",
-         lambda: compose(reconstruct_image(ae, win.image), win.image, segment_image(unet, win.image))),
+        (
+            "DSLR-Seg networks (U-Net + DSLR + compose)",
+            lambda: compose(reconstruct_image(ae, win.image), win.image, segment_image(unet, win.image)),
+        ),
         ("DSLR points -> points", dslr_points),
         ("DSLR-Seg points -> points", seg_points),
     ]

@@ -37,8 +37,14 @@ def odometry_drift(seq: str, data: Path | None, dynamic: bool, frames: int | Non
     length = path_length(gt)
     final = float(np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]))
     t_err, r_err = kitti_segment_errors(gt, est)
-    return {"frames": n, "length_m": length, "final_m": final, "final_pct": 100 * final / max(length, 1e-9),
-            "t_err_pct": t_err, "r_err": r_err}
+    return {
+        "frames": n,
+        "length_m": length,
+        "final_m": final,
+        "final_pct": 100 * final / max(length, 1e-9),
+        "t_err_pct": t_err,
+        "r_err": r_err,
+    }
 
 
 def main() -> None:
@@ -51,8 +57,15 @@ def main() -> None:
     args = parser.parse_args()
     which = "dynamic" if args.dynamic else "static"
     table = Table(title=f"KISS-ICP odometry on the {which} scans")
-    for col in ("seq", "frames", "path (m)", "final error (m)", "final / path (%)", "t_err (%)",
-                "r_err (deg/100 m)"):
+    for col in (
+        "seq",
+        "frames",
+        "path (m)",
+        "final error (m)",
+        "final / path (%)",
+        "t_err (%)",
+        "r_err (deg/100 m)",
+    ):
         table.add_column(col, justify="right")
 
     def fmt_opt(value: float | None, spec: str) -> str:
@@ -60,8 +73,15 @@ def main() -> None:
 
     for seq in args.seq:
         r = odometry_drift(seq, args.data, args.dynamic, args.frames)
-        table.add_row(seq, str(r["frames"]), f"{r['length_m']:.1f}", f"{r['final_m']:.2f}",
-                      f"{r['final_pct']:.2f}", fmt_opt(r["t_err_pct"], ".2f"), fmt_opt(r["r_err"], ".3f"))
+        table.add_row(
+            seq,
+            str(r["frames"]),
+            f"{r['length_m']:.1f}",
+            f"{r['final_m']:.2f}",
+            f"{r['final_pct']:.2f}",
+            fmt_opt(r["t_err_pct"], ".2f"),
+            fmt_opt(r["r_err"], ".3f"),
+        )
     Console().print(table)
 
 

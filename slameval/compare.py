@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 from rich.console import Console
 
+from dslr.atomic_files import atomic_file
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.sources import open_sequence
@@ -104,9 +105,9 @@ def markdown_table(rows: Sequence[CompareRow]) -> str:
 
 def write_comparison(markdown_path: Path, csv_path: Path, rows: Sequence[CompareRow]) -> None:
     """Write the table as Markdown and as CSV (full precision, empty cells for no value), each atomically."""
-    with rundir.atomic_file(markdown_path) as tmp:
+    with atomic_file(markdown_path) as tmp:
         tmp.write_text(markdown_table(rows))
-    with rundir.atomic_file(csv_path) as tmp:
+    with atomic_file(csv_path) as tmp:
         rundir.write_csv(tmp, rows, COLUMNS)
 
 

@@ -27,6 +27,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
+from dslr.atomic_files import staged_dir
 from slameval import rundir
 from slameval.data.kitti import KittiSequence
 from slameval.data.location import data_root
@@ -230,7 +231,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     scans: Iterable[Scan] = (preprocessor(sequence[i]) for i in range(n))
     if console is not None:
         scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
-    with rundir.staged_run_dir(path) as staging:
+    with staged_dir(path) as staging:
         start = time.perf_counter()
         result = run_slam(scans, config.slam)
         seconds = time.perf_counter() - start

@@ -50,6 +50,11 @@ class PreprocessConfig(BaseModel):
         description="dslr-seg: 'full-resolution' keeps every static input point, adds reconstructed "
         "points in the dynamic cells; 'range-image': the paper's mask * reconstruction + (1 - mask) * input",
     )
+    on_rays: bool = Field(
+        True,
+        description="dslr, dslr-seg: each reconstructed point on its range-image cell's ray (the mean "
+        "direction of the input points there) at the network's range; False: the decoder's x, y, z (paper)",
+    )
     sensor: Sensor | None = Field(
         None, description="LiDAR preset for range images; None: the sequence's metadata.json, else hdl64"
     )
@@ -168,6 +173,11 @@ def weights_tag(model: str, weights: Path | None, sensor: str) -> str:
     return f"{path.stem}-{hashlib.sha256(path.read_bytes()).hexdigest()[:8]}"
 
 
+def _ray_setting(config: PreprocessConfig) -> dict[str, str]:
+    """`on_rays` as a setting (and run-name part): 'on-rays', or 'network-xyz' for the paper's output."""
+    return {"points": "on-rays" if config.on_rays else "network-xyz"}
+
+
 def _dslr_call(function: Any, *args: Any, **kwargs: Any) -> Any:
     """Call a dslr.infer function; its ValueErrors (bad weights, a scan too small) become InputErrors."""
     try:
@@ -209,13 +219,20 @@ class Dslr(Preprocessor):
         _check_weights("dslr", config.weights, self.sensor)
 
     def settings(self) -> dict[str, Any]:
-        return {"name": self.name, "weights": weights_tag("dslr", self.config.weights, self.sensor)}
+        weights = weights_tag("dslr", self.config.weights, self.sensor)
+        return {"name": self.name, "weights": weights, **_ray_setting(self.config)}
 
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import reconstruct
 
         points = _dslr_call(
-            reconstruct, scan.points, scan.rings, self.sensor, weights=self.config.weights, outer_rows=True
+            reconstruct,
+            scan.points,
+            scan.rings,
+            self.sensor,
+            weights=self.config.weights,
+            outer_rows=True,
+            on_rays=self.config.on_rays,
         )
         return _reconstructed_scan(points)
 
@@ -237,13 +254,18 @@ class DslrSeg(Segmenting):
 
     def settings(self) -> dict[str, Any]:
         weights = weights_tag("dslr", self.config.weights, self.sensor)
-        return {**super().settings(), "composition": self.config.composition, "weights": weights}
+        composition = {"composition": self.config.composition, "weights": weights}
+        return {**super().settings(), **composition, **_ray_setting(self.config)}
 
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import inpaint_dynamic, reconstruct_seg
 
         given = self.gt_dynamic(scan) if self.config.seg == "gt" else None
-        weights = {"weights": self.config.weights, "seg_weights": self.config.seg_weights}
+        weights = {
+            "weights": self.config.weights,
+            "seg_weights": self.config.seg_weights,
+            "on_rays": self.config.on_rays,
+        }
         if self.config.composition == "range-image":
             points = _dslr_call(
                 reconstruct_seg, scan.points, scan.rings, self.sensor, given, outer_rows=True, **weights

@@ -21,12 +21,8 @@ from __future__ import annotations
 import csv
 import functools
 import json
-import os
-import shutil
 import subprocess
-import tempfile
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -39,7 +35,6 @@ CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
 CLOSURES_FILE = "loop_closures.csv"
 PLOT_FILE = "trajectory.png"
-PARTIAL_MARK = ".partial-"
 
 # Packages whose versions change the numbers.
 TRACKED_PACKAGES = ("slameval", "kiss-icp", "map-closures", "gtsam", "evo", "open3d", "numpy", "scipy")
@@ -126,56 +121,3 @@ def write_csv(path: Path, rows: Sequence[BaseModel], columns: Sequence[str]) -> 
         for row in rows:
             values = row.model_dump()
             writer.writerow(["" if values[c] is None else values[c] for c in columns])
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def usual_mode(path: Path, directory: bool) -> None:
-    """Give a temp file/folder the mode a plain open()/mkdir() would (mkstemp/mkdtemp make them private)."""
-    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
-
-
-@contextmanager
-def atomic_file(path: Path) -> Iterator[Path]:
-    """Yield a temp file name beside `path`; on a clean exit it is renamed to `path`, else removed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    usual_mode(tmp, directory=False)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _remove_stale_partials(path: Path) -> None:
-    for stale in path.parent.glob(f".{path.name}{PARTIAL_MARK}*"):
-        shutil.rmtree(stale, ignore_errors=True)
-
-
-@contextmanager
-def staged_run_dir(path: Path) -> Iterator[Path]:
-    """Yield a temp folder beside `path`; on a clean exit it replaces `path` in one rename, else vanishes."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale_partials(path)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
-    usual_mode(tmp, directory=True)
-    try:
-        yield tmp
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
-            os.replace(path, old / path.name)
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)

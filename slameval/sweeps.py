@@ -32,6 +32,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 import slameval.corruption  # noqa: F401 (registers the corruption preprocessors)
+from dslr.atomic_files import staged_dir
 from dslr.metrics import Reduction, chamfer_distance
 from slameval import rundir
 from slameval.data.kitti import KittiSequence, normalize_sequence_id
@@ -384,6 +385,6 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
         csv=folder / CSV_FILE,
         figure=folder / PLOT_FILE,
     )
-    with rundir.staged_run_dir(folder) as staging:
+    with staged_dir(folder) as staging:
         _write_outputs(staging, result)
     return result

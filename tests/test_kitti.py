@@ -259,11 +259,11 @@ def test_sequence_ids() -> None:
 
 
 def test_written_files_and_folders_get_the_usual_permissions(tmp_path: Path) -> None:
-    from slameval.rundir import atomic_file, staged_run_dir
+    from dslr.atomic_files import atomic_file, staged_dir
 
     with atomic_file(tmp_path / "a.txt") as tmp:
         tmp.write_text("x")
-    with staged_run_dir(tmp_path / "run") as staging:
+    with staged_dir(tmp_path / "run") as staging:
         (staging / "f").write_text("y")
     mask = os.umask(0)
     os.umask(mask)

@@ -129,6 +129,26 @@ def test_reconstruct_gives_a_point_per_occupied_window_cell(tmp_path, sensor: st
     assert segment(points, sensor=sensor, weights=path).shape == (len(points),)
 
 
+def test_on_rays_keeps_the_network_range_on_the_rays_of_each_cell(tmp_path) -> None:
+    path = tmp_path / "w.pt"
+    _weights_file(path, 40)
+    points = _wall_scan("hdl64")
+    network = reconstruct(points, weights=path, on_rays=False)
+    on_rays = reconstruct(points, weights=path)
+    np.testing.assert_allclose(np.linalg.norm(on_rays, axis=1), np.linalg.norm(network, axis=1), rtol=1e-5)
+    # the wall's cells each hold two points of one beam, 0.35 deg apart in azimuth: an on-ray point has
+    # the beam's elevation and lies between the two; the untrained decoder's x, y, z has neither
+    cfg = RangeImageConfig.for_sensor("hdl64")
+    beams = cfg.elevations_deg()[cfg.window_start : cfg.window_start + cfg.window_rows]
+    elevation = np.degrees(np.arcsin(on_rays[:, 2] / np.linalg.norm(on_rays, axis=1)))
+    np.testing.assert_allclose(elevation, np.repeat(beams, 512), atol=1e-3)
+    azimuth = np.degrees(np.arctan2(on_rays[:, 1], on_rays[:, 0]) + np.pi)
+    wall = np.degrees(np.linspace(0, 2 * np.pi, 1024, endpoint=False) + 1e-3)  # from -pi, like `azimuth`
+    np.testing.assert_allclose(azimuth, np.tile(wall.reshape(512, 2).mean(axis=1), 40), atol=0.01)
+    network_elevation = np.degrees(np.arcsin(network[:, 2] / np.linalg.norm(network, axis=1)))
+    assert np.abs(network_elevation - np.repeat(beams, 512)).max() > 1.0
+
+
 def test_dslr_seg_with_an_empty_mask_returns_the_input_cells(tmp_path) -> None:
     path = tmp_path / "w.pt"
     _weights_file(path, 40)

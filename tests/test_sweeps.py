@@ -180,7 +180,12 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
 
 def test_static_fraction_sweep_end_to_end(labelled_kitti_head, tmp_path) -> None:
     config = SweepConfig(
-        mode="static-fraction", seq="00", data=labelled_kitti_head, out=tmp_path, levels=[0.5], jobs=1,
+        mode="static-fraction",
+        seq="00",
+        data=labelled_kitti_head,
+        out=tmp_path,
+        levels=[0.5],
+        jobs=1,
         frames=4,
     )
     result = run_sweep(config)

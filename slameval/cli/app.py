@@ -23,6 +23,7 @@ def _root() -> None:
     # A callback keeps `slameval COMMAND` a command group even while only one command is registered.
     pass
 
+
 # Each module registers its command(s) on `app` when imported; add a new command module here.
 COMMAND_MODULES: tuple[str, ...] = (
     "slameval.cli.info",

@@ -17,6 +17,7 @@ from slameval.cli.options import (
     FramesOption,
     MultiValueCommand,
     NoLoopClosureOption,
+    OnRaysOption,
     OutOption,
     SegWeightsOption,
     SensorOption,
@@ -58,6 +59,7 @@ def compare(
     weights: WeightsOption = None,
     seg_weights: SegWeightsOption = None,
     composition: CompositionOption = "full-resolution",
+    on_rays: OnRaysOption = True,
     sensor: SensorOption = None,
     no_loop_closure: NoLoopClosureOption = False,
     force: ForceOption = False,
@@ -79,6 +81,7 @@ def compare(
         weights=weights,
         seg_weights=seg_weights,
         composition=composition,
+        on_rays=on_rays,
         sensor=sensor,
     )
     segs = list(dict.fromkeys(seg))

@@ -78,6 +78,16 @@ CompositionOption = Annotated[
     ),
 ]
 
+OnRaysOption = Annotated[
+    bool,
+    typer.Option(
+        "--on-rays/--network-xyz",
+        help="dslr, dslr-seg: put each reconstructed point on its range-image cell's ray (the mean "
+        "direction of the scan's points there) at the network's range, or keep the decoder's own x, y, z "
+        "(the paper's output, blurred between cells).",
+    ),
+]
+
 SensorOption = Annotated[
     Sensor | None,
     typer.Option(

@@ -17,6 +17,7 @@ from slameval.cli.options import (
     ForceOption,
     FramesOption,
     NoLoopClosureOption,
+    OnRaysOption,
     OutOption,
     SegOption,
     SegWeightsOption,
@@ -91,6 +92,7 @@ def run(
     weights: WeightsOption = None,
     seg_weights: SegWeightsOption = None,
     composition: CompositionOption = "full-resolution",
+    on_rays: OnRaysOption = True,
     sensor: SensorOption = None,
     no_loop_closure: NoLoopClosureOption = False,
     force: ForceOption = False,
@@ -109,6 +111,7 @@ def run(
         weights=weights,
         seg_weights=seg_weights,
         composition=composition,
+        on_rays=on_rays,
         sensor=sensor,
     )
     config = build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames)

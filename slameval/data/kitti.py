@@ -21,18 +21,17 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
 from types import TracebackType
 
 import numpy as np
 from pydantic import BaseModel
 
+from dslr.atomic_files import atomic_file, staged_dir
 from slameval.data.scan import Scan
 from slameval.errors import InputError
-from slameval.rundir import PARTIAL_MARK, atomic_file, usual_mode
 
 SCAN_DIR = "velodyne"
 STATIC_SCAN_DIR = "velodyne_static"
@@ -336,10 +335,10 @@ class KittiSequenceWriter:
 
     Use as a context manager and `add` one scan at a time (scans go to disk at once, nothing accumulates
     but poses and times). Everything is written into ROOT/sequences/.NN.partial-*/ first; on a clean exit
-    calib.txt, times.txt, metadata.json and the poses (camera frame) are written, an old sequence NN is moved
-    aside, poses/NN.txt is moved into place, the temp folder is renamed to sequences/NN and the old one
-    deleted. On an exception the temp folder is removed; a killed process leaves only a .partial folder
-    (or, killed while publishing, a .NN.old-* folder): neither is ever read as sequence NN.
+    calib.txt, times.txt, metadata.json and (atomically) poses/NN.txt, camera frame, are written, an old
+    sequence NN is moved aside, the temp folder is renamed to sequences/NN and the old one deleted
+    (dslr.atomic_files.staged_dir). On an exception the temp folder is removed; a killed process leaves only
+    a .partial folder (or, killed while publishing, a .NN.old-* folder): neither is ever read as sequence NN.
     The KITTI layout has no place for per-point times or rings: Scan.times and Scan.rings are not written.
     """
 
@@ -355,11 +354,11 @@ class KittiSequenceWriter:
         self._times: list[float] = []
         self._parts: dict[str, bool] | None = None  # which sub-folders every scan writes into
         self._tmp: Path | None = None
+        self._staging: AbstractContextManager[Path] | None = None
 
     def __enter__(self) -> KittiSequenceWriter:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.seq}{PARTIAL_MARK}", dir=self.path.parent))
-        usual_mode(self._tmp, directory=True)
+        self._staging = staged_dir(self.path)
+        self._tmp = self._staging.__enter__()
         (self._tmp / SCAN_DIR).mkdir()
         return self
 
@@ -403,34 +402,26 @@ class KittiSequenceWriter:
         exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
-        tmp, self._tmp = self._tmp, None
-        if tmp is None:
+        tmp, staging, self._tmp, self._staging = self._tmp, self._staging, None, None
+        if tmp is None or staging is None:
             return
         try:
             if exc_type is None:
-                self._publish(tmp)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+                self._finish(tmp)
+        except BaseException as err:
+            staging.__exit__(type(err), err, err.__traceback__)  # the staged folder vanishes
+            raise
+        staging.__exit__(exc_type, exc, tb)  # publishes the folder on a clean exit
 
-    def _publish(self, tmp: Path) -> None:
+    def _finish(self, tmp: Path) -> None:
+        """Write what needs every scan (calib, times, metadata) into the staged folder and the poses file."""
         if not self._poses:
             raise ValueError(f"no scans were added to sequence {self.seq}")
         write_calib(tmp / CALIB_FILE, self.Tr)
         write_times(tmp / TIMES_FILE, np.array(self._times))
         if self.metadata is not None:
             _atomic_write(tmp / METADATA_FILE, (json.dumps(self.metadata, indent=2) + "\n").encode())
-        tmp_poses = tmp / f".poses-{self.seq}.txt"
-        write_poses(tmp_poses, lidar_to_camera(np.stack(self._poses), self.Tr))
-        final_poses = poses_file(self.root, self.seq)
-        final_poses.parent.mkdir(parents=True, exist_ok=True)
-        old = None
-        if self.path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{self.seq}.old-", dir=self.path.parent))
-            os.replace(self.path, old / self.seq)
-        os.replace(tmp_poses, final_poses)
-        os.replace(tmp, self.path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        write_poses(poses_file(self.root, self.seq), lidar_to_camera(np.stack(self._poses), self.Tr))
 
 
 # --- a summary of a sequence (what `slameval info` prints) -------------------------------------------------

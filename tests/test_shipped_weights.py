@@ -1,0 +1,70 @@
+"""The shipped weights (dslr/weights/ for the 64-beam sensor, dslr/weights/vlp16/ for the 16-beam one) load
+for their sensor, find the dynamic points of a SimTown scan, and run through `slameval run`."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dslr.infer import load_model, segment, shipped_weights_dir
+from dslr.range_image import RangeImageConfig
+from slameval.cli import main
+from slameval.data.kitti import KittiSequence
+from slameval.data.scan import dynamic_mask
+from slameval.data.simtown import builtin_config, generate_sequence
+
+SENSORS = ["hdl64", "vlp16"]
+FRAMES = 30
+
+
+@pytest.fixture(scope="module", params=SENSORS)
+def sensor_root(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
+    """(sensor, root holding the first FRAMES frames of SimTown 05 recorded with that sensor)."""
+    root = tmp_path_factory.mktemp(f"simtown-{request.param}")
+    generate_sequence(builtin_config("05", sensor=request.param, frames=FRAMES), root)
+    return request.param, root
+
+
+@pytest.mark.parametrize("sensor", SENSORS)
+@pytest.mark.parametrize("model", ["dslr", "seg"])
+def test_shipped_weights_fit_their_sensor_window(sensor: str, model: str) -> None:
+    window = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
+    net = load_model(model, sensor=sensor)
+    if model == "dslr":
+        assert (net.config.rows, net.config.cols) == (window.window_rows, window.cols)
+    assert (shipped_weights_dir(sensor) / f"{model}.pt").is_file()
+
+
+def test_shipped_unet_finds_the_dynamic_points(sensor_root: tuple[str, Path]) -> None:
+    """Intersection over union of the U-Net's dynamic points with the labels' movable points, on frames the
+    networks never saw (05 is an evaluation sequence). A random mask of the same size scores under 0.1."""
+    sensor, root = sensor_root
+    sequence = KittiSequence(root, "05")
+    ious = []
+    for i in range(0, FRAMES, 6):
+        scan = sequence[i]
+        truth = dynamic_mask(scan.labels, "movable")
+        found = segment(scan.points, scan.rings, sensor)
+        ious.append((truth & found).sum() / (truth | found).sum())
+    assert np.mean(ious) > 0.4, ious
+
+
+def test_run_dslr_seg_model_on_each_sensor(sensor_root, tmp_path, monkeypatch, capsys) -> None:
+    sensor, root = sensor_root
+    out = tmp_path / "runs"
+    args = ["run", "--preproc", "dslr-seg", "--seg", "model", "--seq", "05", "--data", str(root)]
+    monkeypatch.setattr(sys, "argv", ["slameval", *args, "--out", str(out), "--no-loop-closure"])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    assert exit_info.value.code == 0, capsys.readouterr().err
+    (metrics,) = out.rglob("metrics.json")
+    scores = json.loads(metrics.read_text())
+    assert scores["frames"] == FRAMES
+    # about 25 m of driving: odometry on the cleaned scans stays within decimetres of the ground truth
+    assert 0.0 < scores["slam"]["ate_m"] < 0.5
+    config = json.loads((metrics.parent / "config.json").read_text())
+    assert config["run"]["preprocessor"]["seg"] == "model"
