@@ -176,8 +176,10 @@ def _cell_rays(directions: np.ndarray, cell: np.ndarray, config: RangeImageConfi
     el, az = np.meshgrid(elevation, azimuth, indexing="ij")
     rays = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1).reshape(-1, 3)
     inside = cell >= 0
-    total = np.zeros_like(rays)
-    np.add.at(total, cell[inside], directions[inside])
+    total = np.stack(
+        [np.bincount(cell[inside], weights=directions[inside, k], minlength=rows * cols) for k in range(3)],
+        axis=1,
+    )
     length = np.linalg.norm(total, axis=1, keepdims=True)
     rays = np.where(length > 0, total / np.maximum(length, 1e-12), rays)
     return np.ascontiguousarray(rays.T.reshape(3, rows, cols), dtype=np.float32)
