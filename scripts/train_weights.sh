@@ -11,7 +11,9 @@
 # Extra arguments go to every `dslr train` call (e.g. --ae-steps 100 for a quick try).
 # DSLR_SENSOR=vlp16 trains the 16-beam weights instead (16 x 512 window): the same sequences simulated with
 # the vlp16 preset into their own data root (<data root>-vlp16), run dir runs/dslr-weights-vlp16, exported to
-# dslr/weights/vlp16/ (where the preprocessors look for a vlp16 sequence's weights).
+# dslr/weights/vlp16/ (where the preprocessors look for a vlp16 sequence's weights). The shipped vlp16 weights:
+#   DSLR_SENSOR=vlp16 bash scripts/train_weights.sh --ae-steps 4000 --chcp-steps 4500     (813 s here)
+# (the 16-beam autoencoder's loss still fell at 1200 steps: 36.4 there, 24.4 at 4000).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
