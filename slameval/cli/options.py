@@ -53,7 +53,7 @@ WeightsOption = Annotated[
     typer.Option(
         "--weights",
         help="DSLR autoencoder weights file for dslr and dslr-seg (what `dslr train adv` writes). "
-        "Default: the shipped dslr/weights/dslr.pt.",
+        "Default: the shipped dslr/weights/dslr.pt (16-beam sequences: dslr/weights/vlp16/dslr.pt).",
         show_default=False,
     ),
 ]
@@ -63,7 +63,7 @@ SegWeightsOption = Annotated[
     typer.Option(
         "--seg-weights",
         help="U-Net weights file for --seg model (what `dslr train seg` writes). "
-        "Default: the shipped dslr/weights/seg.pt.",
+        "Default: the shipped dslr/weights/seg.pt (16-beam sequences: dslr/weights/vlp16/seg.pt).",
         show_default=False,
     ),
 ]
@@ -74,7 +74,7 @@ CompositionOption = Annotated[
         "--composition",
         help="dslr-seg output: full-resolution = every static input point kept, reconstructed points added "
         "only in the dynamic cells; range-image = the paper's mask * reconstruction + (1 - mask) * input "
-        "on the 40 x 512 window (rows outside the window keep their points).",
+        "on the network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their points).",
     ),
 ]
 
