@@ -46,9 +46,10 @@ class PreprocessConfig(BaseModel):
     weights: Path | None = Field(None, description="DSLR autoencoder weights file; None: the shipped ones")
     seg_weights: Path | None = Field(None, description="U-Net weights file (--seg model); None: the shipped")
     composition: Composition = Field(
-        "full-resolution",
-        description="dslr-seg: 'full-resolution' keeps every static input point, adds reconstructed "
-        "points in the dynamic cells; 'range-image': the paper's mask * reconstruction + (1 - mask) * input",
+        "range-image",
+        description="dslr-seg: 'range-image' the paper's mask * reconstruction + (1 - mask) * input (the "
+        "lower ATE on SimTown 00-10); 'full-resolution' keeps every static input point and adds "
+        "reconstructed points in the dynamic cells (the lower Chamfer distance to the static scene)",
     )
     on_rays: bool = Field(
         True,

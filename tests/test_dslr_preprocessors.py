@@ -39,7 +39,7 @@ def test_full_resolution_dslr_seg_keeps_every_static_point_and_fills_the_dynamic
 ) -> None:
     scan = KittiSequence(labelled_kitti_head, "00")[0]
     dynamic = dynamic_mask(scan.labels)
-    config = PreprocessConfig(name="dslr-seg", seg="gt", weights=weights)
+    config = PreprocessConfig(name="dslr-seg", seg="gt", weights=weights, composition="full-resolution")
     out = make_preprocessor(config)(scan)
     static_in = scan.points[~dynamic]
     assert _rows(static_in) <= _rows(out.points)
@@ -54,7 +54,9 @@ def test_full_resolution_dslr_seg_keeps_every_static_point_and_fills_the_dynamic
 
 def test_dslr_seg_without_dynamic_points_returns_the_scan(labelled_kitti_head, weights) -> None:
     scan = KittiSequence(labelled_kitti_head, "00")[1]
-    config = PreprocessConfig(name="dslr-seg", seg="gt", dynamic_classes="moving", weights=weights)
+    config = PreprocessConfig(
+        name="dslr-seg", seg="gt", dynamic_classes="moving", weights=weights, composition="full-resolution"
+    )
     out = make_preprocessor(config)(scan)  # nothing is 'moving' in these labels
     np.testing.assert_array_equal(out.points, scan.points)
 

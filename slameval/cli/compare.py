@@ -58,7 +58,7 @@ def compare(
     dynamic_classes: DynamicClassesOption = "movable",
     weights: WeightsOption = None,
     seg_weights: SegWeightsOption = None,
-    composition: CompositionOption = "full-resolution",
+    composition: CompositionOption = "range-image",
     on_rays: OnRaysOption = True,
     sensor: SensorOption = None,
     no_loop_closure: NoLoopClosureOption = False,

@@ -72,9 +72,10 @@ CompositionOption = Annotated[
     Composition,
     typer.Option(
         "--composition",
-        help="dslr-seg output: full-resolution = every static input point kept, reconstructed points added "
-        "only in the dynamic cells; range-image = the paper's mask * reconstruction + (1 - mask) * input "
-        "on the network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their points).",
+        help="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input on the "
+        "network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their points), the "
+        "lower ATE on SimTown 00-10; full-resolution = every static input point kept, reconstructed points "
+        "added only in the dynamic cells, the lower Chamfer distance to the static scene.",
     ),
 ]
 
