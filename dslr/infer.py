@@ -273,13 +273,10 @@ def reconstruct_seg(
 ) -> np.ndarray:
     """DSLR-Seg (M, 3) float32 metres: the reconstruction in the dynamic cells, the input elsewhere. The cells
     come from `dynamic` (N,) bool per point (from labels: GT-Seg) or, when None, the U-Net (Model-Seg)."""
-    config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
-    win = window_image(points, rings, config)
-    if dynamic is None:
-        mask = segment_image(load_model("seg", seg_weights, sensor), win.image)
-    else:
-        mask = torch.from_numpy(win.cell_mask(dynamic).reshape(1, config.window_rows, config.cols))
-    recon = _reconstruction(load_model("dslr", weights, sensor), win, on_rays)
+    config, win, dynamic, recon = _seg_and_reconstruction(
+        points, rings, sensor, dynamic, weights, seg_weights, on_rays
+    )
+    mask = torch.from_numpy(win.cell_mask(dynamic).reshape(1, config.window_rows, config.cols))
     return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
 
 
@@ -299,13 +296,28 @@ def inpaint_dynamic(
     point. The caller keeps every static input point as it is and adds `added`: no resolution is lost outside
     the dynamic regions, and rows outside the network window keep their points. One range-image projection.
     """
+    config, win, dynamic, recon = _seg_and_reconstruction(
+        points, rings, sensor, dynamic, weights, seg_weights, on_rays
+    )
+    grid = denormalise(recon[0].numpy(), config).reshape(-1, 3)
+    return dynamic, grid[win.cell_mask(dynamic)].astype(np.float32)
+
+
+def _seg_and_reconstruction(
+    points: np.ndarray,
+    rings: np.ndarray | None,
+    sensor: str,
+    dynamic: np.ndarray | None,
+    weights: Path | None,
+    seg_weights: Path | None,
+    on_rays: bool,
+) -> tuple[RangeImageConfig, WindowImage, np.ndarray, torch.Tensor]:
+    """What both DSLR-Seg compositions need from one projection: the window, the dynamic mask (N,) bool per
+    point (`dynamic` as given, or the U-Net's; points outside the window: static) and the reconstruction."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
     if dynamic is None:
-        dynamic = win.point_mask(
-            segment_image(load_model("seg", seg_weights, sensor), win.image)[0].numpy().ravel()
-        )
-    dynamic = np.asarray(dynamic, dtype=bool)
+        cells = segment_image(load_model("seg", seg_weights, sensor), win.image)[0].numpy().ravel()
+        dynamic = win.point_mask(cells)
     recon = _reconstruction(load_model("dslr", weights, sensor), win, on_rays)
-    grid = denormalise(recon[0].numpy(), config).reshape(-1, 3)
-    return dynamic, grid[win.cell_mask(dynamic)].astype(np.float32)
+    return config, win, np.asarray(dynamic, dtype=bool), recon
