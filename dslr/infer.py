@@ -123,7 +123,15 @@ class WindowImage:
     image: torch.Tensor
     valid: np.ndarray
     cell: np.ndarray
-    rays: np.ndarray  # (3, R, C) float32 unit direction of each cell: its points' mean, else its centre
+    points: np.ndarray  # (N, 3) float32 metres, the projected scan
+    config: RangeImageConfig
+
+    @functools.cached_property
+    def rays(self) -> np.ndarray:
+        """(3, R, C) float32 unit direction of each cell: its points' mean, else its centre ray (computed only
+        when a reconstruction is put on rays; segmentation alone does not need it)."""
+        directions = self.points / np.maximum(np.linalg.norm(self.points, axis=1), 1e-9)[:, None]
+        return _cell_rays(directions, self.cell, self.config)
 
     def on_rays(self, output: torch.Tensor) -> torch.Tensor:
         """Network output (1, 3, R, C) with each cell's point moved onto the cell's ray at the same range:
@@ -162,9 +170,7 @@ def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImag
         & (distance <= config.max_range)
     )
     cell = np.where(inside, row * config.cols + col, -1)
-    return WindowImage(
-        image, mask, cell, _cell_rays(points / np.maximum(distance, 1e-9)[:, None], cell, config)
-    )
+    return WindowImage(image, mask, cell, points, config)
 
 
 def _cell_rays(directions: np.ndarray, cell: np.ndarray, config: RangeImageConfig) -> np.ndarray:
