@@ -44,8 +44,21 @@ class TrajectoryMetrics(BaseModel):
     )
 
 
+def nearest_rotations(poses: np.ndarray) -> np.ndarray:
+    """Poses (n, 4, 4) with each rotation replaced by the nearest rotation matrix (SVD projection onto SO(3)).
+
+    Pose files store 6-17 significant digits; evo rejects a rotation that is off orthonormal by more than
+    1e-6, so a file within the reader's tolerance (slameval.data.kitti.ROTATION_TOLERANCE) is projected."""
+    poses = np.array(poses, dtype=np.float64)
+    u, _, vt = np.linalg.svd(poses[:, :3, :3])
+    flip = np.where(np.linalg.det(u @ vt) < 0, -1.0, 1.0)
+    u[:, :, 2] *= flip[:, None]
+    poses[:, :3, :3] = u @ vt
+    return poses
+
+
 def _path(poses: np.ndarray) -> PosePath3D:
-    return PosePath3D(poses_se3=[np.array(p, dtype=np.float64) for p in poses])
+    return PosePath3D(poses_se3=list(nearest_rotations(poses)))
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -10,6 +10,7 @@ import pytest
 from evo.tools import file_interface
 from kiss_icp.datasets.kitti import KITTIOdometryDataset
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from slameval.data.kitti import (
     KittiSequence,
@@ -242,7 +243,8 @@ def test_file_round_trips_are_exact_on_awkward_values(tmp_path: Path) -> None:
     assert read_labels(tmp_path / "a.label", n_points=1000).tobytes() == labels.tobytes()
 
     poses = np.tile(np.eye(4), (50, 1, 1))
-    poses[:, :3, :4] = rng.normal(0, 1e3, size=(50, 3, 4)) * 10.0 ** rng.integers(-12, 6, size=(50, 3, 4))
+    poses[:, :3, :3] = Rotation.random(50, random_state=1).as_matrix()  # rigid, as the reader demands
+    poses[:, :3, 3] = rng.normal(0, 1e3, size=(50, 3)) * 10.0 ** rng.integers(-12, 6, size=(50, 3))
     times = np.cumsum(rng.uniform(0.09, 0.11, 50)) + 1e9
     write_poses(tmp_path / "p.txt", poses)
     write_times(tmp_path / "t.txt", times)

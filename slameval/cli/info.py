@@ -56,8 +56,10 @@ def info(
     """Print what a sequence holds: scans, points per scan, poses, path length (m), duration (s), labels,
     static counterpart and generator metadata.
 
-    A missing built-in SimTown id is generated first. Checks the layout (calib.txt, poses/times/scan
-    counts) and the scans read; bad input exits with code 2.
+    Without --data, a missing built-in SimTown id is generated first into the default data root; a folder
+    named by --data is only read. Checks the layout (calib.txt; frame numbering; poses, times and label
+    counts; rigid pose rotations; increasing times; scan sizes) and every scan read (with --check the static
+    counterparts in velodyne_static/ too); bad input exits with code 2.
     """
     sequence = open_sequence(seq, data)
     summary = summarize(sequence, read_all_scans=check)

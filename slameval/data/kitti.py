@@ -30,6 +30,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from dslr.atomic_files import atomic_file, staged_dir
+from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.scan import Scan
 from slameval.errors import InputError
 
@@ -83,6 +84,12 @@ def _read_text(path: Path, what: str) -> str:
         raise InputError(f"{path}: {what} is not a text file") from None
 
 
+def _data_line_numbers(path: Path) -> list[int]:
+    """1-based numbers of the non-empty lines of a text file (the lines _parse_rows returns, in order)."""
+    lines = _read_text(path, "text file").splitlines()
+    return [n for n, line in enumerate(lines, start=1) if line.strip()]
+
+
 def _parse_rows(path: Path, what: str, width: int) -> np.ndarray:
     """Non-empty lines of a text file of numbers as (n, width) float64; InputError on any bad line."""
     rows = []
@@ -104,13 +111,19 @@ def _parse_rows(path: Path, what: str, width: int) -> np.ndarray:
 # --- scans and labels -------------------------------------------------------------------------------------
 
 
+def _bin_point_count(path: Path, size: int) -> int:
+    """Points in a .bin scan of `size` bytes; InputError when the size is not whole points."""
+    if size % 16:
+        raise InputError(
+            f"{path}: size {size} bytes is not a multiple of 16 (float32 x y z reflectance per point)"
+        )
+    return size // 16
+
+
 def read_bin(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """A KITTI .bin scan: points (N, 3) float32 metres in the LiDAR frame and intensity (N,) float32."""
     raw = _read_bytes(path, "scan")
-    if len(raw) % 16:
-        raise InputError(
-            f"{path}: size {len(raw)} bytes is not a multiple of 16 (float32 x y z reflectance per point)"
-        )
+    _bin_point_count(path, len(raw))
     data = np.frombuffer(raw, dtype="<f4").reshape(-1, 4)
     finite = np.isfinite(data)
     if not finite.all():
@@ -137,9 +150,14 @@ def read_labels(path: Path, n_points: int | None = None) -> np.ndarray:
     if len(raw) % 4:
         raise InputError(f"{path}: size {len(raw)} bytes is not a multiple of 4 (one uint32 per point)")
     labels = np.frombuffer(raw, dtype="<u4").astype(np.uint32)
-    if n_points is not None and labels.shape[0] != n_points:
-        raise InputError(f"{path}: {labels.shape[0]} labels but the scan has {n_points} points")
+    if n_points is not None:
+        _check_label_count(path, labels.shape[0], n_points)
     return labels
+
+
+def _check_label_count(path: Path, labels: int, points: int) -> None:
+    if labels != points:
+        raise InputError(f"{path}: {labels} labels but the scan has {points} points")
 
 
 def write_labels(path: Path, labels: np.ndarray) -> None:
@@ -187,8 +205,16 @@ def write_calib(path: Path, tr: np.ndarray, projections: np.ndarray | None = Non
 
 
 def read_times(path: Path) -> np.ndarray:
-    """Scan timestamps (n,) float64 seconds from times.txt (one per line)."""
-    return _parse_rows(path, "times.txt", 1)[:, 0]
+    """Scan timestamps (n,) float64 seconds from times.txt (one per line); they must strictly increase."""
+    times = _parse_rows(path, "times.txt", 1)[:, 0]
+    back = np.flatnonzero(np.diff(times) <= 0)
+    if back.size:
+        i = int(back[0]) + 1
+        raise InputError(
+            f"{path}:{_data_line_numbers(path)[i]}: timestamp {times[i]!r} s is not after the previous "
+            f"one ({times[i - 1]!r} s); scan times must increase"
+        )
+    return times
 
 
 def write_times(path: Path, times: np.ndarray) -> None:
@@ -197,11 +223,29 @@ def write_times(path: Path, times: np.ndarray) -> None:
     _atomic_write(path, "".join(repr(float(t)) + "\n" for t in times).encode())
 
 
+# How far a pose file's rotation may be from orthonormal (max |R^T R - I| entry, |det R - 1|): KITTI writes
+# 6-7 significant digits (errors ~1e-6); a scaled or sheared matrix is off by 1e-2 and more.
+ROTATION_TOLERANCE = 1e-3
+
+
 def read_poses(path: Path) -> np.ndarray:
-    """Poses (n, 4, 4) float64 from a KITTI poses file (3x4 row-major per line, in whatever frame written)."""
+    """Poses (n, 4, 4) float64 from a KITTI poses file (3x4 row-major per line, in whatever frame written).
+
+    Each rotation must be orthonormal with determinant +1 within ROTATION_TOLERANCE (InputError naming
+    file:line otherwise); it is returned as written (metrics project it onto SO(3))."""
     rows = _parse_rows(path, "pose", 12)
     poses = np.tile(np.eye(4), (rows.shape[0], 1, 1))
     poses[:, :3, :4] = rows.reshape(-1, 3, 4)
+    rotations = poses[:, :3, :3]
+    gram_error = np.abs(np.swapaxes(rotations, 1, 2) @ rotations - np.eye(3)).max(axis=(1, 2))
+    det_error = np.abs(np.linalg.det(rotations) - 1.0)
+    bad = np.flatnonzero((gram_error > ROTATION_TOLERANCE) | (det_error > ROTATION_TOLERANCE))
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(
+            f"{path}:{_data_line_numbers(path)[i]}: pose rotation is not a rotation (|R^T R - I| "
+            f"{gram_error[i]:.2g}, det {np.linalg.det(rotations[i]):.6g}; tolerance {ROTATION_TOLERANCE:g})"
+        )
     return poses
 
 
@@ -224,6 +268,46 @@ def lidar_to_camera(poses_lidar: np.ndarray, tr: np.ndarray) -> np.ndarray:
 
 
 # --- a sequence on disk -----------------------------------------------------------------------------------
+
+
+# A scan with fewer points than this, or than this fraction of its sequence's median, is bad input: an
+# empty or truncated scan gives KISS-ICP nothing to register and silently bends the trajectory.
+MIN_SCAN_POINTS = 100
+MIN_SCAN_FRACTION = 0.05
+
+
+def _frame_files(scan_dir: Path) -> list[Path]:
+    """The .bin files of a scan folder in frame order; InputError unless they are numbered 0, 1, 2, ...
+    without gaps (KITTI's frame i is line i of the poses and times files)."""
+    files = list(scan_dir.glob("*.bin"))
+    if not files:
+        raise InputError(f"{scan_dir}: empty scan folder (no .bin files)")
+    named = [f for f in files if not f.stem.isdigit()]
+    if named:
+        raise InputError(f"{named[0]}: not a KITTI frame file name (digits only, e.g. 000000.bin)")
+    files.sort(key=lambda f: int(f.stem))
+    for i, f in enumerate(files):
+        if int(f.stem) != i:
+            after = f"after {files[i - 1].name}" if i else "first"
+            raise InputError(
+                f"{f}: frame {int(f.stem)} comes {after}, so frame {i} is missing "
+                "(KITTI frames are numbered from 0 without gaps)"
+            )
+    return files
+
+
+def _checked_point_counts(scan_files: list[Path]) -> np.ndarray:
+    """Points per scan from the file sizes; InputError naming the first scan that is too small."""
+    counts = np.array([_bin_point_count(f, f.stat().st_size) for f in scan_files])
+    floor = max(MIN_SCAN_POINTS, MIN_SCAN_FRACTION * float(np.median(counts)))
+    small = np.flatnonzero(counts < floor)
+    if small.size:
+        i = int(small[0])
+        raise InputError(
+            f"{scan_files[i]}: {counts[i]} points, too few for a scan (at least {MIN_SCAN_POINTS} and "
+            f"{MIN_SCAN_FRACTION:.0%} of the sequence's median, {np.median(counts):.0f}): empty or truncated"
+        )
+    return counts
 
 
 def normalize_sequence_id(seq: str | int) -> str:
@@ -262,10 +346,9 @@ class KittiSequence:
         scan_dir = self.path / velodyne
         if not scan_dir.is_dir():
             raise InputError(f"{scan_dir}: missing scan folder")
-        self.scan_files = sorted(scan_dir.glob("*.bin"))
-        if not self.scan_files:
-            raise InputError(f"{scan_dir}: empty scan folder (no .bin files)")
+        self.scan_files = _frame_files(scan_dir)
         self.Tr = read_calib(self.path / CALIB_FILE)
+        counts = _checked_point_counts(self.scan_files)
 
         n = len(self.scan_files)
         self.label_dir = self.path / label_dir_name(velodyne)
@@ -276,6 +359,9 @@ class KittiSequence:
                 raise InputError(
                     f"{self.label_dir}: no .label file for {len(missing)} of {n} scans (first: {missing[0]})"
                 )
+            for scan_file, count in zip(self.scan_files, counts, strict=True):
+                label_file = self.label_dir / f"{scan_file.stem}.label"
+                _check_label_count(label_file, label_file.stat().st_size // 4, count)
 
         self.poses: np.ndarray | None = None
         pose_path = poses_file(self.root, self.seq)
@@ -299,6 +385,13 @@ class KittiSequence:
                 self.metadata = json.loads(_read_text(meta_path, METADATA_FILE))
             except json.JSONDecodeError as err:
                 raise InputError(f"{meta_path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+            if not isinstance(self.metadata, dict):
+                raise InputError(f"{meta_path}: not a JSON object")
+            preset = self.sensor_preset
+            if preset not in LIDAR_PRESETS:
+                raise InputError(
+                    f"{meta_path}: unknown sensor preset {preset!r} (known: {', '.join(LIDAR_PRESETS)})"
+                )
 
     def __len__(self) -> int:
         return len(self.scan_files)
@@ -319,9 +412,12 @@ class KittiSequence:
 
     @property
     def sensor_preset(self) -> str:
-        """The LiDAR preset ('hdl64', 'vlp16') in metadata.json (SimTown), else 'hdl64' (KITTI's HDL-64E)."""
-        sensor = (self.metadata or {}).get("sensor")
-        return sensor.get("preset", "hdl64") if isinstance(sensor, dict) else "hdl64"
+        """The LiDAR preset ('hdl64', 'vlp16') metadata.json names ("sensor": a preset name, or an object
+        with "preset" or "name"), else 'hdl64' (KITTI's HDL-64E)."""
+        sensor = (self.metadata or {}).get("sensor", "hdl64")
+        if isinstance(sensor, dict):
+            sensor = sensor.get("preset", sensor.get("name", "hdl64"))
+        return str(sensor)
 
     def static(self) -> KittiSequence | None:
         """The same sequence reading velodyne_static/ (the static counterpart of each scan), if present."""
@@ -453,6 +549,10 @@ def summarize(sequence: KittiSequence, read_all_scans: bool = False) -> Sequence
     """Summarise a sequence from its first scan, or from every scan (validating each) if read_all_scans."""
     scans = sequence if read_all_scans else [sequence[0]]
     counts = np.array([len(scan) for scan in scans])
+    static = sequence.static()
+    if read_all_scans and static is not None:
+        for _ in static:  # reading validates: a corrupt static scan fails here, not after a whole run
+            pass
     meta = sequence.metadata or {}
     generator = " ".join(str(meta[k]) for k in ("generator", "generator_version") if k in meta) or None
     return SequenceSummary(
@@ -466,6 +566,6 @@ def summarize(sequence: KittiSequence, read_all_scans: bool = False) -> Sequence
         path_length_m=None if sequence.poses is None else path_length(sequence.poses),
         duration_s=None if sequence.times is None else float(sequence.times[-1] - sequence.times[0]),
         has_labels=sequence.has_labels,
-        has_static=(sequence.path / STATIC_SCAN_DIR).is_dir(),
+        has_static=static is not None,
         generator=generator,
     )
