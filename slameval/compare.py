@@ -19,6 +19,7 @@ from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, RunMetrics, evaluate
+from slameval.output_folder import require_writable_folder
 from slameval.plots import compare_figure
 from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.trajectory_files import read_tum_trajectory
@@ -142,8 +143,9 @@ def compare_runs(
     rows: list[CompareRow] = []
     figures: list[Path] = []
     skipped: list[str] = []
-    for seq in seqs:
-        sequence = open_sequence(seq, base.data)
+    require_writable_folder(base.out, "--out")
+    sequences = [open_sequence(seq, base.data) for seq in seqs]  # every input checked before the work
+    for seq, sequence in zip(seqs, sequences, strict=True):
         shares = sequence_dynamism(sequence)
         trajectories: dict[str, np.ndarray] = {}
         gt = None

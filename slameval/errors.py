@@ -1,4 +1,6 @@
-"""The one error type that reaches the user as a single line (exit code 2, no traceback)."""
+"""The one error type that reaches the user as a single line (exit code 2, no traceback), and warnings."""
+
+import sys
 
 
 class InputError(Exception):
@@ -8,3 +10,8 @@ class InputError(Exception):
     """
 
     exit_code = 2
+
+
+def warn(message: str) -> None:
+    """Tell the user about something the run goes on despite: one line on stderr."""
+    print(f"slameval: warning: {message}", file=sys.stderr)

@@ -29,12 +29,13 @@ from rich.text import Text
 
 from dslr.atomic_files import staged_dir
 from slameval import rundir
-from slameval.data.kitti import KittiSequence
+from slameval.data.kitti import MIN_SCAN_POINTS, KittiSequence
 from slameval.data.location import data_root
 from slameval.data.scan import Scan
 from slameval.data.sources import open_sequence
 from slameval.errors import InputError
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
+from slameval.output_folder import require_writable_folder
 from slameval.plots import trajectory_figure
 from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
@@ -143,6 +144,24 @@ def _with_progress(scans: Iterable[Scan], total: int, description: str, console:
             progress.advance(task)
 
 
+def preprocessed_scans(sequence: KittiSequence, preprocessor: Preprocessor, n: int) -> Iterator[Scan]:
+    """The first n scans through the preprocessor, one at a time. InputError naming the scan file and frame
+    when the preprocessor fails on it or leaves fewer than MIN_SCAN_POINTS points (an empty scan would
+    silently bend the trajectory)."""
+    for i in range(n):
+        where = f"{sequence.scan_files[i]} (frame {i})"
+        try:
+            scan = preprocessor(sequence[i])
+        except InputError as err:
+            raise InputError(f"{where}: {err}") from None
+        if len(scan) < MIN_SCAN_POINTS:
+            raise InputError(
+                f"{where}: {preprocessor.name} left {len(scan)} points, fewer than the {MIN_SCAN_POINTS} "
+                "a scan needs for odometry"
+            )
+        yield scan
+
+
 def closure_records(result: SlamResult, gt: np.ndarray | None) -> list[ClosureRecord]:
     """The SLAM result's closures with their ground-truth errors (None without ground truth)."""
     records = []
@@ -201,6 +220,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     without ground-truth poses runs and is written, with `no_score_reason` set instead of scores.
     `console`: where the progress bar goes (None: no progress bar).
     """
+    require_writable_folder(config.out, "--out")
     sequence = open_sequence(config.seq, config.data)
     preprocess = config.preprocess
     if preprocess.sensor is None:
@@ -228,7 +248,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
         metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
         return RunOutcome(path=path, metrics=metrics, reused=True)
 
-    scans: Iterable[Scan] = (preprocessor(sequence[i]) for i in range(n))
+    scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n)
     if console is not None:
         scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
     with staged_dir(path) as staging:
@@ -256,5 +276,8 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
                 sequence, preprocessor, sample_frames(n, config.chamfer_frames, seed=0)
             ),
         )
-        _write_run(staging, sequence, result, gt, metrics, closures, run_config)
+        try:
+            _write_run(staging, sequence, result, gt, metrics, closures, run_config)
+        except OSError as err:  # a full disk, say: the staged folder vanishes, nothing is published
+            raise InputError(f"{path}: cannot write the run ({err.strerror or err})") from None
     return RunOutcome(path=path, metrics=metrics, reused=False)

@@ -41,6 +41,7 @@ from slameval.data.scan import Scan
 from slameval.data.sources import open_sequence
 from slameval.errors import InputError
 from slameval.evaluate import RunConfig, evaluate
+from slameval.output_folder import require_writable_folder
 from slameval.plots import sweep_figure
 from slameval.preprocess import DynamicClasses, PreprocessConfig, make_preprocessor
 from slameval.reconstruction_error import sample_frames
@@ -347,6 +348,7 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
     static-fraction mode) one without labels. A built-in SimTown sequence is generated first if missing.
     """
     levels = sweep_levels(config)
+    require_writable_folder(config.out, "--out")
     sequence = open_sequence(config.seq, config.data)
     if sequence.poses is None:
         raise InputError(

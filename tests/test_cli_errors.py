@@ -126,12 +126,12 @@ def test_bad_input_is_one_line_and_exit_2(
 
 @pytest.mark.parametrize(
     ("seq", "problem"),
-    [("42", "'42' is not a built-in SimTown id"), ("9", "it holds sequences SimTown did not write")],
+    [("42", "'42' is not a built-in SimTown id"), ("9", "never write into a folder named by --data")],
 )
 def test_unknown_sequence_id(
     seq: str, problem: str, root: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A non-existent id: not built in, or built in but the root is another KITTI root (nothing generated)."""
+    """A non-existent id: not built in, or built in but --data names the root (nothing generated)."""
     code, _, err = run_info(root, capsys, monkeypatch, "--seq", seq)
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert err.startswith(f"slameval: error: no sequence {seq.zfill(2)} under {root}") and problem in err

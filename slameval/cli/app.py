@@ -1,4 +1,4 @@
-"""The typer app and the entry point that turns InputError into one line on stderr and exit code 2."""
+"""The typer app and the entry point that turns InputError (and OSError) into one line on stderr, exit 2."""
 
 from __future__ import annotations
 
@@ -46,4 +46,8 @@ def main() -> None:
         app()
     except InputError as err:
         print(f"slameval: error: {err}", file=sys.stderr)
+        sys.exit(InputError.exit_code)
+    except OSError as err:  # the machine, not the code: a full disk, a folder removed under a running job
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"slameval: error: {where}{err.strerror or err}", file=sys.stderr)
         sys.exit(InputError.exit_code)

@@ -15,8 +15,9 @@ DataOption = Annotated[
     Path | None,
     typer.Option(
         "--data",
-        help="KITTI odometry root (holds sequences/NN/ and poses/NN.txt). "
-        "Default: $SLAMEVAL_DATA, else the per-user cache, where built-in SimTown sequences are generated.",
+        help="KITTI odometry root (holds sequences/NN/ and poses/NN.txt); only `simulate` writes into a "
+        "folder named here. Default: $SLAMEVAL_DATA, else the per-user cache, where built-in SimTown "
+        "sequences are generated on first use.",
         show_default=False,
     ),
 ]

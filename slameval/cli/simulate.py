@@ -20,8 +20,9 @@ from slameval.data.kitti import KittiSequence, sequence_dir
 from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config, static_run_id
-from slameval.data.sources import foreign_sequences, generate_with_progress, open_sequence, written_from
+from slameval.data.sources import check_generation_root, generate_with_progress, open_sequence, written_from
 from slameval.errors import InputError
+from slameval.output_folder import require_writable_folder
 
 Sensor = Enum("Sensor", {name: name for name in LIDAR_PRESETS}, type=str)
 
@@ -88,19 +89,16 @@ def simulate(
     """Generate built-in SimTown sequences into the data root in the KITTI layout (scans, labels, static
     counterparts in velodyne_static/, poses, times, calib, metadata.json). A sequence already written by
     this generator version with the same settings is kept unless --force. Never writes into a root holding
-    sequences SimTown did not write (exit code 2)."""
+    anything SimTown did not write (another sequence, a poses file of its own, other files: exit code 2);
+    the other commands never generate into a folder named by --data."""
     _exit_on_sigterm()
     root = data_root(data)
     console = Console(stderr=True)
     rows: dict[str, Dynamism] = {}
     for sid in dict.fromkeys(seq):
         config = builtin_config(sid, sensor=sensor.value, frames=frames, static_run=static_run)
-        foreign = foreign_sequences(root)
-        if foreign:
-            raise InputError(
-                f"{root} holds sequences SimTown did not write (e.g. {foreign[0]}); "
-                "give another --data folder"
-            )
+        check_generation_root(root)
+        require_writable_folder(root, "--data")
         wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
         if force or not all(written_from(root, w, config) for w in wanted):
             written = generate_with_progress(config, root)
@@ -131,7 +129,8 @@ def render(
 ) -> None:
     """Bird's-eye pictures: OUT/SEQ_scanNNNNNN.png (one scan coloured by class) and OUT/SEQ_route.png (the
     static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
-    A missing built-in SimTown id is generated first."""
+    Without --data, a missing built-in SimTown id is generated first into the default data root."""
+    require_writable_folder(out, "--out")
     sequence = open_sequence(seq, data)
     if not 0 <= frame < len(sequence):
         raise InputError(

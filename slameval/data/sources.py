@@ -18,7 +18,7 @@ from slameval.data.simtown import (
     builtin_config,
     generate_sequence,
 )
-from slameval.errors import InputError
+from slameval.errors import InputError, warn
 
 
 def _metadata_of(seq_dir: Path) -> dict:
@@ -43,16 +43,45 @@ def written_from(root: Path, seq: str, config: SimTownConfig) -> bool:
     return same_version and meta.get("config") == config.model_dump(mode="json")
 
 
-def foreign_sequences(root: Path) -> list[str]:
-    """Sequences under root/sequences that SimTown did not write (no metadata.json naming it)."""
-    folder = Path(root) / "sequences"
-    if not folder.is_dir():
+# Root entries SimTown's own tools write besides sequences/ and poses/ (range-image caches of earlier
+# `dslr eval` versions).
+OWN_ROOT_ENTRIES = ("dslr-cache",)
+
+
+def foreign_entries(root: Path) -> list[Path]:
+    """What under root SimTown did not write: sequence folders without SimTown's metadata.json, pose files
+    of any other sequence, and every other entry (hidden temp and lock files of our atomic writers aside)."""
+    root = Path(root)
+    if not root.is_dir():
         return []
-    foreign = []
-    for seq_dir in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
-        if _generator_of(seq_dir)[0] != GENERATOR:
-            foreign.append(seq_dir.name)
+    visible = lambda folder: sorted(p for p in folder.iterdir() if not p.name.startswith("."))  # noqa: E731
+    own_sequences: set[str] = set()
+    foreign: list[Path] = []
+    sequences, poses = root / "sequences", root / "poses"
+    if sequences.is_dir():
+        for seq_dir in visible(sequences):
+            if seq_dir.is_dir() and _generator_of(seq_dir)[0] == GENERATOR:
+                own_sequences.add(seq_dir.name)
+            else:
+                foreign.append(seq_dir)
+    if poses.is_dir():
+        foreign += [f for f in visible(poses) if f.suffix != ".txt" or f.stem not in own_sequences]
+    foreign += [p for p in visible(root) if p not in (sequences, poses) and p.name not in OWN_ROOT_ENTRIES]
     return foreign
+
+
+def check_generation_root(root: Path) -> None:
+    """InputError unless SimTown may write into root: a folder (or nothing yet) holding only what SimTown
+    wrote, so that no file the user owns (a KITTI download, a poses folder, other scans) is ever replaced."""
+    root = Path(root)
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: not a folder (the data root holds sequences/ and poses/)")
+    foreign = foreign_entries(root)
+    if foreign:
+        raise InputError(
+            f"{root} holds {foreign[0]}, which SimTown did not write, so SimTown does not write there; "
+            "give another --data folder"
+        )
 
 
 def generate_with_progress(config: SimTownConfig, root: Path) -> list[str]:
@@ -72,11 +101,17 @@ def generate_with_progress(config: SimTownConfig, root: Path) -> list[str]:
 
 
 def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
-    """The sequence `seq` under the data root (data_root(data)). A built-in SimTown id that is missing, or
-    was written by another generator version, is generated there first (with a progress bar), unless the
-    root holds sequences SimTown did not write (a real KITTI root: then InputError). The static run
-    "<id>_static" of a built-in id is generated with its sequence."""
+    """The sequence `seq` under the data root (data_root(data)).
+
+    Reading never writes into a folder the user named: with `data` given, a missing sequence is an
+    InputError (`slameval simulate --data` generates built-in ones there), and a built-in sequence written
+    by another SimTown version is read as it is, with a warning. Without `data` (the default root,
+    $SLAMEVAL_DATA or the per-user cache), a missing or outdated built-in SimTown id is generated there first
+    (with a progress bar), if that root holds only what SimTown wrote. The static run "<id>_static" of a
+    built-in id is generated with its sequence."""
     root = data_root(data)
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: not a folder (--data names a KITTI odometry root)")
     sid = normalize_sequence_id(seq)
     base = sid.removesuffix("_static")
     seq_dir = sequence_dir(root, sid)
@@ -84,16 +119,25 @@ def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
         generator, version = _generator_of(seq_dir)
         if base not in BUILTIN_IDS or generator != GENERATOR or version == GENERATOR_VERSION:
             return KittiSequence(root, sid)
+        if data is not None:
+            warn(
+                f"{seq_dir}: written by SimTown version {version}, this is version {GENERATOR_VERSION}; "
+                f"reading it as it is (`slameval simulate --data {root} --seq {base} --force` regenerates)"
+            )
+            return KittiSequence(root, sid)
     if base not in BUILTIN_IDS:
         raise InputError(
             f"no sequence {sid} under {root}, and {sid!r} is not a built-in SimTown id "
             f"(built-in: {', '.join(BUILTIN_IDS)})"
         )
-    foreign = foreign_sequences(root)
-    if foreign:
+    if data is not None:
         raise InputError(
-            f"no sequence {sid} under {root} (it holds sequences SimTown did not write, e.g. {foreign[0]}, "
-            "so SimTown does not generate into it)"
+            f"no sequence {sid} under {root} (reading commands never write into a folder named by --data; "
+            f"`slameval simulate --data {root} --seq {base}` generates the built-in one there)"
         )
+    try:
+        check_generation_root(root)
+    except InputError as err:
+        raise InputError(f"no sequence {sid} under {root}, and {err}") from None
     generate_with_progress(builtin_config(base, static_run=True if base != sid else None), root)
     return KittiSequence(root, sid)
