@@ -1,7 +1,12 @@
-"""Bad KITTI input through `slameval info`: exit code 2, one stderr line naming the file and the problem."""
+"""Bad input through the CLI: exit code 2, one stderr line naming the file and the problem, no traceback,
+checked before the work; and nothing in a folder the user named is written unless they asked for it."""
 
 from __future__ import annotations
 
+import errno
+import json
+import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -55,11 +60,14 @@ def append_bytes(root: Path) -> None:
         f.write(b"\0" * 7)
 
 
-def put_nan(root: Path) -> None:
-    path = seq_dir(root) / "velodyne/000002.bin"
+def put_nan_into(path: Path) -> None:
     data = np.fromfile(path, dtype=np.float32).reshape(-1, 4)
     data[5, 1] = np.nan
     write_bin(path, data[:, :3], data[:, 3])
+
+
+def put_nan(root: Path) -> None:
+    put_nan_into(seq_dir(root) / "velodyne/000002.bin")
 
 
 def put_inf(root: Path) -> None:
@@ -88,6 +96,46 @@ def bad_pose_line(root: Path) -> None:
     path.write_text(lines[0] + "1 0 0 0 0 1 0 0 0 0 1\n" + lines[2])
 
 
+def scale_a_rotation(root: Path) -> None:
+    path = root / "poses/04.txt"
+    lines = path.read_text().splitlines()
+    values = [float(v) for v in lines[1].split()]
+    values[0] *= 1.05  # a 5 % stretch along x: not a rigid motion
+    lines[1] = " ".join(repr(v) for v in values)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def swap_times(root: Path) -> None:
+    path = seq_dir(root) / "times.txt"
+    lines = path.read_text().splitlines()
+    lines[1], lines[2] = lines[2], lines[1]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def renumber_last_frame(root: Path) -> None:
+    for folder, suffix in (("velodyne", "bin"), ("labels", "label")):
+        (seq_dir(root) / folder / f"000002.{suffix}").rename(seq_dir(root) / folder / f"000003.{suffix}")
+
+
+def truncate_scan(points: int) -> Callable[[Path], None]:
+    def corrupt(root: Path) -> None:
+        path = seq_dir(root) / "velodyne/000001.bin"
+        path.write_bytes(path.read_bytes()[: 16 * points])
+        write_labels(seq_dir(root) / "labels/000001.label", np.zeros(points, np.uint32))
+
+    return corrupt
+
+
+def corrupt_static_scan(root: Path) -> None:
+    shutil.copytree(seq_dir(root) / "velodyne", seq_dir(root) / "velodyne_static")
+    put_nan_into(seq_dir(root) / "velodyne_static/000001.bin")
+
+
+def unknown_sensor(root: Path) -> None:
+    path = seq_dir(root) / "metadata.json"
+    path.write_text(json.dumps({**json.loads(path.read_text()), "sensor": {"preset": "ouster128"}}))
+
+
 CASES: dict[str, tuple[Callable[[Path], object], str, str]] = {
     # name: (corruption, file named in the message, problem named in the message)
     "bin-size": (append_bytes, "velodyne/000001.bin", "not a multiple of 16"),
@@ -101,6 +149,13 @@ CASES: dict[str, tuple[Callable[[Path], object], str, str]] = {
     "no-calib": (lambda r: (seq_dir(r) / "calib.txt").unlink(), "calib.txt", "missing"),
     "calib-no-tr": (lambda r: drop_line(seq_dir(r) / "calib.txt"), "calib.txt", "no 'Tr:' line"),
     "empty-velodyne": (empty_velodyne, "sequences/04/velodyne", "empty scan folder"),
+    "non-rigid-pose": (scale_a_rotation, "poses/04.txt:2", "pose rotation is not a rotation"),
+    "times-decrease": (swap_times, "times.txt:3", "is not after the previous one"),
+    "frame-gap": (renumber_last_frame, "velodyne/000003.bin", "frame 2 is missing"),
+    "zero-byte-scan": (truncate_scan(0), "velodyne/000001.bin", "0 points, too few for a scan"),
+    "three-point-scan": (truncate_scan(3), "velodyne/000001.bin", "3 points, too few for a scan"),
+    "static-scan": (corrupt_static_scan, "velodyne_static/000001.bin", "NaN/inf"),
+    "sensor-preset": (unknown_sensor, "metadata.json", "unknown sensor preset 'ouster128'"),
     "bad-metadata": (
         lambda r: (seq_dir(r) / "metadata.json").write_text("{"),
         "metadata.json",
@@ -157,3 +212,183 @@ def test_console_script_exit_code_and_stderr(root: Path) -> None:
     )
     assert result.returncode == 2
     assert result.stderr == f"slameval: error: {seq_dir(root) / 'calib.txt'}: missing calib.txt\n"
+
+
+def cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
+    """Run `slameval ARGS` in-process; (exit code, stderr)."""
+    monkeypatch.setattr(sys, "argv", ["slameval", *args])
+    with pytest.raises(SystemExit) as exit_info:
+        main()
+    return exit_info.value.code, capsys.readouterr().err
+
+
+def tree(folder: Path) -> dict[str, bytes]:
+    """Every file under folder with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def one_error_line(err: str) -> str:
+    """The last stderr line, checked to be the error (progress bars may come before it)."""
+    assert "Traceback" not in err
+    line = err.strip().splitlines()[-1]
+    assert line.startswith("slameval: error: "), err
+    return line
+
+
+def test_simulate_never_overwrites_a_poses_download(
+    kitti_head: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A root with only poses/ (KITTI's separate poses download) is the user's: simulate refuses it."""
+    (tmp_path / "poses").mkdir()
+    shutil.copy(kitti_head / "poses/00.txt", tmp_path / "poses/05.txt")
+    before = tree(tmp_path)
+    code, err = cli(monkeypatch, capsys, "simulate", "--data", str(tmp_path), "--seq", "05", "--frames", "3")
+    assert code == 2 and "poses/05.txt, which SimTown did not write" in one_error_line(err)
+    assert tree(tmp_path) == before
+
+
+@pytest.mark.parametrize("command", ["info", "render", "run"])
+def test_reading_commands_never_generate_into_a_named_folder(
+    command: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = tmp_path / "ply"
+    folder.mkdir()
+    (folder / "000000.ply").write_text("ply\n")
+    before = tree(folder)
+    out = ["--out", str(tmp_path / "out")] if command != "info" else []
+    code, err = cli(monkeypatch, capsys, command, "--data", str(folder), "--seq", "00", *out)
+    line = one_error_line(err)
+    assert code == 2 and "never write into a folder named by --data" in line and "000000.ply" in line
+    assert tree(folder) == before
+
+
+def test_generation_into_the_default_root_refuses_foreign_content(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """$SLAMEVAL_DATA is where built-in sequences are generated on first use, unless it holds user data."""
+    (tmp_path / "poses").mkdir()
+    (tmp_path / "poses/05.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
+    monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path))
+    code, err = cli(monkeypatch, capsys, "info", "--seq", "05")
+    assert code == 2 and "poses/05.txt, which SimTown did not write" in one_error_line(err)
+    assert not (tmp_path / "sequences").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "problem"),
+    [
+        (["run", "--out", "{file}"], "--out {file}: exists and is not a folder"),
+        (["render", "--out", "{file}"], "--out {file}: exists and is not a folder"),
+        (["run", "--out", "{file}/sub"], "--out {file}/sub: cannot create the folder (Not a directory)"),
+        (["info", "--data", "{file}", "--seq", "05"], "{file}: not a folder"),
+        (["run", "--data", "{file}", "--seq", "05"], "{file}: not a folder"),
+    ],
+)
+def test_output_and_data_paths_are_checked_before_the_work(
+    args: list[str],
+    problem: str,
+    kitti_head: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    file = tmp_path / "a-file"
+    file.write_text("not a folder")
+    args = [a.replace("{file}", str(file)) for a in args]
+    if "--data" not in args:
+        args += ["--data", str(kitti_head), "--seq", "00"]
+    code, err = cli(monkeypatch, capsys, *args)
+    assert code == 2 and err.count("\n") == 1  # one line: nothing ran before the check
+    assert problem.replace("{file}", str(file)) in one_error_line(err)
+
+
+def _in_private_mount(tmp_path: Path, options: str, command: list[str]) -> subprocess.CompletedProcess[str]:
+    """Run `command` with a fresh tmpfs mounted (with `options`) at tmp_path/mnt, in a private mount
+    namespace (root ignores permission bits, so a read-only or full file system needs a real mount)."""
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    script = f'mount -t tmpfs -o {options} none "{mnt}" && exec "$@"'
+    return subprocess.run(
+        ["unshare", "-m", "sh", "-c", script, "sh", *command], capture_output=True, text=True, timeout=180
+    )
+
+
+def _can_mount(tmp_path: Path) -> bool:
+    if shutil.which("unshare") is None:
+        return False
+    probe = tmp_path / "probe"
+    probe.mkdir()
+    return _in_private_mount(probe, "size=4k", ["true"]).returncode == 0
+
+
+@pytest.mark.parametrize(
+    ("options", "problem"),
+    [
+        ("ro,size=1m", "mnt: cannot write there (Read-only file system)"),
+        ("size=8k", "No space left on device"),
+    ],
+)
+def test_read_only_and_full_output_file_systems(
+    options: str, problem: str, kitti_head: Path, tmp_path: Path
+) -> None:
+    if not _can_mount(tmp_path):
+        pytest.skip("no private mount namespace here (unshare -m / mount tmpfs not permitted)")
+    mnt = tmp_path / "mnt"
+    result = _in_private_mount(
+        tmp_path,
+        options,
+        [
+            sys.executable,
+            "-m",
+            "slameval",
+            "run",
+            "--data",
+            str(kitti_head),
+            "--seq",
+            "00",
+            "--out",
+            str(mnt),
+        ],
+    )
+    assert result.returncode == 2, result.stderr
+    assert problem in one_error_line(result.stderr)
+
+
+def test_a_failed_write_publishes_nothing(
+    kitti_head: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The disk fills up while the poses are written (wherever mounts are not possible, too)."""
+
+    def full_disk(*args: object) -> None:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr("slameval.evaluate.write_tum_trajectory", full_disk)
+    out = tmp_path / "out"
+    code, err = cli(monkeypatch, capsys, "run", "--data", str(kitti_head), "--seq", "00", "--out", str(out))
+    line = one_error_line(err)
+    assert code == 2 and f"{out / '00' / 'pure-dynamic'}: cannot write the run (No space left" in line
+    assert [p.name for p in (out / "00").iterdir()] == []  # neither a run nor its staging folder
+
+
+def test_a_scan_the_preprocessor_empties_names_its_file_and_frame(
+    root: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    write_labels(seq_dir(root) / "labels/000001.label", np.full(200, 10, np.uint32))  # all of it a car
+    args = ["run", "--data", str(root), "--seq", "04", "--out", str(tmp_path / "out"), "--preproc"]
+    code, err = cli(monkeypatch, capsys, *args, "detect-delete", "--no-loop-closure")
+    line = one_error_line(err)
+    assert code == 2 and "velodyne/000001.bin (frame 1): detect-delete left 0 points" in line
+
+
+def test_a_scan_out_of_the_range_image_names_its_file_and_frame(
+    kitti_head: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    data = tmp_path / "data"
+    shutil.copytree(kitti_head, data)
+    azimuth = np.random.default_rng(0).uniform(-np.pi, np.pi, 8000)
+    far = np.stack([150 * np.cos(azimuth), 150 * np.sin(azimuth), np.zeros_like(azimuth)], axis=1)
+    write_bin(data / "sequences/00/velodyne/000002.bin", far, np.zeros(len(far), np.float32))
+    args = ["run", "--data", str(data), "--seq", "00", "--out", str(tmp_path / "out"), "--preproc", "dslr"]
+    code, err = cli(monkeypatch, capsys, *args)
+    line = one_error_line(err)
+    assert code == 2 and "velodyne/000002.bin (frame 2): scan has 0 points within 1.0-120.0 m" in line

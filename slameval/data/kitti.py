@@ -211,8 +211,8 @@ def read_times(path: Path) -> np.ndarray:
     if back.size:
         i = int(back[0]) + 1
         raise InputError(
-            f"{path}:{_data_line_numbers(path)[i]}: timestamp {times[i]!r} s is not after the previous "
-            f"one ({times[i - 1]!r} s); scan times must increase"
+            f"{path}:{_data_line_numbers(path)[i]}: timestamp {float(times[i])!r} s is not after the "
+            f"previous one ({float(times[i - 1])!r} s); scan times must increase"
         )
     return times
 

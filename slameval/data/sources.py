@@ -131,9 +131,15 @@ def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
             f"(built-in: {', '.join(BUILTIN_IDS)})"
         )
     if data is not None:
+        foreign = foreign_entries(root)
+        remedy = (
+            f"it holds {foreign[0]}, not a SimTown root"
+            if foreign
+            else f"`slameval simulate --data {root} --seq {base}` generates the built-in one there"
+        )
         raise InputError(
             f"no sequence {sid} under {root} (reading commands never write into a folder named by --data; "
-            f"`slameval simulate --data {root} --seq {base}` generates the built-in one there)"
+            f"{remedy})"
         )
     try:
         check_generation_root(root)
