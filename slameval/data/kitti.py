@@ -40,6 +40,10 @@ CALIB_FILE = "calib.txt"
 TIMES_FILE = "times.txt"
 METADATA_FILE = "metadata.json"
 
+# How far a pose's or Tr's rotation may be from orthonormal (max |R^T R - I| entry, |det R - 1|): KITTI
+# writes 6-12 significant digits (errors ~1e-6); a scaled or sheared matrix is off by 1e-2 and more.
+ROTATION_TOLERANCE = 1e-3
+
 # Nominal rectified pinhole camera (KITTI sequence 00's left grey camera intrinsics), written as P0..P3 so
 # that KITTI tools that expect all four projection lines (e.g. pykitti) can read our calib.txt.
 NOMINAL_PROJECTION = np.array(
@@ -188,9 +192,8 @@ def read_calib(path: Path) -> np.ndarray:
         raise InputError(f"{path}: 'Tr:' needs 12 finite numbers (3x4 row-major), found {len(numbers)}")
     tr = np.eye(4)
     tr[:3, :4] = np.reshape(numbers, (3, 4))
-    det = np.linalg.det(tr[:3, :3])
-    if abs(det - 1.0) > 1e-3:
-        raise InputError(f"{path}: 'Tr:' rotation part is not a rotation (determinant {det:.4g})")
+    if _rotation_errors(tr[:3, :3]) > ROTATION_TOLERANCE:
+        raise InputError(f"{path}: 'Tr:' rotation part is not a rotation ({_rotation_problem(tr[:3, :3])})")
     return tr
 
 
@@ -223,11 +226,6 @@ def write_times(path: Path, times: np.ndarray) -> None:
     _atomic_write(path, "".join(repr(float(t)) + "\n" for t in times).encode())
 
 
-# How far a pose file's rotation may be from orthonormal (max |R^T R - I| entry, |det R - 1|): KITTI writes
-# 6-7 significant digits (errors ~1e-6); a scaled or sheared matrix is off by 1e-2 and more.
-ROTATION_TOLERANCE = 1e-3
-
-
 def read_poses(path: Path) -> np.ndarray:
     """Poses (n, 4, 4) float64 from a KITTI poses file (3x4 row-major per line, in whatever frame written).
 
@@ -236,17 +234,27 @@ def read_poses(path: Path) -> np.ndarray:
     rows = _parse_rows(path, "pose", 12)
     poses = np.tile(np.eye(4), (rows.shape[0], 1, 1))
     poses[:, :3, :4] = rows.reshape(-1, 3, 4)
-    rotations = poses[:, :3, :3]
-    gram_error = np.abs(np.swapaxes(rotations, 1, 2) @ rotations - np.eye(3)).max(axis=(1, 2))
-    det_error = np.abs(np.linalg.det(rotations) - 1.0)
-    bad = np.flatnonzero((gram_error > ROTATION_TOLERANCE) | (det_error > ROTATION_TOLERANCE))
+    errors = _rotation_errors(poses[:, :3, :3])
+    bad = np.flatnonzero(errors > ROTATION_TOLERANCE)
     if bad.size:
         i = int(bad[0])
         raise InputError(
-            f"{path}:{_data_line_numbers(path)[i]}: pose rotation is not a rotation (|R^T R - I| "
-            f"{gram_error[i]:.2g}, det {np.linalg.det(rotations[i]):.6g}; tolerance {ROTATION_TOLERANCE:g})"
+            f"{path}:{_data_line_numbers(path)[i]}: pose rotation is not a rotation "
+            f"({_rotation_problem(poses[i, :3, :3])})"
         )
     return poses
+
+
+def _rotation_errors(rotations: np.ndarray) -> np.ndarray:
+    """How far each (..., 3, 3) matrix is from a rotation: max(max |R^T R - I| entry, |det R - 1|)."""
+    gram = np.abs(np.swapaxes(rotations, -1, -2) @ rotations - np.eye(3)).max(axis=(-1, -2))
+    return np.maximum(gram, np.abs(np.linalg.det(rotations) - 1.0))
+
+
+def _rotation_problem(rotation: np.ndarray) -> str:
+    gram = np.abs(rotation.T @ rotation - np.eye(3)).max()
+    det = np.linalg.det(rotation)
+    return f"|R^T R - I| {gram:.2g}, det {det:.6g}; tolerance {ROTATION_TOLERANCE:g}"
 
 
 def write_poses(path: Path, poses: np.ndarray) -> None:
