@@ -102,7 +102,10 @@ def run(
 
     Writes OUT/SEQ/NAME/ (poses in KITTI and TUM format, metrics.json, config.json, loop_closures.csv,
     trajectory.png) atomically and prints the scores. A finished run with the same config is reused.
-    Without ground-truth poses the run is written but not scored. Bad input exits with code 2.
+    Without ground-truth poses the run is written but not scored. Bad input exits with code 2 before the
+    work: --out not writable, an empty or truncated scan (under 100 points or 5 % of the median), frame
+    numbers with gaps, non-rigid poses, times that do not increase; a scan the preprocessor empties stops
+    the run naming its file and frame.
     """
     preprocess = PreprocessConfig(
         name=preproc,
