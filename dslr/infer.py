@@ -24,6 +24,9 @@ KISS-ICP's final error 4.5 m -> 0.3 m. `on_rays=False` gives the paper's network
 from __future__ import annotations
 
 import functools
+import pickle
+import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,13 +69,25 @@ STAGE_FILES: dict[str, str] = {
 }
 
 
+# the sensor presets with shipped weights (and a dslr.range_image geometry)
+SENSOR_PRESETS: tuple[str, ...] = ("hdl64", "vlp16")
+
+
 class WeightsError(ValueError):
     """A weights file that is missing, unreadable (e.g. truncated) or made for another network."""
 
 
+def unknown_sensor(sensor: str) -> str:
+    """The message for a sensor preset with no shipped weights or range-image geometry."""
+    return f"unknown sensor preset {sensor!r} (known presets: {', '.join(SENSOR_PRESETS)})"
+
+
 def shipped_weights_dir(sensor: str = "hdl64") -> Path:
     """The folder of the shipped weights for a sensor preset: dslr/weights/ for hdl64 (KITTI's 64 beams, the
-    paper's 40 x 512 window), dslr/weights/<sensor>/ for any other (vlp16: 16 x 512)."""
+    paper's 40 x 512 window), dslr/weights/<sensor>/ for any other (vlp16: 16 x 512). Raises WeightsError
+    naming the preset for an unknown one."""
+    if sensor not in SENSOR_PRESETS:
+        raise WeightsError(unknown_sensor(sensor))
     return WEIGHTS_DIR if sensor == "hdl64" else WEIGHTS_DIR / sensor
 
 
@@ -84,32 +99,69 @@ def weights_path(name: str, weights: Path | None = None, sensor: str = "hdl64") 
     return Path(weights) if weights is not None else shipped_weights_dir(sensor) / MODELS[name][0]
 
 
-@functools.lru_cache(maxsize=16)
-def _load(path: Path, role: str, mtime: float) -> nn.Module:
+def _load_failure(err: Exception) -> str:
+    """What a torch.load(weights_only=True) failure means, in words."""
+    text = str(err)
+    if isinstance(err, pickle.UnpicklingError) and text.startswith("Weights only load failed"):
+        found = re.search(r"GLOBAL \S+", text)  # the object the pickle asks for, e.g. GLOBAL posix.system
+        if found:
+            return (
+                f"refused: it asks for a Python object ({found.group(0)}), not only tensors; weights files "
+                "are read with weights_only=True, which never runs code"
+            )
+        return "not a torch weights file (a pickle that the safe weights_only loader cannot read)"
+    return f"not a readable weights file, truncated or corrupt ({type(err).__name__})"
+
+
+def read_weights(path: Path) -> dict:
+    """The dict a weights or checkpoint file holds, read with torch.load(weights_only=True), so nothing in the
+    file can run code. Raises WeightsError naming the file when it is missing, unreadable, truncated, not a
+    torch file, or holds anything but tensors and plain values."""
+    path = Path(path)
     if not path.is_file():
         raise WeightsError(f"{path}: weights file not found")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises RuntimeError, EOFError, UnpicklingError ... for damaged files
-        raise WeightsError(
-            f"{path}: not a readable weights file, truncated or corrupt ({type(err).__name__})"
-        ) from None
-    models = state.get("models") if isinstance(state, dict) else None
+        file = path.open("rb")  # opened here: an OSError from torch.load below means a damaged file
+    except OSError as err:
+        raise WeightsError(f"{path}: cannot read it ({err.strerror})") from None
+    with file, warnings.catch_warnings():
+        # torch warns (two lines) about a foreign pickle protocol before failing; the error says enough
+        warnings.simplefilter("ignore")
+        try:
+            state = torch.load(file, map_location="cpu", weights_only=True)
+        # torch raises UnpicklingError, RuntimeError, OSError, EOFError, KeyError ... for damaged files
+        except Exception as err:
+            raise WeightsError(f"{path}: {_load_failure(err)}") from None
+    if not isinstance(state, dict):
+        raise WeightsError(f"{path}: holds a {type(state).__name__}, not a dict of networks")
+    return state
+
+
+def network_from_weights(state: dict, role: str, path: Path) -> nn.Module:
+    """Network `role` (autoencoder, discriminator, unet, lqi) of a weights file's dict (`read_weights`), in
+    eval mode. Raises WeightsError naming `path` when the file has no such network or it does not fit."""
+    models = state.get("models")
     if not isinstance(models, dict) or role not in models:
-        found = ", ".join(models) if isinstance(models, dict) else "none"
+        found = ", ".join(map(str, models)) if isinstance(models, dict) else "none"
         raise WeightsError(f"{path}: holds no {role} network (found: {found})")
     try:
         net = lqi_from_state(models[role]) if role == "lqi" else model_from_state(models[role])
-    except (KeyError, ValueError, RuntimeError, LQIError) as err:
+    except (KeyError, TypeError, ValueError, RuntimeError, LQIError) as err:
         raise WeightsError(
             f"{path}: the {role} weights do not fit the architecture ({str(err).splitlines()[0]})"
         ) from None
     return net.eval()
 
 
+@functools.lru_cache(maxsize=16)
+def _load(path: Path, role: str, mtime: float) -> nn.Module:
+    return network_from_weights(read_weights(path), role, path)
+
+
 def load_model(name: str, weights: Path | None = None, sensor: str = "hdl64") -> nn.Module:
     """Network `name` (see MODELS) in eval mode from `weights` or the sensor's shipped file; cached per file.
-    Raises WeightsError naming the file when it is missing, truncated or of another architecture."""
+    Raises WeightsError naming the file when it is missing, truncated, corrupt or of another architecture,
+    and naming the preset for an unknown sensor."""
     path = weights_path(name, weights, sensor)
     mtime = path.stat().st_mtime if path.exists() else 0.0
     return _load(path.resolve(), MODELS[name][1], mtime)
