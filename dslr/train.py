@@ -40,7 +40,8 @@ from torch import nn
 
 from dslr.atomic_files import atomic_file
 from dslr.data import TrainingSet
-from dslr.lqi import LQIConfig, lqi_from_state, lqi_state, train_lqi
+from dslr.infer import WeightsError, network_from_weights, read_weights
+from dslr.lqi import LQIConfig, lqi_state, train_lqi
 from dslr.models import (
     Autoencoder,
     AutoencoderConfig,
@@ -48,11 +49,17 @@ from dslr.models import (
     PairDiscriminator,
     UNet,
     UNetConfig,
-    model_from_state,
     model_state,
 )
 
 STAGES: tuple[str, ...] = ("ae", "disc", "adv", "chcp-ae", "seg", "dslr++", "uda", "lqi")
+# the networks (by role) each finished stage's <stage>.pt holds
+STAGE_ROLES: dict[str, tuple[str, ...]] = {
+    **{stage: ("autoencoder",) for stage in ("ae", "adv", "chcp-ae", "dslr++", "uda")},
+    "disc": ("autoencoder", "discriminator"),
+    "seg": ("unet",),
+    "lqi": ("lqi",),
+}
 
 
 class OptimizerConfig(BaseModel):
@@ -148,11 +155,7 @@ def _optimise(
     stage_dir = ctx.run_dir / name if ctx.run_dir is not None else None
     checkpoint = stage_dir / "checkpoint.pt" if stage_dir is not None else None
     if checkpoint is not None and checkpoint.exists():
-        state = torch.load(checkpoint, weights_only=True)
-        for key, module in modules.items():
-            module.load_state_dict(state["modules"][key])
-        optimizer.load_state_dict(state["optimizer"])
-        start = int(state["step"])
+        start = _resume(checkpoint, modules, optimizer)
     running: dict[str, float] = {}
     log_rows: list[dict[str, float]] = []
 
@@ -199,11 +202,30 @@ def _optimise(
                 save(step + 1)
 
 
-def _finished(name: str, ctx: RunContext) -> dict | None:
-    """The saved networks of a finished stage, or None."""
-    if ctx.run_dir is None or not (ctx.run_dir / f"{name}.pt").exists():
+def _resume(checkpoint: Path, modules: dict[str, nn.Module], optimizer: torch.optim.Optimizer) -> int:
+    """Load a stage's checkpoint into its networks and optimiser; the step it was written at. Raises
+    WeightsError naming the file when it is damaged or was written for other networks (another config)."""
+    state = read_weights(checkpoint)
+    try:
+        for key, module in modules.items():
+            module.load_state_dict(state["modules"][key])
+        optimizer.load_state_dict(state["optimizer"])
+        return int(state["step"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:
+        raise WeightsError(
+            f"{checkpoint}: does not fit this stage's networks ({type(err).__name__}: "
+            f"{str(err).splitlines()[0] if str(err) else 'no detail'}); delete it to train the stage afresh"
+        ) from None
+
+
+def _finished(name: str, ctx: RunContext) -> dict[str, nn.Module] | None:
+    """The networks (by role) of a finished stage, or None. Raises WeightsError naming the stage file when it
+    is damaged or lacks one of the stage's networks."""
+    path = ctx.run_dir / f"{name}.pt" if ctx.run_dir is not None else None
+    if path is None or not path.exists():
         return None
-    return torch.load(ctx.run_dir / f"{name}.pt", weights_only=True)
+    state = read_weights(path)
+    return {role: network_from_weights(state, role, path) for role in STAGE_ROLES[name]}
 
 
 def _publish(name: str, networks: dict[str, tuple[nn.Module, str]], ctx: RunContext, meta: dict) -> None:
@@ -407,9 +429,7 @@ def run_stage(stage: str, data: TrainingSet, config: TrainConfig, ctx: RunContex
         raise ValueError(f"unknown stage {stage!r}; choose one of {', '.join(STAGES)} or all")
     done = _finished(stage, ctx)
     if done is not None:
-        if stage == "lqi":
-            return {"lqi": lqi_from_state(done["models"]["lqi"])}
-        return {role: model_from_state(state) for role, state in done["models"].items()}
+        return done
     meta = {"stage": stage, "config": config.model_dump(mode="json"), "data": data.describe()}
     if stage == "ae":
         g = train_autoencoder(data.static, data.static, config, ctx, "ae", config.steps.ae)
