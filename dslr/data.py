@@ -12,13 +12,17 @@ vlp16), normalised (metres / 120) with holes filled by the nearest occupied cell
 dynamic image (3, R, C), static image (3, R, C), their occupancy masks (R, C), and the dynamic mask (R, C):
 True where the dynamic scan's cell holds at least one point of a movable class (parked cars too, matching
 velodyne_static, which removes every movable object). Per-sequence results are cached as .npz (float16
-images) under the cache directory, keyed by the sequence, its metadata and the range-image settings.
+images) under the cache directory, keyed by the sequence, its metadata and the range-image settings. The cache
+is only a speed-up: a cache file that cannot be read is recomputed, one that cannot be written is logged (a
+warning) and skipped.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import logging
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -28,6 +32,7 @@ import torch
 from pydantic import BaseModel, Field
 
 from dslr.atomic_files import atomic_file
+from dslr.infer import SENSOR_PRESETS, unknown_sensor
 from dslr.pairs import PairingConfig, match_poses, transform_points
 from dslr.range_image import (
     RangeImageConfig,
@@ -43,6 +48,7 @@ from dslr.range_image import (
 # bicyclist, motorcyclist) and the moving classes 252-259; the same sets as slameval.data.scan.
 DYNAMIC_CLASSES = np.array([10, 11, 13, 15, 16, 18, 20, 30, 31, 32, *range(252, 260)], dtype=np.uint32)
 CACHE_VERSION = 1
+_log = logging.getLogger(__name__)
 
 
 class DataError(ValueError):
@@ -73,6 +79,8 @@ def read_bin(path: Path) -> np.ndarray:
         raw = np.fromfile(path, dtype=np.float32)
     except FileNotFoundError:
         raise DataError(f"{path}: missing scan file") from None
+    except OSError as err:
+        raise DataError(f"{path}: cannot read the scan file ({err.strerror})") from None
     if raw.size % 4:
         raise DataError(f"{path}: size {raw.size * 4} bytes is not a multiple of 16 (x y z r float32)")
     return raw.reshape(-1, 4)[:, :3]
@@ -84,6 +92,8 @@ def read_labels(path: Path, n_points: int) -> np.ndarray:
         labels = np.fromfile(path, dtype=np.uint32)
     except FileNotFoundError:
         raise DataError(f"{path}: missing label file") from None
+    except OSError as err:
+        raise DataError(f"{path}: cannot read the label file ({err.strerror})") from None
     if labels.size != n_points:
         raise DataError(f"{path}: {labels.size} labels for a scan of {n_points} points")
     return labels
@@ -95,16 +105,26 @@ def read_metadata(seq_dir: Path) -> dict:
     if not path.exists():
         return {}
     try:
-        return json.loads(path.read_text())
+        metadata = json.loads(path.read_text())
+    except OSError as err:
+        raise DataError(f"{path}: cannot read it ({err.strerror})") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not valid JSON (not UTF-8 text)") from None
     except json.JSONDecodeError as err:
         raise DataError(f"{path}: not valid JSON ({err.msg})") from None
+    if not isinstance(metadata, dict):
+        raise DataError(f"{path}: not a JSON object")
+    return metadata
 
 
-def sensor_of(metadata: dict) -> str:
-    """The sensor preset a sequence was recorded with ('hdl64' when metadata does not say)."""
+def sensor_of(metadata: dict, path: Path | None = None) -> str:
+    """The sensor preset a sequence was recorded with ('hdl64' when metadata does not say). Raises DataError
+    naming `path` (the metadata file, where known) and the preset when it is not one of SENSOR_PRESETS."""
     sensor = metadata.get("sensor", "hdl64")
     if isinstance(sensor, dict):
         sensor = sensor.get("preset", sensor.get("name", "hdl64"))
+    if sensor not in SENSOR_PRESETS:
+        raise DataError(f"{path}: {unknown_sensor(str(sensor))}" if path else unknown_sensor(str(sensor)))
     return str(sensor)
 
 
@@ -217,25 +237,15 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     if not seq_dir.is_dir():
         raise DataError(f"{seq_dir}: no such sequence directory")
     metadata = read_metadata(seq_dir)
-    sensor = config.sensor or sensor_of(metadata)
+    sensor = config.sensor or sensor_of(metadata, seq_dir / "metadata.json")
     version = f"{metadata.get('generator', '?')} {metadata.get('generator_version', '?')}"
     frames = _frame_list(seq_dir, config)
     cache = None
     if cache_dir is not None:
         cache = Path(cache_dir) / f"{seq}-{_cache_key(seq_dir, metadata, frames, sensor, config)}.npz"
-        if cache.exists():
-            with np.load(cache) as z:
-                return SequenceImages(
-                    seq,
-                    sensor,
-                    z["frames"],
-                    z["dynamic"].astype(np.float32),
-                    z["static"].astype(np.float32),
-                    z["dynamic_valid"],
-                    z["static_valid"],
-                    z["dynamic_mask"],
-                    version,
-                )
+        cached = _read_cache(cache, seq, sensor, version) if cache.exists() else None
+        if cached is not None:
+            return cached
     ri = range_config_for(sensor)
     partners = _static_partners(Path(root), seq, frames, config)
     frames = [f for f in frames if f in partners]
@@ -273,16 +283,43 @@ def concat_sequences(sequences: list[SequenceImages]) -> SequenceImages:
     return SequenceImages("+".join(s.seq for s in sequences), sequences[0].sensor, *arrays)
 
 
+def _read_cache(path: Path, seq: str, sensor: str, version: str) -> SequenceImages | None:
+    """A cached sequence, or None (logged) when the file cannot be read: it is then recomputed."""
+    try:
+        with np.load(path) as z:
+            return SequenceImages(
+                seq,
+                sensor,
+                z["frames"],
+                z["dynamic"].astype(np.float32),
+                z["static"].astype(np.float32),
+                z["dynamic_valid"],
+                z["static_valid"],
+                z["dynamic_mask"],
+                version,
+            )
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        _log.warning("%s: unreadable range-image cache file (%s); recomputing it", path, type(err).__name__)
+        return None
+
+
 def _save_cache(path: Path, images: SequenceImages) -> None:
-    with atomic_file(path) as tmp, open(tmp, "wb") as f:  # a file object: np.savez adds no suffix
-        np.savez(
-            f,
-            frames=images.frames,
-            dynamic=images.dynamic.astype(np.float16),
-            static=images.static.astype(np.float16),
-            dynamic_valid=images.dynamic_valid,
-            static_valid=images.static_valid,
-            dynamic_mask=images.dynamic_mask,
+    """Write the cache file atomically (never a half-written one); a failure is logged, not raised."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(path) as tmp, open(tmp, "wb") as f:  # a file object: np.savez adds no suffix
+            np.savez(
+                f,
+                frames=images.frames,
+                dynamic=images.dynamic.astype(np.float16),
+                static=images.static.astype(np.float16),
+                dynamic_valid=images.dynamic_valid,
+                static_valid=images.static_valid,
+                dynamic_mask=images.dynamic_mask,
+            )
+    except OSError as err:
+        _log.warning(
+            "%s: cannot write the range-image cache (%s); going on without it", path, err.strerror or err
         )
 
 
