@@ -4,14 +4,15 @@ copying a run's weights into the package with model cards (`dslr export`)."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 from typing import Annotated
 
 import platformdirs
-import torch
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -19,7 +20,15 @@ from rich.table import Table
 from dslr.atomic_files import atomic_file
 from dslr.data import DataConfig, DataError, SequenceImages, TrainingSet, concat_sequences, load_sequence
 from dslr.evaluate import PAPER_CARLA64, EvalConfig, evaluate
-from dslr.infer import MODELS, STAGE_FILES, WEIGHTS_DIR, WeightsError, load_model, shipped_weights_dir
+from dslr.infer import (
+    MODELS,
+    STAGE_FILES,
+    WEIGHTS_DIR,
+    WeightsError,
+    load_model,
+    read_weights,
+    shipped_weights_dir,
+)
 from dslr.lqi import LQIError
 from dslr.models import AutoencoderConfig
 from dslr.range_image import RangeImageConfig, RangeImageError
@@ -54,10 +63,17 @@ CacheOpt = Annotated[
     Path | None,
     typer.Option(
         "--cache",
-        help="Folder for cached range-image tensors (.npz). Default: <data>/dslr-cache.",
+        help="Folder for cached range-image tensors (.npz; a speed-up only). Default: the per-user cache, "
+        "$XDG_CACHE_HOME/slameval/dslr-cache or ~/.cache/slameval/dslr-cache (never inside --data). A folder "
+        "named here that cannot be written is an error; when the default one cannot be written, a warning "
+        "says so and the run goes on without a cache.",
         show_default=False,
     ),
 ]
+
+
+class OptionError(ValueError):
+    """A file or folder named on the command line that cannot be used; the message names the option."""
 
 
 def _data_root(data: Path | None) -> Path:
@@ -72,8 +88,59 @@ def _ids(text: str) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()]
 
 
+def _unwritable(folder: Path) -> str | None:
+    """Why no file can be created in `folder` (or, while it does not exist, in the nearest existing folder
+    above it: the writers create the rest), or None when one can. The probe is an unnamed temporary file:
+    nothing is left behind."""
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"{existing} is not a folder"
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            return None
+    except OSError as err:
+        return err.strerror or type(err).__name__
+
+
+def _check_output_file(path: Path, option: str) -> None:
+    """Before the work: `path` can be written (not a folder, in a writable place)."""
+    if path.is_dir():
+        raise OptionError(f"{option} {path}: is a folder; name a file")
+    reason = _unwritable(path.parent)
+    if reason is not None:
+        raise OptionError(f"{option} {path}: cannot write there ({reason})")
+
+
+def _check_output_folder(folder: Path, option: str) -> None:
+    """Before the work: files can be written into `folder`."""
+    reason = _unwritable(folder)
+    if reason is not None:
+        raise OptionError(f"{option} {folder}: cannot write there ({reason})")
+
+
+def _cache_dir(cache: Path | None) -> Path | None:
+    """The range-image cache folder: --cache, else the per-user cache (the data root is the user's and may be
+    a read-only KITTI copy: never written). An unusable --cache is an error; an unwritable default cache is
+    only a lost speed-up: one warning, and None (no caching)."""
+    if cache is not None:
+        _check_output_folder(cache, "--cache")
+        return cache
+    folder = Path(platformdirs.user_cache_dir("slameval")) / "dslr-cache"
+    reason = _unwritable(folder)
+    if reason is None:
+        return folder
+    logging.getLogger(__name__).warning(
+        "cannot write the range-image cache %s (%s); going on without it (--cache names another)",
+        folder,
+        reason,
+    )
+    return None
+
+
 def _load(root: Path, ids: list[str], config: DataConfig, cache: Path | None) -> list[SequenceImages]:
-    return [load_sequence(root, seq, config, cache or root / "dslr-cache") for seq in ids]
+    return [load_sequence(root, seq, config, cache) for seq in ids]
 
 
 @app.command()
@@ -157,7 +224,9 @@ def train(
     reused; an interrupted stage resumes from its last checkpoint."""
     if stage != "all" and stage not in STAGES:
         raise typer.BadParameter(f"{stage!r}; choose one of {', '.join(STAGES)} or all", param_hint="STAGE")
+    _check_output_folder(run_dir, "--run-dir")
     root = _data_root(data)
+    cache = _cache_dir(cache)
     data_config = DataConfig(stride=stride, max_frames=frames)
     train_images = _load(root, _ids(seq), data_config, cache)
     target = _load(root, _ids(uda_seq), data_config, cache) if stage in ("uda", "all") else None
@@ -274,12 +343,18 @@ def eval_command(
         int, typer.Option("--emd-points", min=16, help="Points per seeded subsample for the EMD.")
     ] = EvalConfig().emd_points,
     json_out: Annotated[
-        Path | None, typer.Option("--json", help="Also write the report as JSON here.", show_default=False)
+        Path | None,
+        typer.Option(
+            "--json", help="Also write the report as JSON here (checked writable first).", show_default=False
+        ),
     ] = None,
 ) -> None:
     """The paper's reconstruction table (Chamfer, EMD: identity, CHCP-AE, DSLR, DSLR++, DSLR-Seg) on held-out
     SimTown sequences, DI accuracy, LQI correlations and the target-domain LQI of DSLR vs DSLR-UDA."""
+    if json_out is not None:
+        _check_output_file(json_out, "--json")
     root = _data_root(data)
+    cache = _cache_dir(cache)
     data_config = DataConfig(stride=stride, max_frames=frames)
     images = concat_sequences(_load(root, _ids(seq), data_config, cache))
     target = concat_sequences(_load(root, _ids(uda_seq), data_config, cache)) if _ids(uda_seq) else None
@@ -293,8 +368,35 @@ def eval_command(
 
 
 def _write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path) as tmp:
         tmp.write_text(text)
+
+
+def _read_report(path: Path) -> dict:
+    """The `dslr eval --json` report named by --report."""
+    try:
+        report = json.loads(path.read_text())
+    except OSError as err:
+        raise OptionError(f"--report {path}: cannot read it ({err.strerror})") from None
+    except UnicodeDecodeError:
+        raise OptionError(f"--report {path}: not a JSON report (not UTF-8 text)") from None
+    except json.JSONDecodeError as err:
+        raise OptionError(f"--report {path}: not valid JSON ({err.msg}, line {err.lineno})") from None
+    if not isinstance(report, dict):
+        raise OptionError(f"--report {path}: not a `dslr eval --json` report (not a JSON object)")
+    return report
+
+
+def _stage_meta(run_dir: Path, stage: str) -> dict:
+    """The record (training data, config) of a run's finished stage file."""
+    src = run_dir / f"{stage}.pt"
+    if not src.exists():
+        raise WeightsError(f"{src}: missing; train it with `dslr train {stage} --run-dir {run_dir}`")
+    meta = read_weights(src).get("meta")
+    if not isinstance(meta, dict) or not {"data", "config"} <= meta.keys():
+        raise WeightsError(f"{src}: no training record (meta with data and config); not a `dslr train` file")
+    return meta
 
 
 @app.command()
@@ -312,14 +414,15 @@ def export(
 ) -> None:
     """Copy a run's final weights (adv -> dslr.pt, dslr++, uda, chcp-ae, disc, seg, lqi) into OUT and write a
     model card (<name>.md) beside each: training command, data ids, config, metrics."""
-    metrics = json.loads(report.read_text()) if report is not None else {}
+    # every input is read and the destination checked before anything is copied: no half-done export
+    metrics = _read_report(report) if report is not None else {}
+    metas = {stage: _stage_meta(run_dir, stage) for stage in STAGE_FILES}
+    _check_output_folder(out, "--out")
+    out.mkdir(parents=True, exist_ok=True)
     for stage, file in STAGE_FILES.items():
-        src = run_dir / f"{stage}.pt"
-        if not src.exists():
-            raise WeightsError(f"{src}: missing; train it with `dslr train {stage} --run-dir {run_dir}`")
-        meta = torch.load(src, weights_only=True)["meta"]
+        meta = metas[stage]
         with atomic_file(out / file) as tmp:
-            shutil.copyfile(src, tmp)
+            shutil.copyfile(run_dir / f"{stage}.pt", tmp)
         card = [
             f"# {file}: the `{stage}` stage of DSLR (Kumar et al., AAAI 2021), trained on SimTown",
             "",
@@ -340,9 +443,21 @@ def export(
 
 
 def main() -> None:
-    """Console-script entry point: bad input is one line on stderr and exit code 2."""
+    """Console-script entry point: bad input (a missing, unreadable or malformed file, an output that cannot
+    be written) is one line on stderr naming the file, and exit code 2; a warning is one line too."""
+    logging.basicConfig(format="dslr: warning: %(message)s", level=logging.WARNING)
     try:
         app()
-    except (DataError, WeightsError, RangeImageError, LQIError) as err:
-        print(f"dslr: error: {err}", file=sys.stderr)
-        sys.exit(2)
+    except (DataError, WeightsError, RangeImageError, LQIError, OptionError) as err:
+        _fail(str(err))
+    except OSError as err:  # reading the data or writing an output went wrong during the work
+        _fail(f"{err.filename}: {err.strerror}" if err.filename else str(err))
+
+
+def _fail(message: str) -> None:
+    print(f"dslr: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
