@@ -32,7 +32,7 @@ from dslr.infer import (
 from dslr.lqi import LQIError
 from dslr.models import AutoencoderConfig
 from dslr.range_image import RangeImageConfig, RangeImageError
-from dslr.train import STAGES, OptimizerConfig, RunContext, StageSteps, TrainConfig, run_stage
+from dslr.train import STAGES, OptimizerConfig, RunContext, StageSteps, TrainConfig, check_run_dir, run_stage
 
 app = typer.Typer(
     name="dslr",
@@ -225,6 +225,7 @@ def train(
     if stage != "all" and stage not in STAGES:
         raise typer.BadParameter(f"{stage!r}; choose one of {', '.join(STAGES)} or all", param_hint="STAGE")
     _check_output_folder(run_dir, "--run-dir")
+    check_run_dir(run_dir)
     root = _data_root(data)
     cache = _cache_dir(cache)
     data_config = DataConfig(stride=stride, max_frames=frames)

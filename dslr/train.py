@@ -228,6 +228,17 @@ def _finished(name: str, ctx: RunContext) -> dict[str, nn.Module] | None:
     return {role: network_from_weights(state, role, path) for role in STAGE_ROLES[name]}
 
 
+def check_run_dir(run_dir: Path) -> None:
+    """Before the work (loading the data can take minutes): every finished stage file in `run_dir` holds its
+    networks and every checkpoint is readable. Raises WeightsError naming the first bad file."""
+    ctx = RunContext(run_dir, progress=False)
+    for stage in STAGES:
+        _finished(stage, ctx)
+        checkpoint = run_dir / stage / "checkpoint.pt"
+        if checkpoint.exists():
+            read_weights(checkpoint)
+
+
 def _publish(name: str, networks: dict[str, tuple[nn.Module, str]], ctx: RunContext, meta: dict) -> None:
     if ctx.run_dir is None:
         return

@@ -519,14 +519,6 @@ def test_read_weights_names_a_file_it_cannot_open(tmp_path: Path, monkeypatch: p
         read_weights(path)
 
 
-def _train_error(err: str) -> str:
-    """The error line of `dslr train` (it prints what it trains on to stderr first): the only one, last."""
-    assert "Traceback" not in err
-    lines = err.strip().splitlines()
-    assert [line for line in lines if line.startswith("dslr: error: ")] == lines[-1:], err
-    return lines[-1]
-
-
 @pytest.mark.parametrize(
     ("file", "write", "problem"),
     [
@@ -537,32 +529,44 @@ def _train_error(err: str) -> str:
             lambda p: torch.save({"models": {"unet": {}}}, p),
             "holds no autoencoder network (found: unet)",
         ),
-        ("ae/checkpoint.pt", _truncated, "not a readable weights file, truncated or corrupt"),
-        (
-            "ae/checkpoint.pt",
-            lambda p: torch.save({"modules": {}, "optimizer": {}, "step": 3}, p),
-            "does not fit this stage's networks (KeyError: 'g'); delete it to train the stage afresh",
-        ),
+        ("lqi/checkpoint.pt", _truncated, "not a readable weights file, truncated or corrupt"),
     ],
 )
-def test_train_with_a_bad_stage_file_or_checkpoint_is_one_error_line(
+def test_train_with_a_bad_stage_file_is_refused_before_loading_the_data(
     file: str,
     write: Callable[[Path], object],
     problem: str,
-    root: Path,
     tmp_path: Path,
     capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    """Any stage's file or checkpoint in the run folder, checked before the (here missing) data is read."""
+    run = tmp_path / "run"
+    (run / "lqi").mkdir(parents=True)
+    write(run / file)
+    args = ["train", "ae", "--data", str(tmp_path / "no-such-root"), "--run-dir", str(run)]
+    code, _, err = run_dslr(capsys, monkeypatch, *args)
+    assert_one_error(code, err, f"{run / file}: ", problem)
+    assert not (run / "code-ran").exists()
+
+
+def test_train_with_a_checkpoint_of_other_networks_names_it(
+    root: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A readable checkpoint that does not fit the stage's networks shows only when they exist, after `dslr
+    train` printed what it trains on (to stderr): the error is the last line and the only error line."""
     run = tmp_path / "run"
     (run / "ae").mkdir(parents=True)
-    write(run / file)
+    torch.save({"modules": {}, "optimizer": {}, "step": 3}, run / "ae/checkpoint.pt")
     args = ["train", "ae", "--data", str(root), "--seq", "00", "--run-dir", str(run), "--ae-steps", "2"]
     code, _, err = run_dslr(capsys, monkeypatch, *args, "--no-progress")
-    assert code == 2
-    line = _train_error(err)
-    assert f"{run / file}: " in line and problem in line, line
-    assert not (run / "code-ran").exists()
+    assert code == 2 and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert [line for line in lines if line.startswith("dslr: error: ")] == lines[-1:], err
+    assert lines[-1] == (
+        f"dslr: error: {run / 'ae/checkpoint.pt'}: does not fit this stage's networks (KeyError: 'g'); "
+        "delete it to train the stage afresh"
+    )
 
 
 def test_train_run_dir_that_cannot_be_written_is_refused_before_loading(
