@@ -369,7 +369,7 @@ def eval_command(
 
 
 def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path.parent.mkdir(parents=True, exist_ok=True)  # checked writable before the work; atomic_file need not
     with atomic_file(path) as tmp:
         tmp.write_text(text)
 

@@ -306,6 +306,7 @@ def _read_cache(path: Path, seq: str, sensor: str, version: str) -> SequenceImag
 def _save_cache(path: Path, images: SequenceImages) -> None:
     """Write the cache file atomically (never a half-written one); a failure is logged, not raised."""
     try:
+        # the cache folder is ours to make (atomic_file need not create parents)
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_file(path) as tmp, open(tmp, "wb") as f:  # a file object: np.savez adds no suffix
             np.savez(
