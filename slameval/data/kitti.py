@@ -398,7 +398,8 @@ class KittiSequence:
             preset = self.sensor_preset
             if preset not in LIDAR_PRESETS:
                 raise InputError(
-                    f"{meta_path}: unknown sensor preset {preset!r} (known: {', '.join(LIDAR_PRESETS)})"
+                    f"{meta_path}: unknown sensor preset {preset!r} "
+                    f"(known presets: {', '.join(LIDAR_PRESETS)})"
                 )
 
     def __len__(self) -> int:
