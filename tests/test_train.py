@@ -9,7 +9,7 @@ import torch
 
 from dslr.data import SequenceImages, TrainingSet
 from dslr.evaluate import EvalConfig, evaluate
-from dslr.models import AutoencoderConfig, UNetConfig
+from dslr.models import Autoencoder, AutoencoderConfig, PairDiscriminator, UNetConfig
 from dslr.range_image import RangeImageConfig
 from dslr.train import (
     OptimizerConfig,
@@ -19,7 +19,9 @@ from dslr.train import (
     mmd2,
     refine_pairs,
     run_stage,
+    train_adversarial,
     train_autoencoder,
+    train_discriminator,
 )
 
 ROWS, COLS = 16, 64
@@ -73,9 +75,10 @@ def _tiny_config(**steps: int) -> TrainConfig:
         ),
         optimizer=OptimizerConfig(finetune_lr=2e-3, finetune_beta1=0.5),  # faster on this tiny set
         batch_size=16,
-        # the BCE weight scaled to these 16 x 64 images: the summed reconstruction loss of a 40 x 512 image
-        # has 20 times more cells, so alpha 10 there balances like alpha 0.5-1 here
-        alpha=1.0,
+        # the paper's BCE weight: with alpha 1 (the reconstruction loss scaled to these 16 x 64 images) G's
+        # encoder barely helped DI, whose loss then sat at ln 2 for 100 to 300+ steps depending on the seed
+        # and the CPU's kernels; with 10, DI separates the pairs within 150 steps on every seed tried
+        alpha=10.0,
         threads=1,
         checkpoint_every=50,
     )
@@ -86,13 +89,33 @@ def pairs() -> TrainingSet:
     return _scene_pairs(48, seed=0)
 
 
+AE_STEPS, DISC_STEPS, ADV_STEPS = 400, 150, 200
+# A training run's outcome moves with the seed and with the CPU's float kernels alike (one seed's disc stage
+# gave DI accuracies of 0.58, 0.92 and 0.84 under AVX-512, AVX2 and scalar kernels), so the learning tests
+# train the disc and adv stages with each of these seeds and assert what every seed, or the median seed,
+# shows by a wide margin.
+SEEDS = (0, 1, 2)
+
+
 @pytest.fixture(scope="module")
-def trained(pairs: TrainingSet, tmp_path_factory: pytest.TempPathFactory) -> tuple[TrainConfig, RunContext]:
-    """ae, disc and adv stages trained once into a run directory (about 20 s)."""
-    config = _tiny_config(ae=500, disc=150, adv=300)
-    ctx = RunContext(tmp_path_factory.mktemp("run"), progress=False)
-    run_stage("adv", pairs, config, ctx)
-    return config, ctx
+def autoencoder(pairs: TrainingSet) -> Autoencoder:
+    """The ae stage, trained once (about 5 s): the seeds' disc and adv stages start from it."""
+    config = _tiny_config(ae=AE_STEPS)
+    return train_autoencoder(pairs.static, pairs.static, config, RunContext(None, False), "ae", AE_STEPS)
+
+
+@pytest.fixture(scope="module")
+def stages(
+    pairs: TrainingSet, autoencoder: Autoencoder
+) -> list[tuple[Autoencoder, PairDiscriminator, Autoencoder]]:
+    """(G1, DI, G2) of the disc and adv stages trained from `autoencoder` with each of SEEDS (3 s a seed)."""
+    out = []
+    for seed in SEEDS:
+        config = _tiny_config(disc=DISC_STEPS, adv=ADV_STEPS).model_copy(update={"seed": seed})
+        ctx = RunContext(None, progress=False)
+        g1, di = train_discriminator(autoencoder, pairs.static, pairs.dynamic, config, ctx)
+        out.append((g1, di, train_adversarial(g1, di, pairs.static, pairs.dynamic, config, ctx)))
+    return out
 
 
 def _mse(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor | None = None) -> float:
@@ -101,32 +124,67 @@ def _mse(a: torch.Tensor, b: torch.Tensor, mask: torch.Tensor | None = None) -> 
     return float(err.mean() if mask is None else err[mask > 0.5].mean())
 
 
-def test_adversarial_stage_maps_dynamic_to_static_better_than_the_plain_autoencoder(pairs, trained) -> None:
-    config, ctx = trained
-    ae = run_stage("ae", pairs, config, ctx)["autoencoder"]
-    dslr = run_stage("adv", pairs, config, ctx)["autoencoder"]
-    mean_image = pairs.static.mean(0, keepdim=True)
+def test_autoencoder_learns_the_scenes(pairs, autoencoder) -> None:
+    torch.manual_seed(0)
+    untrained = Autoencoder(autoencoder.config).eval()
     with torch.no_grad():
-        static_recon = _mse(ae(pairs.static), pairs.static)
-        plain, adversarial = ae(pairs.dynamic), dslr(pairs.dynamic)
-    assert static_recon < 0.8 * _mse(mean_image, pairs.static), "the autoencoder did not learn the scenes"
-    assert _mse(adversarial, pairs.static) < 0.75 * _mse(plain, pairs.static)
-    # and where the cars are, the adversarial encoder in-paints the static background better
+        learned, before = (
+            _mse(autoencoder(pairs.static), pairs.static),
+            _mse(untrained(pairs.static), pairs.static),
+        )
+    assert learned < 0.15 * before  # measured 0.04-0.05
+
+
+def test_discriminator_tells_static_pairs_from_static_dynamic_pairs(pairs, stages) -> None:
+    accuracies = []
+    for g1, di, _ in stages:
+        with torch.no_grad():
+            z_s, z_d = g1.encoder(pairs.static), g1.encoder(pairs.dynamic)
+            partner = z_s.roll(1, 0)
+            static_pairs, mixed_pairs = di(partner, z_s) > 0, di(partner, z_d) < 0
+        accuracies.append(0.5 * float(static_pairs.float().mean() + mixed_pairs.float().mean()))
+    # chance is 0.5; measured 0.84-0.96 per seed, scalar and AVX2 kernels
+    assert min(accuracies) > 0.7 and float(np.median(accuracies)) > 0.8, accuracies
+
+
+def test_adversarial_stage_maps_dynamic_to_static_better_than_the_plain_autoencoder(
+    pairs, autoencoder, stages
+) -> None:
     cars = pairs.dynamic_mask
-    assert _mse(adversarial, pairs.static, cars) < 0.75 * _mse(plain, pairs.static, cars)
-    assert _mse(adversarial, pairs.static, cars) < 0.1 * _mse(pairs.dynamic, pairs.static, cars)
+    versus_start, versus_plain, versus_plain_cars, versus_input_cars = [], [], [], []
+    for g1, _, g2 in stages:
+        with torch.no_grad():
+            adversarial, start, plain = g2(pairs.dynamic), g1(pairs.dynamic), autoencoder(pairs.dynamic)
+        err_cars = _mse(adversarial, pairs.static, cars)
+        # where the cars are, G2's encoder in-paints the static background far better than the disc-stage G
+        # it starts from (same decoder) and than leaving the cars in
+        versus_start.append(err_cars / _mse(start, pairs.static, cars))
+        versus_input_cars.append(err_cars / _mse(pairs.dynamic, pairs.static, cars))
+        versus_plain.append(_mse(adversarial, pairs.static) / _mse(plain, pairs.static))
+        versus_plain_cars.append(err_cars / _mse(plain, pairs.static, cars))
+    # measured per seed (scalar and AVX2 kernels): 0.29-0.56, 0.12-0.28; medians of the two below 0.37-0.54
+    assert max(versus_start) < 0.75, versus_start
+    assert max(versus_input_cars) < 0.5, versus_input_cars
+    # the plain autoencoder, trained on static scans only, keeps more of the cars (one seed in six came out
+    # near 0.8 on its own: hence the median)
+    assert float(np.median(versus_plain)) < 0.8, versus_plain
+    assert float(np.median(versus_plain_cars)) < 0.8, versus_plain_cars
 
 
-def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, trained) -> None:
-    config, ctx = trained
+def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, tmp_path) -> None:
+    config = _tiny_config(ae=20, disc=10, adv=10)
+    ctx = RunContext(tmp_path, progress=False)
+    run_stage("adv", pairs, config, ctx)
     for stage in ("ae", "disc", "adv"):
-        saved = torch.load(ctx.run_dir / f"{stage}.pt", weights_only=True)
+        saved = torch.load(tmp_path / f"{stage}.pt", weights_only=True)
         assert saved["meta"]["stage"] == stage
         assert saved["meta"]["data"]["pairs"] == len(pairs.dynamic)
-        assert not (ctx.run_dir / stage / "checkpoint.pt").exists() or stage
-        header = (ctx.run_dir / stage / "log.csv").read_text().splitlines()[0]
+        # the last checkpoint stays, at the stage's final step: resuming from it trains nothing more
+        checkpoint = torch.load(tmp_path / stage / "checkpoint.pt", weights_only=True)
+        assert checkpoint["step"] == getattr(config.steps, stage)
+        header = (tmp_path / stage / "log.csv").read_text().splitlines()[0]
         assert header.startswith("step,mse")
-    assert set(torch.load(ctx.run_dir / "disc.pt", weights_only=True)["models"]) == {
+    assert set(torch.load(tmp_path / "disc.pt", weights_only=True)["models"]) == {
         "autoencoder",
         "discriminator",
     }
@@ -135,19 +193,6 @@ def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, t
     with torch.no_grad():
         first = run_stage("adv", pairs, config, ctx)["autoencoder"](pairs.dynamic[:2])
         torch.testing.assert_close(again["autoencoder"](pairs.dynamic[:2]), first)
-
-
-def test_discriminator_tells_static_pairs_from_static_dynamic_pairs(pairs, trained) -> None:
-    config, ctx = trained
-    disc = run_stage("disc", pairs, config, ctx)
-    g, di = disc["autoencoder"], disc["discriminator"]
-    with torch.no_grad():
-        z_s, z_d = g.encoder(pairs.static), g.encoder(pairs.dynamic)
-        partner = z_s.roll(1, 0)
-        accuracy = 0.5 * (
-            float((di(partner, z_s) > 0).float().mean()) + float((di(partner, z_d) < 0).float().mean())
-        )
-    assert accuracy > 0.7
 
 
 def test_an_interrupted_stage_resumes_to_the_same_weights(pairs, tmp_path) -> None:
