@@ -1,8 +1,37 @@
 #!/usr/bin/env bash
-# Run the test suite (sets up .venv first): ruff, then pytest. Extra arguments go to pytest.
+# Run the test suite (sets up .venv first): ruff, pytest on the machine's own torch CPU kernels, then the
+# tests marked `torch` again under torch's scalar (default) and AVX2 kernels, whichever of those the machine's
+# own run did not already use: float results differ by instruction set, so a test that holds on one only
+# fails here, not on a user's machine. Extra arguments go to every pytest run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export MPLBACKEND=Agg
 .venv/bin/ruff check slameval dslr scripts tests
-.venv/bin/python -m pytest -q "$@"
+
+kernels() {  # the kernels torch picks under the current ATEN_CPU_CAPABILITY (it falls back when unsupported)
+    .venv/bin/python -c "import torch; print(torch.backends.cpu.get_cpu_capability().lower())"
+}
+
+own=$(kernels)
+echo "== all tests, torch CPU kernels: $own (the machine's own)"
+failed=()
+.venv/bin/python -m pytest -q "$@" || failed+=("all tests ($own)")
+for capability in default avx2; do
+    got=$(ATEN_CPU_CAPABILITY=$capability kernels)
+    if [ "$got" = "$own" ]; then
+        echo "== torch tests under ATEN_CPU_CAPABILITY=$capability: the machine's own kernels, run above"
+        continue
+    fi
+    echo "== torch tests under ATEN_CPU_CAPABILITY=$capability (torch CPU kernels: $got)"
+    status=0
+    ATEN_CPU_CAPABILITY=$capability .venv/bin/python -m pytest -q -m torch "$@" || status=$?
+    # 5: the arguments selected no torch test
+    if [ "$status" -ne 0 ] && [ "$status" -ne 5 ]; then
+        failed+=("torch tests ($capability)")
+    fi
+done
+if [ ${#failed[@]} -gt 0 ]; then
+    echo "test.sh: FAILED: ${failed[*]}" >&2
+    exit 1
+fi

@@ -17,6 +17,8 @@ from slameval.evaluate import RunConfig
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocess_variants
 from slameval.slam import LoopClosureConfig, SlamConfig
 
+pytestmark = pytest.mark.torch
+
 
 @pytest.fixture(scope="module")
 def weights(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -29,6 +29,8 @@ from dslr.range_image import (
     to_range_image,
 )
 
+pytestmark = pytest.mark.torch
+
 TINY = LQIConfig(filters=16, hidden=64, batch_size=16, threads=1)
 
 

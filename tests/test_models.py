@@ -22,6 +22,8 @@ from dslr.models import (
 )
 from dslr.range_image import RangeImageConfig, RangeImageError
 
+pytestmark = pytest.mark.torch
+
 
 @pytest.mark.parametrize("rows", [40, 16])
 def test_autoencoder_shapes_for_64_and_16_beam_windows(rows: int) -> None:

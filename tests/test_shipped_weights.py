@@ -17,6 +17,8 @@ from slameval.data.kitti import KittiSequence
 from slameval.data.scan import dynamic_mask
 from slameval.data.simtown import builtin_config, generate_sequence
 
+pytestmark = pytest.mark.torch
+
 SENSORS = ["hdl64", "vlp16"]
 FRAMES = 30
 
