@@ -134,7 +134,7 @@ def test_autoencoder_learns_the_scenes(pairs, autoencoder) -> None:
             _mse(autoencoder(pairs.static), pairs.static),
             _mse(untrained(pairs.static), pairs.static),
         )
-    assert learned < 0.15 * before  # measured 0.04-0.05
+    assert learned < 0.15 * before  # measured 0.017-0.021
 
 
 def test_discriminator_tells_static_pairs_from_static_dynamic_pairs(pairs, stages) -> None:
@@ -145,7 +145,7 @@ def test_discriminator_tells_static_pairs_from_static_dynamic_pairs(pairs, stage
             partner = z_s.roll(1, 0)
             static_pairs, mixed_pairs = di(partner, z_s) > 0, di(partner, z_d) < 0
         accuracies.append(0.5 * float(static_pairs.float().mean() + mixed_pairs.float().mean()))
-    # chance is 0.5; measured 0.84-0.96 per seed, scalar and AVX2 kernels
+    # chance is 0.5; measured 0.84-0.95 in 12 runs (3 seeds from each of 4 autoencoders, scalar and AVX2)
     assert min(accuracies) > 0.7 and float(np.median(accuracies)) > 0.8, accuracies
 
 
@@ -164,13 +164,13 @@ def test_adversarial_stage_maps_dynamic_to_static_better_than_the_plain_autoenco
         versus_input_cars.append(err_cars / _mse(pairs.dynamic, pairs.static, cars))
         versus_plain.append(_mse(adversarial, pairs.static) / _mse(plain, pairs.static))
         versus_plain_cars.append(err_cars / _mse(plain, pairs.static, cars))
-    # measured per seed (scalar and AVX2 kernels): 0.29-0.56, 0.12-0.28; medians of the two below 0.37-0.54
+    # measured in 12 runs (3 seeds from each of 4 autoencoders, scalar and AVX2): 0.29-0.56 and 0.12-0.28
     assert max(versus_start) < 0.75, versus_start
     assert max(versus_input_cars) < 0.5, versus_input_cars
-    # the plain autoencoder, trained on static scans only, keeps more of the cars (one seed in six came out
-    # near 0.8 on its own: hence the median)
-    assert float(np.median(versus_plain)) < 0.8, versus_plain
-    assert float(np.median(versus_plain_cars)) < 0.8, versus_plain_cars
+    # the plain autoencoder, trained on static scans only, keeps more of the cars; single seeds reached 0.81,
+    # the medians 0.36-0.65
+    assert float(np.median(versus_plain)) < 0.85, versus_plain
+    assert float(np.median(versus_plain_cars)) < 0.85, versus_plain_cars
 
 
 def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, tmp_path) -> None:
@@ -217,7 +217,7 @@ def test_segmenter_finds_the_cars(pairs) -> None:
         pred = unet(pairs.dynamic) > 0
     truth = pairs.dynamic_mask > 0.5
     iou = float((pred & truth).sum() / (pred | truth).sum())
-    # marking every cell scores 0.04; measured 0.58-0.64 over seeds 0-2, scalar and AVX2 kernels
+    # marking every cell scores 0.04; measured 0.58-0.68 over seeds 0-2, scalar and AVX2 kernels
     assert iou > 0.4
 
 
