@@ -9,18 +9,25 @@ bash scripts/setup.sh
 export MPLBACKEND=Agg
 .venv/bin/ruff check slameval dslr scripts tests
 
-kernels() {  # the kernels torch picks under the current ATEN_CPU_CAPABILITY (it falls back when unsupported)
-    .venv/bin/python -c "import torch; print(torch.backends.cpu.get_cpu_capability().lower())"
+kernels() {  # the kernels torch uses under the current ATEN_CPU_CAPABILITY, or "unsupported"
+    # torch takes a capability the CPU lacks at its word (measured: avx512 on an AVX2-only EPYC)
+    .venv/bin/python -c "
+import os, torch
+lacks_avx2 = os.environ.get('ATEN_CPU_CAPABILITY') == 'avx2' and not torch.cpu._is_avx2_supported()
+print('unsupported' if lacks_avx2 else torch.backends.cpu.get_cpu_capability().lower())"
 }
 
 own=$(kernels)
-echo "== all tests, torch CPU kernels: $own (the machine's own)"
+echo "== all tests, torch CPU kernels: $own"
 failed=()
 .venv/bin/python -m pytest -q "$@" || failed+=("all tests ($own)")
 for capability in default avx2; do
     got=$(ATEN_CPU_CAPABILITY=$capability kernels)
-    if [ "$got" = "$own" ]; then
-        echo "== torch tests under ATEN_CPU_CAPABILITY=$capability: the machine's own kernels, run above"
+    if [ "$got" = unsupported ]; then
+        echo "== torch tests under ATEN_CPU_CAPABILITY=$capability: skipped, this CPU lacks it"
+        continue
+    elif [ "$got" = "$own" ]; then
+        echo "== torch tests under ATEN_CPU_CAPABILITY=$capability: the kernels of the run above, not rerun"
         continue
     fi
     echo "== torch tests under ATEN_CPU_CAPABILITY=$capability (torch CPU kernels: $got)"
