@@ -380,6 +380,7 @@ def test_a_scan_the_preprocessor_empties_names_its_file_and_frame(
     assert code == 2 and "velodyne/000001.bin (frame 1): detect-delete left 0 points" in line
 
 
+@pytest.mark.torch
 def test_a_scan_out_of_the_range_image_names_its_file_and_frame(
     kitti_head: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

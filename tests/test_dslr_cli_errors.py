@@ -27,6 +27,8 @@ from dslr.cli import main
 from dslr.infer import SENSOR_PRESETS, STAGE_FILES, WeightsError, load_model, read_weights
 from dslr.range_image import RangeImageConfig
 
+pytestmark = pytest.mark.torch
+
 CAR, ROAD = 10, 40  # SemanticKITTI classes
 
 
