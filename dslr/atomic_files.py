@@ -1,20 +1,30 @@
 """Atomic writes: a file or folder is built under a temporary name beside its destination and renamed into
 place only when complete, so an interrupted writer never leaves a result that looks finished.
 
-Standard library only (slameval uses it too, for run folders and KITTI files; dslr never imports slameval).
-Temporary names are `.<name>.partial-*`; a later staged write of the same folder removes stale ones.
+slameval uses it too, for run folders, sweeps and KITTI sequences (dslr never imports slameval). Temporary
+names are `.<name>.partial-*`. A staged folder belongs to its writer alone: `staged_dir` holds the
+destination's lock (the file `.<name>.lock` beside it, an flock through the filelock package) from before it
+creates its temp folder until that folder is published or removed. A second writer of the same destination
+waits for the first; the clean-up of stale temp folders of earlier interrupted writers runs under the lock,
+so it never removes a live one. The kernel drops an flock when its holder dies (kill -9 included): a crash
+leaves a stale temp folder, never a stale lock. Lock files stay in place (waiters must share one inode).
 """
 
 from __future__ import annotations
 
+import errno
+import glob
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from filelock import FileLock, Timeout
+
 PARTIAL_MARK = ".partial-"
+OLD_MARK = ".old-"  # a previous version moved aside while publishing
 
 
 def _umask() -> int:
@@ -28,11 +38,31 @@ def usual_mode(path: Path, directory: bool) -> None:
     os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
+def make_parents(path: Path) -> None:
+    """Create the missing folders above `path`, but never a staging folder (`.<name>.partial-*`).
+
+    A staging folder that is gone was removed under its writer: FileNotFoundError naming it, so the writer
+    fails instead of filling a half-empty copy that would then be published. Folders are made one level at
+    a time, so one removed while this runs is not recreated either.
+    """
+    missing = []
+    folder = Path(path).parent
+    while not folder.is_dir():
+        if folder.name.startswith(".") and PARTIAL_MARK in folder.name:
+            raise FileNotFoundError(errno.ENOENT, "staging folder removed while being written", str(folder))
+        missing.append(folder)
+        folder = folder.parent
+    for folder in reversed(missing):
+        folder.mkdir(exist_ok=True)
+
+
 @contextmanager
 def atomic_file(path: Path) -> Iterator[Path]:
-    """Yield a temp file name beside `path`; on a clean exit it is renamed to `path`, else removed."""
+    """Yield a temp file name beside `path`; on a clean exit it is renamed to `path`, else removed.
+
+    Missing parent folders are created (see make_parents: a vanished staging folder is an error)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_parents(path)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     tmp = Path(tmp_name)
@@ -44,24 +74,61 @@ def atomic_file(path: Path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def lock_file(path: Path) -> Path:
+    """The lock file of destination `path`: `.<name>.lock` beside it."""
+    path = Path(path)
+    return path.parent / f".{path.name}.lock"
+
+
+@contextmanager
+def destination_lock(path: Path, on_wait: Callable[[], None] | None = None) -> Iterator[None]:
+    """Hold the lock of destination `path` within the block, first waiting (without limit) while another
+    thread or process holds it; `on_wait()` is called once before such a wait.
+
+    Re-entrant within one thread: `staged_dir(path)` inside the block takes the same lock, so a caller can
+    decide under the lock whether the finished `path` is what it needs before staging a new one.
+    """
+    path = Path(path)
+    make_parents(path)
+    # One lock object per file in this process (is_singleton), so a nested acquire counts up instead of
+    # blocking on its own flock; thread-local state keeps other threads out.
+    lock = FileLock(lock_file(path.parent.resolve() / path.name), is_singleton=True)
+    try:
+        lock.acquire(blocking=False)
+    except Timeout:
+        if on_wait is not None:
+            on_wait()
+        lock.acquire()
+    try:
+        yield
+    finally:
+        lock.release()
+
+
 @contextmanager
 def staged_dir(path: Path) -> Iterator[Path]:
     """Yield a temp folder beside `path`; on a clean exit it replaces `path` (an old `path` is moved aside
-    first, then deleted), else it vanishes. Stale temp folders of earlier interrupted writes are removed."""
+    first, then deleted), else it vanishes.
+
+    Holds `destination_lock(path)` throughout, so concurrent writers of `path` take turns (the later one
+    publishes last) and the temp folders of earlier interrupted writes (`.<name>.partial-*`, `.<name>.old-*`),
+    which no live writer can own while the lock is held, are removed first.
+    """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    for stale in path.parent.glob(f".{path.name}{PARTIAL_MARK}*"):
-        shutil.rmtree(stale, ignore_errors=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
-    usual_mode(tmp, directory=True)
-    try:
-        yield tmp
-        old = None
-        if path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
-            os.replace(path, old / path.name)
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    with destination_lock(path):
+        for mark in (PARTIAL_MARK, OLD_MARK):
+            for stale in path.parent.glob(f".{glob.escape(path.name)}{mark}*"):
+                shutil.rmtree(stale, ignore_errors=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
+        usual_mode(tmp, directory=True)
+        try:
+            yield tmp
+            old = None
+            if path.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{path.name}{OLD_MARK}", dir=path.parent))
+                os.replace(path, old / path.name)
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
