@@ -27,7 +27,7 @@ from rich.progress import (
 )
 from rich.text import Text
 
-from dslr.atomic_files import staged_dir
+from dslr.atomic_files import destination_lock, staged_dir
 from slameval import rundir
 from slameval.data.kitti import KittiSequence
 from slameval.data.location import data_root
@@ -107,6 +107,9 @@ class RunOutcome(BaseModel):
     path: Path
     metrics: RunMetrics
     reused: bool
+    not_reused_because: str | None = Field(
+        None, description="why a finished run of this config was recomputed instead (package versions)"
+    )
 
 
 def run_name(preprocessor: Preprocessor, slam: SlamConfig, frames: int | None) -> str:
@@ -183,8 +186,9 @@ def _write_run(
     if gt is not None:
         named["gt"] = gt
     for name, poses in named.items():
-        write_kitti_trajectory(path / f"{name}_kitti.txt", poses, sequence.Tr)
-        write_tum_trajectory(path / f"{name}_tum.txt", poses, stamps)
+        kitti_file, tum_file = rundir.trajectory_files(name)
+        write_kitti_trajectory(path / kitti_file, poses, sequence.Tr)
+        write_tum_trajectory(path / tum_file, poses, stamps)
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
     accepted = [(c.query_frame, c.target_frame, bool(c.wrong)) for c in closures if c.accepted]
     title = f"sequence {metrics.sequence}, {metrics.run}"
@@ -196,7 +200,9 @@ def _write_run(
 def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     """Run one sequence through one preprocessor and the SLAM backend, score it, write its run directory.
 
-    Reuses a finished run directory made with the same configuration unless `config.force`. Raises
+    Reuses a finished run directory made with the same configuration unless `config.force`; not one that
+    lacks a file or was computed with other package versions (recomputed, the reason in the outcome's
+    `not_reused_because`). An identical run already writing the directory is waited for, then reused. Raises
     InputError for an unknown sequence or preprocessor, missing labels, or mismatched counts; a sequence
     without ground-truth poses runs and is written, with `no_score_reason` set instead of scores.
     `console`: where the progress bar goes (None: no progress bar).
@@ -224,37 +230,48 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
         "slam": config.slam.model_dump(mode="json"),
     }
     path = rundir.run_dir_path(config.out, sequence.seq, name)
-    if not config.force and rundir.matches(path, run_config):
-        metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
-        return RunOutcome(path=path, metrics=metrics, reused=True)
+    files = rundir.run_files(ground_truth=sequence.poses is not None)
+    waiting = None if console is None else lambda: console.print(f"waiting for another run writing {path}")
+    # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.
+    with destination_lock(path, on_wait=waiting):
+        not_reused_because = None
+        recorded = None if config.force else rundir.finished_config(path, run_config, files)
+        if recorded is not None:
+            changes = rundir.version_changes(recorded)
+            if not changes:
+                metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
+                return RunOutcome(path=path, metrics=metrics, reused=True)
+            not_reused_because = f"package versions differ from the finished run's: {', '.join(changes)}"
 
-    scans: Iterable[Scan] = (preprocessor(sequence[i]) for i in range(n))
-    if console is not None:
-        scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
-    with staged_dir(path) as staging:
-        start = time.perf_counter()
-        result = run_slam(scans, config.slam)
-        seconds = time.perf_counter() - start
-        if len(result.poses) != n:
-            raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
-        gt = None if sequence.poses is None else sequence.poses[:n]
-        closures = closure_records(result, gt)
-        accepted = [c for c in closures if c.accepted]
-        metrics = RunMetrics(
-            sequence=sequence.seq,
-            run=name,
-            frames=n,
-            seconds=seconds,
-            frames_per_second=n / seconds,
-            slam=None if gt is None else trajectory_metrics(gt, result.poses),
-            odometry=None if gt is None else trajectory_metrics(gt, result.odometry_poses),
-            closures_accepted=len(accepted),
-            closures_rejected=len(closures) - len(accepted),
-            closures_wrong=None if gt is None else sum(bool(c.wrong) for c in accepted),
-            no_score_reason=None if gt is not None else f"no ground-truth poses for sequence {sequence.seq}",
-            static_chamfer_m2=static_chamfer(
-                sequence, preprocessor, sample_frames(n, config.chamfer_frames, seed=0)
-            ),
-        )
-        _write_run(staging, sequence, result, gt, metrics, closures, run_config)
-    return RunOutcome(path=path, metrics=metrics, reused=False)
+        scans: Iterable[Scan] = (preprocessor(sequence[i]) for i in range(n))
+        if console is not None:
+            scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
+        with staged_dir(path) as staging:
+            start = time.perf_counter()
+            result = run_slam(scans, config.slam)
+            seconds = time.perf_counter() - start
+            if len(result.poses) != n:
+                raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
+            gt = None if sequence.poses is None else sequence.poses[:n]
+            closures = closure_records(result, gt)
+            accepted = [c for c in closures if c.accepted]
+            metrics = RunMetrics(
+                sequence=sequence.seq,
+                run=name,
+                frames=n,
+                seconds=seconds,
+                frames_per_second=n / seconds,
+                slam=None if gt is None else trajectory_metrics(gt, result.poses),
+                odometry=None if gt is None else trajectory_metrics(gt, result.odometry_poses),
+                closures_accepted=len(accepted),
+                closures_rejected=len(closures) - len(accepted),
+                closures_wrong=None if gt is None else sum(bool(c.wrong) for c in accepted),
+                no_score_reason=None
+                if gt is not None
+                else f"no ground-truth poses for sequence {sequence.seq}",
+                static_chamfer_m2=static_chamfer(
+                    sequence, preprocessor, sample_frames(n, config.chamfer_frames, seed=0)
+                ),
+            )
+            _write_run(staging, sequence, result, gt, metrics, closures, run_config)
+    return RunOutcome(path=path, metrics=metrics, reused=False, not_reused_because=not_reused_because)

@@ -11,9 +11,11 @@
         loop_closures.csv      every verified closure candidate, accepted or not, with its ground-truth error
         trajectory.png         top view: ground truth, odometry, SLAM, loop-closure edges
 
-A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, so a folder
-named NAME with config.json and metrics.json is always a finished run; an interrupted run leaves only a
-.partial folder, which the next run of the same name removes.
+A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete
+(dslr.atomic_files.staged_dir), under the lock OUT/SEQ/.NAME.lock: concurrent runs of one NAME take turns,
+and an interrupted run leaves only a .partial folder, which the next run of the same name removes. A
+finished run is reused only when it holds every file above (`run_files`), was made with the same
+configuration, and its recorded package versions are the installed ones (`version_changes`).
 """
 
 from __future__ import annotations
@@ -37,7 +39,18 @@ CLOSURES_FILE = "loop_closures.csv"
 PLOT_FILE = "trajectory.png"
 
 # Packages whose versions change the numbers.
-TRACKED_PACKAGES = ("slameval", "kiss-icp", "map-closures", "gtsam", "evo", "open3d", "numpy", "scipy")
+TRACKED_PACKAGES = (
+    "slameval",
+    "kiss-icp",
+    "map-closures",
+    "gtsam",
+    "evo",
+    "open3d",
+    "numpy",
+    "scipy",
+    "torch",
+)
+TRAJECTORY_FORMATS = ("kitti", "tum")
 
 
 def package_versions() -> dict[str, str | None]:
@@ -75,9 +88,21 @@ def run_dir_path(out: Path, seq: str, name: str) -> Path:
     return Path(out) / seq / name
 
 
-def is_complete(path: Path) -> bool:
-    """Whether `path` is a finished run directory (published, with its config and metrics)."""
-    return (path / CONFIG_FILE).is_file() and (path / METRICS_FILE).is_file()
+def trajectory_files(name: str) -> tuple[str, ...]:
+    """The files of trajectory `name` ('poses', 'odometry', 'gt'): NAME_kitti.txt, NAME_tum.txt."""
+    return tuple(f"{name}_{fmt}.txt" for fmt in TRAJECTORY_FORMATS)
+
+
+def run_files(ground_truth: bool) -> tuple[str, ...]:
+    """Every file a finished run holds; the gt_* files only when the sequence has ground-truth poses."""
+    names = ("poses", "odometry", *(("gt",) if ground_truth else ()))
+    trajectories = tuple(file for name in names for file in trajectory_files(name))
+    return (*trajectories, CLOSURES_FILE, PLOT_FILE, METRICS_FILE, CONFIG_FILE)
+
+
+def is_complete(path: Path, files: Sequence[str]) -> bool:
+    """Whether `path` is a finished run directory holding every one of `files` (see run_files)."""
+    return all((Path(path) / name).is_file() for name in files)
 
 
 def read_json(path: Path) -> Any:
@@ -90,14 +115,29 @@ def read_json(path: Path) -> Any:
         raise InputError(f"{path}: not a readable JSON file ({err})") from None
 
 
-def matches(path: Path, run_config: dict[str, Any]) -> bool:
-    """Whether `path` is a finished run made with exactly `run_config` (config.json's "run" part)."""
-    if not is_complete(path):
-        return False
+def finished_config(path: Path, run_config: dict[str, Any], files: Sequence[str]) -> dict[str, Any] | None:
+    """config.json of the run at `path` if it is complete (holds `files`) and was made with exactly
+    `run_config` (config.json's "run" part); else None."""
+    if not is_complete(path, files):
+        return None
     try:
-        return read_json(path / CONFIG_FILE).get("run") == run_config
+        recorded = read_json(path / CONFIG_FILE)
     except InputError:
-        return False
+        return None
+    return recorded if isinstance(recorded, dict) and recorded.get("run") == run_config else None
+
+
+def version_changes(recorded: dict[str, Any]) -> list[str]:
+    """'NAME RECORDED -> INSTALLED' for each tracked package whose version in config.json's "versions"
+    differs from the installed one ('none': not recorded or not installed). The source revision
+    (slameval_source) is recorded only, not compared: it changes with every commit."""
+    versions = recorded.get("versions")
+    versions = versions if isinstance(versions, dict) else {}
+    return [
+        f"{name} {versions.get(name) or 'none'} -> {installed or 'none'}"
+        for name, installed in package_versions().items()
+        if versions.get(name) != installed
+    ]
 
 
 def write_json(path: Path, content: Any) -> None:

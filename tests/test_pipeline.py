@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
@@ -105,6 +106,34 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     assert code == 0
     short = json.loads((out / "00" / "pure-dynamic-odometry-first3" / METRICS_FILE).read_text())
     assert short["frames"] == 3 and short["closures_accepted"] == 0
+
+
+def test_reuse_needs_every_file_and_the_installed_package_versions(
+    kitti_head, tmp_path, monkeypatch, capsys
+) -> None:
+    out = tmp_path / "runs"
+    args = ["run", "--seq", "00", "--data", str(kitti_head), "--out", str(out), "--frames", "3"]
+    args.append("--no-loop-closure")
+    assert slameval(monkeypatch, capsys, *args)[0] == 0
+    run = out / "00" / "pure-dynamic-odometry-first3"
+    config = json.loads((run / CONFIG_FILE).read_text())
+    installed = metadata.version("torch")
+    assert config["versions"]["torch"] == installed
+
+    # Recorded with another torch: recomputed, and the warning names the package and both versions.
+    config["versions"]["torch"] = "0.0.1"
+    (run / CONFIG_FILE).write_text(json.dumps(config))
+    code, _, err = slameval(monkeypatch, capsys, *args)
+    assert code == 0 and "reused" not in err
+    assert f"warning: recomputed the finished run {run}" in err and f"torch 0.0.1 -> {installed}" in err
+    assert json.loads((run / CONFIG_FILE).read_text())["versions"]["torch"] == installed
+
+    # A run that lacks one of its files is not finished: recomputed.
+    (run / "odometry_tum.txt").unlink()
+    code, _, err = slameval(monkeypatch, capsys, *args)
+    assert code == 0 and "reused" not in err and (run / "odometry_tum.txt").is_file()
+    code, _, err = slameval(monkeypatch, capsys, *args)
+    assert code == 0 and "reused" in err and "warning" not in err
 
 
 def test_detect_delete_removes_the_chosen_dynamic_classes() -> None:

@@ -101,7 +101,9 @@ def run(
     """Run one sequence through one preprocessor and KISS-ICP + loop-closure SLAM; score it against GT.
 
     Writes OUT/SEQ/NAME/ (poses in KITTI and TUM format, metrics.json, config.json, loop_closures.csv,
-    trajectory.png) atomically and prints the scores. A finished run with the same config is reused.
+    trajectory.png) atomically and prints the scores. A finished run with the same config is reused
+    (recomputed, with a warning, when the installed package versions differ from those it recorded). Runs
+    of the same config into the same OUT take turns: a second one waits for the first, then reuses it.
     Without ground-truth poses the run is written but not scored. Bad input exits with code 2.
     """
     preprocess = PreprocessConfig(
@@ -120,6 +122,9 @@ def run(
     Console().print(outcome_table(outcome))
     if outcome.reused:
         stderr.print(f"reused the finished run {outcome.path} (--force recomputes)")
+    if outcome.not_reused_because:
+        warning = f"warning: recomputed the finished run {outcome.path}: {outcome.not_reused_because}"
+        stderr.print(warning, soft_wrap=True)  # one line: the path unbroken
     if outcome.metrics.no_score_reason:
         stderr.print(f"no score possible: {outcome.metrics.no_score_reason}; poses written to {outcome.path}")
     else:
