@@ -21,7 +21,12 @@ threshold marked).
 from __future__ import annotations
 
 import csv
+import ctypes
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -339,9 +344,47 @@ def _write_outputs(folder: Path, result: SweepResult) -> None:
     )
 
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int) -> None:
+    """Worker initializer: the worker ends when `parent`, the pid of the process that started it, ends.
+
+    Linux: the kernel kills the worker at the parent's death (prctl PR_SET_PDEATHSIG, SIGKILL), even while it
+    computes in C++; the check after it catches a parent that died before this ran. Elsewhere a thread polls
+    the parent pid every second. Ctrl-C is ignored here: the parent receives it and ends its workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform == "linux":
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    else:
+        threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(1)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel the levels not started and end the running ones now (shutdown alone waits for them)."""
+    workers = list((pool._processes or {}).values())  # no public handle before Python 3.14
+    pool.shutdown(wait=False, cancel_futures=True)
+    for worker in workers:
+        worker.terminate()
+    for worker in workers:
+        worker.join()
+
+
 def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None = None) -> SweepResult:
     """Run every level of the sweep (in parallel over `config.jobs` processes), estimate the threshold and
     write the sweep folder. `report(point)` is called as each level finishes (in completion order).
+
+    The worker processes die with this one (kill -9 included); an exception here, Ctrl-C or a failed level,
+    ends them at once. Levels already finished stay published as runs, and a rerun reuses them.
 
     InputError for a bad level, an unknown sequence, a sequence without ground-truth poses, or (in
     static-fraction mode) one without labels. A built-in SimTown sequence is generated first if missing.
@@ -366,7 +409,13 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
                 report(done[level])
     else:
         # spawn, not fork: the parent may already run KISS-ICP's / Open3D's thread pools.
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(
+            max_workers=jobs,
+            mp_context=get_context("spawn"),
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        )
+        try:
             futures: dict[Future[SweepPoint], float] = {
                 pool.submit(run_level, config, level): level for level in levels
             }
@@ -374,6 +423,10 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
                 done[futures[future]] = future.result()
                 if report is not None:
                     report(done[futures[future]])
+        except BaseException:
+            _stop_workers(pool)
+            raise
+        pool.shutdown()
     points = [done[level] for level in levels]
     threshold = estimate_threshold(points, config.mode, config.k)
     folder = sweep_folder(config)
