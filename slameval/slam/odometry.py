@@ -30,7 +30,13 @@ class OdometryConfig(BaseModel):
     )
     max_iterations: int = Field(500, ge=1, description="ICP iterations per scan at most.")
     convergence: float = Field(1e-4, gt=0, description="ICP stops when the update is below this (m / rad).")
-    num_threads: int = Field(0, ge=0, description="Threads for KISS-ICP; 0: all cores.")
+    num_threads: int = Field(
+        1,
+        ge=0,
+        description="Threads for KISS-ICP's registration. 1 (default): two identical runs write identical "
+        "bytes; 0: all cores, whose sums come in varying order (poses differ at 1e-14 m run to run). "
+        "KISS-ICP applies the first value a process uses to the whole process.",
+    )
 
 
 def kiss_config(config: OdometryConfig) -> KISSConfig:
@@ -49,10 +55,23 @@ def kiss_config(config: OdometryConfig) -> KISSConfig:
     return kiss
 
 
+# The num_threads of this process's first KissICP: KISS-ICP sets TBB's thread limit once per process (a
+# static tbb::global_control), so a later, different value would be silently ignored.
+_process_threads: dict[str, int] = {}
+
+
 class Odometry:
-    """KISS-ICP odometry. Poses are 4x4 float64 LiDAR poses in the first scan's frame (pose 0 = identity)."""
+    """KISS-ICP odometry. Poses are 4x4 float64 LiDAR poses in the first scan's frame (pose 0 = identity).
+
+    ValueError when `config.num_threads` differs from the one this process's first Odometry used."""
 
     def __init__(self, config: OdometryConfig) -> None:
+        first = _process_threads.setdefault("num_threads", config.num_threads)
+        if config.num_threads != first:
+            raise ValueError(
+                f"num_threads={config.num_threads}: KISS-ICP runs with num_threads={first} in this process "
+                "(it keeps the first value a process uses); use a new process"
+            )
         self.config = config
         self._kiss = KissICP(kiss_config(config))
         self._no_times = np.empty(0, dtype=np.float64)
