@@ -1,0 +1,154 @@
+"""Concurrent writers, killed sweeps and repeatable runs: a published folder is complete or absent, a
+killed driver leaves no worker behind, and two identical runs write the same bytes."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from pathlib import Path
+
+import psutil
+import pytest
+
+from dslr.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
+from slameval import rundir
+from slameval.evaluate import RunConfig, evaluate
+from slameval.slam.odometry import Odometry, OdometryConfig
+
+FILES_PER_WRITER = 20
+
+
+def stray_temp_folders(folder: Path) -> list[str]:
+    """Names of leftover staging (.partial-*) or moved-aside (.old-*) entries in `folder`."""
+    return [p.name for p in folder.iterdir() if PARTIAL_MARK in p.name or ".old-" in p.name]
+
+
+def write_staged(destination: Path, writer: int) -> None:
+    """Publish `destination` holding FILES_PER_WRITER files that all name `writer`, slowly."""
+    with staged_dir(destination) as staging:
+        for i in range(FILES_PER_WRITER):
+            with atomic_file(staging / f"{i}.txt") as tmp:
+                tmp.write_text(str(writer))
+            time.sleep(0.001)
+
+
+def assert_one_writer_s_complete_folder(destination: Path) -> None:
+    contents = {p.name: p.read_text() for p in destination.iterdir()}
+    assert sorted(contents) == sorted(f"{i}.txt" for i in range(FILES_PER_WRITER))
+    assert len(set(contents.values())) == 1, "the published folder mixes writers"
+    assert stray_temp_folders(destination.parent) == []
+
+
+def test_concurrent_staged_writers_take_turns_in_threads_and_processes(tmp_path: Path) -> None:
+    destination = tmp_path / "out" / "run"
+    threads = [threading.Thread(target=write_staged, args=(destination, w)) for w in range(8)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert_one_writer_s_complete_folder(destination)
+
+    with ProcessPoolExecutor(max_workers=6, mp_context=get_context("fork")) as pool:
+        for future in [pool.submit(write_staged, destination, w) for w in range(12)]:
+            future.result()
+    assert_one_writer_s_complete_folder(destination)
+
+
+def test_a_removed_staging_folder_is_an_error_not_recreated(tmp_path: Path) -> None:
+    destination = tmp_path / "run"
+    with pytest.raises(FileNotFoundError, match="staging folder removed"):
+        with staged_dir(destination) as staging:
+            (staging / "a.txt").write_text("a")
+            shutil.rmtree(staging)
+            with atomic_file(staging / "b.txt") as tmp:
+                tmp.write_text("b")
+    assert not destination.exists() and stray_temp_folders(tmp_path) == []
+
+
+def slameval_run(data: Path, out: Path) -> subprocess.Popen[str]:
+    """`python -m slameval run` on the first 6 real frames, started in the background."""
+    command = [sys.executable, "-m", "slameval", "run", "--data", str(data), "--seq", "00"]
+    command += ["--out", str(out), "--frames", "6"]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def test_two_identical_runs_started_together_publish_one_complete_run(kitti_head, tmp_path) -> None:
+    out = tmp_path / "runs"
+    racers = [slameval_run(kitti_head, out) for _ in range(2)]
+    results = [(racer.wait(timeout=120), " ".join(racer.stderr.read().split())) for racer in racers]
+    assert [code for code, _ in results] == [0, 0], results
+    # One computed the run; the other waited for it (or came after it) and reused it.
+    assert sorted("reused the finished run" in err for _, err in results) == [False, True], results
+    run = out / "00" / "pure-dynamic-first6"
+    assert rundir.is_complete(run, rundir.run_files(ground_truth=True))
+    assert stray_temp_folders(run.parent) == []
+
+
+def ignores_sigint(pid: int) -> bool:
+    """Whether process `pid` ignores SIGINT (/proc: the sweep worker initializer has run)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigIgn:"):
+            return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    return False
+
+
+def alive(processes: list[psutil.Process]) -> list[psutil.Process]:
+    living = []
+    for process in processes:
+        try:
+            if process.status() != psutil.STATUS_ZOMBIE:
+                living.append(process)
+        except psutil.NoSuchProcess:
+            pass
+    return living
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
+def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(kitti_head, tmp_path) -> None:
+    out = tmp_path / "runs"
+    command = [sys.executable, "-m", "slameval", "srt-sweep", "--data", str(kitti_head), "--seq", "00"]
+    command += ["--jobs", "2", "--frames", "6", "--out", str(out), "--levels", *"0.05 0.1 0.2 0.3".split()]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    driver = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    children: list[psutil.Process] = []
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            children = psutil.Process(driver.pid).children()
+            workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+            if len(workers) == 2 and all(ignores_sigint(w.pid) for w in workers):
+                break
+            time.sleep(0.02)
+        else:
+            pytest.fail(f"the sweep's two workers did not start: {children}")
+        assert any("resource_tracker" in " ".join(c.cmdline()) for c in children)
+
+        driver.kill()
+        driver.wait()
+        deadline = time.monotonic() + 5
+        while alive(children) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert alive(children) == [], "workers or the resource tracker outlived the killed sweep"
+    finally:
+        for process in alive(children):
+            process.kill()
+        if driver.poll() is None:
+            driver.kill()
+
+
+def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> None:
+    runs = [evaluate(RunConfig(seq="00", data=kitti_head, out=tmp_path / name)).path for name in "ab"]
+    files = (*rundir.trajectory_files("poses"), *rundir.trajectory_files("odometry"), rundir.CLOSURES_FILE)
+    for name in files:
+        assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
+    # KISS-ICP keeps a process's first thread count: asking for another is an error, not silently ignored.
+    with pytest.raises(ValueError, match="num_threads=0: KISS-ICP runs with num_threads=1"):
+        Odometry(OdometryConfig(num_threads=0))
