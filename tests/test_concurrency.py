@@ -14,12 +14,16 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+import numpy as np
+import open3d as o3d
 import psutil
 import pytest
 
 from dslr.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from slameval import rundir
+from slameval.data.kitti import KittiSequence
 from slameval.evaluate import RunConfig, evaluate
+from slameval.slam.loops import register
 from slameval.slam.odometry import Odometry, OdometryConfig
 
 FILES_PER_WRITER = 20
@@ -152,3 +156,13 @@ def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> 
     # KISS-ICP keeps a process's first thread count: asking for another is an error, not silently ignored.
     with pytest.raises(ValueError, match="num_threads=0: KISS-ICP runs with num_threads=1"):
         Odometry(OdometryConfig(num_threads=0))
+
+
+def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:
+    # On all cores, Open3D's ICP sums in a varying order: 5 tries on 2 cores gave 2 different results.
+    sequence = KittiSequence(kitti_head, "00")
+    source, target = sequence[0].points[::4], sequence[3].points[::4]
+    threads = o3d.utility.get_max_threads()
+    results = {register(source, target, np.eye(4), 0.5, 1.0, 50, 1)[0].tobytes() for _ in range(5)}
+    assert len(results) == 1
+    assert o3d.utility.get_max_threads() == threads  # the limit holds only within the call

@@ -12,6 +12,8 @@ odometry's error inside a map (e.g. KISS-ICP's slow start) so never enters a con
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Literal
 
@@ -91,6 +93,12 @@ class LoopClosureConfig(BaseModel):
         1.0, gt=0, description="Scan-to-scan ICP: correspondences farther than this are ignored (m)."
     )
     seed: int = Field(0, description="Seed of MapClosures' RANSAC, so that runs repeat exactly.")
+    num_threads: int = Field(
+        1,
+        ge=0,
+        description="Threads for Open3D's verification ICP. 1 (default): runs repeat exactly; 0: all cores, "
+        "whose sums come in varying order (closure poses differ at 1e-17, SLAM poses at 1e-14 m).",
+    )
 
 
 @dataclass
@@ -160,6 +168,17 @@ def voxel_overlap(points_a: np.ndarray, points_b: np.ndarray, voxel_size: float)
     return shared / min(len(keys_a), len(keys_b))
 
 
+@contextmanager
+def open3d_threads(count: int) -> Iterator[None]:
+    """Within the block Open3D (process-wide) uses at most `count` threads; 0: as many as it likes."""
+    previous = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(count)
+    try:
+        yield
+    finally:
+        o3d.utility.set_max_threads(previous)
+
+
 def register(
     source: np.ndarray,
     target: np.ndarray,
@@ -167,22 +186,25 @@ def register(
     voxel_size: float,
     max_distance: float,
     max_iterations: int,
+    num_threads: int,
 ) -> tuple[np.ndarray, float]:
-    """Point-to-plane ICP (Open3D) of `source` onto `target`, (N, 3) clouds voxelised at voxel_size (m).
+    """Point-to-plane ICP (Open3D, on `num_threads` threads, 0: all) of `source` onto `target`, (N, 3)
+    clouds voxelised at voxel_size (m).
 
     initial: 4x4 guess of T_target<-source. Returns the refined T_target<-source and the fitness (fraction
     of source points with a target point within max_distance, m).
     """
-    target_cloud = _cloud(target)
-    target_cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel_size, max_nn=20))
-    result = o3d.pipelines.registration.registration_icp(
-        _cloud(source),
-        target_cloud,
-        max_distance,
-        np.asarray(initial, dtype=np.float64),
-        o3d.pipelines.registration.TransformationEstimationPointToPlane(),
-        o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=max_iterations),
-    )
+    with open3d_threads(num_threads):
+        target_cloud = _cloud(target)
+        target_cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel_size, max_nn=20))
+        result = o3d.pipelines.registration.registration_icp(
+            _cloud(source),
+            target_cloud,
+            max_distance,
+            np.asarray(initial, dtype=np.float64),
+            o3d.pipelines.registration.TransformationEstimationPointToPlane(),
+            o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=max_iterations),
+        )
     return np.asarray(result.transformation).copy(), float(result.fitness)
 
 
@@ -201,6 +223,7 @@ def verify_maps(
         config.verify_voxel_size,
         config.icp_max_distance,
         config.icp_max_iterations,
+        config.num_threads,
     )
     overlap = voxel_overlap(_transformed(reference.points, transform), query.points, config.verify_voxel_size)
     return transform, fitness, overlap
@@ -255,6 +278,7 @@ def scan_constraint(
         config.scan_voxel_size,
         config.scan_icp_max_distance,
         config.icp_max_iterations,
+        config.num_threads,
     )
     return int(reference.frames[r]), int(query.frames[q]), relative, fitness
 
