@@ -351,8 +351,9 @@ def die_with_parent(parent: int) -> None:
     """Worker initializer: the worker ends when `parent`, the pid of the process that started it, ends.
 
     Linux: the kernel kills the worker at the parent's death (prctl PR_SET_PDEATHSIG, SIGKILL), even while it
-    computes in C++; the check after it catches a parent that died before this ran. Elsewhere a thread polls
-    the parent pid every second. Ctrl-C is ignored here: the parent receives it and ends its workers.
+    computes in C++; strictly at the death of the parent's thread that started it (run_sweep's, alive until
+    the pool is done). The check after it catches a parent that died before this ran. Elsewhere a thread
+    polls the parent pid every second. Ctrl-C is ignored here: the parent receives it and ends its workers.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if sys.platform == "linux":

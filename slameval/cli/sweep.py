@@ -176,7 +176,9 @@ def srt_sweep(
     Noise mode: the SLAM Reconstruction Threshold (SRT), the Chamfer distance at which ATE first exceeds
     K x the clean ATE (linearly interpolated). Static-fraction mode: the fraction of static points kept
     below which ATE first exceeds K x. Writes OUT/SEQ/sweep-MODE[-odometry][-firstN]/ (sweep.csv,
-    sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). Bad input exits 2.
+    sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). The --jobs worker
+    processes end with the sweep (Ctrl-C, kill, kill -9); a rerun resumes from the finished levels. Bad
+    input exits 2.
     """
     if k <= 1.0:
         raise InputError(f"--k {k:g}: the threshold factor must be above 1")
