@@ -1,27 +1,31 @@
 """Atomic writes: a file or folder is built under a temporary name beside its destination and renamed into
 place only when complete, so an interrupted writer never leaves a result that looks finished.
 
-slameval uses it too, for run folders, sweeps and KITTI sequences (dslr never imports slameval). Temporary
-names are `.<name>.partial-*`. A staged folder belongs to its writer alone: `staged_dir` holds the
-destination's lock (the file `.<name>.lock` beside it, an flock through the filelock package) from before it
-creates its temp folder until that folder is published or removed. A second writer of the same destination
-waits for the first; the clean-up of stale temp folders of earlier interrupted writers runs under the lock,
-so it never removes a live one. The kernel drops an flock when its holder dies (kill -9 included): a crash
-leaves a stale temp folder, never a stale lock. Lock files stay in place (waiters must share one inode).
+Standard library only (slameval uses it too, for run folders, sweeps and KITTI sequences; dslr never imports
+slameval); POSIX (flock). Temporary names are `.<name>.partial-*`. A staged folder belongs to its writer
+alone: `staged_dir` holds the destination's lock from before it creates its temp folder until that folder
+is published or removed. A second writer of the same destination waits for the first; the clean-up of stale
+temp folders of earlier interrupted writers runs under the lock, so it never removes a live one. The lock is
+an flock on a file named after the destination's absolute path in a per-user folder (`lock_file`), so the
+destination's folder holds nothing but results and temp folders; writers of one user take turns. The kernel
+drops an flock when its holder dies (kill -9 included): a crash leaves a stale temp folder (removed by the
+next writer) and lock file (reused), never a held lock. A released lock's file is removed.
 """
 
 from __future__ import annotations
 
 import errno
+import fcntl
 import glob
+import hashlib
 import os
 import shutil
+import stat
 import tempfile
+import threading
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
-
-from filelock import FileLock, Timeout
 
 PARTIAL_MARK = ".partial-"
 OLD_MARK = ".old-"  # a previous version moved aside while publishing
@@ -75,9 +79,53 @@ def atomic_file(path: Path) -> Iterator[Path]:
 
 
 def lock_file(path: Path) -> Path:
-    """The lock file of destination `path`: `.<name>.lock` beside it."""
-    path = Path(path)
-    return path.parent / f".{path.name}.lock"
+    """The lock file of destination `path`: TMPDIR/dslr-locks-UID/<sha256 of its absolute path>.lock.
+
+    The folder is made private (0700) on first use; PermissionError if it exists but is not this user's own.
+    """
+    folder = Path(tempfile.gettempdir()) / f"dslr-locks-{os.getuid()}"
+    folder.mkdir(mode=0o700, exist_ok=True)
+    info = os.lstat(folder)
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o077:
+        raise PermissionError(errno.EACCES, "lock folder not private to this user", str(folder))
+    absolute = Path(path).parent.resolve() / Path(path).name
+    return folder / f"{hashlib.sha256(str(absolute).encode()).hexdigest()}.lock"
+
+
+# Per thread: lock file -> the descriptor holding its flock. Another thread opens its own descriptor, and
+# flocks on two descriptors exclude each other even within one process.
+_held = threading.local()
+
+
+def _file_id(path: str) -> tuple[int, int] | None:
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return info.st_dev, info.st_ino
+
+
+def _acquire(lock: str, on_wait: Callable[[], None] | None) -> int:
+    """A descriptor holding the flock of the file now at `lock` (created if missing)."""
+    waited = False
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if on_wait is not None and not waited:
+                    on_wait()
+                    waited = True
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            info = os.fstat(fd)
+            # The previous holder removes the file before it lets go: then this inode locks nothing.
+            if _file_id(lock) == (info.st_dev, info.st_ino):
+                return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)
 
 
 @contextmanager
@@ -90,19 +138,19 @@ def destination_lock(path: Path, on_wait: Callable[[], None] | None = None) -> I
     """
     path = Path(path)
     make_parents(path)
-    # One lock object per file in this process (is_singleton), so a nested acquire counts up instead of
-    # blocking on its own flock; thread-local state keeps other threads out.
-    lock = FileLock(lock_file(path.parent.resolve() / path.name), is_singleton=True)
-    try:
-        lock.acquire(blocking=False)
-    except Timeout:
-        if on_wait is not None:
-            on_wait()
-        lock.acquire()
+    lock = str(lock_file(path))
+    held: dict[str, int] = _held.__dict__.setdefault("locks", {})
+    if lock in held:
+        yield
+        return
+    held[lock] = _acquire(lock, on_wait)
     try:
         yield
     finally:
-        lock.release()
+        fd = held.pop(lock)
+        with suppress(FileNotFoundError):
+            os.unlink(lock)
+        os.close(fd)
 
 
 @contextmanager

@@ -11,9 +11,9 @@
         loop_closures.csv      every verified closure candidate, accepted or not, with its ground-truth error
         trajectory.png         top view: ground truth, odometry, SLAM, loop-closure edges
 
-A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete
-(dslr.atomic_files.staged_dir), under the lock OUT/SEQ/.NAME.lock: concurrent runs of one NAME take turns,
-and an interrupted run leaves only a .partial folder, which the next run of the same name removes. A
+A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
+OUT/SEQ/NAME's lock (dslr.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
+interrupted run leaves only a .partial folder, which the next run of the same name removes. A
 finished run is reused only when it holds every file above (`run_files`), was made with the same
 configuration, and its recorded package versions are the installed ones (`version_changes`).
 """
