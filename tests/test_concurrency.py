@@ -104,6 +104,14 @@ def ignores_sigint(pid: int) -> bool:
     return False
 
 
+def command_line(process: psutil.Process) -> str:
+    """The process's command line; '' once it has exited (the driver's short-lived git calls, say)."""
+    try:
+        return " ".join(process.cmdline())
+    except psutil.Error:
+        return ""
+
+
 def alive(processes: list[psutil.Process]) -> list[psutil.Process]:
     living = []
     for process in processes:
@@ -127,13 +135,13 @@ def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(kitti_head, tmp_pat
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             children = psutil.Process(driver.pid).children()
-            workers = [c for c in children if "spawn_main" in " ".join(c.cmdline())]
+            workers = [c for c in children if "spawn_main" in command_line(c)]
             if len(workers) == 2 and all(ignores_sigint(w.pid) for w in workers):
                 break
             time.sleep(0.02)
         else:
             pytest.fail(f"the sweep's two workers did not start: {children}")
-        assert any("resource_tracker" in " ".join(c.cmdline()) for c in children)
+        assert any("resource_tracker" in command_line(c) for c in children)
 
         driver.kill()
         driver.wait()
