@@ -33,7 +33,7 @@ from slameval.data.kitti import MIN_SCAN_POINTS, KittiSequence
 from slameval.data.location import data_root
 from slameval.data.scan import Scan
 from slameval.data.sources import open_sequence
-from slameval.errors import InputError
+from slameval.errors import InputError, warn
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
 from slameval.plots import trajectory_figure
@@ -262,6 +262,8 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
                 return RunOutcome(path=path, metrics=metrics, reused=True)
             not_reused_because = f"package versions differ from the finished run's: {', '.join(changes)}"
+            # evaluate warns itself: run, compare and the sweeps' workers all reach the user this way
+            warn(f"recomputing the finished run {path}: {not_reused_because}")
 
         scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n)
         if console is not None:

@@ -125,7 +125,8 @@ def test_reuse_needs_every_file_and_the_installed_package_versions(
     (run / CONFIG_FILE).write_text(json.dumps(config))
     code, _, err = slameval(monkeypatch, capsys, *args)
     assert code == 0 and "reused" not in err
-    assert f"warning: recomputed the finished run {run}" in err and f"torch 0.0.1 -> {installed}" in err
+    assert f"slameval: warning: recomputing the finished run {run}" in err
+    assert f"torch 0.0.1 -> {installed}" in err
     assert json.loads((run / CONFIG_FILE).read_text())["versions"]["torch"] == installed
 
     # A run that lacks one of its files is not finished: recomputed.

@@ -125,9 +125,6 @@ def run(
     Console().print(outcome_table(outcome))
     if outcome.reused:
         stderr.print(f"reused the finished run {outcome.path} (--force recomputes)")
-    if outcome.not_reused_because:
-        warning = f"warning: recomputed the finished run {outcome.path}: {outcome.not_reused_because}"
-        stderr.print(warning, soft_wrap=True)  # one line: the path unbroken
     if outcome.metrics.no_score_reason:
         stderr.print(f"no score possible: {outcome.metrics.no_score_reason}; poses written to {outcome.path}")
     else:
