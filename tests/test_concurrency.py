@@ -22,6 +22,8 @@ import pytest
 from dslr.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from slameval import rundir
 from slameval.data.kitti import KittiSequence
+from slameval.data.simtown import builtin_config, generate_sequence
+from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.loops import register
 from slameval.slam.odometry import Odometry, OdometryConfig
@@ -174,3 +176,26 @@ def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:
     results = {register(source, target, np.eye(4), 0.5, 1.0, 50, 1)[0].tobytes() for _ in range(5)}
     assert len(results) == 1
     assert o3d.utility.get_max_threads() == threads  # the limit holds only within the call
+
+
+def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, monkeypatch) -> None:
+    """The second reader waits for the first one's generation, then reads it (no second generation
+    replacing the folder under the first)."""
+    short = lambda seq, **kw: builtin_config(seq, **{**kw, "frames": 3})  # noqa: E731
+    generated: list[str] = []
+
+    def generate(config, root):
+        generated.append(config.seq)
+        time.sleep(0.5)  # the other reader arrives while this one writes
+        return generate_sequence(config, root)
+
+    monkeypatch.setattr("slameval.data.sources.builtin_config", short)
+    monkeypatch.setattr("slameval.data.sources.generate_with_progress", generate)
+    monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path))
+    lengths: list[int] = []
+    readers = [threading.Thread(target=lambda: lengths.append(len(open_sequence("05")))) for _ in range(2)]
+    for reader in readers:
+        reader.start()
+    for reader in readers:
+        reader.join()
+    assert generated == ["05"] and lengths == [3, 3]

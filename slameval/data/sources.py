@@ -8,6 +8,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+from dslr.atomic_files import destination_lock
 from slameval.data.kitti import METADATA_FILE, KittiSequence, normalize_sequence_id, sequence_dir
 from slameval.data.location import data_root
 from slameval.data.simtown import (
@@ -145,5 +146,8 @@ def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
         check_generation_root(root)
     except InputError as err:
         raise InputError(f"no sequence {sid} under {root}, and {err}") from None
-    generate_with_progress(builtin_config(base, static_run=True if base != sid else None), root)
+    # Two processes asking for the same missing sequence: the second waits, then reads what the first wrote.
+    with destination_lock(sequence_dir(root, base)):
+        if _generator_of(seq_dir)[1] != GENERATOR_VERSION:
+            generate_with_progress(builtin_config(base, static_run=True if base != sid else None), root)
     return KittiSequence(root, sid)
