@@ -18,7 +18,15 @@ from rich.console import Console
 from rich.table import Table
 
 from dslr.atomic_files import atomic_file
-from dslr.data import DataConfig, DataError, SequenceImages, TrainingSet, concat_sequences, load_sequence
+from dslr.data import (
+    DataConfig,
+    DataError,
+    SequenceImages,
+    TrainingSet,
+    concat_sequences,
+    load_sequence,
+    read_json_object,
+)
 from dslr.evaluate import PAPER_CARLA64, EvalConfig, evaluate
 from dslr.infer import (
     MODELS,
@@ -374,21 +382,6 @@ def _write_text(path: Path, text: str) -> None:
         tmp.write_text(text)
 
 
-def _read_report(path: Path) -> dict:
-    """The `dslr eval --json` report named by --report."""
-    try:
-        report = json.loads(path.read_text())
-    except OSError as err:
-        raise OptionError(f"--report {path}: cannot read it ({err.strerror})") from None
-    except UnicodeDecodeError:
-        raise OptionError(f"--report {path}: not a JSON report (not UTF-8 text)") from None
-    except json.JSONDecodeError as err:
-        raise OptionError(f"--report {path}: not valid JSON ({err.msg}, line {err.lineno})") from None
-    if not isinstance(report, dict):
-        raise OptionError(f"--report {path}: not a `dslr eval --json` report (not a JSON object)")
-    return report
-
-
 def _stage_meta(run_dir: Path, stage: str) -> dict:
     """The record (training data, config) of a run's finished stage file."""
     src = run_dir / f"{stage}.pt"
@@ -416,7 +409,7 @@ def export(
     """Copy a run's final weights (adv -> dslr.pt, dslr++, uda, chcp-ae, disc, seg, lqi) into OUT and write a
     model card (<name>.md) beside each: training command, data ids, config, metrics."""
     # every input is read and the destination checked before anything is copied: no half-done export
-    metrics = _read_report(report) if report is not None else {}
+    metrics = read_json_object(report, OptionError, f"--report {report}") if report is not None else {}
     metas = {stage: _stage_meta(run_dir, stage) for stage in STAGE_FILES}
     _check_output_folder(out, "--out")
     out.mkdir(parents=True, exist_ok=True)

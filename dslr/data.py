@@ -99,22 +99,27 @@ def read_labels(path: Path, n_points: int) -> np.ndarray:
     return labels
 
 
+def read_json_object(path: Path, error: type[ValueError] = DataError, name: str | None = None) -> dict:
+    """A JSON file holding an object; `error` (a one-line message starting with `name`, default the path)
+    when it cannot be read, is not UTF-8, not valid JSON or not an object."""
+    name = str(path) if name is None else name
+    try:
+        content = json.loads(Path(path).read_text())
+    except OSError as err:
+        raise error(f"{name}: cannot read it ({err.strerror})") from None
+    except UnicodeDecodeError:
+        raise error(f"{name}: not valid JSON (not UTF-8 text)") from None
+    except json.JSONDecodeError as err:
+        raise error(f"{name}: not valid JSON ({err.msg}, line {err.lineno})") from None
+    if not isinstance(content, dict):
+        raise error(f"{name}: not a JSON object")
+    return content
+
+
 def read_metadata(seq_dir: Path) -> dict:
     """The sequence's metadata.json ({} when there is none)."""
     path = seq_dir / "metadata.json"
-    if not path.exists():
-        return {}
-    try:
-        metadata = json.loads(path.read_text())
-    except OSError as err:
-        raise DataError(f"{path}: cannot read it ({err.strerror})") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not valid JSON (not UTF-8 text)") from None
-    except json.JSONDecodeError as err:
-        raise DataError(f"{path}: not valid JSON ({err.msg})") from None
-    if not isinstance(metadata, dict):
-        raise DataError(f"{path}: not a JSON object")
-    return metadata
+    return read_json_object(path) if path.exists() else {}
 
 
 def sensor_of(metadata: dict, path: Path | None = None) -> str:
