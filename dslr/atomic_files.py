@@ -78,6 +78,23 @@ def atomic_file(path: Path) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
 
 
+def unwritable_reason(folder: Path) -> str | None:
+    """Why no file can be created in `folder` (or, while it does not exist, in the nearest existing folder
+    above it: the writers create the rest), or None when one can. Outputs are checked with this before
+    the work. The probe is an unnamed temporary file: nothing is left behind, and root, who ignores
+    permission bits, still meets a read-only file system."""
+    existing = Path(folder)
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        return f"{existing} is not a folder"
+    try:
+        with tempfile.TemporaryFile(dir=existing):
+            return None
+    except OSError as err:
+        return err.strerror or type(err).__name__
+
+
 def lock_file(path: Path) -> Path:
     """The lock file of destination `path`: TMPDIR/dslr-locks-UID/<sha256 of its absolute path>.lock.
 

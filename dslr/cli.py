@@ -8,7 +8,6 @@ import logging
 import os
 import shutil
 import sys
-import tempfile
 from pathlib import Path
 from typing import Annotated
 
@@ -17,7 +16,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from dslr.atomic_files import atomic_file
+from dslr.atomic_files import atomic_file, unwritable_reason
 from dslr.data import (
     DataConfig,
     DataError,
@@ -96,34 +95,18 @@ def _ids(text: str) -> list[str]:
     return [s.strip() for s in text.split(",") if s.strip()]
 
 
-def _unwritable(folder: Path) -> str | None:
-    """Why no file can be created in `folder` (or, while it does not exist, in the nearest existing folder
-    above it: the writers create the rest), or None when one can. The probe is an unnamed temporary file:
-    nothing is left behind."""
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        return f"{existing} is not a folder"
-    try:
-        with tempfile.TemporaryFile(dir=existing):
-            return None
-    except OSError as err:
-        return err.strerror or type(err).__name__
-
-
 def _check_output_file(path: Path, option: str) -> None:
     """Before the work: `path` can be written (not a folder, in a writable place)."""
     if path.is_dir():
         raise OptionError(f"{option} {path}: is a folder; name a file")
-    reason = _unwritable(path.parent)
+    reason = unwritable_reason(path.parent)
     if reason is not None:
         raise OptionError(f"{option} {path}: cannot write there ({reason})")
 
 
 def _check_output_folder(folder: Path, option: str) -> None:
     """Before the work: files can be written into `folder`."""
-    reason = _unwritable(folder)
+    reason = unwritable_reason(folder)
     if reason is not None:
         raise OptionError(f"{option} {folder}: cannot write there ({reason})")
 
@@ -136,7 +119,7 @@ def _cache_dir(cache: Path | None) -> Path | None:
         _check_output_folder(cache, "--cache")
         return cache
     folder = Path(platformdirs.user_cache_dir("slameval")) / "dslr-cache"
-    reason = _unwritable(folder)
+    reason = unwritable_reason(folder)
     if reason is None:
         return folder
     logging.getLogger(__name__).warning(

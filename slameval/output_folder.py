@@ -2,27 +2,18 @@
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 
+from dslr.atomic_files import unwritable_reason
 from slameval.errors import InputError
 
 
 def require_writable_folder(path: Path, option: str) -> Path:
-    """Create folder `path` if missing and check that a file can be written in it.
+    """Check that files can be written into folder `path` (created by the writers when missing).
 
-    InputError naming the command-line `option` (e.g. "--out") and the path when it is an existing file, its
-    parent is a file, the file system is read-only, or permissions forbid writing."""
-    path = Path(path)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except FileExistsError:
-        raise InputError(f"{option} {path}: exists and is not a folder") from None
-    except OSError as err:
-        raise InputError(f"{option} {path}: cannot create the folder ({err.strerror})") from None
-    try:
-        with tempfile.TemporaryFile(dir=path):
-            pass
-    except OSError as err:
-        raise InputError(f"{option} {path}: cannot write there ({err.strerror})") from None
-    return path
+    InputError naming the command-line `option` (e.g. "--out") and the path when it, or a folder above it,
+    is a file, the file system is read-only, or permissions forbid writing."""
+    reason = unwritable_reason(path)
+    if reason is not None:
+        raise InputError(f"{option} {path}: cannot write there ({reason})")
+    return Path(path)

@@ -277,9 +277,9 @@ def test_generation_into_the_default_root_refuses_foreign_content(
 @pytest.mark.parametrize(
     ("args", "problem"),
     [
-        (["run", "--out", "{file}"], "--out {file}: exists and is not a folder"),
-        (["render", "--out", "{file}"], "--out {file}: exists and is not a folder"),
-        (["run", "--out", "{file}/sub"], "--out {file}/sub: cannot create the folder (Not a directory)"),
+        (["run", "--out", "{file}"], "--out {file}: cannot write there ({file} is not a folder)"),
+        (["render", "--out", "{file}"], "--out {file}: cannot write there ({file} is not a folder)"),
+        (["run", "--out", "{file}/sub"], "--out {file}/sub: cannot write there ({file} is not a folder)"),
         (["info", "--data", "{file}", "--seq", "05"], "{file}: not a folder"),
         (["run", "--data", "{file}", "--seq", "05"], "{file}: not a folder"),
     ],

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import torch
 
+import dslr.atomic_files
 import dslr.cli
 import dslr.data
 from dslr.cli import main
@@ -193,7 +194,7 @@ def test_json_on_a_read_only_place_injected(
     def read_only(*args: object, **kwargs: object) -> None:
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
-    monkeypatch.setattr(dslr.cli.tempfile, "TemporaryFile", read_only)
+    monkeypatch.setattr(dslr.atomic_files.tempfile, "TemporaryFile", read_only)
     code, _, err = run_dslr(capsys, monkeypatch, *eval_args(root, "--json", str(root / "r.json")))
     assert_one_error(code, err, "--json", "r.json", "cannot write there (Read-only file system)")
 
