@@ -12,7 +12,7 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from slameval.cli.app import _register_commands, app
-from slameval.data.dynamism import dynamism, scan_shares
+from slameval.data.dynamism import dynamism, scan_shares, sequence_dynamism
 from slameval.data.kitti import KittiSequence, path_length
 from slameval.data.lidar import Lidar, lidar_preset
 from slameval.data.scan import MOVABLE_CLASSES, MOVING_CLASSES, instance_id, semantic_class
@@ -117,6 +117,26 @@ def test_same_id_same_bytes_and_static_run(tmp_path: Path) -> None:
     assert not np.isin(semantic_class(run[1].labels), list(MOVABLE_CLASSES | MOVING_CLASSES)).any()
     offset = np.linalg.norm(run.poses[:, :3, 3] - dyn.poses[:, :3, 3], axis=1)
     assert 0.0 < offset.max() < 1.5  # the same route, poses slightly different
+
+
+def test_a_traffic_variant_is_the_same_drive_through_other_traffic(root05: Path, tmp_path: Path) -> None:
+    generate_sequence(builtin_config("05-t2", frames=4), tmp_path)
+    base, variant = KittiSequence(root05, "05"), KittiSequence(tmp_path, "05-t2")
+    assert variant.metadata["config"]["traffic_seed"] == 2 and variant.metadata["seq"] == "05-t2"
+    np.testing.assert_array_equal(variant.poses, base.poses[:4])  # the same route, frame for frame
+    for k in range(4):
+        # the same town, parked cars and sensor noise: identical static counterparts; other moving traffic
+        assert variant.static()[k].points.tobytes() == base.static()[k].points.tobytes()
+    moving_points = [
+        [int(np.count_nonzero(semantic_class(q[k].labels) >= 252)) for k in range(4)] for q in (base, variant)
+    ]
+    assert moving_points[0] != moving_points[1]
+    # S% / SD% / MD% recorded at generation: the shares the labels give
+    recorded = variant.metadata["dynamism"]
+    measured = sequence_dynamism(variant)
+    assert recorded["moving_dynamic_pct"] == pytest.approx(measured.moving_dynamic_pct)
+    assert recorded["static_pct"] == pytest.approx(measured.static_pct)
+    assert builtin_config("5-t2").seq == "05-t2" and builtin_config("05").traffic_seed == 0
 
 
 def test_static_scans_odometry_does_not_drift(root05: Path) -> None:

@@ -19,7 +19,7 @@ from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.kitti import KittiSequence, sequence_dir
 from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
-from slameval.data.simtown import builtin_config, static_run_id
+from slameval.data.simtown import builtin_config, static_run_id, traffic_variant_id
 from slameval.data.sources import check_generation_root, generate_with_progress, open_sequence, written_from
 from slameval.errors import InputError
 from slameval.output_folder import require_writable_folder
@@ -75,6 +75,16 @@ def simulate(
     force: Annotated[
         bool, typer.Option("--force", help="Regenerate a sequence that already exists.")
     ] = False,
+    traffic_seed: Annotated[
+        list[int],
+        typer.Option(
+            "--traffic-seed",
+            min=0,
+            help="Traffic seeds, one or several: --traffic-seed 0 1 2 3 4. Seed K >= 1 writes sequence "
+            "<id>-t<K>: the same drive (town, route, parked cars, sensor noise) through other moving "
+            "traffic, for paired comparisons; 0 is the built-in sequence itself. `run --seq 05-t3` reads it.",
+        ),
+    ] = [0],  # noqa: B006 (typer needs a list default; it is not mutated)
     static_run: Annotated[
         bool | None,
         typer.Option(
@@ -95,7 +105,8 @@ def simulate(
     root = data_root(data)
     console = Console(stderr=True)
     rows: dict[str, Dynamism] = {}
-    for sid in dict.fromkeys(seq):
+    variants = [traffic_variant_id(sid, k) for sid in seq for k in traffic_seed]
+    for sid in dict.fromkeys(variants):
         config = builtin_config(sid, sensor=sensor.value, frames=frames, static_run=static_run)
         check_generation_root(root)
         require_writable_folder(root, "--data")

@@ -8,16 +8,24 @@ Built-in ids (seeds are disjoint between roles):
 - target domain "uda00".."uda04" (seed 2000 + k): a different town style (suburb: low houses, many trees)
   seen through a noisier sensor, for the DSLR-UDA experiment.
 
+Traffic variants: "<id>-t<K>" (K >= 1) is the same drive (town, route, parked cars, sensor noise) through
+other moving traffic, drawn from traffic seed K; comparisons over K are paired (same drive, same traffic
+for every preprocessor of one K).
+
 Each sequence is written with `KittiSequenceWriter` (scans with labels, the static counterpart of every scan
 at the identical pose in velodyne_static/, times, calib, poses) and a metadata.json holding the generator
 version and every parameter. Training and UDA ids (any id, on request) also get a separate static run of
 the same route (own sequence "<id>_static", a slightly different lateral line and speed profile, no movable
 objects), the input of the paper's pairing algorithm. Poses (LiDAR frame) are relative to the first pose
-of the dynamic run; both runs share that frame. Same id + same GENERATOR_VERSION = same bytes.
+of the dynamic run; both runs share that frame. metadata.json also holds the sequence's S% / SD% / MD%
+("dynamism", the paper's static / stationary-dynamic / moving-dynamic shares). Same id + same
+GENERATOR_VERSION = same bytes. Version 6 added the traffic variants and "dynamism" to version 5, whose scans,
+labels, poses and times it writes unchanged.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
@@ -26,6 +34,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 from scipy.spatial.transform import Rotation
 
+from slameval.data.dynamism import dynamism
 from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
 from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
@@ -33,7 +42,7 @@ from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_t
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
-GENERATOR_VERSION = "5"
+GENERATOR_VERSION = "6"
 
 # KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
 KITTI_TR = np.array(
@@ -71,6 +80,12 @@ class SimTownConfig(BaseModel):
     seq: str
     role: Role = "eval"
     seed: int = 0
+    traffic_seed: int = Field(
+        0,
+        ge=0,
+        description="seed of the moving traffic alone: another K is the same town, route, parked cars and "
+        "sensor noise with other moving cars and pedestrians (0: the built-in sequence itself)",
+    )
     style: TownStyle = Field(default_factory=TownStyle)
     traffic: TrafficConfig = Field(default_factory=TrafficConfig)
     route: RouteConfig = Field(default_factory=RouteConfig)
@@ -182,11 +197,34 @@ def static_run_id(seq: str) -> str:
     return f"{seq}_static"
 
 
+_TRAFFIC_VARIANT = re.compile(r"^(?P<base>.+)-t(?P<seed>[1-9][0-9]*)$")
+
+
+def traffic_variant_id(seq: str, traffic_seed: int) -> str:
+    """The id of built-in sequence `seq` driven again through other moving traffic: "<seq>-t<K>" (K >= 1;
+    K = 0 is `seq` itself)."""
+    return seq if traffic_seed == 0 else f"{seq}-t{traffic_seed}"
+
+
+def split_traffic_variant(seq: str) -> tuple[str, int]:
+    """(built-in id, traffic seed) of a sequence id: "05-t3" -> ("05", 3), "05" -> ("05", 0)."""
+    found = _TRAFFIC_VARIANT.match(seq)
+    return (found["base"], int(found["seed"])) if found else (seq, 0)
+
+
+def is_builtin(seq: str) -> bool:
+    """Whether `seq` names a built-in SimTown sequence or a traffic variant of one ("05", "05-t3")."""
+    base, _ = split_traffic_variant(seq)
+    return (base.zfill(2) if base.isdigit() else base) in BUILTIN_IDS
+
+
 def builtin_config(
     seq: str, sensor: str = "hdl64", frames: int | None = None, static_run: bool | None = None
 ) -> SimTownConfig:
-    """The configuration of a built-in id (see the module docstring); `static_run` None: the role's default
-    (on for train / uda, off for eval). InputError for an unknown id."""
+    """The configuration of a built-in id (see the module docstring) or of its traffic variant "<id>-t<K>"
+    (traffic_seed K); `static_run` None: the role's default (on for train / uda, off for eval). InputError
+    for an unknown id."""
+    seq, traffic_seed = split_traffic_variant(seq)
     if seq.isdigit():
         seq = seq.zfill(2)
     if seq in _EVAL:
@@ -219,7 +257,12 @@ def builtin_config(
         )
     else:
         raise InputError(f"{seq!r} is not a built-in SimTown sequence (built-in: {', '.join(BUILTIN_IDS)})")
-    update: dict = {"frames": frames, "static_run": cfg.role != "eval" if static_run is None else static_run}
+    update: dict = {
+        "seq": traffic_variant_id(seq, traffic_seed),
+        "traffic_seed": traffic_seed,
+        "frames": frames,
+        "static_run": cfg.role != "eval" if static_run is None else static_run,
+    }
     if sensor != "hdl64":
         noisy = cfg.sensor.range_noise_m, cfg.sensor.dropout, cfg.sensor.intensity_noise
         update["sensor"] = lidar_preset(sensor).model_copy(
@@ -399,7 +442,8 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         town,
         config.traffic,
         times,
-        np.random.default_rng([config.seed, 3]),
+        # traffic seed 0 keeps the stream every earlier version drew, so variant 0 is the sequence itself
+        np.random.default_rng([config.seed, 3, *([config.traffic_seed] if config.traffic_seed else [])]),
         first_instance=len(town.parked.objects) + 1,
         focus_nodes=route_nodes(town, config.route),
     )
@@ -420,6 +464,7 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     total = len(poses) + (0 if static_poses is None else len(static_poses))
     done = 0
     meta_extra = {"static_run": static_run_id(config.seq) if config.static_run else None}
+    labels: list[np.ndarray] = []
     with KittiSequenceWriter(
         root, config.seq, KITTI_TR, _metadata(config, config.seq, len(poses), town_from_world, **meta_extra)
     ) as writer:
@@ -433,9 +478,11 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
             )
             dynamic, static = lidar.scan(poses[k], mesh, rng)
             writer.add(dynamic, world_from_town @ poses[k], float(times[k]), static)
+            labels.append(dynamic.labels)
             done += 1
             if progress:
                 progress(done, total)
+        writer.metadata["dynamism"] = dynamism(labels).model_dump()  # written as the sequence is published
     written = [config.seq]
     if static_poses is not None:
         sid = static_run_id(config.seq)

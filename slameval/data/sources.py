@@ -18,6 +18,7 @@ from slameval.data.simtown import (
     SimTownConfig,
     builtin_config,
     generate_sequence,
+    is_builtin,
 )
 from slameval.errors import InputError, warn
 
@@ -118,7 +119,7 @@ def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
     seq_dir = sequence_dir(root, sid)
     if seq_dir.is_dir():
         generator, version = _generator_of(seq_dir)
-        if base not in BUILTIN_IDS or generator != GENERATOR or version == GENERATOR_VERSION:
+        if not is_builtin(base) or generator != GENERATOR or version == GENERATOR_VERSION:
             return KittiSequence(root, sid)
         if data is not None:
             warn(
@@ -126,10 +127,10 @@ def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
                 f"reading it as it is (`slameval simulate --data {root} --seq {base} --force` regenerates)"
             )
             return KittiSequence(root, sid)
-    if base not in BUILTIN_IDS:
+    if not is_builtin(base):
         raise InputError(
             f"no sequence {sid} under {root}, and {sid!r} is not a built-in SimTown id "
-            f"(built-in: {', '.join(BUILTIN_IDS)})"
+            f"(built-in: {', '.join(BUILTIN_IDS)}, and <id>-t<K> for traffic seed K)"
         )
     if data is not None:
         foreign = foreign_entries(root)
