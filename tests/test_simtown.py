@@ -24,7 +24,9 @@ from slameval.data.simtown import (
     UDA_IDS,
     builtin_config,
     generate_sequence,
+    is_builtin,
     static_run_id,
+    variant_id,
 )
 from slameval.data.sources import open_sequence
 from slameval.data.town import CAR_TRIANGLES, Mesh, box_vertices
@@ -137,6 +139,31 @@ def test_a_traffic_variant_is_the_same_drive_through_other_traffic(root05: Path,
     assert recorded["moving_dynamic_pct"] == pytest.approx(measured.moving_dynamic_pct)
     assert recorded["static_pct"] == pytest.approx(measured.static_pct)
     assert builtin_config("5-t2").seq == "05-t2" and builtin_config("05").traffic_seed == 0
+
+
+def test_traffic_densities_and_their_ids(root05: Path, tmp_path: Path) -> None:
+    assert builtin_config("05-dense-t3").traffic_density == 7.5 and builtin_config("05-d4.2").seq == "05-d4.2"
+    assert variant_id("05", "4.20", 2) == "05-d4.2-t2" and not is_builtin("05-t0")
+    with pytest.raises(InputError, match="--traffic 'fast': not a density"):
+        variant_id("05", "fast")
+    generate_sequence(builtin_config("05-none", frames=3), tmp_path)
+    quiet, base = KittiSequence(tmp_path, "05-none"), KittiSequence(root05, "05")
+    classes = np.concatenate([semantic_class(scan.labels) for scan in quiet])
+    assert not np.isin(classes, list(MOVING_CLASSES)).any()  # nothing moves ...
+    assert quiet.metadata["dynamism"]["stationary_dynamic_pct"] > 5.0  # ... and the parked cars stay
+    assert quiet.static()[2].points.tobytes() == base.static()[2].points.tobytes()
+
+
+def test_cli_simulate_writes_each_traffic_variant(tmp_path: Path) -> None:
+    _register_commands()
+    args = ["simulate", "--seq", "05", "--data", str(tmp_path), "--frames", "2"]
+    result = CliRunner().invoke(app, [*args, "--traffic", "none", "jam", "--traffic-seed", "0", "1"])
+    assert result.exit_code == 0, result.output
+    written = sorted(p.name for p in (tmp_path / "sequences").iterdir())
+    assert written == ["05-jam", "05-jam-t1", "05-none", "05-none-t1"]
+    assert KittiSequence(tmp_path, "05-jam-t1").metadata["config"]["traffic_density"] == 15.0
+    result = CliRunner().invoke(app, [*args, "--traffic", "fast"])
+    assert isinstance(result.exception, InputError) and "not a density" in str(result.exception)
 
 
 def test_static_scans_odometry_does_not_drift(root05: Path) -> None:

@@ -151,10 +151,10 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 
 class MultiValueCommand(TyperCommand):
-    """A command whose --seq, --preproc, --seg and --traffic-seed options take several space-separated
-    values."""
+    """A command whose --seq, --preproc, --seg, --traffic and --traffic-seed options take several
+    space-separated values."""
 
-    multi_value_options: tuple[str, ...] = ("--seq", "--preproc", "--seg", "--traffic-seed")
+    multi_value_options: tuple[str, ...] = ("--seq", "--preproc", "--seg", "--traffic", "--traffic-seed")
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))

@@ -19,7 +19,7 @@ from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.kitti import KittiSequence, sequence_dir
 from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
-from slameval.data.simtown import builtin_config, static_run_id, traffic_variant_id
+from slameval.data.simtown import builtin_config, static_run_id, variant_id
 from slameval.data.sources import check_generation_root, generate_with_progress, open_sequence, written_from
 from slameval.errors import InputError
 from slameval.output_folder import require_writable_folder
@@ -81,10 +81,22 @@ def simulate(
             "--traffic-seed",
             min=0,
             help="Traffic seeds, one or several: --traffic-seed 0 1 2 3 4. Seed K >= 1 writes sequence "
-            "<id>-t<K>: the same drive (town, route, parked cars, sensor noise) through other moving "
-            "traffic, for paired comparisons; 0 is the built-in sequence itself. `run --seq 05-t3` reads it.",
+            "<id>[-<density>]-t<K>: the same drive (town, route, parked cars, sensor noise) through other "
+            "moving traffic, for paired comparisons; 0 is the built-in sequence itself. `run --seq 05-t3` "
+            "reads it.",
         ),
     ] = [0],  # noqa: B006 (typer needs a list default; it is not mutated)
+    traffic: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--traffic",
+            help="Moving-traffic densities, one or several: none, light, normal, dense, jam (0, 1.5, 3.5, "
+            "7.5, 15 moving cars and pedestrians per 100 m of road) or a number. Each writes "
+            "<id>-<density> (a number as <id>-d<number>), the same drive with that much traffic; none keeps "
+            "the parked cars, with nothing moving. Default: the id's own traffic.",
+            show_default=False,
+        ),
+    ] = None,
     static_run: Annotated[
         bool | None,
         typer.Option(
@@ -105,7 +117,8 @@ def simulate(
     root = data_root(data)
     console = Console(stderr=True)
     rows: dict[str, Dynamism] = {}
-    variants = [traffic_variant_id(sid, k) for sid in seq for k in traffic_seed]
+    densities = traffic or [None]
+    variants = [variant_id(sid, d, k) for sid in seq for d in densities for k in traffic_seed]
     for sid in dict.fromkeys(variants):
         config = builtin_config(sid, sensor=sensor.value, frames=frames, static_run=static_run)
         check_generation_root(root)

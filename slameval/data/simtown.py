@@ -86,6 +86,12 @@ class SimTownConfig(BaseModel):
         description="seed of the moving traffic alone: another K is the same town, route, parked cars and "
         "sensor noise with other moving cars and pedestrians (0: the built-in sequence itself)",
     )
+    traffic_density: float | None = Field(
+        None,
+        ge=0,
+        description="moving cars and pedestrians per 100 m of the town's roads, split as `traffic` splits "
+        "them; None: `traffic`'s own counts. 0: the drive and the parked cars with nothing moving",
+    )
     style: TownStyle = Field(default_factory=TownStyle)
     traffic: TrafficConfig = Field(default_factory=TrafficConfig)
     route: RouteConfig = Field(default_factory=RouteConfig)
@@ -197,34 +203,68 @@ def static_run_id(seq: str) -> str:
     return f"{seq}_static"
 
 
-_TRAFFIC_VARIANT = re.compile(r"^(?P<base>.+)-t(?P<seed>[1-9][0-9]*)$")
+# Moving-traffic densities by name: cars and pedestrians (walking or standing) per 100 m of the town's roads.
+# 05's own heavy traffic is 7.6 (2.5 cars, 5.1 pedestrians), 00's medium 3.5, 07's light 1.5.
+TRAFFIC_DENSITIES: dict[str, float] = {"none": 0.0, "light": 1.5, "normal": 3.5, "dense": 7.5, "jam": 15.0}
+
+_VARIANT = re.compile(
+    r"^(?P<base>.+?)(?:-(?:(?P<name>none|light|normal|dense|jam)|d(?P<number>[0-9]+(?:\.[0-9]+)?)))?"
+    r"(?:-t(?P<seed>[1-9][0-9]*))?$"
+)
 
 
-def traffic_variant_id(seq: str, traffic_seed: int) -> str:
-    """The id of built-in sequence `seq` driven again through other moving traffic: "<seq>-t<K>" (K >= 1;
-    K = 0 is `seq` itself)."""
-    return seq if traffic_seed == 0 else f"{seq}-t{traffic_seed}"
+def traffic_density(name: str) -> float:
+    """Movers per 100 m of road for a density name (none, light, normal, dense, jam) or a number ("4.2");
+    InputError for anything else."""
+    if name in TRAFFIC_DENSITIES:
+        return TRAFFIC_DENSITIES[name]
+    try:
+        value = float(name)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value < 1000.0:
+        raise InputError(
+            f"--traffic {name!r}: not a density; use {', '.join(TRAFFIC_DENSITIES)} or a number of moving "
+            "cars and pedestrians per 100 m of road"
+        )
+    return value
 
 
-def split_traffic_variant(seq: str) -> tuple[str, int]:
-    """(built-in id, traffic seed) of a sequence id: "05-t3" -> ("05", 3), "05" -> ("05", 0)."""
-    found = _TRAFFIC_VARIANT.match(seq)
-    return (found["base"], int(found["seed"])) if found else (seq, 0)
+def variant_id(seq: str, density: str | None = None, traffic_seed: int = 0) -> str:
+    """The id of built-in sequence `seq` driven again at another traffic density and/or through other moving
+    traffic: "<seq>[-<density>][-t<K>]" ("05-dense-t3", "05-d4.2", "05-t1"); the name stays when the density
+    is a preset, a number becomes "d<number>". No density and K = 0 is `seq` itself."""
+    parts = [seq]
+    if density is not None:
+        parts.append(density if density in TRAFFIC_DENSITIES else f"d{traffic_density(density):g}")
+    if traffic_seed:
+        parts.append(f"t{traffic_seed}")
+    return "-".join(parts)
+
+
+def split_variant(seq: str) -> tuple[str, str | None, int]:
+    """(built-in id, density as given to variant_id or None for the id's own traffic, traffic seed) of a
+    sequence id: "05-dense-t3" -> ("05", "dense", 3), "05-d4.2" -> ("05", "4.2", 0), "05" -> ("05", None,
+    0)."""
+    found = _VARIANT.match(seq)
+    if found is None:  # an empty id: not a variant
+        return seq, None, 0
+    return found["base"], found["name"] or found["number"], int(found["seed"] or 0)
 
 
 def is_builtin(seq: str) -> bool:
-    """Whether `seq` names a built-in SimTown sequence or a traffic variant of one ("05", "05-t3")."""
-    base, _ = split_traffic_variant(seq)
+    """Whether `seq` names a built-in SimTown sequence or a variant of one ("05", "05-t3", "05-jam")."""
+    base = split_variant(seq)[0]
     return (base.zfill(2) if base.isdigit() else base) in BUILTIN_IDS
 
 
 def builtin_config(
     seq: str, sensor: str = "hdl64", frames: int | None = None, static_run: bool | None = None
 ) -> SimTownConfig:
-    """The configuration of a built-in id (see the module docstring) or of its traffic variant "<id>-t<K>"
-    (traffic_seed K); `static_run` None: the role's default (on for train / uda, off for eval). InputError
-    for an unknown id."""
-    seq, traffic_seed = split_traffic_variant(seq)
+    """The configuration of a built-in id (see the module docstring) or of a variant of it (see
+    variant_id); `static_run` None: the role's default (on for train / uda, off for eval). InputError for
+    an unknown id."""
+    seq, density, traffic_seed = split_variant(seq)
     if seq.isdigit():
         seq = seq.zfill(2)
     if seq in _EVAL:
@@ -258,8 +298,9 @@ def builtin_config(
     else:
         raise InputError(f"{seq!r} is not a built-in SimTown sequence (built-in: {', '.join(BUILTIN_IDS)})")
     update: dict = {
-        "seq": traffic_variant_id(seq, traffic_seed),
+        "seq": variant_id(seq, density, traffic_seed),
         "traffic_seed": traffic_seed,
+        "traffic_density": None if density is None else traffic_density(density),
         "frames": frames,
         "static_run": cfg.role != "eval" if static_run is None else static_run,
     }
@@ -419,6 +460,17 @@ def _metadata(config: SimTownConfig, seq: str, frames: int, town_from_world: np.
     }
 
 
+def traffic_at_density(traffic: TrafficConfig, density: float | None, town: Town) -> TrafficConfig:
+    """`traffic` with its car and pedestrian counts set to `density` movers per 100 m of the town's roads
+    (in `traffic`'s ratio of cars to pedestrians); `traffic` itself for density None."""
+    if density is None:
+        return traffic
+    road_m = sum(float(np.linalg.norm(np.diff(road, axis=0), axis=1).sum()) for road in town.roads)
+    movers = round(density * road_m / 100.0)
+    cars = round(movers * traffic.cars / max(traffic.cars + traffic.pedestrians, 1))
+    return traffic.model_copy(update={"cars": cars, "pedestrians": movers - cars})
+
+
 Progress = Callable[[int, int], None]
 
 
@@ -440,7 +492,7 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     times = np.arange(len(s)) / rate
     movers = plan_traffic(
         town,
-        config.traffic,
+        traffic_at_density(config.traffic, config.traffic_density, town),
         times,
         # traffic seed 0 keeps the stream every earlier version drew, so variant 0 is the sequence itself
         np.random.default_rng([config.seed, 3, *([config.traffic_seed] if config.traffic_seed else [])]),
