@@ -154,6 +154,28 @@ def test_traffic_densities_and_their_ids(root05: Path, tmp_path: Path) -> None:
     assert quiet.static()[2].points.tobytes() == base.static()[2].points.tobytes()
 
 
+def test_the_platoon_drives_with_the_ego_car(root05: Path, tmp_path: Path) -> None:
+    """Cars stay ahead of and beside the sensor, moving, in every frame; the static scene is 05's."""
+    generate_sequence(builtin_config("05-platoon", frames=8), tmp_path)
+    platoon, base = KittiSequence(tmp_path, "05-platoon"), KittiSequence(root05, "05")
+    for k in range(8):
+        scan = platoon[k]
+        moving_car = semantic_class(scan.labels) == 252
+        ahead = (
+            moving_car & (scan.points[:, 0] > 5) & (scan.points[:, 0] < 30) & (np.abs(scan.points[:, 1]) < 2)
+        )
+        left = (
+            moving_car & (np.abs(scan.points[:, 0]) < 15) & (scan.points[:, 1] > 2) & (scan.points[:, 1] < 6)
+        )
+        assert np.count_nonzero(ahead) > 200 and np.count_nonzero(left) > 200, k
+        assert platoon.static()[k].points.tobytes() == base.static()[k].points.tobytes()
+    assert platoon.metadata["config"]["scenario"] == "platoon"
+    assert (
+        platoon.metadata["dynamism"]["moving_dynamic_pct"]
+        > KittiSequence(root05, "05").metadata["dynamism"]["moving_dynamic_pct"]
+    )
+
+
 def test_cli_simulate_writes_each_traffic_variant(tmp_path: Path) -> None:
     _register_commands()
     args = ["simulate", "--seq", "05", "--data", str(tmp_path), "--frames", "2"]

@@ -151,10 +151,17 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 
 class MultiValueCommand(TyperCommand):
-    """A command whose --seq, --preproc, --seg, --traffic and --traffic-seed options take several
+    """A command whose --seq, --preproc, --seg, --scenario, --traffic and --traffic-seed options take several
     space-separated values."""
 
-    multi_value_options: tuple[str, ...] = ("--seq", "--preproc", "--seg", "--traffic", "--traffic-seed")
+    multi_value_options: tuple[str, ...] = (
+        "--seq",
+        "--preproc",
+        "--seg",
+        "--scenario",
+        "--traffic",
+        "--traffic-seed",
+    )
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))

@@ -19,7 +19,7 @@ from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.kitti import KittiSequence, sequence_dir
 from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
-from slameval.data.simtown import builtin_config, static_run_id, variant_id
+from slameval.data.simtown import SCENARIOS, builtin_config, static_run_id, variant_id
 from slameval.data.sources import check_generation_root, generate_with_progress, open_sequence, written_from
 from slameval.errors import InputError
 from slameval.output_folder import require_writable_folder
@@ -75,6 +75,16 @@ def simulate(
     force: Annotated[
         bool, typer.Option("--force", help="Regenerate a sequence that already exists.")
     ] = False,
+    scenario: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--scenario",
+            help="Traffic situations, one or several, each written as <id>-<scenario>: "
+            + "; ".join(f"{name} = {text}" for name, text in SCENARIOS.items())
+            + ". Default: none.",
+            show_default=False,
+        ),
+    ] = None,
     traffic_seed: Annotated[
         list[int],
         typer.Option(
@@ -118,7 +128,13 @@ def simulate(
     console = Console(stderr=True)
     rows: dict[str, Dynamism] = {}
     densities = traffic or [None]
-    variants = [variant_id(sid, d, k) for sid in seq for d in densities for k in traffic_seed]
+    variants = [
+        variant_id(sid, d, k, c)
+        for sid in seq
+        for c in scenario or ["none"]
+        for d in densities
+        for k in traffic_seed
+    ]
     for sid in dict.fromkeys(variants):
         config = builtin_config(sid, sensor=sensor.value, frames=frames, static_run=static_run)
         check_generation_root(root)

@@ -38,7 +38,14 @@ from slameval.data.dynamism import dynamism
 from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
 from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
-from slameval.data.traffic import TrafficConfig, movable_mesh, movers_at, plan_traffic
+from slameval.data.traffic import (
+    PlatoonConfig,
+    TrafficConfig,
+    movable_mesh,
+    movers_at,
+    plan_traffic,
+    platoon,
+)
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
@@ -74,6 +81,14 @@ class RouteConfig(BaseModel):
     stop_s: tuple[float, float] = (2.0, 5.0)
 
 
+Scenario = Literal["none", "platoon"]
+SCENARIOS: dict[str, str] = {
+    "platoon": "a platoon: three cars ahead in the ego lane (9-26 m) and three in the lane to its left "
+    "(7 m behind to 12 m ahead), all at the ego car's speed for the whole drive, as in dense highway or "
+    "arterial traffic; KISS-ICP sees them standing still relative to itself",
+}
+
+
 class SimTownConfig(BaseModel):
     """Everything that determines a SimTown sequence."""
 
@@ -92,6 +107,11 @@ class SimTownConfig(BaseModel):
         description="moving cars and pedestrians per 100 m of the town's roads, split as `traffic` splits "
         "them; None: `traffic`'s own counts. 0: the drive and the parked cars with nothing moving",
     )
+    scenario: Scenario = Field(
+        "none",
+        description="a traffic situation added to the drive (SCENARIOS): platoon = cars at the ego's speed",
+    )
+    platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
     style: TownStyle = Field(default_factory=TownStyle)
     traffic: TrafficConfig = Field(default_factory=TrafficConfig)
     route: RouteConfig = Field(default_factory=RouteConfig)
@@ -208,7 +228,8 @@ def static_run_id(seq: str) -> str:
 TRAFFIC_DENSITIES: dict[str, float] = {"none": 0.0, "light": 1.5, "normal": 3.5, "dense": 7.5, "jam": 15.0}
 
 _VARIANT = re.compile(
-    r"^(?P<base>.+?)(?:-(?:(?P<name>none|light|normal|dense|jam)|d(?P<number>[0-9]+(?:\.[0-9]+)?)))?"
+    r"^(?P<base>.+?)(?:-(?P<scenario>platoon))?"
+    r"(?:-(?:(?P<name>none|light|normal|dense|jam)|d(?P<number>[0-9]+(?:\.[0-9]+)?)))?"
     r"(?:-t(?P<seed>[1-9][0-9]*))?$"
 )
 
@@ -230,11 +251,16 @@ def traffic_density(name: str) -> float:
     return value
 
 
-def variant_id(seq: str, density: str | None = None, traffic_seed: int = 0) -> str:
-    """The id of built-in sequence `seq` driven again at another traffic density and/or through other moving
-    traffic: "<seq>[-<density>][-t<K>]" ("05-dense-t3", "05-d4.2", "05-t1"); the name stays when the density
-    is a preset, a number becomes "d<number>". No density and K = 0 is `seq` itself."""
+def variant_id(seq: str, density: str | None = None, traffic_seed: int = 0, scenario: str = "none") -> str:
+    """The id of built-in sequence `seq` driven again in a scenario, at another traffic density and/or through
+    other moving traffic: "<seq>[-<scenario>][-<density>][-t<K>]" ("05-platoon", "05-dense-t3", "05-d4.2",
+    "05-t1"); the name stays when the density is a preset, a number becomes "d<number>". No scenario, no
+    density and K = 0 is `seq` itself."""
     parts = [seq]
+    if scenario != "none":
+        if scenario not in SCENARIOS:
+            raise InputError(f"--scenario {scenario!r}: not a scenario ({', '.join(SCENARIOS)})")
+        parts.append(scenario)
     if density is not None:
         parts.append(density if density in TRAFFIC_DENSITIES else f"d{traffic_density(density):g}")
     if traffic_seed:
@@ -242,14 +268,15 @@ def variant_id(seq: str, density: str | None = None, traffic_seed: int = 0) -> s
     return "-".join(parts)
 
 
-def split_variant(seq: str) -> tuple[str, str | None, int]:
-    """(built-in id, density as given to variant_id or None for the id's own traffic, traffic seed) of a
-    sequence id: "05-dense-t3" -> ("05", "dense", 3), "05-d4.2" -> ("05", "4.2", 0), "05" -> ("05", None,
-    0)."""
+def split_variant(seq: str) -> tuple[str, str | None, int, str]:
+    """(built-in id, density as given to variant_id or None for the id's own traffic, traffic seed, scenario)
+    of a sequence id: "05-dense-t3" -> ("05", "dense", 3, "none"), "05-platoon-d4.2" -> ("05", "4.2", 0,
+    "platoon"), "05" -> ("05", None, 0, "none")."""
     found = _VARIANT.match(seq)
     if found is None:  # an empty id: not a variant
-        return seq, None, 0
-    return found["base"], found["name"] or found["number"], int(found["seed"] or 0)
+        return seq, None, 0, "none"
+    density = found["name"] or found["number"]
+    return found["base"], density, int(found["seed"] or 0), found["scenario"] or "none"
 
 
 def is_builtin(seq: str) -> bool:
@@ -264,7 +291,7 @@ def builtin_config(
     """The configuration of a built-in id (see the module docstring) or of a variant of it (see
     variant_id); `static_run` None: the role's default (on for train / uda, off for eval). InputError for
     an unknown id."""
-    seq, density, traffic_seed = split_variant(seq)
+    seq, density, traffic_seed, scenario = split_variant(seq)
     if seq.isdigit():
         seq = seq.zfill(2)
     if seq in _EVAL:
@@ -298,7 +325,8 @@ def builtin_config(
     else:
         raise InputError(f"{seq!r} is not a built-in SimTown sequence (built-in: {', '.join(BUILTIN_IDS)})")
     update: dict = {
-        "seq": variant_id(seq, density, traffic_seed),
+        "seq": variant_id(seq, density, traffic_seed, scenario),
+        "scenario": scenario,
         "traffic_seed": traffic_seed,
         "traffic_density": None if density is None else traffic_density(density),
         "frames": frames,
@@ -490,15 +518,21 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     town_from_world = poses[0].copy()
     world_from_town = np.linalg.inv(town_from_world)
     times = np.arange(len(s)) / rate
+    traffic = traffic_at_density(config.traffic, config.traffic_density, town)
     movers = plan_traffic(
         town,
-        traffic_at_density(config.traffic, config.traffic_density, town),
+        traffic,
         times,
         # traffic seed 0 keeps the stream every earlier version drew, so variant 0 is the sequence itself
         np.random.default_rng([config.seed, 3, *([config.traffic_seed] if config.traffic_seed else [])]),
         first_instance=len(town.parked.objects) + 1,
         focus_nodes=route_nodes(town, config.route),
     )
+    if config.scenario == "platoon":
+        first = len(town.parked.objects) + 1 + traffic.cars + traffic.pedestrians
+        movers.append(
+            platoon(town, lane, s, times, config.platoon, np.random.default_rng([config.seed, 8]), first)
+        )
     lidar = Lidar(config.sensor, town.static)
     static_poses = None
     if config.static_run:

@@ -148,18 +148,50 @@ def plan_traffic(
             start = rng.uniform(0.0, 150.0)
             positions[:, k], yaws[:, k] = _follow(path, start + s, town, lift)
             moving[:, k] = mov
-        models = car_models(rng, n) if kind == "car" else person_models(rng, n)
-        objects = Objects(
-            models,
-            CAR_TRIANGLES if kind == "car" else PERSON_TRIANGLES,
-            rng.uniform(0.2, 0.8, n) if kind == "car" else rng.uniform(0.15, 0.45, n),
-            np.arange(first_instance, first_instance + n, dtype=np.uint32),
-            CAR if kind == "car" else PERSON,
-            MOVING_CAR if kind == "car" else MOVING_PERSON,
-        )
+        groups.append(Movers(_objects(kind, rng, n, first_instance), positions, yaws, moving))
         first_instance += n
-        groups.append(Movers(objects, positions, yaws, moving))
     return groups
+
+
+def _objects(kind: str, rng: np.random.Generator, n: int, first_instance: int) -> Objects:
+    """`n` cars or people (kind "car" / "person") of random shape and reflectivity, instance ids from
+    first_instance."""
+    return Objects(
+        car_models(rng, n) if kind == "car" else person_models(rng, n),
+        CAR_TRIANGLES if kind == "car" else PERSON_TRIANGLES,
+        rng.uniform(0.2, 0.8, n) if kind == "car" else rng.uniform(0.15, 0.45, n),
+        np.arange(first_instance, first_instance + n, dtype=np.uint32),
+        CAR if kind == "car" else PERSON,
+        MOVING_CAR if kind == "car" else MOVING_PERSON,
+    )
+
+
+class PlatoonConfig(BaseModel):
+    """Cars that drive with the ego car for the whole drive, at its speed (a platoon on a two-lane street):
+    each at a fixed gap along the ego lane (m, positive: ahead) and a lateral offset from it (m, negative:
+    to the left, the neighbouring lane)."""
+
+    gaps_m: tuple[float, ...] = (9.0, 17.0, 26.0, 3.0, 12.0, -7.0)
+    offsets_m: tuple[float, ...] = (0.0, 0.0, 0.0, -3.5, -3.5, -3.5)
+
+
+def platoon(
+    town: Town,
+    lane: np.ndarray,
+    s: np.ndarray,
+    times: np.ndarray,
+    config: PlatoonConfig,
+    rng: np.random.Generator,
+    first_instance: int,
+) -> Movers:
+    """The platoon's cars at the ego arc lengths s (T,) m along `lane` (K, 2) at `times` (T,) s: moving while
+    the ego moves."""
+    n = len(config.gaps_m)
+    positions, yaws = np.zeros((len(s), n, 3)), np.zeros((len(s), n))
+    for k, (gap, offset) in enumerate(zip(config.gaps_m, config.offsets_m, strict=True)):
+        positions[:, k], yaws[:, k] = _follow(lane_offset(lane, offset), s + gap, town, 0.0)
+    moving = np.repeat((np.gradient(s, times) > 0.1)[:, None], n, axis=1)  # faster than 0.1 m/s
+    return Movers(_objects("car", rng, n, first_instance), positions, yaws, moving)
 
 
 def movers_at(groups: list[Movers], frame: int) -> list[tuple[Placed, np.ndarray]]:
