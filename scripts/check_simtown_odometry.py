@@ -4,8 +4,9 @@ sequences, scored against the ground truth (acceptance: at most 1% drift of path
     .venv/bin/python scripts/check_simtown_odometry.py [--seq 05 ...] [--dynamic] [--frames N] [--data DIR]
 
 Prints a table per sequence: frames, path length (m), final position error (m and percent of path length)
-and the KITTI segment errors (t_err %, r_err deg/100 m; needs at least 100 m of path). Missing built-in
-sequences are generated first (into --data, else the default data root).
+and the KITTI segment errors (t_err %, r_err deg/100 m; needs at least 100 m of path). Without --data,
+missing built-in sequences (and variants such as 05-platoon or 05-dense-t2) are generated first into the
+default data root; a --data folder is only read (`slameval simulate --data` writes into it).
 """
 
 from __future__ import annotations
