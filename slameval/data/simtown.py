@@ -228,8 +228,8 @@ def static_run_id(seq: str) -> str:
 TRAFFIC_DENSITIES: dict[str, float] = {"none": 0.0, "light": 1.5, "normal": 3.5, "dense": 7.5, "jam": 15.0}
 
 _VARIANT = re.compile(
-    r"^(?P<base>.+?)(?:-(?P<scenario>platoon))?"
-    r"(?:-(?:(?P<name>none|light|normal|dense|jam)|d(?P<number>[0-9]+(?:\.[0-9]+)?)))?"
+    rf"^(?P<base>.+?)(?:-(?P<scenario>{'|'.join(SCENARIOS)}))?"
+    rf"(?:-(?:(?P<name>{'|'.join(TRAFFIC_DENSITIES)})|d(?P<number>[0-9]+(?:\.[0-9]+)?)))?"
     r"(?:-t(?P<seed>[1-9][0-9]*))?$"
 )
 
