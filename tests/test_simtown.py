@@ -176,6 +176,21 @@ def test_the_platoon_drives_with_the_ego_car(root05: Path, tmp_path: Path) -> No
     )
 
 
+def test_trucks_overtake_on_the_left(tmp_path: Path) -> None:
+    generate_sequence(builtin_config("05-overtaking", frames=30), tmp_path)
+    seq = KittiSequence(tmp_path, "05-overtaking")
+    for k in (0, 29):
+        scan = seq[k]
+        truck = semantic_class(scan.labels) == 258
+        assert np.count_nonzero(truck & (scan.points[:, 1] > 2)) > 500, k  # on the left ...
+        assert not np.any(truck & (scan.points[:, 1] < -1)), k  # ... only
+        assert scan.points[truck, 2].max() > 0.5  # above any car roof (the sensor is 1.73 m up)
+    first = seq[0].labels[semantic_class(seq[0].labels) == 258]
+    truck = np.bincount(instance_id(first)).argmax()  # the best-seen truck: it passes the ego
+    ahead = [float(np.mean(seq[k].points[instance_id(seq[k].labels) == truck, 0])) for k in (0, 29)]
+    assert ahead[1] - ahead[0] > 3.0  # 2.9 s at 1.5-3 m/s faster than the ego
+
+
 def test_cli_simulate_writes_each_traffic_variant(tmp_path: Path) -> None:
     _register_commands()
     args = ["simulate", "--seq", "05", "--data", str(tmp_path), "--frames", "2"]

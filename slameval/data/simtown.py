@@ -39,10 +39,12 @@ from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
 from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
 from slameval.data.traffic import (
+    OvertakingConfig,
     PlatoonConfig,
     TrafficConfig,
     movable_mesh,
     movers_at,
+    overtaking,
     plan_traffic,
     platoon,
 )
@@ -81,11 +83,13 @@ class RouteConfig(BaseModel):
     stop_s: tuple[float, float] = (2.0, 5.0)
 
 
-Scenario = Literal["none", "platoon"]
+Scenario = Literal["none", "platoon", "overtaking"]
 SCENARIOS: dict[str, str] = {
     "platoon": "a platoon: three cars ahead in the ego lane (9-26 m) and three in the lane to its left "
     "(7 m behind to 12 m ahead), all at the ego car's speed for the whole drive, as in dense highway or "
     "arterial traffic; KISS-ICP sees them standing still relative to itself",
+    "overtaking": "trucks and buses 10-15 m long overtaking in the lane to the left, one after another "
+    "(1.5-3 m/s faster than the ego, three spread over 45 m behind to 60 m ahead), hiding that side",
 }
 
 
@@ -112,6 +116,7 @@ class SimTownConfig(BaseModel):
         description="a traffic situation added to the drive (SCENARIOS): platoon = cars at the ego's speed",
     )
     platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
+    overtaking: OvertakingConfig = Field(default_factory=OvertakingConfig)
     style: TownStyle = Field(default_factory=TownStyle)
     traffic: TrafficConfig = Field(default_factory=TrafficConfig)
     route: RouteConfig = Field(default_factory=RouteConfig)
@@ -528,11 +533,13 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         first_instance=len(town.parked.objects) + 1,
         focus_nodes=route_nodes(town, config.route),
     )
-    if config.scenario == "platoon":
+    if config.scenario != "none":
         first = len(town.parked.objects) + 1 + traffic.cars + traffic.pedestrians
-        movers.append(
-            platoon(town, lane, s, times, config.platoon, np.random.default_rng([config.seed, 8]), first)
-        )
+        rng = np.random.default_rng([config.seed, 8])
+        if config.scenario == "platoon":
+            movers.append(platoon(town, lane, s, times, config.platoon, rng, first))
+        else:
+            movers.append(overtaking(town, lane, s, times, config.overtaking, rng, first))
     lidar = Lidar(config.sensor, town.static)
     static_poses = None
     if config.static_run:

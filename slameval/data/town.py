@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 
 # SemanticKITTI classes used by SimTown.
 CAR, PERSON, MOVING_CAR, MOVING_PERSON = 10, 30, 252, 254
+TRUCK, MOVING_TRUCK = 18, 258
 ROAD, SIDEWALK, BUILDING, FENCE = 40, 48, 50, 51
 VEGETATION, TRUNK, TERRAIN, POLE, TRAFFIC_SIGN, OTHER_OBJECT = 70, 71, 72, 80, 81, 99
 
@@ -271,6 +272,22 @@ def car_models(rng: np.random.Generator, n: int) -> np.ndarray:
         cab_len = length[k] * rng.uniform(0.45, 0.6)
         out[k, 8:] = box_vertices(
             np.array([-0.08 * length[k], 0.0, 0.3 + body[k]]), (cab_len, width[k] - 0.12, cabin[k]), 0.0
+        )
+    return out
+
+
+def truck_models(rng: np.random.Generator, n: int) -> np.ndarray:
+    """Local vertices (n, 16, 3) of `n` trucks and buses 10-15 m long (the car topology, CAR_TRIANGLES): a
+    cargo box (or bus body) 3.0-3.6 m high on 0.4 m of clearance and a 2.2 m cab in front."""
+    length = rng.uniform(10.0, 15.0, n)
+    width = rng.uniform(2.45, 2.55, n)
+    height = rng.uniform(3.0, 3.6, n)
+    out = np.empty((n, 16, 3))
+    for k in range(n):
+        cargo = length[k] - 2.4
+        out[k, :8] = box_vertices(np.array([-1.2, 0.0, 0.4]), (cargo, width[k], height[k] - 0.4), 0.0)
+        out[k, 8:] = box_vertices(
+            np.array([(length[k] - 2.2) / 2.0, 0.0, 0.4]), (2.2, width[k] - 0.1, 2.4), 0.0
         )
     return out
 

@@ -18,8 +18,10 @@ from slameval.data.town import (
     CAR_TRIANGLES,
     MOVING_CAR,
     MOVING_PERSON,
+    MOVING_TRUCK,
     PERSON,
     PERSON_TRIANGLES,
+    TRUCK,
     Mesh,
     Objects,
     Placed,
@@ -28,6 +30,7 @@ from slameval.data.town import (
     lane_offset,
     person_models,
     smooth_path,
+    truck_models,
 )
 
 
@@ -153,17 +156,48 @@ def plan_traffic(
     return groups
 
 
+_KINDS = {  # kind: (models, triangles, reflectivity range, class standing, class moving)
+    "car": (car_models, CAR_TRIANGLES, (0.2, 0.8), CAR, MOVING_CAR),
+    "person": (person_models, PERSON_TRIANGLES, (0.15, 0.45), PERSON, MOVING_PERSON),
+    "truck": (truck_models, CAR_TRIANGLES, (0.3, 0.8), TRUCK, MOVING_TRUCK),
+}
+
+
 def _objects(kind: str, rng: np.random.Generator, n: int, first_instance: int) -> Objects:
-    """`n` cars or people (kind "car" / "person") of random shape and reflectivity, instance ids from
+    """`n` objects of one kind (car, person, truck) of random shape and reflectivity, instance ids from
     first_instance."""
+    models, triangles, reflectivity, standing, moving = _KINDS[kind]
     return Objects(
-        car_models(rng, n) if kind == "car" else person_models(rng, n),
-        CAR_TRIANGLES if kind == "car" else PERSON_TRIANGLES,
-        rng.uniform(0.2, 0.8, n) if kind == "car" else rng.uniform(0.15, 0.45, n),
+        models(rng, n),
+        triangles,
+        rng.uniform(*reflectivity, n),
         np.arange(first_instance, first_instance + n, dtype=np.uint32),
-        CAR if kind == "car" else PERSON,
-        MOVING_CAR if kind == "car" else MOVING_PERSON,
+        standing,
+        moving,
     )
+
+
+_NOWHERE_M = 1e7  # a position no sensor sees (m)
+
+
+def _escorts(
+    town: Town,
+    lane: np.ndarray,
+    s: np.ndarray,
+    gaps_m: np.ndarray,
+    offsets_m: tuple[float, ...],
+    objects: Objects,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (T, n, 3) and yaws (T, n) of vehicles kept at gaps_m (T, n) m along the ego lane (K, 2)
+    from the ego arc lengths s (T,) m, offsets_m (n,) m to the right of it (negative: left)."""
+    positions, yaws = np.zeros((len(s), len(objects), 3)), np.zeros((len(s), len(objects)))
+    length = float(np.linalg.norm(np.diff(lane, axis=0), axis=1).sum())
+    for k, offset in enumerate(offsets_m):
+        at = s + gaps_m[:, k]
+        positions[:, k], yaws[:, k] = _follow(lane_offset(lane, offset), at, town, 0.0)
+        # before the lane's start or past its end there is no road to drive on: out of every scan
+        positions[(at < 0) | (at > length), k, :2] = _NOWHERE_M
+    return positions, yaws
 
 
 class PlatoonConfig(BaseModel):
@@ -172,7 +206,8 @@ class PlatoonConfig(BaseModel):
     to the left, the neighbouring lane)."""
 
     gaps_m: tuple[float, ...] = (9.0, 17.0, 26.0, 3.0, 12.0, -7.0)
-    offsets_m: tuple[float, ...] = (0.0, 0.0, 0.0, -3.5, -3.5, -3.5)
+    # 3.6 m: a lane over, and outside the 3.5 m within which an object would overlap the ego car (left out)
+    offsets_m: tuple[float, ...] = (0.0, 0.0, 0.0, -3.6, -3.6, -3.6)
 
 
 def platoon(
@@ -186,12 +221,42 @@ def platoon(
 ) -> Movers:
     """The platoon's cars at the ego arc lengths s (T,) m along `lane` (K, 2) at `times` (T,) s: moving while
     the ego moves."""
-    n = len(config.gaps_m)
-    positions, yaws = np.zeros((len(s), n, 3)), np.zeros((len(s), n))
-    for k, (gap, offset) in enumerate(zip(config.gaps_m, config.offsets_m, strict=True)):
-        positions[:, k], yaws[:, k] = _follow(lane_offset(lane, offset), s + gap, town, 0.0)
-    moving = np.repeat((np.gradient(s, times) > 0.1)[:, None], n, axis=1)  # faster than 0.1 m/s
-    return Movers(_objects("car", rng, n, first_instance), positions, yaws, moving)
+    objects = _objects("car", rng, len(config.gaps_m), first_instance)
+    gaps = np.broadcast_to(np.asarray(config.gaps_m), (len(s), len(objects)))
+    positions, yaws = _escorts(town, lane, s, gaps, config.offsets_m, objects)
+    moving = np.repeat((np.gradient(s, times) > 0.1)[:, None], len(objects), axis=1)  # faster than 0.1 m/s
+    return Movers(objects, positions, yaws, moving)
+
+
+class OvertakingConfig(BaseModel):
+    """Trucks and buses (10-15 m) overtaking the ego car in the lane to its left, one after another: each
+    passes at `relative_speed_mps` (m/s faster than the ego), from `window_m[0]` m behind to `window_m[1]` m
+    ahead, and the next one follows (the trucks are spread evenly over the window)."""
+
+    trucks: int = 3
+    relative_speed_mps: tuple[float, float] = (1.5, 3.0)
+    offset_m: float = -3.6
+    window_m: tuple[float, float] = (-45.0, 60.0)
+
+
+def overtaking(
+    town: Town,
+    lane: np.ndarray,
+    s: np.ndarray,
+    times: np.ndarray,
+    config: OvertakingConfig,
+    rng: np.random.Generator,
+    first_instance: int,
+) -> Movers:
+    """The overtaking trucks at the ego arc lengths s (T,) m along `lane` (K, 2) at `times` (T,) s; always
+    moving (they pass a stopped ego too)."""
+    objects = _objects("truck", rng, config.trucks, first_instance)
+    low, high = config.window_m
+    start = low + (high - low) * np.arange(config.trucks) / config.trucks
+    speed = rng.uniform(*config.relative_speed_mps, config.trucks)
+    gaps = low + np.mod(start - low + speed * times[:, None], high - low)
+    positions, yaws = _escorts(town, lane, s, gaps, (config.offset_m,) * config.trucks, objects)
+    return Movers(objects, positions, yaws, np.ones((len(s), config.trucks), bool))
 
 
 def movers_at(groups: list[Movers], frame: int) -> list[tuple[Placed, np.ndarray]]:
