@@ -1,12 +1,15 @@
-"""Is the SimTown world non-degenerate? KISS-ICP odometry alone on the static (or dynamic) scans of built-in
-sequences, scored against the ground truth (acceptance: at most 1% drift of path length on 05's static scans).
+"""How much do moving objects hurt KISS-ICP? Odometry alone on a SimTown sequence's static counterparts
+(velodyne_static/: the same drive with every movable object removed) and on its scans, both scored against the
+ground truth, side by side (acceptance of the world itself: at most 1% final error of path length on 05's
+static scans; of a scenario: its scans' ATE against its static scans' ATE).
 
-    .venv/bin/python scripts/check_simtown_odometry.py [--seq 05 ...] [--dynamic] [--frames N] [--data DIR]
+    .venv/bin/python scripts/check_simtown_odometry.py [--seq 05 05-platoon ...] [--frames N] [--data DIR]
 
-Prints a table per sequence: frames, path length (m), final position error (m and percent of path length)
-and the KITTI segment errors (t_err %, r_err deg/100 m; needs at least 100 m of path). Without --data,
-missing built-in sequences (and variants such as 05-platoon or 05-dense-t2) are generated first into the
-default data root; a --data folder is only read (`slameval simulate --data` writes into it).
+Prints one row per sequence: frames, path length (m), MD% (moving points), and for the static scans and the
+scans each: ATE (m, after SE(3) alignment), drift (m), final position error (% of path), KITTI t_err (%,
+needs 100 m of path); and the ratios scans / static of ATE and drift. Without --data, missing built-in
+sequences (and variants such as 05-platoon or 05-dense-t2) are generated first into the default data root; a
+--data folder is only read (`slameval simulate --data` writes into it).
 """
 
 from __future__ import annotations
@@ -18,34 +21,22 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from slameval.data.kitti import path_length
+from slameval.data.dynamism import sequence_dynamism
+from slameval.data.kitti import KittiSequence, path_length
 from slameval.data.sources import open_sequence
-from slameval.metrics import kitti_segment_errors
+from slameval.metrics import TrajectoryMetrics, trajectory_metrics
 from slameval.slam.odometry import Odometry, OdometryConfig
 
 
-def odometry_drift(seq: str, data: Path | None, dynamic: bool, frames: int | None) -> dict[str, float | None]:
-    """Run KISS-ICP over a sequence's static counterparts (or its scans) and score the trajectory."""
-    sequence = open_sequence(seq, data)
-    scans = sequence if dynamic else sequence.static()
-    if scans is None:
-        raise SystemExit(f"{sequence.path}: no static counterparts (velodyne_static/)")
+def odometry_metrics(
+    sequence: KittiSequence, scans: KittiSequence, n: int
+) -> tuple[TrajectoryMetrics, float]:
+    """KISS-ICP over the first n `scans`, scored against the sequence's poses; and the final error (m)."""
     max_range = float((sequence.metadata or {}).get("sensor", {}).get("max_range_m", 100.0))
     odometry = Odometry(OdometryConfig(max_range=max_range))
-    n = len(sequence) if frames is None else min(frames, len(sequence))
     est = np.stack([odometry.register(scans[i].points)[0] for i in range(n)])
     gt = np.linalg.inv(sequence.poses[0]) @ sequence.poses[:n]
-    length = path_length(gt)
-    final = float(np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]))
-    t_err, r_err = kitti_segment_errors(gt, est)
-    return {
-        "frames": n,
-        "length_m": length,
-        "final_m": final,
-        "final_pct": 100 * final / max(length, 1e-9),
-        "t_err_pct": t_err,
-        "r_err": r_err,
-    }
+    return trajectory_metrics(gt, est), float(np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]))
 
 
 def main() -> None:
@@ -53,36 +44,35 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=fmt)
     parser.add_argument("--seq", nargs="+", default=["05"], help="sequence ids (default 05)")
     parser.add_argument("--data", type=Path, default=None, help="data root (default: the SimTown cache)")
-    parser.add_argument("--dynamic", action="store_true", help="the scans with movable objects instead")
     parser.add_argument("--frames", type=int, default=None, help="only the first N frames")
     args = parser.parse_args()
-    which = "dynamic" if args.dynamic else "static"
-    table = Table(title=f"KISS-ICP odometry on the {which} scans")
-    for col in (
-        "seq",
-        "frames",
-        "path (m)",
-        "final error (m)",
-        "final / path (%)",
-        "t_err (%)",
-        "r_err (deg/100 m)",
-    ):
+    table = Table(title="KISS-ICP odometry: static counterparts vs scans")
+    columns = ["seq", "frames", "path (m)", "MD%"]
+    for which in ("static", "scans"):
+        columns += [f"ATE {which} (m)", f"drift {which} (m)", f"final {which} (%)", f"t_err {which} (%)"]
+    for col in [*columns, "ATE ratio", "drift ratio"]:
         table.add_column(col, justify="right")
-
-    def fmt_opt(value: float | None, spec: str) -> str:
-        return "-" if value is None else format(value, spec)
-
     for seq in args.seq:
-        r = odometry_drift(seq, args.data, args.dynamic, args.frames)
-        table.add_row(
+        sequence = open_sequence(seq, args.data)
+        static = sequence.static()
+        if static is None:
+            raise SystemExit(f"{sequence.path}: no static counterparts (velodyne_static/)")
+        n = len(sequence) if args.frames is None else min(args.frames, len(sequence))
+        length = path_length(sequence.poses[:n])
+        dynamism = sequence_dynamism(sequence)
+        cells = [
             seq,
-            str(r["frames"]),
-            f"{r['length_m']:.1f}",
-            f"{r['final_m']:.2f}",
-            f"{r['final_pct']:.2f}",
-            fmt_opt(r["t_err_pct"], ".2f"),
-            fmt_opt(r["r_err"], ".3f"),
-        )
+            str(n),
+            f"{length:.1f}",
+            "-" if dynamism is None else f"{dynamism.moving_dynamic_pct:.1f}",
+        ]
+        results = [odometry_metrics(sequence, scans, n) for scans in (static, sequence)]
+        for metrics, final in results:
+            t_err = "-" if metrics.kitti_t_err_pct is None else f"{metrics.kitti_t_err_pct:.3f}"
+            cells += [f"{metrics.ate_m:.3f}", f"{metrics.drift_m:.3f}", f"{100 * final / length:.2f}", t_err]
+        (clean, _), (dirty, _) = results
+        cells += [f"{dirty.ate_m / clean.ate_m:.2f}", f"{dirty.drift_m / clean.drift_m:.2f}"]
+        table.add_row(*cells)
     Console().print(table)
 
 
