@@ -73,7 +73,7 @@ def main() -> None:
         (clean, _), (dirty, _) = results
         cells += [f"{dirty.ate_m / clean.ate_m:.2f}", f"{dirty.drift_m / clean.drift_m:.2f}"]
         table.add_row(*cells)
-    Console().print(table)
+    Console(width=220).print(table)  # a wide report: never truncated, also in a pipe
 
 
 if __name__ == "__main__":
