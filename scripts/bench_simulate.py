@@ -1,5 +1,6 @@
-"""Benchmark SimTown generation: scans/s for a built-in sequence, per LiDAR preset (target: >= 30 scans/s
-for hdl64 at 1024 azimuth steps, writing included).
+"""Benchmark SimTown generation: scans/s for a built-in sequence, per LiDAR preset, with the sweeping sensor
+(the default) and with instantaneous scans (--no-motion-distortion), measured in the same run, and their ratio
+(target: >= 30 scans/s for hdl64 at 1024 azimuth steps with the sweep, writing included).
 
     .venv/bin/python scripts/bench_simulate.py [--seq 05] [--frames 200] [--sensor hdl64 vlp16]
 
@@ -26,8 +27,10 @@ from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.data.town import generate_town
 
 
-def bench(seq: str, sensor: str, frames: int) -> dict[str, float]:
-    config = builtin_config(seq, sensor=sensor, frames=frames, static_run=False)
+def bench(seq: str, sensor: str, frames: int, motion_distortion: bool) -> dict[str, float]:
+    config = builtin_config(
+        seq, sensor=sensor, frames=frames, static_run=False, motion_distortion=motion_distortion
+    )
     stamps: list[tuple[float, float]] = []
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as root:
@@ -66,27 +69,33 @@ def main() -> None:
     table = Table(title=f"SimTown {args.seq}: generation speed ({args.frames} frames)")
     cols = (
         "sensor",
+        "sweep",
         "rays/scan",
         "set-up (s)",
         "scans/s (all)",
         "CPU ms/scan (all)",
         "scans/s (cast only)",
         "time (s)",
+        "sweep / instantaneous",
     )
     for col in cols:
         table.add_column(col, justify="right")
     for sensor in args.sensor:
         cfg = builtin_config(args.seq, sensor=sensor).sensor
-        r = bench(args.seq, sensor, args.frames)
-        table.add_row(
-            sensor,
-            f"{len(cfg.elevations_deg) * cfg.azimuth_steps:,}",
-            f"{r['setup_s']:.1f}",
-            f"{r['scans_per_s']:.1f}",
-            f"{r['cpu_ms']:.0f}",
-            f"{r['cast_per_s']:.1f}",
-            f"{r['total_s']:.1f}",
-        )
+        results = {sweep: bench(args.seq, sensor, args.frames, sweep) for sweep in (True, False)}
+        for sweep, r in results.items():
+            ratio = r["scans_per_s"] / results[False]["scans_per_s"]
+            table.add_row(
+                sensor,
+                "yes" if sweep else "no",
+                f"{len(cfg.elevations_deg) * cfg.azimuth_steps:,}",
+                f"{r['setup_s']:.1f}",
+                f"{r['scans_per_s']:.1f}",
+                f"{r['cpu_ms']:.0f}",
+                f"{r['cast_per_s']:.1f}",
+                f"{r['total_s']:.1f}",
+                f"{ratio:.2f}x" if sweep else "",
+            )
     Console().print(table)
     load = os.getloadavg()[0]
     print(

@@ -113,12 +113,17 @@ class RunOutcome(BaseModel):
     )
 
 
-def run_name(preprocessor: Preprocessor, slam: SlamConfig, frames: int | None) -> str:
-    """The run directory's name: preprocessor and options, '-odometry' without loop closure, '-first<N>'."""
+def run_name(
+    preprocessor: Preprocessor, slam: SlamConfig, frames: int | None, motion_distorted: bool = False
+) -> str:
+    """The run directory's name: preprocessor and options, '-odometry' without loop closure, '-no-deskew' /
+    '-deskew' where deskewing differs from what the scans need (`motion_distorted`), '-first<N>'."""
     settings = preprocessor.settings()
     parts = [settings["name"], *(str(v) for k, v in settings.items() if k != "name")]
     if not slam.loops.enabled:
         parts.append("odometry")
+    if slam.odometry.deskew is not None and slam.odometry.deskew != motion_distorted:
+        parts.append("deskew" if slam.odometry.deskew else "no-deskew")
     if frames is not None:
         parts.append(f"first{frames}")
     return "-".join(parts)
@@ -240,14 +245,18 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     n = len(sequence) if config.frames is None else min(config.frames, len(sequence))
     if n < 2:
         raise InputError(f"{sequence.path}: {n} scan(s); a run needs at least 2")
-    name = run_name(preprocessor, config.slam, config.frames)
+    slam = config.slam
+    if slam.odometry.deskew is None:
+        odometry = slam.odometry.model_copy(update={"deskew": sequence.motion_distorted})
+        slam = slam.model_copy(update={"odometry": odometry})
+    name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted)
     run_config = {
         "sequence": sequence.seq,
         "data_root": str(data_root(config.data).resolve()),
         "sequence_metadata": sequence.metadata,
         "frames": n,
         "preprocessor": preprocessor.settings(),
-        "slam": config.slam.model_dump(mode="json"),
+        "slam": slam.model_dump(mode="json"),
     }
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None)
@@ -270,7 +279,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
             scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
         with staged_dir(path) as staging:
             start = time.perf_counter()
-            result = run_slam(scans, config.slam)
+            result = run_slam(scans, slam)
             seconds = time.perf_counter() - start
             if len(result.poses) != n:
                 raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")

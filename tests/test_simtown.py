@@ -207,13 +207,18 @@ def test_static_scans_odometry_does_not_drift(root05: Path) -> None:
     """The world is not degenerate: KISS-ICP on the static scans follows the ground truth (the full 05
     gives well under 1 %; here about 50 m, so a looser bound)."""
     seq = KittiSequence(root05, "05")
-    odometry = Odometry(OdometryConfig(max_range=120.0))
-    est = np.stack([odometry.register(scan.points)[0] for scan in seq.static()])
+    assert seq.motion_distorted  # the sweeping sensor: scans need deskewing
     gt = seq.poses
     length = path_length(gt)
     assert length > 30.0
-    final = np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3])
-    assert final / length < 0.03
+    final = {}
+    for deskew in (True, False):
+        odometry = Odometry(OdometryConfig(max_range=120.0, deskew=deskew))
+        est = np.stack([odometry.register(scan.points)[0] for scan in seq.static()])
+        final[deskew] = np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]) / length
+    assert final[True] < 0.01
+    # Deskewing the sweep lowers the error; leaving it off raises it (the full 05: ATE 0.07 vs 0.66 m).
+    assert final[True] < 0.5 * final[False]
     assert kitti_segment_errors(gt, est) == (None, None)  # segments need 100 m
 
 
@@ -306,7 +311,7 @@ def test_lidar_noise_dropout_intensity_and_nearer_hit() -> None:
     static, movable = _plane_world()
     pose = np.eye(4)
     pose[2, 3] = 1.73
-    clean = lidar_preset("hdl64").model_copy(update={"dropout": 0.0})
+    clean = lidar_preset("hdl64").model_copy(update={"dropout": 0.0, "motion_distortion": False})
     lidar = Lidar(clean, static)
     dynamic, still = lidar.scan(pose, movable, np.random.default_rng(0))
     wall = semantic_class(still.labels) == 50
@@ -323,7 +328,7 @@ def test_lidar_noise_dropout_intensity_and_nearer_hit() -> None:
     assert np.all(np.abs(dynamic.points[car, 0] - 10.0) < 1.1)
     assert wall.sum() - (semantic_class(dynamic.labels) == 50).sum() > 100
     assert len(dynamic) == len(still)  # every ray returns in both
-    dropped = Lidar(lidar_preset("hdl64").model_copy(update={"dropout": 0.1}), static)
+    dropped = Lidar(clean.model_copy(update={"dropout": 0.1}), static)
     fewer, _ = dropped.scan(pose, movable, np.random.default_rng(0))
     assert len(fewer) / len(dynamic) == pytest.approx(0.9, abs=0.01)
     vlp = Lidar(lidar_preset("vlp16"), static).scan(pose, None, np.random.default_rng(0))[0]
@@ -331,3 +336,82 @@ def test_lidar_noise_dropout_intensity_and_nearer_hit() -> None:
     assert (
         set(np.unique(vlp.rings)) <= set(range(16)) and elevation.max() < 15.05 and elevation.min() > -15.05
     )
+
+
+def test_the_sweep_distorts_as_kiss_icp_deskews() -> None:
+    """Driving at 10 m/s towards a wall 20 m ahead, each column fires from where the car is then; the scan's
+    pose is the one at the end of the sweep. KISS-ICP's own deskewing (its per-point times from the azimuth,
+    slameval.data.scan.sweep_times) with the true motion of one scan moves the wall back to where the end pose
+    sees it."""
+    from kiss_icp.pybind import kiss_icp_pybind
+
+    from slameval.data.scan import sweep_times
+    from slameval.data.simtown import sweep_poses
+
+    static, _ = _plane_world()
+    config = lidar_preset("hdl64").model_copy(update={"dropout": 0.0, "range_noise_m": 0.0})
+    lidar = Lidar(config, static)
+    poses = np.tile(np.eye(4), (2, 1, 1))
+    poses[:, 2, 3] = 1.73
+    poses[1, 0, 3] = 1.0  # 1 m in the scan's 0.1 s
+    scan, _ = lidar.scan(sweep_poses(poses, 1, lidar.column_times), None, np.random.default_rng(0))
+    times = sweep_times(scan.points.astype(np.float64))
+    wall = (semantic_class(scan.labels) == 50) & (np.abs(scan.points[:, 1]) < 15.0)
+    # Ahead (azimuth 0) fires half-way through the sweep, 0.5 m before the end pose: the wall looks 0.5 m
+    # farther than from the end pose (19 m); at 30 deg left, earlier, farther still; at 30 deg right, nearer.
+    ahead = wall & (np.abs(scan.points[:, 1]) < 0.5)
+    assert np.median(scan.points[ahead, 0]) == pytest.approx(19.5, abs=0.02)
+    assert np.median(times[ahead]) == pytest.approx(0.5, abs=0.01)
+    azimuth = np.degrees(np.arctan2(scan.points[:, 1], scan.points[:, 0]))
+    left, right = wall & (np.abs(azimuth - 30) < 1), wall & (np.abs(azimuth + 30) < 1)
+    assert np.median(scan.points[left, 0]) > 19.55 and np.median(scan.points[right, 0]) < 19.45
+    delta = np.eye(4)
+    delta[0, 3] = 1.0
+    preprocessor = kiss_icp_pybind._Preprocessor(1000.0, 0.0, True, 1)  # keeps every point, in order
+    points = scan.points.astype(np.float64)
+    deskewed = np.asarray(preprocessor._preprocess(kiss_icp_pybind._Vector3dVector(points), times, delta))
+    assert np.abs(deskewed[wall, 0] - 19.0).max() < 0.02
+    still = Lidar(config.model_copy(update={"motion_distortion": False}), static)
+    instant, _ = still.scan(poses[1], None, np.random.default_rng(0))
+    assert np.abs(instant.points[semantic_class(instant.labels) == 50, 0] - 19.0).max() < 1e-3
+
+
+def test_moving_objects_are_copied_only_into_the_slices_that_see_them() -> None:
+    """swept_mesh copies each mover into the slices of the sweep whose azimuths can see it; the scan is the
+    one every mover copied into every slice gives, point for point."""
+    from slameval.data.traffic import Movers, _objects, swept_mesh
+
+    static, _ = _plane_world()
+    lidar = Lidar(lidar_preset("hdl64").model_copy(update={"dropout": 0.0}), static)
+    rng = np.random.default_rng(3)
+    n = 12
+    start = np.c_[rng.uniform(-40, 40, (n, 2)), np.zeros(n)]
+    start[np.linalg.norm(start[:, :2], axis=1) < 6.0] += 8.0
+    velocity = np.c_[rng.uniform(-12, 12, (n, 2)), np.zeros(n)]
+    positions = np.stack([start, start + 0.1 * velocity])
+    yaws = np.tile(np.arctan2(velocity[:, 1], velocity[:, 0]), (2, 1))
+    movers = Movers(_objects("car", rng, n, 1), positions, yaws, np.ones((2, n), bool))
+    pose = np.eye(4)
+    pose[2, 3] = 1.73
+    when = lidar.slice_times
+    culled = swept_mesh([movers], when, lidar.slice_offsets, pose, lidar.slice_azimuths, 130.0, 3.5)
+    every = Mesh.concat(
+        [
+            swept_mesh(
+                [movers],
+                when[j : j + 1],
+                lidar.slice_offsets[j : j + 1],
+                pose,
+                lidar.slice_azimuths[j : j + 1],
+                130.0,
+                3.5,
+            )
+            for j in range(len(when))
+        ]
+    )
+    assert len(culled.triangles) < 0.4 * len(every.triangles)
+    a, _ = lidar.scan(pose, culled, np.random.default_rng(0))
+    b, _ = lidar.scan(pose, every, np.random.default_rng(0))
+    moving = np.isin(semantic_class(a.labels), list(MOVING_CLASSES))
+    assert moving.sum() > 1000
+    assert np.array_equal(a.points, b.points) and np.array_equal(a.labels, b.labels)

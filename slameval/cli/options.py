@@ -110,6 +110,18 @@ NoLoopClosureOption = Annotated[
     typer.Option("--no-loop-closure", help="Odometry alone: no loop-closure detection, no pose graph."),
 ]
 
+DeskewOption = Annotated[
+    bool | None,
+    typer.Option(
+        "--deskew/--no-deskew",
+        help="KISS-ICP's motion compensation of each scan, point times from the azimuths. Default: on where "
+        "the sequence's metadata says its scans are motion-distorted (SimTown's sweeping sensor), off "
+        "otherwise (KITTI odometry's scans come motion-compensated). A run that differs from the default "
+        "is named ...-deskew / ...-no-deskew.",
+        show_default=False,
+    ),
+]
+
 ForceOption = Annotated[
     bool,
     typer.Option(

@@ -13,6 +13,7 @@ from slameval.cli.app import app
 from slameval.cli.options import (
     CompositionOption,
     DataOption,
+    DeskewOption,
     DynamicClassesOption,
     ForceOption,
     FramesOption,
@@ -28,7 +29,7 @@ from slameval.cli.options import (
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.metrics import TrajectoryMetrics
 from slameval.preprocess import PreprocessConfig, preprocessor_names
-from slameval.slam import LoopClosureConfig, SlamConfig
+from slameval.slam import LoopClosureConfig, OdometryConfig, SlamConfig
 
 
 def build_run_config(
@@ -39,9 +40,12 @@ def build_run_config(
     no_loop_closure: bool,
     force: bool,
     frames: int | None,
+    deskew: bool | None = None,
 ) -> RunConfig:
     """The RunConfig the shared `run` / `compare` flags describe."""
-    slam = SlamConfig(loops=LoopClosureConfig(enabled=not no_loop_closure))
+    slam = SlamConfig(
+        loops=LoopClosureConfig(enabled=not no_loop_closure), odometry=OdometryConfig(deskew=deskew)
+    )
     return RunConfig(
         seq=seq, data=data, out=out, frames=frames, force=force, preprocess=preprocess, slam=slam
     )
@@ -95,6 +99,7 @@ def run(
     on_rays: OnRaysOption = True,
     sensor: SensorOption = None,
     no_loop_closure: NoLoopClosureOption = False,
+    deskew: DeskewOption = None,
     force: ForceOption = False,
     frames: FramesOption = None,
 ) -> None:
@@ -119,7 +124,7 @@ def run(
         on_rays=on_rays,
         sensor=sensor,
     )
-    config = build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames)
+    config = build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames, deskew)
     stderr = Console(stderr=True)
     outcome = evaluate(config, console=stderr)
     Console().print(outcome_table(outcome))

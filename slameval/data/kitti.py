@@ -428,6 +428,14 @@ class KittiSequence:
             sensor = sensor.get("preset", sensor.get("name", "hdl64"))
         return str(sensor)
 
+    @property
+    def motion_distorted(self) -> bool:
+        """Whether metadata.json says the scans are motion-distorted (a sweeping sensor's, not deskewed:
+        "sensor": {"motion_distortion": true}, as SimTown from version 7 writes); False without it (KITTI
+        odometry's scans come motion-compensated)."""
+        sensor = (self.metadata or {}).get("sensor")
+        return isinstance(sensor, dict) and sensor.get("motion_distortion") is True
+
     def static(self) -> KittiSequence | None:
         """The same sequence reading velodyne_static/ (the static counterpart of each scan), if present."""
         if self.velodyne == STATIC_SCAN_DIR or not (self.path / STATIC_SCAN_DIR).is_dir():

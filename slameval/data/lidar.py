@@ -1,9 +1,17 @@
 """A spinning multi-beam LiDAR, ray-cast with Open3D's RaycastingScene.
 
 Sensor frame (as Velodyne / KITTI): x forward, y left, z up, metres; the origin is the optical centre.
-Scans are instantaneous (no motion distortion). The static town is one scene built once; the movable objects
-of a frame are a small scene of their own, and each ray keeps the nearer of its two hits, so the same cast
-also gives the static counterpart (the town hit alone) at the identical pose with the identical noise.
+The sensor sweeps: one revolution takes 1 / rate_hz s, turning clockwise from behind (see
+`slameval.data.scan.sweep_times`), and each azimuth column fires at its own time from the pose the vehicle
+has then, while the traffic moves on; each point is reported in the sensor frame of its own firing time, as
+a real spinning LiDAR reports it (the scan is motion-distorted; KISS-ICP's deskewing undoes the ego part).
+A scan's pose is the sensor's pose at the end of its sweep, the reference KISS-ICP deskews to.
+`motion_distortion=False` gives instantaneous scans (every column at the end pose, generator version 6).
+
+The static town is one scene built once; the movable objects are a small scene of their own per slice of
+the revolution (their poses at the slice's time), and each ray keeps the nearer of its two hits, so the same
+cast also gives the static counterpart (the town hit alone) from the identical poses with the identical
+noise.
 """
 
 from __future__ import annotations
@@ -12,7 +20,7 @@ import numpy as np
 import open3d as o3d
 from pydantic import BaseModel, Field
 
-from slameval.data.scan import Scan
+from slameval.data.scan import Scan, sweep_times
 from slameval.data.town import Mesh
 
 
@@ -37,6 +45,17 @@ class LidarConfig(BaseModel):
     range_noise_m: float = Field(0.02, ge=0, description="std. dev. of Gaussian range noise")
     dropout: float = Field(0.01, ge=0, lt=1, description="probability that a return is lost")
     intensity_noise: float = Field(0.03, ge=0, description="std. dev. of Gaussian intensity noise")
+    motion_distortion: bool = Field(
+        True,
+        description="sweep: each azimuth column fires at its own time of the revolution from the vehicle's "
+        "pose then, with the traffic where it is then; False: instantaneous scans",
+    )
+    sweep_slices: int = Field(
+        16,
+        gt=0,
+        description="the moving objects are placed at the time of each of this many equal slices of the "
+        "revolution (16 at 10 Hz: 6 ms, 9 cm at 15 m/s)",
+    )
 
 
 def lidar_preset(name: str) -> LidarConfig:
@@ -72,27 +91,66 @@ def _scene(mesh: Mesh) -> o3d.t.geometry.RaycastingScene:
     return scene
 
 
+# Slice j of the sweep meets the moving objects in a copy of them shifted up by j x this (m): one ray cast
+# then serves every slice, and no ray reaches another slice's copy within the sensor's range.
+SLICE_SPACING_M = 1000.0
+
+
 class Lidar:
-    """The sensor in a fixed static world; `scan` casts one revolution at a pose."""
+    """The sensor in a fixed static world; `scan` casts one revolution.
+
+    column_times: (C,) the time in [0, 1] of the revolution at which each azimuth column fires (None for
+    instantaneous scans: every column at time 1); slice_times: (S,) the mid time of each slice of the
+    revolution, at which the caller places the moving objects, slice_azimuths (S,) rad the azimuth in the
+    sensor frame at those times, and slice_offsets (S, 3) m the shift of each slice's copy of them (see
+    `scan`)."""
 
     def __init__(self, config: LidarConfig, static: Mesh):
         self.config = config
         self.static = static
         self._scene = _scene(static)
         self.directions, self.rings = ray_directions(config)
+        columns = config.azimuth_steps
+        self.column_times: np.ndarray | None = None
+        self.slice_times = np.ones(1)
+        self.slice_azimuths = np.zeros(1)
+        ray_slice = np.zeros(len(self.directions), np.int64)
+        if config.motion_distortion:
+            self.column_times = sweep_times(self.directions[:columns])
+            slices = config.sweep_slices
+            self.slice_times = (np.arange(slices) + 0.5) / slices
+            self.slice_azimuths = np.pi * (1.0 - 2.0 * self.slice_times)
+            column_slice = np.minimum((self.column_times * slices).astype(np.int64), slices - 1)
+            ray_slice = np.tile(column_slice, len(config.elevations_deg))
+        self.slice_offsets = np.zeros((len(self.slice_times), 3))
+        self.slice_offsets[:, 2] = np.arange(len(self.slice_times)) * SLICE_SPACING_M
+        self._ray_offsets = self.slice_offsets[ray_slice].astype(np.float32)
 
-    def scan(self, pose: np.ndarray, movable: Mesh | None, rng: np.random.Generator) -> tuple[Scan, Scan]:
-        """One scan at `pose` (4, 4) T_world_sensor: (the scan with the movable objects, its static
-        counterpart without them), both in the sensor frame, same rays and the same per-ray noise.
+    def scan(
+        self, column_poses: np.ndarray, movable: Mesh | None, rng: np.random.Generator
+    ) -> tuple[Scan, Scan]:
+        """One scan: (the scan with the movable objects, its static counterpart without them), both in the
+        sensor frame of each point's firing time, same rays and the same per-ray noise.
 
-        Labels come from the hit triangles; intensity = reflectivity x (0.35 + 0.65 |cos incidence|) + noise.
+        column_poses: (C, 4, 4) T_world_sensor when each azimuth column fires (at `column_times`), or one
+        (4, 4) pose for every column. movable: the movable objects, a copy of them at each of `slice_times`
+        shifted by its `slice_offsets` (traffic.swept_mesh), or None. Labels come from the hit triangles;
+        intensity = reflectivity x (0.35 + 0.65 |cos incidence|) + noise.
         """
         cfg = self.config
         n = len(self.directions)
-        # einsum, not `@`: a threaded BLAS call on a busy machine costs tens of ms here.
-        world_dirs = np.einsum("ij,kj->ik", self.directions, pose[:3, :3]).astype(np.float32)
+        beams, columns = len(cfg.elevations_deg), cfg.azimuth_steps
+        poses = np.broadcast_to(column_poses, (columns, 4, 4))
+        # Elementwise products, not `@` or einsum: a threaded BLAS call on a busy machine costs tens of ms.
+        rot = poses[:, :3, :3]
+        local = self.directions.reshape(beams, columns, 3)
+        world_dirs = (
+            (local[..., 0:1] * rot[:, :, 0] + local[..., 1:2] * rot[:, :, 1] + local[..., 2:3] * rot[:, :, 2])
+            .reshape(n, 3)
+            .astype(np.float32)
+        )
         rays = np.empty((n, 6), np.float32)
-        rays[:, :3] = pose[:3, 3]
+        rays[:, :3] = np.broadcast_to(poses[None, :, :3, 3], (beams, columns, 3)).reshape(n, 3)
         rays[:, 3:] = world_dirs
         hit = self._scene.cast_rays(o3d.core.Tensor(rays))
         t = hit["t_hit"].numpy()
@@ -115,7 +173,9 @@ class Lidar:
         static_scan = finish(t, labels, refl, normals)
         if movable is None or len(movable.triangles) == 0:
             return static_scan, static_scan
-        hit_mov = _scene(movable).cast_rays(o3d.core.Tensor(rays))
+        shifted = rays.copy()
+        shifted[:, :3] += self._ray_offsets
+        hit_mov = _scene(movable).cast_rays(o3d.core.Tensor(shifted))
         t_mov = hit_mov["t_hit"].numpy()
         nearer = t_mov < t
         idx, prim_mov = np.flatnonzero(nearer), hit_mov["primitive_ids"].numpy()[nearer]

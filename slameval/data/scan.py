@@ -44,6 +44,14 @@ class Scan:
         )
 
 
+def sweep_times(points: np.ndarray) -> np.ndarray:
+    """Per-point time within the sweep, in [0, 1], of a spinning LiDAR, from each point's azimuth in the
+    sensor frame, as KISS-ICP's KITTI-raw loader derives it: the sensor turns clockwise seen from above, from
+    behind (azimuth +-180 deg, time 0) through the left (+y, 0.25), the front (+x, 0.5) and the right (0.75)
+    round to behind again (1). KISS-ICP's deskewing moves every point to the pose at time 1."""
+    return 0.5 * (1.0 - np.arctan2(points[:, 1], points[:, 0]) / np.pi)
+
+
 def semantic_class(labels: np.ndarray) -> np.ndarray:
     """The class part (low 16 bits) of SemanticKITTI labels."""
     return (labels & 0xFFFF).astype(np.uint32)

@@ -20,7 +20,9 @@ objects), the input of the paper's pairing algorithm. Poses (LiDAR frame) are re
 of the dynamic run; both runs share that frame. metadata.json also holds the sequence's S% / SD% / MD%
 ("dynamism", the paper's static / stationary-dynamic / moving-dynamic shares). Same id + same
 GENERATOR_VERSION = same bytes. Version 6 added the traffic variants and "dynamism" to version 5, whose scans,
-labels, poses and times it writes unchanged.
+labels, poses and times it writes unchanged. Version 7 sweeps: each scan is motion-distorted as a spinning
+LiDAR's (see slameval.data.lidar) and its pose is the sensor's at the end of the sweep; with
+`motion_distortion` off it writes version 6's scans, labels, poses and times.
 """
 
 from __future__ import annotations
@@ -39,19 +41,19 @@ from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
 from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
 from slameval.data.traffic import (
+    Movers,
     OvertakingConfig,
     PlatoonConfig,
     TrafficConfig,
-    movable_mesh,
-    movers_at,
     overtaking,
     plan_traffic,
     platoon,
+    swept_mesh,
 )
 from slameval.errors import InputError
 
 GENERATOR = "simtown"
-GENERATOR_VERSION = "6"
+GENERATOR_VERSION = "7"
 
 # KITTI odometry sequence 00's velodyne -> left camera calibration (Tr), written to every calib.txt.
 KITTI_TR = np.array(
@@ -291,11 +293,15 @@ def is_builtin(seq: str) -> bool:
 
 
 def builtin_config(
-    seq: str, sensor: str = "hdl64", frames: int | None = None, static_run: bool | None = None
+    seq: str,
+    sensor: str = "hdl64",
+    frames: int | None = None,
+    static_run: bool | None = None,
+    motion_distortion: bool = True,
 ) -> SimTownConfig:
     """The configuration of a built-in id (see the module docstring) or of a variant of it (see
-    variant_id); `static_run` None: the role's default (on for train / uda, off for eval). InputError for
-    an unknown id."""
+    variant_id); `static_run` None: the role's default (on for train / uda, off for eval);
+    `motion_distortion` False: instantaneous scans instead of the sweep. InputError for an unknown id."""
     seq, density, traffic_seed, scenario = split_variant(seq)
     if seq.isdigit():
         seq = seq.zfill(2)
@@ -342,6 +348,9 @@ def builtin_config(
         update["sensor"] = lidar_preset(sensor).model_copy(
             update=dict(zip(("range_noise_m", "dropout", "intensity_noise"), noisy, strict=True))
         )
+    if not motion_distortion:
+        sensor_config = update.get("sensor", cfg.sensor)
+        update["sensor"] = sensor_config.model_copy(update={"motion_distortion": False})
     return cfg.model_copy(update=update)
 
 
@@ -461,6 +470,27 @@ def ego_poses(
     return poses
 
 
+def sweep_poses(poses: np.ndarray, frame: int, column_times: np.ndarray | None) -> np.ndarray:
+    """The poses (C, 4, 4) from which the columns of scan `frame` fire: a scan's pose is the one at the end of
+    its sweep, so a column firing at time tau in [0, 1] of the revolution fires from the pose at fractional
+    frame index frame - 1 + tau, between poses[frame - 1] and poses[frame] (translation linear, rotation
+    along the geodesic; before frame 0 the first pose). Instantaneous scans (column_times None): poses[frame]
+    (4, 4) itself."""
+    if column_times is None:
+        return poses[frame]
+    at = np.clip(frame - 1 + column_times, 0.0, len(poses) - 1.0)
+    i = at.astype(np.int64)
+    j = np.minimum(i + 1, len(poses) - 1)
+    a = at - i
+    turn = Rotation.from_matrix(np.einsum("mji,mjk->mik", poses[i, :3, :3], poses[j, :3, :3])).as_rotvec()
+    out = np.tile(np.eye(4), (len(at), 1, 1))
+    out[:, :3, :3] = np.einsum(
+        "mij,mjk->mik", poses[i, :3, :3], Rotation.from_rotvec(turn * a[:, None]).as_matrix()
+    )
+    out[:, :3, 3] = (1 - a)[:, None] * poses[i, :3, 3] + a[:, None] * poses[j, :3, 3]
+    return out
+
+
 # --- writing a sequence -----------------------------------------------------------------------------------
 
 
@@ -474,6 +504,12 @@ def sensor_metadata(sensor: LidarConfig) -> dict:
         "rate_hz": sensor.rate_hz,
         "max_range_m": sensor.max_range_m,
         "point_order": "ring-major: ring 0 (top beam), azimuths from +x counter-clockwise, then ring 1",
+        "motion_distortion": sensor.motion_distortion,
+        "sweep": "clockwise from behind (point time 0.5 * (1 - atan2(y, x) / pi) of the 1 / rate_hz s "
+        "revolution), each point in the sensor frame of its own firing time; a scan's pose is the sensor's "
+        "at the end of its sweep"
+        if sensor.motion_distortion
+        else "instantaneous: every point from the scan's pose",
     }
 
 
@@ -561,15 +597,25 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     with KittiSequenceWriter(
         root, config.seq, KITTI_TR, _metadata(config, config.seq, len(poses), town_from_world, **meta_extra)
     ) as writer:
+        n_parked = len(town.parked.objects)
+        parked = Movers(
+            town.parked.objects,
+            town.parked.positions[None],
+            town.parked.yaws[None],
+            np.zeros((1, n_parked), bool),
+        )
         for k in range(len(poses)):
-            rng = np.random.default_rng([config.seed, 5, k])
-            mesh = movable_mesh(
-                [(town.parked, np.zeros(len(town.parked.objects), bool)), *movers_at(movers, k)],
-                poses[k, :2, 3],
+            mesh = swept_mesh(
+                [parked, *movers],
+                k - 1 + lidar.slice_times,
+                lidar.slice_offsets,
+                poses[k],
+                lidar.slice_azimuths,
                 config.sensor.max_range_m + 10.0,
                 config.object_keep_out_m,
             )
-            dynamic, static = lidar.scan(poses[k], mesh, rng)
+            rng = np.random.default_rng([config.seed, 5, k])
+            dynamic, static = lidar.scan(sweep_poses(poses, k, lidar.column_times), mesh, rng)
             writer.add(dynamic, world_from_town @ poses[k], float(times[k]), static)
             labels.append(dynamic.labels)
             done += 1
@@ -586,7 +632,8 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
             _metadata(config, sid, len(static_poses), town_from_world, static_run_of=config.seq),
         ) as writer:
             for k in range(len(static_poses)):
-                _, static = lidar.scan(static_poses[k], None, np.random.default_rng([config.seed, 6, k]))
+                rng = np.random.default_rng([config.seed, 6, k])
+                _, static = lidar.scan(sweep_poses(static_poses, k, lidar.column_times), None, rng)
                 writer.add(static, world_from_town @ static_poses[k], k / rate)
                 done += 1
                 if progress:

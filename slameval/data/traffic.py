@@ -1,5 +1,5 @@
 """SimTown's moving traffic: cars driving the right-hand lanes at varied speeds with stops, pedestrians on the
-sidewalks (some standing), and the per-frame mesh of every movable object near the sensor.
+sidewalks (some standing), and the mesh of every movable object near the sensor over one sweep.
 
 Town frame, metres, seconds; yaw in radians about z (0 = +x). Each mover follows a random walk over the road
 graph (no U-turns) with a piecewise-constant speed schedule; a mover is labelled with its moving class
@@ -24,7 +24,6 @@ from slameval.data.town import (
     TRUCK,
     Mesh,
     Objects,
-    Placed,
     Town,
     car_models,
     lane_offset,
@@ -259,39 +258,93 @@ def overtaking(
     return Movers(objects, positions, yaws, np.ones((len(s), config.trucks), bool))
 
 
-def movers_at(groups: list[Movers], frame: int) -> list[tuple[Placed, np.ndarray]]:
-    """The movers' poses at one frame index, with their moving flags."""
-    return [(Placed(g.objects, g.positions[frame], g.yaws[frame]), g.moving[frame]) for g in groups]
+def _interpolated(g: Movers, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (S, n, 3), yaws (S, n) and moving flags (S, n) at fractional frame indices (S,), clamped to
+    the frames planned: positions and yaws interpolated linearly between two frames, the flags the nearer
+    frame's."""
+    at = np.clip(np.asarray(frames, dtype=np.float64), 0.0, len(g.positions) - 1.0)
+    i = at.astype(np.int64)
+    j = np.minimum(i + 1, len(g.positions) - 1)
+    a = (at - i)[:, None]
+    turn = np.mod(g.yaws[j] - g.yaws[i] + np.pi, 2 * np.pi) - np.pi
+    positions = (1 - a)[..., None] * g.positions[i] + a[..., None] * g.positions[j]
+    return positions, g.yaws[i] + a * turn, g.moving[np.round(at).astype(np.int64)]
 
 
-def movable_mesh(
-    placed: list[tuple[Placed, np.ndarray]], center_xy: np.ndarray, radius_m: float, keep_out_m: float
+def _posed_mesh(
+    obj: Objects, which: np.ndarray, positions: np.ndarray, yaws: np.ndarray, moving: np.ndarray
 ) -> Mesh:
-    """One mesh of every object within `radius_m` of center_xy (m) and not within `keep_out_m` of it (an
-    object that would overlap the sensor's own vehicle is left out), labelled moving or not."""
+    """The mesh of copies of objects of `obj`: object index (P,) of each copy, its position (P, 3) m, yaw (P,)
+    rad and moving flag (P,) choosing its class."""
+    c, s = np.cos(yaws), np.sin(yaws)
+    rot = np.zeros((len(which), 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
+    verts = np.einsum("nij,nvj->nvi", rot, obj.local_vertices[which]) + positions[:, None, :]
+    n_v, n_f = obj.local_vertices.shape[1], len(obj.triangles)
+    tris = obj.triangles[None] + (np.arange(len(which)) * n_v)[:, None, None]
+    cls = np.where(moving, obj.moving_class, obj.static_class).astype(np.uint32)
+    labels = cls | (obj.instance[which].astype(np.uint32) << 16)
+    return Mesh(
+        verts.reshape(-1, 3).astype(np.float32),
+        tris.reshape(-1, 3).astype(np.uint32),
+        np.repeat(labels, n_f),
+        np.repeat(obj.reflectivity[which], n_f).astype(np.float32),
+    )
+
+
+def _near(positions: np.ndarray, center_xy: np.ndarray, radius_m: float, keep_out_m: float) -> np.ndarray:
+    """Indices of the objects (positions (n, 3) m) within radius_m of center_xy and beyond keep_out_m."""
+    d = np.linalg.norm(positions[:, :2] - center_xy, axis=1)
+    return np.flatnonzero((d < radius_m) & (d > keep_out_m))
+
+
+# Added to an object's own size when choosing the slices of a sweep that can see it: how far it and the
+# sensor's heading can move in one revolution.
+_SWEEP_MARGIN_M = 2.5
+
+
+def swept_mesh(
+    groups: list[Movers],
+    frames: np.ndarray,
+    offsets: np.ndarray,
+    sensor_pose: np.ndarray,
+    slice_azimuths: np.ndarray,
+    radius_m: float,
+    keep_out_m: float,
+) -> Mesh:
+    """One mesh of the movers at each of the fractional frame indices `frames` (S,), the copy at frames[j]
+    shifted by offsets[j] (S, 3) m (a sensor casts the rays of slice j shifted alike, so that they meet that
+    copy alone). Only the objects within radius_m and beyond keep_out_m of the sensor (sensor_pose (4, 4)
+    T_town_sensor) at the last of `frames` are kept, each copied only into the slices whose azimuths can see
+    it (slice_azimuths (S,) rad: the middle of each of S equal slices, sensor frame)."""
+    half_slice = np.pi / len(frames)
     parts = []
-    for group, moving in placed:
-        d = np.linalg.norm(group.positions[:, :2] - center_xy, axis=1)
-        sel = np.flatnonzero((d < radius_m) & (d > keep_out_m))
+    for g in groups:
+        positions, yaws, moving = _interpolated(g, frames)
+        sel = _near(positions[-1], sensor_pose[:2, 3], radius_m, keep_out_m)
         if not len(sel):
             continue
-        obj = group.objects
-        c, s = np.cos(group.yaws[sel]), np.sin(group.yaws[sel])
-        rot = np.zeros((len(sel), 3, 3))
-        rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = c, -s, s, c, 1.0
-        verts = np.einsum("nij,nvj->nvi", rot, obj.local_vertices[sel]) + group.positions[sel, None, :]
-        n_v, n_f = obj.local_vertices.shape[1], len(obj.triangles)
-        tris = obj.triangles[None] + (np.arange(len(sel)) * n_v)[:, None, None]
-        cls = np.where(moving[sel], obj.moving_class, obj.static_class).astype(np.uint32)
-        labels = cls | (obj.instance[sel].astype(np.uint32) << 16)
+        local = (positions[-1, sel] - sensor_pose[:3, 3]) @ sensor_pose[:3, :3]
+        distance = np.linalg.norm(local[:, :2], axis=1)
+        size = np.linalg.norm(g.objects.local_vertices[sel, :, :2], axis=2).max(axis=1) + _SWEEP_MARGIN_M
+        reach = np.arcsin(np.minimum(1.0, size / distance)) + half_slice
+        off = np.arctan2(local[:, 1], local[:, 0])[None, :] - slice_azimuths[:, None]
+        seen = np.abs(np.mod(off + np.pi, 2 * np.pi) - np.pi) <= reach[None, :]
+        slot, obj = np.nonzero(seen)
         parts.append(
-            Mesh(
-                verts.reshape(-1, 3).astype(np.float32),
-                tris.reshape(-1, 3).astype(np.uint32),
-                np.repeat(labels, n_f),
-                np.repeat(obj.reflectivity[sel], n_f).astype(np.float32),
+            _posed_mesh(
+                g.objects,
+                sel[obj],
+                positions[slot, sel[obj]] + offsets[slot],
+                yaws[slot, sel[obj]],
+                moving[slot, sel[obj]],
             )
         )
+    return _joined(parts)
+
+
+def _joined(parts: list[Mesh]) -> Mesh:
+    """The parts as one mesh; an empty mesh for no parts."""
     if not parts:
         return Mesh(
             np.zeros((0, 3), np.float32),

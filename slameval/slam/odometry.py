@@ -7,6 +7,8 @@ from kiss_icp.config import KISSConfig, load_config
 from kiss_icp.kiss_icp import KissICP
 from pydantic import BaseModel, Field
 
+from slameval.data.scan import sweep_times
+
 
 class OdometryConfig(BaseModel):
     """KISS-ICP settings, taken from the sensor."""
@@ -18,10 +20,13 @@ class OdometryConfig(BaseModel):
     voxel_size: float | None = Field(
         None, gt=0, description="Local-map voxel size (m); None: max_range / 100, as KISS-ICP chooses."
     )
-    deskew: bool = Field(
-        False,
-        description="Motion-compensate each scan with its per-point times (only when scans carry times; "
-        "SimTown scans are instantaneous).",
+    deskew: bool | None = Field(
+        None,
+        description="Motion-compensate each scan (KISS-ICP's constant-velocity deskewing) with its per-point "
+        "times, or with times from each point's azimuth when the scan has none (slameval.data.scan."
+        "sweep_times, KISS-ICP's KITTI-raw convention). None: on for sequences whose metadata says the "
+        "scans are motion-distorted (SimTown from version 7), off otherwise (KITTI odometry's scans come "
+        "motion-compensated).",
     )
     max_points_per_voxel: int = Field(20, ge=1, description="Points kept per local-map voxel.")
     initial_threshold: float = Field(2.0, gt=0, description="Initial ICP correspondence threshold (m).")
@@ -44,7 +49,7 @@ def kiss_config(config: OdometryConfig) -> KISSConfig:
     kiss = load_config(None)
     kiss.data.max_range = config.max_range
     kiss.data.min_range = config.min_range
-    kiss.data.deskew = config.deskew
+    kiss.data.deskew = bool(config.deskew)
     kiss.mapping.voxel_size = config.voxel_size if config.voxel_size is not None else config.max_range / 100.0
     kiss.mapping.max_points_per_voxel = config.max_points_per_voxel
     kiss.adaptive_threshold.initial_threshold = config.initial_threshold
@@ -84,13 +89,15 @@ class Odometry:
     def register(self, points: np.ndarray, times: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Register one scan.
 
-        points: (N, 3) metres, sensor frame. times: (N,) per-point time in [0, 1], used only when deskewing.
-        Returns the scan's pose (4x4 float64, sensor -> world) and the scan as registered: (M, 3) float64,
-        sensor frame, deskewed when deskewing, cropped to [min_range, max_range].
+        points: (N, 3) metres, sensor frame. times: (N,) per-point time in [0, 1] or None (then, when
+        deskewing, from the azimuths). Returns the scan's pose (4x4 float64, sensor -> world, at the end of
+        the sweep when deskewing) and the scan as registered: (M, 3) float64, sensor frame, deskewed when
+        deskewing, cropped to [min_range, max_range].
         """
-        use_times = self.config.deskew and times is not None
-        frame, _ = self._kiss.register_frame(
-            np.asarray(points, dtype=np.float64),
-            np.asarray(times, dtype=np.float64) if use_times else self._no_times,
-        )
+        points = np.asarray(points, dtype=np.float64)
+        if not self.config.deskew:
+            stamps = self._no_times
+        else:
+            stamps = sweep_times(points) if times is None else np.asarray(times, dtype=np.float64)
+        frame, _ = self._kiss.register_frame(points, stamps)
         return self._kiss.last_pose.copy(), frame
