@@ -201,6 +201,13 @@ def test_cli_simulate_writes_each_traffic_variant(tmp_path: Path) -> None:
     assert KittiSequence(tmp_path, "05-jam-t1").metadata["config"]["traffic_density"] == 15.0
     result = CliRunner().invoke(app, [*args, "--traffic", "fast"])
     assert isinstance(result.exception, InputError) and "not a density" in str(result.exception)
+    assert KittiSequence(tmp_path, "05-jam").motion_distorted
+    instant = tmp_path / "instant"
+    result = CliRunner().invoke(
+        app, [*args[:3], "--data", str(instant), "--frames", "2", "--no-motion-distortion"]
+    )
+    assert result.exit_code == 0, result.output
+    assert not KittiSequence(instant, "05").motion_distorted
 
 
 def test_static_scans_odometry_does_not_drift(root05: Path) -> None:

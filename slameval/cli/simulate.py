@@ -107,6 +107,15 @@ def simulate(
             show_default=False,
         ),
     ] = None,
+    motion_distortion: Annotated[
+        bool,
+        typer.Option(
+            "--motion-distortion/--no-motion-distortion",
+            help="The sweeping sensor: each azimuth column fires at its own time of the 0.1 s revolution "
+            "while the car and the traffic move (KISS-ICP deskews it; `run --deskew` is on for such scans). "
+            "--no-motion-distortion writes instantaneous scans (SimTown version 6's).",
+        ),
+    ] = True,
     static_run: Annotated[
         bool | None,
         typer.Option(
@@ -136,7 +145,13 @@ def simulate(
         for k in traffic_seed
     ]
     for sid in dict.fromkeys(variants):
-        config = builtin_config(sid, sensor=sensor.value, frames=frames, static_run=static_run)
+        config = builtin_config(
+            sid,
+            sensor=sensor.value,
+            frames=frames,
+            static_run=static_run,
+            motion_distortion=motion_distortion,
+        )
         check_generation_root(root)
         require_writable_folder(root, "--data")
         wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
