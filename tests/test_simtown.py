@@ -191,6 +191,66 @@ def test_trucks_overtake_on_the_left(tmp_path: Path) -> None:
     assert ahead[1] - ahead[0] > 3.0  # 2.9 s at 1.5-3 m/s faster than the ego
 
 
+def test_the_ego_waits_at_junctions_while_cross_traffic_passes() -> None:
+    """05-junction: two stops of 15 s, each 14.5 m before a straight-through junction's centre, behind a
+    queued car; cars cross in front (ahead, moving sideways) during the wait; then the ego creeps."""
+    from slameval.data.simtown import _speed_profile, junction_waits, route_centreline
+    from slameval.data.town import generate_town, lane_offset
+    from slameval.data.traffic import junction
+
+    cfg = builtin_config("05-junction")
+    town = generate_town(cfg.style, cfg.seed)
+    lane = lane_offset(route_centreline(town, cfg.route), cfg.traffic.lane_offset_m)
+    waits = junction_waits(town, cfg.route, lane, cfg.junction)
+    assert len(waits) == 2 and waits[0][1] < waits[1][1]
+    s = _speed_profile(
+        lane,
+        cfg.route,
+        10.0,
+        np.random.default_rng([cfg.seed, 2]),
+        [(w, 15.0) for _, w in waits],
+        (12.0, 1.5),
+    )
+    times = np.arange(len(s)) / 10.0
+    speed = np.gradient(s, times)
+    cars = junction(town, lane, s, times, waits, cfg.junction, np.random.default_rng(8), 1)
+    for node, stop in waits:
+        standing = np.flatnonzero((np.abs(s - stop) < 3.0) & (speed < 0.05))
+        assert 14.0 < len(standing) / 10.0 < 16.0
+        ego = lane[
+            np.argmin(np.abs(np.r_[0, np.cumsum(np.linalg.norm(np.diff(lane, axis=0), axis=1))] - stop))
+        ]
+        assert 12.0 < np.linalg.norm(ego - town.nodes[node]) < 16.0
+        k = standing[len(standing) // 2]
+        near = np.linalg.norm(cars.positions[k, :, :2] - ego, axis=1) < 25.0
+        assert np.count_nonzero(near & cars.moving[k]) >= 1  # cross traffic in front while the ego waits
+        after = np.flatnonzero(s > stop + 1.0)[:40]
+        assert np.all(speed[after[5:]] < 1.6)  # creeping off at 1.5 m/s
+    assert len(s) > 1.3 * len(_speed_profile(lane, cfg.route, 10.0, np.random.default_rng([cfg.seed, 2])))
+
+
+def test_a_crowd_walks_along_the_street() -> None:
+    """05-crowd: about 40 pedestrians per 100 m of the route, none within 2.5 m of the ego's path, a
+    quarter standing."""
+    from slameval.data.simtown import _speed_profile, route_centreline
+    from slameval.data.town import generate_town, lane_offset
+    from slameval.data.traffic import crowd
+
+    cfg = builtin_config("05-crowd")
+    town = generate_town(cfg.style, cfg.seed)
+    lane = lane_offset(route_centreline(town, cfg.route), cfg.traffic.lane_offset_m)
+    s = _speed_profile(lane, cfg.route, 10.0, np.random.default_rng([cfg.seed, 2]))
+    times = np.arange(len(s)) / 10.0
+    people = crowd(town, lane, s, times, cfg.crowd, np.random.default_rng(8), 1)
+    length = float(np.linalg.norm(np.diff(lane, axis=0), axis=1).sum())
+    assert len(people.objects.instance) == pytest.approx(0.4 * length, abs=2)
+    seen = people.positions[0, :, 0] < 1e6
+    gap = np.array([np.linalg.norm(lane - xy, axis=1).min() for xy in people.positions[0, seen, :2]])
+    assert gap.min() > 2.3 and gap.max() < 11.0
+    assert 0.15 < 1.0 - people.moving[0].mean() < 0.35
+    assert people.objects.moving_class == 254
+
+
 def test_cli_simulate_writes_each_traffic_variant(tmp_path: Path) -> None:
     _register_commands()
     args = ["simulate", "--seq", "05", "--data", str(tmp_path), "--frames", "2"]

@@ -41,10 +41,14 @@ from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
 from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
 from slameval.data.traffic import (
+    CrowdConfig,
+    JunctionConfig,
     Movers,
     OvertakingConfig,
     PlatoonConfig,
     TrafficConfig,
+    crowd,
+    junction,
     overtaking,
     plan_traffic,
     platoon,
@@ -85,13 +89,18 @@ class RouteConfig(BaseModel):
     stop_s: tuple[float, float] = (2.0, 5.0)
 
 
-Scenario = Literal["none", "platoon", "overtaking"]
+Scenario = Literal["none", "platoon", "overtaking", "junction", "crowd"]
 SCENARIOS: dict[str, str] = {
     "platoon": "a platoon: three cars ahead in the ego lane (9-26 m) and three in the lane to its left "
     "(7 m behind to 12 m ahead), all at the ego car's speed for the whole drive, as in dense highway or "
     "arterial traffic; KISS-ICP sees them standing still relative to itself",
     "overtaking": "trucks and buses 10-15 m long overtaking in the lane to the left, one after another "
     "(1.5-3 m/s faster than the ego, three spread over 45 m behind to 60 m ahead), hiding that side",
+    "junction": "waiting at two junctions for 15 s each behind a queued car while cross traffic passes "
+    "13-18 m ahead in both lanes (a car every 1.5-3.5 s at 7-12 m/s), then creeping 12 m at 1.5 m/s "
+    "with the queue and driving off; the ego's own stops are replaced by these",
+    "crowd": "a crowded pedestrian street: 40 pedestrians per 100 m of the route walking along it both "
+    "ways (a quarter standing) on the road beside the ego's path and on both sidewalks",
 }
 
 
@@ -119,6 +128,8 @@ class SimTownConfig(BaseModel):
     )
     platoon: PlatoonConfig = Field(default_factory=PlatoonConfig)
     overtaking: OvertakingConfig = Field(default_factory=OvertakingConfig)
+    junction: JunctionConfig = Field(default_factory=JunctionConfig)
+    crowd: CrowdConfig = Field(default_factory=CrowdConfig)
     style: TownStyle = Field(default_factory=TownStyle)
     traffic: TrafficConfig = Field(default_factory=TrafficConfig)
     route: RouteConfig = Field(default_factory=RouteConfig)
@@ -399,10 +410,36 @@ def route_centreline(town: Town, route: RouteConfig) -> np.ndarray:
     return path
 
 
+def junction_waits(
+    town: Town, route: RouteConfig, lane: np.ndarray, config: JunctionConfig
+) -> list[tuple[int, float]]:
+    """(node, the ego's stop arc length m along `lane`) for the first `config.junctions` junctions that the
+    route drives straight through (heading within 20 deg 25 m before and after), on its first pass; the ego
+    stops behind the queue, whose first car stands `stop_line_m` before the junction's centre."""
+    arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(lane, axis=0), axis=1))]
+    heading = np.unwrap(np.arctan2(*np.gradient(lane, axis=0).T[::-1]))
+    behind = config.stop_line_m + max(config.queue_gaps_m, default=0.0)
+    waits = []
+    for node in route_nodes(town, route):
+        first_lap = arc < min(arc[-1], 1.0 * arc[-1] / max(route.laps, 1.0))
+        at = int(np.argmin(np.where(first_lap, np.linalg.norm(lane - town.nodes[node], axis=1), np.inf)))
+        turn = np.interp(arc[at] + 25.0, arc, heading) - np.interp(arc[at] - 25.0, arc, heading)
+        if abs(turn) < np.deg2rad(20.0) and arc[at] - behind > 30.0 and len(town.neighbours(node)) == 4:
+            waits.append((node, float(arc[at] - behind)))
+    return sorted(waits, key=lambda wait: wait[1])[: config.junctions]
+
+
 def _speed_profile(
-    path: np.ndarray, route: RouteConfig, rate_hz: float, rng: np.random.Generator
+    path: np.ndarray,
+    route: RouteConfig,
+    rate_hz: float,
+    rng: np.random.Generator,
+    waits: list[tuple[float, float]] | None = None,
+    creep: tuple[float, float] = (0.0, 0.0),
 ) -> np.ndarray:
-    """Arc length (T,) m at each frame: cruise near route.speed_mps, slow for curves, `stops` stops."""
+    """Arc length (T,) m at each frame: cruise near route.speed_mps, slow for curves, `stops` stops (or,
+    given `waits`, a stop at each (arc length m, seconds) instead), after each stop at most creep[1] m/s for
+    creep[0] m (a queue moving off)."""
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     cum = np.r_[0.0, np.cumsum(seg)]
     heading = np.unwrap(np.arctan2(*np.gradient(path, axis=0).T[::-1]))
@@ -413,6 +450,8 @@ def _speed_profile(
     v_curve = np.array([v_curve[i : i + ahead + 1].min() for i in range(len(v_curve))])
     stops = np.sort(rng.uniform(0.15, 0.85, route.stops)) * cum[-1]
     stop_len = rng.uniform(*route.stop_s, route.stops)
+    if waits is not None:
+        stops, stop_len = np.array([w[0] for w in waits]), np.array([w[1] for w in waits])
     dt = 1.0 / rate_hz
     s, v, out, stopped_for, k_stop = 0.0, 0.0, [], 0.0, 0
     phase = rng.uniform(0, 2 * np.pi)
@@ -421,6 +460,8 @@ def _speed_profile(
         target = min(
             route.speed_mps * (1 + 0.12 * np.sin(s / 60.0 + phase)), float(np.interp(s, cum, v_curve))
         )
+        if creep[0] > 0 and 0 < k_stop <= len(stops) and s < stops[k_stop - 1] + creep[0]:
+            target = min(target, creep[1])
         if k_stop < len(stops) and s >= stops[k_stop] - v * v / (2 * route.accel_mps2):
             target = 0.0
             if v < 0.05:
@@ -552,7 +593,15 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
     rate = config.sensor.rate_hz
     # The whole route is planned (ego, traffic, static run) and then cut to config.frames, so that a short
     # version is the start of the full sequence, byte for byte.
-    s = _speed_profile(lane, config.route, rate, np.random.default_rng([config.seed, 2]))
+    waits = junction_waits(town, config.route, lane, config.junction) if config.scenario == "junction" else []
+    s = _speed_profile(
+        lane,
+        config.route,
+        rate,
+        np.random.default_rng([config.seed, 2]),
+        [(stop, config.junction.wait_s) for _, stop in waits] if waits else None,
+        (config.junction.creep_m, config.junction.creep_mps) if waits else (0.0, 0.0),
+    )
     poses = ego_poses(
         town, lane, s, config.sensor.mount_height_m, rate, np.random.default_rng([config.seed, 7])
     )
@@ -574,8 +623,12 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         rng = np.random.default_rng([config.seed, 8])
         if config.scenario == "platoon":
             movers.append(platoon(town, lane, s, times, config.platoon, rng, first))
-        else:
+        elif config.scenario == "overtaking":
             movers.append(overtaking(town, lane, s, times, config.overtaking, rng, first))
+        elif config.scenario == "junction":
+            movers.append(junction(town, lane, s, times, waits, config.junction, rng, first))
+        else:
+            movers.append(crowd(town, lane, s, times, config.crowd, rng, first))
     lidar = Lidar(config.sensor, town.static)
     static_poses = None
     if config.static_run:

@@ -258,14 +258,20 @@ def overtaking(
     return Movers(objects, positions, yaws, np.ones((len(s), config.trucks), bool))
 
 
+_JUMP_M = 10.0  # farther than any mover goes between two frames (100 m/s)
+
+
 def _interpolated(g: Movers, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions (S, n, 3), yaws (S, n) and moving flags (S, n) at fractional frame indices (S,), clamped to
-    the frames planned: positions and yaws interpolated linearly between two frames, the flags the nearer
-    frame's."""
+    the frames planned: positions and yaws interpolated linearly between two frames (a mover that jumps
+    more than _JUMP_M between them is at the nearer one), the flags the nearer frame's."""
     at = np.clip(np.asarray(frames, dtype=np.float64), 0.0, len(g.positions) - 1.0)
     i = at.astype(np.int64)
     j = np.minimum(i + 1, len(g.positions) - 1)
     a = (at - i)[:, None]
+    # A mover that reappears elsewhere (an overtaking truck starting its next pass) is not swept across.
+    jumps = np.linalg.norm(g.positions[j] - g.positions[i], axis=-1) > _JUMP_M
+    a = np.where(jumps, np.round(a), a)
     turn = np.mod(g.yaws[j] - g.yaws[i] + np.pi, 2 * np.pi) - np.pi
     positions = (1 - a)[..., None] * g.positions[i] + a[..., None] * g.positions[j]
     return positions, g.yaws[i] + a * turn, g.moving[np.round(at).astype(np.int64)]
@@ -353,3 +359,130 @@ def _joined(parts: list[Mesh]) -> Mesh:
             np.zeros(0, np.float32),
         )
     return Mesh.concat(parts)
+
+
+class JunctionConfig(BaseModel):
+    """The ego car waiting at junctions in a queue while cross traffic passes in front, then creeping off:
+    at up to `junctions` of the route's straight-through junctions it stops behind `queue_gaps_m` (m ahead
+    in its lane: the cars it queues behind, the first at the stop line) for `wait_s` s, while cars cross on
+    the other road in both lanes at `cross_speed_mps` every `headway_s` s; then the queue creeps at
+    `creep_mps` for `creep_m` m and drives off (the queue accelerating away at 1.5 m/s^2)."""
+
+    junctions: int = 2
+    wait_s: float = 15.0
+    queue_gaps_m: tuple[float, ...] = (6.5,)
+    stop_line_m: float = 8.0
+    cross_speed_mps: tuple[float, float] = (7.0, 12.0)
+    headway_s: tuple[float, float] = (1.5, 3.5)
+    creep_m: float = 12.0
+    creep_mps: float = 1.5
+
+
+def _wait_window(s: np.ndarray, times: np.ndarray, stop_m: float) -> tuple[float, float]:
+    """The first and last time (s) at which the ego (arc lengths s (T,) m) stands near arc length stop_m."""
+    near = np.flatnonzero(np.abs(s - stop_m) < 3.0)  # braking at 2.5 m/s^2 stops within a metre or two
+    still = near[np.gradient(s, times)[near] < 0.05]
+    hold = still if len(still) else near
+    return float(times[hold[0]]), float(times[hold[-1]])
+
+
+def junction(
+    town: Town,
+    lane: np.ndarray,
+    s: np.ndarray,
+    times: np.ndarray,
+    waits: list[tuple[int, float]],
+    config: JunctionConfig,
+    rng: np.random.Generator,
+    first_instance: int,
+) -> Movers:
+    """The queues and the cross traffic of the ego's waits: `waits` holds (junction node, the ego's stop arc
+    length m along `lane`) each; s (T,) m the ego's arc lengths at `times` (T,) s."""
+    columns: list[tuple[np.ndarray, np.ndarray]] = []  # per car: positions (T, 3), yaws (T,)
+    length = float(np.linalg.norm(np.diff(lane, axis=0), axis=1).sum())
+    for node, stop in waits:
+        t_stop, t_go = _wait_window(s, times, stop)
+        released = s >= stop + config.creep_m
+        t_release = times[np.argmax(released)] if released.any() else np.inf
+        for gap in config.queue_gaps_m:
+            at = np.where(s < stop, stop + gap, s + gap)
+            at = at + 0.75 * np.clip(times - t_release, 0.0, None) ** 2
+            pos, yaw = _follow(lane, at, town, 0.0)
+            seen = (s > stop - 150.0) & (at < stop + gap + 200.0) & (at <= length)
+            pos[~seen, :2] = _NOWHERE_M
+            columns.append((pos, yaw))
+        heading = np.gradient(lane, axis=0)[int(np.argmin(np.linalg.norm(lane - town.nodes[node], axis=1)))]
+        cross = [
+            b
+            for b in town.neighbours(node)
+            if abs(np.dot(town.nodes[b] - town.nodes[node], heading))
+            < 0.5 * np.linalg.norm(town.nodes[b] - town.nodes[node]) * np.linalg.norm(heading)
+        ]
+        if len(cross) < 2:
+            continue
+        a, b = cross[:2]
+        road = smooth_path(
+            np.concatenate([town.road_between(a, node), town.road_between(node, b)[1:]]), False
+        )
+        arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(road, axis=0), axis=1))]
+        middle = float(arc[np.argmin(np.linalg.norm(road - town.nodes[node], axis=1))])
+        t = t_stop - 5.0
+        while t < t_go - 2.0:
+            forward = rng.integers(2) == 0
+            path = lane_offset(road if forward else road[::-1], 1.75)
+            total = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+            centre = middle if forward else total - middle
+            at = centre + rng.uniform(*config.cross_speed_mps) * (times - t)
+            pos, yaw = _follow(path, at, town, 0.0)
+            pos[(at < 0) | (at > total), :2] = _NOWHERE_M
+            columns.append((pos, yaw))
+            t += rng.uniform(*config.headway_s)
+    objects = _objects("car", rng, len(columns), first_instance)
+    positions = np.stack([c[0] for c in columns], axis=1) if columns else np.zeros((len(s), 0, 3))
+    yaws = np.stack([c[1] for c in columns], axis=1) if columns else np.zeros((len(s), 0))
+    moving = np.gradient(positions, times, axis=0)[..., :2]
+    return Movers(objects, positions, yaws, np.linalg.norm(moving, axis=-1) > 0.1)
+
+
+class CrowdConfig(BaseModel):
+    """A crowded pedestrian street: `per_100m` pedestrians per 100 m of the ego's route walking along it in
+    both directions at `walk_mps` (a share `standing` of them standing), on the road beside the ego's lane
+    and on both sidewalks, from `clearance_m` m beside the ego's path to the sidewalks' far edge."""
+
+    per_100m: float = 40.0
+    walk_mps: tuple[float, float] = (0.8, 1.7)
+    standing: float = 0.25
+    clearance_m: float = 2.5
+
+
+def crowd(
+    town: Town,
+    lane: np.ndarray,
+    s: np.ndarray,
+    times: np.ndarray,
+    config: CrowdConfig,
+    rng: np.random.Generator,
+    first_instance: int,
+) -> Movers:
+    """The crowd along the ego lane (K, 2) m (the ego at arc lengths s (T,) m at `times` (T,) s)."""
+    style = town.style
+    length = float(np.linalg.norm(np.diff(lane, axis=0), axis=1).sum())
+    n = int(round(config.per_100m * length / 100.0))
+    # The ego lane lies lane_offset_m right of the centreline: the street spans these offsets from it.
+    edge = style.road_half_width_m + style.sidewalk_width_m - 0.4
+    left, right = -(edge + 1.75), edge - 1.75
+    side = rng.random(n) < 0.5
+    offsets = np.where(
+        side, rng.uniform(config.clearance_m, right, n), -rng.uniform(config.clearance_m, -left, n)
+    )
+    speed = rng.uniform(*config.walk_mps, n) * rng.choice([-1.0, 1.0], n)
+    speed[rng.random(n) < config.standing] = 0.0
+    start = rng.uniform(0.0, length, n)
+    positions, yaws = np.zeros((len(s), n, 3)), np.zeros((len(s), n))
+    for k in range(n):
+        at = start[k] + speed[k] * times
+        positions[:, k], yaws[:, k] = _follow(lane_offset(lane, offsets[k]), at, town, 0.15)
+        yaws[:, k] += np.pi if speed[k] < 0 else 0.0
+        positions[(at < 0) | (at > length), k, :2] = _NOWHERE_M
+    moving = np.broadcast_to(speed != 0.0, (len(s), n)).copy()
+    return Movers(_objects("person", rng, n, first_instance), positions, yaws, moving)
