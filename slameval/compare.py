@@ -1,14 +1,24 @@
-"""The SLAM comparison table: rows sequence x preprocessor, scores from the runs' metrics.json.
+"""The SLAM comparison table: cells sequence x preprocessor, each over one or several traffic seeds.
 
-Columns: ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m) and rotation (deg), loop
-closures accepted and wrong ones, and the sequence's dynamism (percent of points that are static,
-stationary-dynamic and moving-dynamic), written as Markdown and CSV.
+A trial is one run (slameval.evaluate, reused when finished) of one preprocessor on one sequence; with
+traffic seeds, the trials of a sequence are the same drive through other moving traffic (its SimTown
+variants, slameval.data.simtown.variant_id). Per cell: N, and the mean and sample sd over the trials of
+ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m) and rotation (deg), loop closures, the
+Chamfer distance to the static scene (m²) and the sequence's S% / SD% / MD%; wrong closures are summed.
+Every preprocessor is compared with Pure-Dynamic on the same seeds (slameval.paired_stats): ATE ratio and
+difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio interval.
+
+Outputs (each written atomically): OUT/compare.md (the table and a note with N, the method and the verdict
+rule), OUT/compare.csv (one row per cell, full precision, the method in a column), OUT/compare-runs.csv
+(one row per trial), OUT/SEQ/compare-ate.png (ATE per preprocessor over the seeds: box and dots) and
+OUT/RUNSEQ/compare.png (the trajectories of each trial sequence over its ground truth).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -17,18 +27,25 @@ from rich.console import Console
 from dslr.atomic_files import atomic_file
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
+from slameval.data.kitti import normalize_sequence_id
+from slameval.data.simtown import split_variant, variant_id
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, RunMetrics, evaluate
 from slameval.output_folder import require_writable_folder
-from slameval.plots import compare_figure
-from slameval.preprocess import PreprocessConfig, make_preprocessor
+from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
+from slameval.plots import compare_figure, spread_figure
+from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_label
 from slameval.trajectory_files import read_tum_trajectory
+
+REFERENCE = "pure-dynamic"  # every preprocessor is compared with this one
+REFERENCE_VERDICT = "reference"
 
 
 class CompareRow(BaseModel):
-    """One row of the table: one sequence through one preprocessor (None where there is no ground truth)."""
+    """One trial: one sequence through one preprocessor (None where there is no ground truth)."""
 
-    sequence: str
+    sequence: str = Field(description="the trial's sequence id (a traffic variant: 05-t3)")
+    traffic_seed: int | None = Field(description="the trial's traffic seed; None: compare without seeds")
     preprocessor: str = Field(description="run name: preprocessor and options")
     frames: int
     ate_m: float | None
@@ -44,32 +61,102 @@ class CompareRow(BaseModel):
     moving_dynamic_pct: float | None
 
 
-COLUMNS = tuple(CompareRow.model_fields)
-HEADERS = {
-    "sequence": "seq",
-    "preprocessor": "preprocessor",
-    "frames": "frames",
-    "ate_m": "ATE (m)",
-    "odometry_ate_m": "ATE odom. (m)",
-    "drift_m": "drift (m)",
-    "rpe_trans_m": "RPE trans (m)",
-    "rpe_rot_deg": "RPE rot (deg)",
-    "loop_closures": "closures",
-    "wrong_closures": "wrong",
-    "chamfer_m2": "CD to static (m²)",
-    "static_pct": "S%",
-    "stationary_dynamic_pct": "SD%",
-    "moving_dynamic_pct": "MD%",
+ROW_COLUMNS = tuple(CompareRow.model_fields)
+# Averaged over a cell's trials (mean and sd), in table order, with their Markdown headers and digits.
+AVERAGED = {
+    "ate_m": ("ATE (m)", 3),
+    "odometry_ate_m": ("ATE odom. (m)", 3),
+    "drift_m": ("drift (m)", 3),
+    "rpe_trans_m": ("RPE trans (m)", 4),
+    "rpe_rot_deg": ("RPE rot (deg)", 4),
+    "loop_closures": ("closures", 1),
+    "chamfer_m2": ("CD to static (m²)", 3),
+    "static_pct": ("S%", 1),
+    "stationary_dynamic_pct": ("SD%", 1),
+    "moving_dynamic_pct": ("MD%", 1),
 }
-DIGITS = {"chamfer_m2": 3, "ate_m": 3, "odometry_ate_m": 3, "drift_m": 3, "rpe_trans_m": 4, "rpe_rot_deg": 4}
+_WRONG_AFTER = list(AVERAGED).index("loop_closures") + 1  # the Markdown table's wrong-closures column
+_REFERENCE_LABEL = preprocessor_label(PreprocessConfig(name=REFERENCE))
+COMPARISON_COLUMNS = (
+    "ate_ratio",
+    "ate_ratio_ci_low",
+    "ate_ratio_ci_high",
+    "ate_diff_m",
+    "ate_diff_ci_low_m",
+    "ate_diff_ci_high_m",
+    "wilcoxon_p",
+)
+CELL_COLUMNS = (
+    "sequence",
+    "preprocessor",
+    "label",
+    "n",
+    "traffic_seeds",
+    "frames",
+    *(c for field in AVERAGED for c in (field, f"{field}_sd")),
+    "wrong_closures",
+    *COMPARISON_COLUMNS,
+    "verdict",
+    "method",
+)
 
 
-def compare_row(metrics: RunMetrics, dynamism: Dynamism | None) -> CompareRow:
-    """The table row of one run."""
+class CompareCell(BaseModel):
+    """One cell of the table: one sequence through one preprocessor over its trials."""
+
+    sequence: str = Field(description="the sequence as asked for (the traffic variants' seed-0 id)")
+    preprocessor: str = Field(description="run name: preprocessor and options")
+    label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
+    traffic_seeds: list[int] | None = Field(description="the trials' traffic seeds; None: one run, no seeds")
+    frames: int
+    values: dict[str, Spread | None] = Field(description="AVERAGED field -> spread over trials (None: none)")
+    wrong_closures: int | None = Field(description="wrong closures summed over the trials")
+    versus_reference: PairedComparison | None = Field(
+        description=f"ATE against {REFERENCE} on the same seeds; None for the reference and without scores"
+    )
+    verdict: str
+
+    @property
+    def n(self) -> int:
+        """The number of trials."""
+        return 1 if self.traffic_seeds is None else len(self.traffic_seeds)
+
+    def csv_row(self, method: str) -> dict[str, Any]:
+        """The cell as a flat CSV row (CELL_COLUMNS)."""
+        row: dict[str, Any] = {
+            "sequence": self.sequence,
+            "preprocessor": self.preprocessor,
+            "label": self.label,
+            "n": self.n,
+            "traffic_seeds": None if self.traffic_seeds is None else " ".join(map(str, self.traffic_seeds)),
+            "frames": self.frames,
+            "wrong_closures": self.wrong_closures,
+            "verdict": self.verdict,
+            "method": method,
+        }
+        for field, value in self.values.items():
+            row[field] = None if value is None else value.mean
+            row[f"{field}_sd"] = None if value is None else value.sd
+        paired = self.versus_reference
+        ratio_ci = (None, None) if paired is None or paired.ratio_ci is None else paired.ratio_ci
+        diff_ci = (None, None) if paired is None or paired.difference_ci is None else paired.difference_ci
+        comparison = (
+            None if paired is None else paired.ratio,
+            *ratio_ci,
+            None if paired is None else paired.difference,
+            *diff_ci,
+            None if paired is None else paired.wilcoxon_p,
+        )
+        return row | dict(zip(COMPARISON_COLUMNS, comparison, strict=True))
+
+
+def compare_row(metrics: RunMetrics, dynamism: Dynamism | None, traffic_seed: int | None) -> CompareRow:
+    """The trial row of one run."""
     slam, odometry = metrics.slam, metrics.odometry
     shares = dynamism.model_dump() if dynamism is not None else dict.fromkeys(Dynamism.model_fields)
     return CompareRow(
         sequence=metrics.sequence,
+        traffic_seed=traffic_seed,
         preprocessor=metrics.run,
         frames=metrics.frames,
         ate_m=None if slam is None else slam.ate_m,
@@ -84,40 +171,144 @@ def compare_row(metrics: RunMetrics, dynamism: Dynamism | None) -> CompareRow:
     )
 
 
-def _cell(field: str, value: object) -> str:
+def trial_sequences(seq: str, seeds: Sequence[int] | None) -> list[tuple[int | None, str]]:
+    """(traffic seed, sequence id) of each trial of `seq`: `seq` itself without seeds; else seq's drive,
+    scenario and density through the traffic of each seed (a seed in `seq` itself is replaced)."""
+    if seeds is None:
+        return [(None, seq)]
+    base, density, _, scenario = split_variant(seq)
+    return [(k, variant_id(base, density, k, scenario)) for k in seeds]
+
+
+def table_sequence(seq: str, seeds: Sequence[int] | None) -> str:
+    """The id a sequence's cells carry: `seq`, or with seeds the seed-0 id of its traffic variants."""
+    if seeds is None:
+        return normalize_sequence_id(seq)
+    base, density, _, scenario = split_variant(seq)
+    return normalize_sequence_id(variant_id(base, density, 0, scenario))
+
+
+def _values_spread(values: Sequence[float | None]) -> Spread | None:
+    return None if any(v is None for v in values) else spread([float(v) for v in values])  # type: ignore[arg-type]
+
+
+def summarise(
+    sequence: str,
+    seeds: Sequence[int] | None,
+    trials: Sequence[CompareRow],
+    label: str,
+    reference: Sequence[CompareRow] | None,
+) -> CompareCell:
+    """A cell from its trials (in seed order) and the reference's trials on the same seeds (None: this is
+    the reference)."""
+    wrong = [t.wrong_closures for t in trials]
+    ate = [t.ate_m for t in trials]
+    paired = None
+    if reference is not None:
+        reference_ate = [r.ate_m for r in reference]
+        if None not in ate and None not in reference_ate:
+            paired = paired_comparison(ate, reference_ate)  # type: ignore[arg-type]
+    if reference is None:
+        decided = REFERENCE_VERDICT
+    elif paired is None:
+        decided = "no decision (no ground truth)"
+    else:
+        decided = paired.verdict
+    return CompareCell(
+        sequence=sequence,
+        preprocessor=trials[0].preprocessor,
+        label=label,
+        traffic_seeds=None if seeds is None else list(seeds),
+        frames=trials[0].frames,
+        values={field: _values_spread([getattr(t, field) for t in trials]) for field in AVERAGED},
+        wrong_closures=None if None in wrong else sum(wrong),  # type: ignore[arg-type]
+        versus_reference=paired,
+        verdict=decided,
+    )
+
+
+def _mean_sd(value: Spread | None, digits: int) -> str:
     if value is None:
         return "-"
-    if isinstance(value, float):
-        return f"{value:.{DIGITS.get(field, 1)}f}"
-    return str(value)
+    if value.sd is None:
+        return f"{value.mean:.{digits}f}"
+    return f"{value.mean:.{digits}f} ± {value.sd:.{digits}f}"
 
 
-def markdown_table(rows: Sequence[CompareRow]) -> str:
-    """The rows as a GitHub-flavoured Markdown table (numbers right-aligned, '-' for no value)."""
-    lines = [
-        "| " + " | ".join(HEADERS[c] for c in COLUMNS) + " |",
-        "|" + "|".join(":---" if c in ("sequence", "preprocessor") else "---:" for c in COLUMNS) + "|",
+def _interval(estimate: float, interval: tuple[float, float] | None, fmt: str) -> str:
+    text = format(estimate, fmt)
+    return text if interval is None else f"{text} [{format(interval[0], fmt)}, {format(interval[1], fmt)}]"
+
+
+def table_note(cells: Sequence[CompareCell]) -> str:
+    """What the table's numbers are: N and the seeds, mean ± sd, the comparison method and verdict rule."""
+    seeds = sorted({tuple(c.traffic_seeds) for c in cells if c.traffic_seeds is not None})
+    if seeds:
+        trials = "; ".join(f"N = {len(s)} traffic seeds ({' '.join(map(str, s))})" for s in seeds)
+        spread_text = "cells: mean ± sample sd over the seeds; closures: mean, wrong: total"
+    else:
+        trials = "N = 1: one run per cell (no traffic seeds, so no interval; give --traffic-seeds or --seeds)"
+        spread_text = "cells: the run's values"
+    return f"{trials}; {spread_text}. Against {_REFERENCE_LABEL}: {method_text()}."
+
+
+def markdown_table(cells: Sequence[CompareCell]) -> str:
+    """The cells as a GitHub-flavoured Markdown table (numbers right-aligned, '-' for no value) and the
+    note below it (table_note)."""
+    averaged = [h for h, _ in AVERAGED.values()]
+    headers = ["seq", "preprocessor", "N", *averaged[:_WRONG_AFTER], "wrong", *averaged[_WRONG_AFTER:]]
+    headers += [
+        f"ATE ratio vs {_REFERENCE_LABEL} [95% CI]",
+        "ATE diff. (m) [95% CI]",
+        "Wilcoxon p",
+        "verdict",
     ]
-    for row in rows:
-        values = row.model_dump()
-        lines.append("| " + " | ".join(_cell(c, values[c]) for c in COLUMNS) + " |")
-    return "\n".join(lines) + "\n"
+    left = {0, 1, len(headers) - 1}  # seq, preprocessor, verdict
+    aligns = [":---" if i in left else "---:" for i in range(len(headers))]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(aligns) + "|"]
+    for cell in cells:
+        paired = cell.versus_reference
+        values = [_mean_sd(cell.values[field], digits) for field, (_, digits) in AVERAGED.items()]
+        compared = ["-", "-", "-"]
+        if paired is not None:
+            compared = [
+                _interval(paired.ratio, paired.ratio_ci, ".3f"),
+                _interval(paired.difference, paired.difference_ci, "+.3f"),
+                f"{paired.wilcoxon_p:.3g}",
+            ]
+        wrong = "-" if cell.wrong_closures is None else str(cell.wrong_closures)
+        row = [cell.sequence, cell.label, str(cell.n), *values[:_WRONG_AFTER], wrong, *values[_WRONG_AFTER:]]
+        row += [*compared, cell.verdict]
+        lines.append("| " + " | ".join(row) + " |")
+    return "\n".join(lines) + "\n\n" + table_note(cells) + "\n"
 
 
-def write_comparison(markdown_path: Path, csv_path: Path, rows: Sequence[CompareRow]) -> None:
-    """Write the table as Markdown and as CSV (full precision, empty cells for no value), each atomically."""
+def write_comparison(
+    markdown_path: Path,
+    csv_path: Path,
+    runs_csv_path: Path,
+    cells: Sequence[CompareCell],
+    rows: Sequence[CompareRow],
+) -> None:
+    """Write the table as Markdown, the cells and the trials as CSV (full precision, empty cells for no
+    value), each atomically."""
     with atomic_file(markdown_path) as tmp:
-        tmp.write_text(markdown_table(rows))
+        tmp.write_text(markdown_table(cells))
+    method = method_text()
     with atomic_file(csv_path) as tmp:
-        rundir.write_csv(tmp, rows, COLUMNS)
+        rundir.write_csv(tmp, [cell.csv_row(method) for cell in cells], CELL_COLUMNS)
+    with atomic_file(runs_csv_path) as tmp:
+        rundir.write_csv(tmp, rows, ROW_COLUMNS)
 
 
 class Comparison(BaseModel):
-    """What `compare` produced: the rows and where the table and the per-sequence figures went."""
+    """What `compare` produced: the cells and trials and where the tables and figures went."""
 
-    rows: list[CompareRow]
+    cells: list[CompareCell]
+    rows: list[CompareRow] = Field(description="every trial")
     markdown: Path
     csv: Path
+    runs_csv: Path
     figures: list[Path]
     skipped: list[str] = Field(description="'SEQ PREPROCESSOR: why' for runs left out of `all`")
 
@@ -126,43 +317,99 @@ def _trajectory(path: Path) -> np.ndarray | None:
     return read_tum_trajectory(path)[0] if path.is_file() else None
 
 
+def with_reference(preprocessors: Sequence[PreprocessConfig]) -> list[PreprocessConfig]:
+    """The preprocessors with the reference (REFERENCE) first; added when missing."""
+    reference = [p for p in preprocessors if p.name == REFERENCE][:1]
+    if not reference:
+        reference = [PreprocessConfig(name=REFERENCE)]
+    return [*reference, *(p for p in preprocessors if p.name != REFERENCE)]
+
+
+def _spread_note(cell: CompareCell) -> str:
+    paired = cell.versus_reference
+    if paired is None:
+        return cell.verdict
+    return f"{_interval(paired.ratio, paired.ratio_ci, '.2f')} × ref., {cell.verdict}"
+
+
 def compare_runs(
     seqs: Sequence[str],
     preprocessors: Sequence[PreprocessConfig],
     base: RunConfig,
     console: Console | None = None,
     skip_unlabelled: bool = False,
+    seeds: Sequence[int] | None = None,
 ) -> Comparison:
-    """Run (or reuse) every sequence x preprocessor, then write OUT/compare.md, OUT/compare.csv and one
-    overlay figure per sequence, OUT/SEQ/compare.png.
+    """Run (or reuse) every sequence x traffic seed x preprocessor, then write the tables and figures (see
+    the module docstring).
 
-    `base` gives everything but the sequence and the preprocessor config. With `skip_unlabelled`,
-    preprocessors that need labels are left out (and listed in `skipped`) for sequences without labels
-    instead of failing.
+    `base` gives everything but the sequence and the preprocessor config. `seeds`: the traffic seeds of
+    every sequence's trials (None: one run of each sequence as given). The reference, Pure-Dynamic, is run
+    too when `preprocessors` lacks it (first row of each sequence). With `skip_unlabelled`, preprocessors
+    that need labels are left out (and listed in `skipped`) for sequences without labels instead of failing.
     """
+    cells: list[CompareCell] = []
     rows: list[CompareRow] = []
     figures: list[Path] = []
     skipped: list[str] = []
     require_writable_folder(base.out, "--out")
-    sequences = [open_sequence(seq, base.data) for seq in seqs]  # every input checked before the work
-    for seq, sequence in zip(seqs, sequences, strict=True):
-        shares = sequence_dynamism(sequence)
-        trajectories: dict[str, np.ndarray] = {}
-        gt = None
-        for preprocess in preprocessors:
-            config = base.model_copy(update={"seq": seq, "preprocess": preprocess})
-            needs_labels = make_preprocessor(preprocess).needs_labels
-            if skip_unlabelled and needs_labels and not sequence.has_labels:
-                skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
-                continue
-            outcome = evaluate(config, console)
-            rows.append(compare_row(outcome.metrics, shares))
-            trajectories[outcome.metrics.run] = read_tum_trajectory(outcome.path / "poses_tum.txt")[0]
-            gt = _trajectory(outcome.path / "gt_tum.txt")
-        if trajectories:
-            figure = rundir.run_dir_path(base.out, sequence.seq, "compare.png")
-            compare_figure(figure, f"sequence {sequence.seq}: SLAM per preprocessor", trajectories, gt)
-            figures.append(figure)
-    markdown, csv = Path(base.out) / "compare.md", Path(base.out) / "compare.csv"
-    write_comparison(markdown, csv, rows)
-    return Comparison(rows=rows, markdown=markdown, csv=csv, figures=figures, skipped=skipped)
+    preprocessors = with_reference(preprocessors)
+    trials_of = {seq: trial_sequences(seq, seeds) for seq in seqs}
+    # every input checked before the work
+    opened = {sid: open_sequence(sid, base.data) for trials in trials_of.values() for _, sid in trials}
+    for seq, trials in trials_of.items():
+        by_run: dict[str, list[CompareRow]] = {}
+        labels: dict[str, str] = {}
+        for seed, sid in trials:
+            sequence = opened[sid]
+            shares = sequence_dynamism(sequence)
+            trajectories: dict[str, np.ndarray] = {}
+            gt = None
+            for preprocess in preprocessors:
+                config = base.model_copy(update={"seq": sid, "preprocess": preprocess})
+                if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
+                    skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
+                    continue
+                outcome = evaluate(config, console)
+                row = compare_row(outcome.metrics, shares, seed)
+                rows.append(row)
+                by_run.setdefault(row.preprocessor, []).append(row)
+                label = labels[row.preprocessor] = preprocessor_label(preprocess)
+                trajectories[label] = read_tum_trajectory(outcome.path / "poses_tum.txt")[0]
+                gt = _trajectory(outcome.path / "gt_tum.txt")
+            if trajectories:
+                figure = rundir.run_dir_path(base.out, sequence.seq, "compare.png")
+                compare_figure(figure, f"sequence {sequence.seq}: SLAM per preprocessor", trajectories, gt)
+                figures.append(figure)
+        table_seq = table_sequence(seq, seeds)
+        reference = next(iter(by_run.values()))  # the reference runs first
+        seq_cells = [
+            summarise(table_seq, seeds, runs, labels[name], None if runs is reference else reference)
+            for name, runs in by_run.items()
+        ]
+        cells += seq_cells
+        if any(r.ate_m is None for r in rows):  # no ground truth: nothing to draw
+            continue
+        figure = rundir.run_dir_path(base.out, table_seq, "compare-ate.png")
+        n = seq_cells[0].n
+        spread_figure(
+            figure,
+            f"sequence {table_seq}: SLAM ATE per preprocessor over {n} traffic seed{'s' * (n > 1)} "
+            f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
+            {cell.label: [r.ate_m for r in by_run[cell.preprocessor]] for cell in seq_cells},
+            {cell.label: _spread_note(cell) for cell in seq_cells},
+            ylabel="ATE after SE(3) alignment (m)",
+        )
+        figures.append(figure)
+    out = Path(base.out)
+    markdown, csv, runs_csv = out / "compare.md", out / "compare.csv", out / "compare-runs.csv"
+    write_comparison(markdown, csv, runs_csv, cells, rows)
+    return Comparison(
+        cells=cells,
+        rows=rows,
+        markdown=markdown,
+        csv=csv,
+        runs_csv=runs_csv,
+        figures=figures,
+        skipped=skipped,
+    )

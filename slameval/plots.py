@@ -94,6 +94,35 @@ def compare_figure(
     _save(fig, path)
 
 
+def spread_figure(
+    path: Path,
+    title: str,
+    groups: Mapping[str, Sequence[float]],
+    notes: Mapping[str, str],
+    ylabel: str,
+) -> None:
+    """One box per group (name -> its trials' values, e.g. a preprocessor's ATE in m over traffic seeds):
+    quartiles, median, whiskers to the farthest value within 1.5 IQR, and every trial as a dot. `notes`
+    (name -> text) go under the group's name on the x axis; a dashed line marks the first group's mean
+    (the reference)."""
+    names = list(groups)
+    fig = Figure(figsize=(max(6.0, 1.9 * len(names)), 5.5))
+    ax = fig.add_subplot()
+    data = [np.asarray(groups[name], dtype=np.float64) for name in names]
+    ax.boxplot(data, positions=range(len(names)), widths=0.5, showfliers=False)
+    for i, values in enumerate(data):
+        offsets = np.linspace(-0.12, 0.12, len(values)) if len(values) > 1 else np.zeros(1)
+        ax.plot(i + offsets, values, "o", color=COLORS[i % len(COLORS)], alpha=0.8, ms=5)
+    ax.axhline(float(data[0].mean()), color="gray", ls="--", lw=1.0, label=f"{names[0]} mean")
+    ax.set_xticks(range(len(names)), [f"{name}\n{notes.get(name, '')}" for name in names], fontsize="small")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize="medium", wrap=True)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def sweep_figure(
     path: Path,
     title: str,

@@ -65,6 +65,7 @@ class Preprocessor:
     """Base of all preprocessors: `name`, `needs_labels`, `settings()` and `__call__(scan) -> scan`."""
 
     name: ClassVar[str]
+    title: ClassVar[str] = ""  # as the paper names it, for tables and figures ("": the name)
     needs_labels: ClassVar[bool] = False
     # A corruption degrades scans on purpose (the sweeps); `preprocessor_names()` and `all` leave it out.
     corruption: ClassVar[bool] = False
@@ -99,6 +100,18 @@ def preprocessor_names(include_corruptions: bool = False) -> list[str]:
     return [name for name, cls in _REGISTRY.items() if include_corruptions or not cls.corruption]
 
 
+def preprocessor_label(config: PreprocessConfig) -> str:
+    """The preprocessor of `config` as the paper names it, with its segmentation source where it segments:
+    'Pure-Dynamic', 'DSLR-Seg (GT-Seg)', 'Detect & Delete (Model-Seg)'; an unknown name as it is."""
+    cls = _REGISTRY.get(config.name)
+    if cls is None:
+        return config.name
+    title = cls.title or cls.name
+    if issubclass(cls, Segmenting):
+        return f"{title} ({'GT' if config.seg == 'gt' else 'Model'}-Seg)"
+    return title
+
+
 def make_preprocessor(config: PreprocessConfig) -> Preprocessor:
     """Build the preprocessor `config.name`; InputError for an unknown name or an unavailable option."""
     cls = _REGISTRY.get(config.name)
@@ -114,6 +127,7 @@ class PureDynamic(Preprocessor):
     """The baseline: the raw scan, dynamic objects and all."""
 
     name = "pure-dynamic"
+    title = "Pure-Dynamic"
 
     def __call__(self, scan: Scan) -> Scan:
         return scan
@@ -203,6 +217,7 @@ class DetectDelete(Segmenting):
     """Detect & Delete: drop every point the segmentation marks dynamic (the paper's second baseline)."""
 
     name = "detect-delete"
+    title = "Detect & Delete"
 
     def __call__(self, scan: Scan) -> Scan:
         return scan.select(~self.dynamic(scan))
@@ -214,6 +229,7 @@ class Dslr(Preprocessor):
     the window keep their input points. Needs no segmentation."""
 
     name = "dslr"
+    title = "DSLR"
 
     def __init__(self, config: PreprocessConfig) -> None:
         super().__init__(config)
@@ -248,6 +264,7 @@ class DslrSeg(Segmenting):
     """
 
     name = "dslr-seg"
+    title = "DSLR-Seg"
 
     def __init__(self, config: PreprocessConfig) -> None:
         super().__init__(config)

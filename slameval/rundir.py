@@ -24,7 +24,7 @@ import csv
 import functools
 import json
 import subprocess
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -153,11 +153,12 @@ def write_config(path: Path, run_config: dict[str, Any]) -> None:
     write_json(path / CONFIG_FILE, {"run": run_config, "versions": versions})
 
 
-def write_csv(path: Path, rows: Sequence[BaseModel], columns: Sequence[str]) -> None:
-    """A CSV file with a header of `columns` and one line per pydantic row (None as an empty cell)."""
+def write_csv(path: Path, rows: Sequence[BaseModel | Mapping[str, Any]], columns: Sequence[str]) -> None:
+    """A CSV file with a header of `columns` and one line per row, a pydantic model or a mapping (None as an
+    empty cell)."""
     with open(path, "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(columns)
         for row in rows:
-            values = row.model_dump()
+            values = row.model_dump() if isinstance(row, BaseModel) else row
             writer.writerow(["" if values[c] is None else values[c] for c in columns])

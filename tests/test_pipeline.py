@@ -157,11 +157,14 @@ def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys)
     table = (out / "compare.md").read_text()
     assert table == stdout
     lines = table.splitlines()
-    assert len(lines) == 4 and "pure-dynamic-odometry-first4" in lines[2]
-    assert "detect-delete-gt-movable-odometry-first4" in lines[3]
-    csv_lines = (out / "compare.csv").read_text().splitlines()
-    assert csv_lines[0].startswith("sequence,preprocessor,frames,ate_m")
-    assert len(csv_lines) == 3
+    assert len(lines) == 6 and "| Pure-Dynamic | 1 |" in lines[2] and lines[2].endswith("| reference |")
+    assert "| Detect & Delete (GT-Seg) | 1 |" in lines[3] and lines[3].endswith("| no decision (1 trial) |")
+    assert lines[5].startswith("N = 1: one run per cell")
+    assert (out / "compare.csv").read_text().count("\n") == 3
+    csv_lines = (out / "compare-runs.csv").read_text().splitlines()
+    assert csv_lines[0].startswith("sequence,traffic_seed,preprocessor,frames,ate_m")
+    assert len(csv_lines) == 3 and "pure-dynamic-odometry-first4" in csv_lines[1]
+    assert "detect-delete-gt-movable-odometry-first4" in csv_lines[2]
     # The made-up labels put a few percent of the points on a parked and a moving "car".
     row = dict(zip(csv_lines[0].split(","), csv_lines[1].split(","), strict=True))
     s, sd, md = (float(row[k]) for k in ("static_pct", "stationary_dynamic_pct", "moving_dynamic_pct"))

@@ -19,9 +19,12 @@ from slameval.cli.options import (
     NoLoopClosureOption,
     OnRaysOption,
     OutOption,
+    SeedsOption,
     SegWeightsOption,
     SensorOption,
+    TrafficSeedsOption,
     WeightsOption,
+    chosen_seeds,
 )
 from slameval.cli.run import build_run_config
 from slameval.compare import compare_runs, markdown_table
@@ -64,14 +67,24 @@ def compare(
     no_loop_closure: NoLoopClosureOption = False,
     force: ForceOption = False,
     frames: FramesOption = None,
+    traffic_seeds: TrafficSeedsOption = None,
+    seeds: SeedsOption = None,
 ) -> None:
-    """Run every sequence through every preprocessor (reusing finished runs) and print the SLAM table.
+    """Run every sequence (x traffic seed) through every preprocessor (reusing finished runs) and print the
+    SLAM table.
 
-    Rows sequence x preprocessor; columns ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m)
-    and rotation (deg), loop closures accepted and wrong (> 1 m off the ground truth), and the sequence's
-    dynamism S% / SD% / MD%. Writes OUT/compare.md, OUT/compare.csv and OUT/SEQ/compare.png. A rerun after an
-    interruption resumes; --force recomputes. Bad input exits with code 2.
+    Rows sequence x preprocessor; columns N (trials), ATE (m), ATE of odometry alone (m), drift (m), RPE
+    translation (m) and rotation (deg), loop closures accepted, the Chamfer distance to the static scene
+    (m²), the sequence's dynamism S% / SD% / MD% (each the mean ± sd over the traffic seeds), wrong closures
+    (> 1 m off the ground truth, total), and the comparison with pure-dynamic (always run, the reference) on
+    the same seeds: the ATE ratio (geometric mean) and difference with 95% percentile-bootstrap intervals, the
+    Wilcoxon signed-rank p, and the verdict: better / worse when the whole ratio interval lies below / above
+    1, else no decision (always with fewer than 4 seeds; without seeds "no decision (1 trial)"). Writes
+    OUT/compare.md, OUT/compare.csv (one row per cell), OUT/compare-runs.csv (one row per run),
+    OUT/SEQ/compare-ate.png (ATE spread per preprocessor) and OUT/RUNSEQ/compare.png (trajectories). A rerun
+    after an interruption resumes; --force recomputes. Bad input exits with code 2.
     """
+    trial_seeds = chosen_seeds(traffic_seeds, seeds)
     use_all = ALL in preproc
     if use_all and len(preproc) > 1:
         raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(preproc)})")
@@ -92,10 +105,12 @@ def compare(
     base = build_run_config(seq[0], preprocess, data, out, no_loop_closure, force, frames)
     stderr = Console(stderr=True)
     seqs = list(dict.fromkeys(seq))
-    comparison = compare_runs(seqs, variants, base, console=stderr, skip_unlabelled=use_all)
+    comparison = compare_runs(
+        seqs, variants, base, console=stderr, skip_unlabelled=use_all, seeds=trial_seeds
+    )
     for note in comparison.skipped:
         stderr.print(f"skipped {note}")
-    print(markdown_table(comparison.rows), end="")
-    stderr.print(f"table: {comparison.markdown}, {comparison.csv}")
+    print(markdown_table(comparison.cells), end="")
+    stderr.print(f"table: {comparison.markdown}, {comparison.csv}, {comparison.runs_csv}")
     for figure in comparison.figures:
         stderr.print(f"figure: {figure}")

@@ -9,6 +9,7 @@ import click
 import typer
 from typer.core import TyperCommand
 
+from slameval.errors import InputError
 from slameval.preprocess import Composition, DynamicClasses, SegSource, Sensor
 
 DataOption = Annotated[
@@ -128,6 +129,39 @@ FramesOption = Annotated[
 ]
 
 
+TrafficSeedsOption = Annotated[
+    list[int] | None,
+    typer.Option(
+        "--traffic-seeds",
+        min=0,
+        help="Traffic seeds, several space-separated: --traffic-seeds 0 1 2 3 4. Each sequence is run once "
+        "per seed K on its SimTown variant <id>[-<scenario>][-<density>]-t<K> (the same drive through other "
+        "moving traffic; 0 is the sequence itself), generated on first use. Excludes --seeds.",
+        show_default=False,
+    ),
+]
+
+SeedsOption = Annotated[
+    int | None,
+    typer.Option(
+        "--seeds",
+        min=1,
+        help="N: the traffic seeds 0 .. N-1 (as --traffic-seeds 0 1 ... N-1). Excludes --traffic-seeds.",
+        show_default=False,
+    ),
+]
+
+
+def chosen_seeds(traffic_seeds: list[int] | None, seeds: int | None) -> list[int] | None:
+    """The traffic seeds of --traffic-seeds or --seeds N (0 .. N-1), in the order given, each once; None when
+    neither is given. InputError when both are."""
+    if traffic_seeds and seeds is not None:
+        raise InputError("--traffic-seeds and --seeds exclude each other; give one")
+    if seeds is not None:
+        return list(range(seeds))
+    return list(dict.fromkeys(traffic_seeds)) if traffic_seeds else None
+
+
 def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
     """Rewrite `--opt a b c` as `--opt a --opt b --opt c` for the option names in `names`.
 
@@ -151,8 +185,8 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 
 class MultiValueCommand(TyperCommand):
-    """A command whose --seq, --preproc, --seg, --scenario, --traffic and --traffic-seed options take several
-    space-separated values."""
+    """A command whose --seq, --preproc, --seg, --scenario, --traffic, --traffic-seed and --traffic-seeds
+    options take several space-separated values."""
 
     multi_value_options: tuple[str, ...] = (
         "--seq",
@@ -161,6 +195,7 @@ class MultiValueCommand(TyperCommand):
         "--scenario",
         "--traffic",
         "--traffic-seed",
+        "--traffic-seeds",
     )
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
