@@ -28,7 +28,7 @@ from dslr.atomic_files import atomic_file
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.kitti import normalize_sequence_id
-from slameval.data.simtown import split_variant, variant_id
+from slameval.data.simtown import traffic_variant
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, RunMetrics, evaluate
 from slameval.output_folder import require_writable_folder
@@ -176,16 +176,12 @@ def trial_sequences(seq: str, seeds: Sequence[int] | None) -> list[tuple[int | N
     scenario and density through the traffic of each seed (a seed in `seq` itself is replaced)."""
     if seeds is None:
         return [(None, seq)]
-    base, density, _, scenario = split_variant(seq)
-    return [(k, variant_id(base, density, k, scenario)) for k in seeds]
+    return [(k, traffic_variant(seq, k)) for k in seeds]
 
 
 def table_sequence(seq: str, seeds: Sequence[int] | None) -> str:
     """The id a sequence's cells carry: `seq`, or with seeds the seed-0 id of its traffic variants."""
-    if seeds is None:
-        return normalize_sequence_id(seq)
-    base, density, _, scenario = split_variant(seq)
-    return normalize_sequence_id(variant_id(base, density, 0, scenario))
+    return normalize_sequence_id(seq if seeds is None else traffic_variant(seq, 0))
 
 
 def _values_spread(values: Sequence[float | None]) -> Spread | None:

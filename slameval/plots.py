@@ -134,8 +134,10 @@ def sweep_figure(
     crossing_label: str | None = None,
     marks: Mapping[str, float] | None = None,
     reverse_x: bool = False,
+    ate_sd: Sequence[float] | None = None,
 ) -> None:
-    """A corruption sweep: ATE (m) against the corruption measure `x` (one point per sweep level).
+    """A corruption sweep: ATE (m) against the corruption measure `x` (one point per sweep level); with
+    `ate_sd` (m, per level) the ATE is a mean over trials, drawn with +- sd error bars.
 
     Draws the horizontal threshold line (k x the clean ATE), the crossing of the curve with it as a red
     vertical line (the SRT in a noise sweep) or a note that the curve never crosses, and one dotted
@@ -144,7 +146,8 @@ def sweep_figure(
     """
     fig = Figure(figsize=(8, 5))
     ax = fig.add_subplot()
-    ax.plot(x, ate, "o-", color="tab:blue", lw=1.5, label="SLAM ATE")
+    label = "SLAM ATE" if ate_sd is None else "SLAM ATE, mean ± sd over the traffic seeds"
+    ax.errorbar(x, ate, yerr=ate_sd, fmt="o-", color="tab:blue", lw=1.5, capsize=3, label=label)
     ax.axhline(threshold_ate, color="gray", ls="--", lw=1.0, label=f"threshold ATE {threshold_ate:.3f} m")
     if crossing is not None:
         ax.axvline(crossing, color="tab:red", lw=1.5, label=crossing_label)

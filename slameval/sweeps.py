@@ -1,7 +1,11 @@
 """Corruption sweeps: how SLAM error grows as scans get worse, and where it crosses a threshold.
 
-Two modes, each a list of levels, each level one ordinary run (slameval.evaluate) with a corruption
-preprocessor (slameval.corruption), so finished points are reused and an interrupted sweep resumes:
+Two modes, each a list of levels, each level one ordinary run (slameval.evaluate) per trial with a corruption
+preprocessor (slameval.corruption), so finished points are reused and an interrupted sweep resumes. A
+trial is one traffic seed K (the sequence's SimTown variant through other moving traffic,
+simtown.traffic_variant) with corruption seed `seed` + K; without traffic seeds, one trial on the sequence
+itself with `seed`. A level's values are the mean and sample sd over its trials; the threshold rule reads
+the means:
 
 - "noise": Gaussian noise of sigma metres on every coordinate of every point. For each level the mean
   Chamfer distance between corrupted and clean scans is measured on a seeded subsample of frames
@@ -13,14 +17,14 @@ preprocessor (slameval.corruption), so finished points are reused and an interru
   threshold is the fraction kept below which ATE first exceeds k x the ATE with every point kept,
   interpolated the same way.
 
-Outputs, written together in one atomic rename: OUT/SEQ/sweep-MODE[-odometry][-firstN]/ with sweep.csv
-(one row per level), sweep.json (config, threshold, rows) and sweep.png (ATE against the corruption measure,
+Outputs, written together in one atomic rename: OUT/SEQ/sweep-MODE[-odometry][-firstN][-seeds-K-...]/ with
+sweep.csv (one row per level: N, means and sds), sweep-trials.csv (one row per trial), sweep.json (config,
+threshold, levels, trials) and sweep.png (mean ATE against the corruption measure, sd as error bars,
 threshold marked).
 """
 
 from __future__ import annotations
 
-import csv
 import ctypes
 import os
 import signal
@@ -43,10 +47,12 @@ from slameval import rundir
 from slameval.data.kitti import KittiSequence, normalize_sequence_id
 from slameval.data.location import data_root
 from slameval.data.scan import Scan
+from slameval.data.simtown import traffic_variant
 from slameval.data.sources import open_sequence
 from slameval.errors import InputError
 from slameval.evaluate import RunConfig, evaluate
 from slameval.output_folder import require_writable_folder
+from slameval.paired_stats import spread
 from slameval.plots import sweep_figure
 from slameval.preprocess import DynamicClasses, PreprocessConfig, make_preprocessor
 from slameval.reconstruction_error import sample_frames
@@ -64,6 +70,7 @@ CORRUPTION: dict[str, str] = {"noise": "gaussian-noise", "static-fraction": "sta
 LEVEL_COLUMN: dict[str, str] = {"noise": "sigma_m", "static-fraction": "static_fraction_kept"}
 
 CSV_FILE = "sweep.csv"
+TRIALS_FILE = "sweep-trials.csv"
 JSON_FILE = "sweep.json"
 PLOT_FILE = "sweep.png"
 
@@ -115,7 +122,12 @@ class SweepConfig(BaseModel):
     k: float = Field(2.0, gt=1.0, description="threshold rule: ATE first exceeds k x the clean ATE")
     chamfer_frames: int = Field(20, ge=1, description="noise mode: frames sampled (seeded) for the Chamfer")
     chamfer_reduction: Reduction = Field("mean", description="Chamfer convention, see dslr.metrics")
-    seed: int = Field(0, description="seed of the corruptions and of the Chamfer frame sample")
+    seed: int = Field(
+        0, description="seed of the corruptions (plus the traffic seed) and of the Chamfer frames"
+    )
+    traffic_seeds: list[int] | None = Field(
+        None, description="traffic seeds of each level's trials; None: one trial on `seq` itself"
+    )
     dynamic_classes: DynamicClasses = Field(
         "movable", description="static-fraction: which labels are dynamic"
     )
@@ -127,9 +139,11 @@ class SweepConfig(BaseModel):
 
 
 class SweepPoint(BaseModel):
-    """One level of a sweep: its corruption measure and the run's scores (SLAM trajectory)."""
+    """One trial of one level of a sweep: its corruption measure and the run's scores (SLAM trajectory)."""
 
     level: float = Field(description="noise sigma (m) or fraction of static points kept")
+    traffic_seed: int | None = Field(description="the trial's traffic seed; None: the sequence itself")
+    corruption_seed: int = Field(description="seed of the trial's corruption")
     chamfer: float | None = Field(description="noise mode: mean Chamfer distance corrupted vs clean (m^2)")
     ate_m: float
     odometry_ate_m: float
@@ -140,6 +154,48 @@ class SweepPoint(BaseModel):
     wrong_closures: int = Field(description="accepted closures more than 1 m off the ground truth")
     run: Path = Field(description="the level's run directory")
     reused: bool = Field(description="the run directory existed and was reused")
+
+
+# SweepPoint scores summarised per level (mean and sample sd over the trials).
+AVERAGED = ("chamfer", "ate_m", "odometry_ate_m", "drift_m", "rpe_trans_m", "rpe_rot_deg", "closures")
+
+
+class SweepLevel(BaseModel):
+    """One level of a sweep over its trials: N, and the mean and sd of each AVERAGED score."""
+
+    level: float = Field(description="noise sigma (m) or fraction of static points kept")
+    n: int = Field(description="number of trials")
+    mean: dict[str, float | None] = Field(description="AVERAGED score -> mean over the trials (None: none)")
+    sd: dict[str, float | None] = Field(description="AVERAGED score -> sample sd (None: one trial or none)")
+    wrong_closures: int = Field(description="accepted closures more than 1 m off the ground truth, summed")
+
+    @property
+    def ate_m(self) -> float:
+        """The mean ATE (m)."""
+        return self.mean["ate_m"]  # type: ignore[return-value]
+
+    @property
+    def chamfer(self) -> float | None:
+        """The mean Chamfer distance (m^2; None outside noise mode)."""
+        return self.mean["chamfer"]
+
+
+def summarise_level(trials: Sequence[SweepPoint]) -> SweepLevel:
+    """A level's trials (all of one level) as their mean and sd."""
+    mean: dict[str, float | None] = {}
+    sd: dict[str, float | None] = {}
+    for field in AVERAGED:
+        values = [getattr(t, field) for t in trials]
+        summary = None if None in values else spread(values)
+        mean[field] = None if summary is None else summary.mean
+        sd[field] = None if summary is None else summary.sd
+    return SweepLevel(
+        level=trials[0].level,
+        n=len(trials),
+        mean=mean,
+        sd=sd,
+        wrong_closures=sum(t.wrong_closures for t in trials),
+    )
 
 
 class Threshold(BaseModel):
@@ -156,10 +212,12 @@ class SweepResult(BaseModel):
     """What a sweep produced."""
 
     config: SweepConfig
-    points: list[SweepPoint]
+    levels: list[SweepLevel]
+    points: list[SweepPoint] = Field(description="every trial, level by level, in seed order")
     threshold: Threshold
     folder: Path
     csv: Path
+    trials_csv: Path
     figure: Path
 
 
@@ -178,16 +236,27 @@ def sweep_levels(config: SweepConfig) -> list[float]:
     return sorted(levels, reverse=config.mode == "static-fraction")
 
 
-def level_run_config(config: SweepConfig, level: float) -> RunConfig:
-    """The run of one sweep level: the mode's corruption preprocessor at `level`."""
+def trial_seeds(config: SweepConfig) -> list[int | None]:
+    """The traffic seeds of each level's trials ([None]: one trial on the sequence itself)."""
+    return [None] if config.traffic_seeds is None else list(config.traffic_seeds)
+
+
+def trial_sequence(config: SweepConfig, traffic_seed: int | None) -> str:
+    """The sequence of one trial: `seq` itself, or its variant through the traffic of `traffic_seed`."""
+    return config.seq if traffic_seed is None else traffic_variant(config.seq, traffic_seed)
+
+
+def level_run_config(config: SweepConfig, level: float, traffic_seed: int | None = None) -> RunConfig:
+    """The run of one trial of a sweep level: the mode's corruption preprocessor at `level`, seeded with
+    `seed` + the traffic seed, on the trial's sequence."""
     preprocess = PreprocessConfig(
         name=CORRUPTION[config.mode],
         dynamic_classes=config.dynamic_classes,
-        corruption_seed=config.seed,
+        corruption_seed=config.seed + (traffic_seed or 0),
         **({"noise_sigma_m": level} if config.mode == "noise" else {"static_keep_fraction": level}),
     )
     return RunConfig(
-        seq=config.seq,
+        seq=trial_sequence(config, traffic_seed),
         data=config.data,
         out=config.out,
         frames=config.frames,
@@ -210,9 +279,10 @@ def mean_corruption_chamfer(
     return float(np.mean(distances))
 
 
-def run_level(config: SweepConfig, level: float) -> SweepPoint:
-    """Run (or reuse) one sweep level and score it; in noise mode also measure its Chamfer distance."""
-    run_config = level_run_config(config, level)
+def run_trial(config: SweepConfig, level: float, traffic_seed: int | None) -> SweepPoint:
+    """Run (or reuse) one trial of a sweep level and score it; in noise mode also measure its Chamfer
+    distance."""
+    run_config = level_run_config(config, level, traffic_seed)
     outcome = evaluate(run_config)
     slam, odometry = outcome.metrics.slam, outcome.metrics.odometry
     if slam is None or odometry is None:
@@ -221,12 +291,14 @@ def run_level(config: SweepConfig, level: float) -> SweepPoint:
     if config.mode == "noise" and level == CLEAN_LEVEL["noise"]:
         chamfer = 0.0  # the clean scans themselves
     elif config.mode == "noise":
-        sequence = KittiSequence(data_root(config.data), config.seq)
+        sequence = KittiSequence(data_root(config.data), run_config.seq)
         frames = sample_frames(outcome.metrics.frames, config.chamfer_frames, config.seed)
         scans = (sequence[i] for i in frames)
         chamfer = mean_corruption_chamfer(scans, run_config.preprocess, config.chamfer_reduction)
     return SweepPoint(
         level=level,
+        traffic_seed=traffic_seed,
+        corruption_seed=run_config.preprocess.corruption_seed,
         chamfer=chamfer,
         ate_m=slam.ate_m,
         odometry_ate_m=odometry.ate_m,
@@ -255,8 +327,9 @@ def first_crossing(x: Sequence[float], y: Sequence[float], threshold: float) -> 
     return None
 
 
-def estimate_threshold(points: Sequence[SweepPoint], mode: SweepMode, k: float) -> Threshold:
-    """The threshold rule on a sweep's points (clean level first, as `sweep_levels` orders them)."""
+def estimate_threshold(points: Sequence[SweepLevel], mode: SweepMode, k: float) -> Threshold:
+    """The threshold rule on a sweep's levels (mean ATEs; clean level first, as `sweep_levels` orders
+    them)."""
     reference = points[0].ate_m
     limit = k * reference
     ate = [p.ate_m for p in points]
@@ -279,35 +352,50 @@ def estimate_threshold(points: Sequence[SweepPoint], mode: SweepMode, k: float) 
 
 
 def sweep_folder(config: SweepConfig) -> Path:
-    """OUT/SEQ/sweep-MODE[-odometry][-firstN]."""
+    """OUT/SEQ/sweep-MODE[-odometry][-firstN][-seeds-K-...]."""
     name = f"sweep-{config.mode}"
     if not config.loop_closure:
         name += "-odometry"
     if config.frames is not None:
         name += f"-first{config.frames}"
+    if config.traffic_seeds is not None:
+        name += "-seeds-" + "-".join(map(str, config.traffic_seeds))
     return rundir.run_dir_path(config.out, normalize_sequence_id(config.seq), name)
 
 
-def _write_csv(path: Path, points: Sequence[SweepPoint], config: SweepConfig) -> None:
-    columns = [
-        "ate_m",
-        "odometry_ate_m",
-        "drift_m",
-        "rpe_trans_m",
-        "rpe_rot_deg",
-        "closures",
-        "wrong_closures",
+SCORES = ("ate_m", "odometry_ate_m", "drift_m", "rpe_trans_m", "rpe_rot_deg", "closures")
+
+
+def _write_levels_csv(path: Path, levels: Sequence[SweepLevel], config: SweepConfig) -> None:
+    """sweep.csv: per level N, each score's mean and sample sd (empty for one trial), wrong closures
+    summed."""
+    noise = config.mode == "noise"
+    scores = [("chamfer", chamfer_column(config.chamfer_reduction))] if noise else []
+    scores += [(score, score) for score in SCORES]
+    columns = [LEVEL_COLUMN[config.mode], "n", *(c for _, name in scores for c in (name, f"{name}_sd"))]
+    rows = []
+    for level in levels:
+        row: dict[str, float | int | None] = {LEVEL_COLUMN[config.mode]: level.level, "n": level.n}
+        for field, name in scores:
+            row[name], row[f"{name}_sd"] = level.mean[field], level.sd[field]
+        rows.append(row | {"wrong_closures": level.wrong_closures})
+    rundir.write_csv(path, rows, [*columns, "wrong_closures"])
+
+
+def _write_trials_csv(path: Path, points: Sequence[SweepPoint], config: SweepConfig) -> None:
+    """sweep-trials.csv: one row per trial, its run directory relative to the output folder (SEQ/NAME)."""
+    chamfer = [chamfer_column(config.chamfer_reduction)] if config.mode == "noise" else []
+    columns = [LEVEL_COLUMN[config.mode], "traffic_seed", "corruption_seed", *chamfer, *SCORES]
+    rows = [
+        {
+            LEVEL_COLUMN[config.mode]: p.level,
+            **dict.fromkeys(chamfer, p.chamfer),
+            **p.model_dump(include={"traffic_seed", "corruption_seed", *SCORES, "wrong_closures"}),
+            "run": f"{p.run.parent.name}/{p.run.name}",
+        }
+        for p in points
     ]
-    header = [LEVEL_COLUMN[config.mode]]
-    if config.mode == "noise":
-        header.append(chamfer_column(config.chamfer_reduction))
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow([*header, *columns, "run"])
-        for p in points:
-            values = p.model_dump()
-            row = [p.level, *([p.chamfer] if config.mode == "noise" else []), *(values[c] for c in columns)]
-            writer.writerow([*row, p.run.name])
+    rundir.write_csv(path, rows, [*columns, "wrong_closures", "run"])
 
 
 def _crossing_label(config: SweepConfig, threshold: Threshold) -> str | None:
@@ -319,23 +407,29 @@ def _crossing_label(config: SweepConfig, threshold: Threshold) -> str | None:
 
 
 def _write_outputs(folder: Path, result: SweepResult) -> None:
-    config, points, threshold = result.config, result.points, result.threshold
-    _write_csv(folder / CSV_FILE, points, config)
+    config, levels, threshold = result.config, result.levels, result.threshold
+    _write_levels_csv(folder / CSV_FILE, levels, config)
+    _write_trials_csv(folder / TRIALS_FILE, result.points, config)
     rundir.write_json(
         folder / JSON_FILE,
         {
             "config": config.model_dump(mode="json"),
             "threshold": threshold.model_dump(mode="json"),
-            "points": [p.model_dump(mode="json") for p in points],
+            "levels": [level.model_dump(mode="json") for level in levels],
+            "trials": [p.model_dump(mode="json") for p in result.points],
             "versions": rundir.package_versions(),
         },
     )
     noise = config.mode == "noise"
+    n = levels[0].n
+    trials = f", mean ± sd over {n} traffic seeds" if config.traffic_seeds is not None else ""
     sweep_figure(
         folder / PLOT_FILE,
-        title=f"sequence {config.seq}: ATE under {'Gaussian noise' if noise else 'static-point deletion'}",
-        x=[p.chamfer if noise else p.level for p in points],
-        ate=[p.ate_m for p in points],
+        title=f"sequence {config.seq}: ATE under {'Gaussian noise' if noise else 'static-point deletion'}"
+        + trials,
+        x=[level.chamfer if noise else level.level for level in levels],
+        ate=[level.ate_m for level in levels],
+        ate_sd=[level.sd["ate_m"] or 0.0 for level in levels] if n > 1 else None,
         xlabel=chamfer_label(config.chamfer_reduction) if noise else "fraction of static points kept",
         threshold_ate=threshold.threshold_ate_m,
         crossing=threshold.value,
@@ -382,34 +476,38 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 
 
 def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None = None) -> SweepResult:
-    """Run every level of the sweep (in parallel over `config.jobs` processes), estimate the threshold and
-    write the sweep folder. `report(point)` is called as each level finishes (in completion order).
+    """Run every trial of every level of the sweep (in parallel over `config.jobs` processes), estimate the
+    threshold and write the sweep folder. `report(point)` is called as each trial finishes (in completion
+    order).
 
-    The worker processes die with this one (kill -9 included); an exception here, Ctrl-C or a failed level,
-    ends them at once. Levels already finished stay published as runs, and a rerun reuses them.
+    The worker processes die with this one (kill -9 included); an exception here, Ctrl-C or a failed trial,
+    ends them at once. Trials already finished stay published as runs, and a rerun reuses them.
 
     InputError for a bad level, an unknown sequence, a sequence without ground-truth poses, or (in
-    static-fraction mode) one without labels. A built-in SimTown sequence is generated first if missing.
+    static-fraction mode) one without labels. A built-in SimTown sequence (and each traffic variant) is
+    generated first if missing.
     """
     levels = sweep_levels(config)
     require_writable_folder(config.out, "--out")
-    sequence = open_sequence(config.seq, config.data)
-    if sequence.poses is None:
-        raise InputError(
-            f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"
-        )
-    if config.mode == "static-fraction" and not sequence.has_labels:
-        raise InputError(
-            f"{sequence.path}: sequence {sequence.seq} has no labels, which the static-fraction "
-            "sweep needs to tell static points from dynamic ones"
-        )
-    done: dict[float, SweepPoint] = {}
-    jobs = min(config.jobs, len(levels))
+    for seed in trial_seeds(config):  # every trial's sequence checked (or generated) before the work
+        sequence = open_sequence(trial_sequence(config, seed), config.data)
+        if sequence.poses is None:
+            raise InputError(
+                f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"
+            )
+        if config.mode == "static-fraction" and not sequence.has_labels:
+            raise InputError(
+                f"{sequence.path}: sequence {sequence.seq} has no labels, which the static-fraction "
+                "sweep needs to tell static points from dynamic ones"
+            )
+    trials = [(level, seed) for level in levels for seed in trial_seeds(config)]
+    done: dict[tuple[float, int | None], SweepPoint] = {}
+    jobs = min(config.jobs, len(trials))
     if jobs == 1:
-        for level in levels:
-            done[level] = run_level(config, level)
+        for trial in trials:
+            done[trial] = run_trial(config, *trial)
             if report is not None:
-                report(done[level])
+                report(done[trial])
     else:
         # spawn, not fork: the parent may already run KISS-ICP's / Open3D's thread pools.
         pool = ProcessPoolExecutor(
@@ -419,8 +517,8 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
             initargs=(os.getpid(),),
         )
         try:
-            futures: dict[Future[SweepPoint], float] = {
-                pool.submit(run_level, config, level): level for level in levels
+            futures: dict[Future[SweepPoint], tuple[float, int | None]] = {
+                pool.submit(run_trial, config, *trial): trial for trial in trials
             }
             for future in as_completed(futures):
                 done[futures[future]] = future.result()
@@ -430,15 +528,18 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
             _stop_workers(pool)
             raise
         pool.shutdown()
-    points = [done[level] for level in levels]
-    threshold = estimate_threshold(points, config.mode, config.k)
+    points = [done[trial] for trial in trials]
+    summaries = [summarise_level([p for p in points if p.level == level]) for level in levels]
+    threshold = estimate_threshold(summaries, config.mode, config.k)
     folder = sweep_folder(config)
     result = SweepResult(
         config=config,
+        levels=summaries,
         points=points,
         threshold=threshold,
         folder=folder,
         csv=folder / CSV_FILE,
+        trials_csv=folder / TRIALS_FILE,
         figure=folder / PLOT_FILE,
     )
     with staged_dir(folder) as staging:

@@ -40,3 +40,15 @@ def labelled_kitti_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFacto
                 Scan(scan.points, scan.intensity, labels), source.poses[i], float(source.times[i]), static
             )
     return root
+
+
+@pytest.fixture(scope="session")
+def simtown_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A data root with SimTown 05 and its traffic variant 05-t1 (the same drive, other moving traffic), the
+    first 30 frames of each."""
+    from slameval.data.simtown import builtin_config, generate_sequence
+
+    root = tmp_path_factory.mktemp("simtown")
+    for seq in ("05", "05-t1"):
+        generate_sequence(builtin_config(seq, frames=30), root)
+    return root

@@ -19,11 +19,8 @@ from slameval.compare import (
     trial_sequences,
     with_reference,
 )
-from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.preprocess import PreprocessConfig, preprocessor_label
 from slameval.rundir import METRICS_FILE
-
-FRAMES = 30
 
 
 def trial(seed: int, ate: float, name: str = "dslr-seg-gt") -> CompareRow:
@@ -87,15 +84,6 @@ def test_one_trial_is_no_decision() -> None:
     assert "| 0.020 |" in table and "N = 1: one run per cell" in table
 
 
-@pytest.fixture(scope="module")
-def simtown_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """SimTown 05 and its traffic seed 1, the first FRAMES frames each."""
-    root = tmp_path_factory.mktemp("simtown")
-    for seq in ("05", "05-t1"):
-        generate_sequence(builtin_config(seq, frames=FRAMES), root)
-    return root
-
-
 def slameval(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *args: str):
     monkeypatch.setattr(sys, "argv", ["slameval", *args])
     with pytest.raises(SystemExit) as exit_info:
@@ -107,7 +95,7 @@ def slameval(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 def test_compare_over_two_traffic_seeds_end_to_end(simtown_root, tmp_path, monkeypatch, capsys) -> None:
     out = tmp_path / "runs"
     args = ["compare", "--seq", "05", "--traffic-seeds", "0", "1", "--preproc", "detect-delete"]
-    args += ["--data", str(simtown_root), "--out", str(out), "--frames", str(FRAMES), "--no-loop-closure"]
+    args += ["--data", str(simtown_root), "--out", str(out), "--no-loop-closure"]
     code, stdout, err = slameval(monkeypatch, capsys, *args)
     assert code == 0, err
     assert (out / "compare.md").read_text() == stdout

@@ -21,11 +21,14 @@ from slameval.sweeps import (
     CSV_FILE,
     JSON_FILE,
     PLOT_FILE,
+    TRIALS_FILE,
     SweepConfig,
+    SweepLevel,
     SweepPoint,
     estimate_threshold,
     first_crossing,
     run_sweep,
+    summarise_level,
     sweep_levels,
 )
 
@@ -100,11 +103,23 @@ def test_first_crossing_interpolates_and_reports_no_crossing() -> None:
     assert first_crossing([0, 1], [3.0, 4.0], 2.0) == 0.0
 
 
-def _point(level: float, chamfer: float | None, ate: float) -> SweepPoint:
+def _trial(level: float, chamfer: float | None, ate: float, seed: int | None = None) -> SweepPoint:
     return SweepPoint(
-        level=level, chamfer=chamfer, ate_m=ate, odometry_ate_m=ate, drift_m=ate, rpe_trans_m=0.1,
-        rpe_rot_deg=0.1, closures=0, wrong_closures=0, run=Path("r"), reused=False,
+        level=level, traffic_seed=seed, corruption_seed=seed or 0, chamfer=chamfer, ate_m=ate,
+        odometry_ate_m=ate, drift_m=ate, rpe_trans_m=0.1, rpe_rot_deg=0.1, closures=0, wrong_closures=0,
+        run=Path("r"), reused=False,
     )  # fmt: skip
+
+
+def _point(level: float, chamfer: float | None, ate: float) -> SweepLevel:
+    return summarise_level([_trial(level, chamfer, ate)])
+
+
+def test_a_level_is_the_mean_and_sd_of_its_trials() -> None:
+    level = summarise_level([_trial(0.1, 0.02, 0.5, 0), _trial(0.1, 0.04, 0.7, 1), _trial(0.1, 0.03, 0.9, 2)])
+    assert level.n == 3 and level.ate_m == pytest.approx(0.7) and level.sd["ate_m"] == pytest.approx(0.2)
+    assert level.chamfer == pytest.approx(0.03) and level.wrong_closures == 0
+    assert _point(0.0, None, 0.5).sd["ate_m"] is None and _point(0.0, None, 0.5).chamfer is None
 
 
 def test_threshold_rule_on_synthetic_sweeps() -> None:
@@ -155,12 +170,15 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
     assert "DSLR-Seg: CD 0.02 m²" in stdout
     folder = out / "00" / "sweep-noise-first4"
     rows = read_csv(folder / CSV_FILE)
-    assert list(rows[0])[:3] == ["sigma_m", "chamfer_mean_sq_m2", "ate_m"]
+    assert list(rows[0])[:5] == ["sigma_m", "n", "chamfer_mean_sq_m2", "chamfer_mean_sq_m2_sd", "ate_m"]
     assert [float(r["sigma_m"]) for r in rows] == [0.0, 0.3]
     assert float(rows[0]["chamfer_mean_sq_m2"]) == 0.0
+    assert all(r["n"] == "1" and r["ate_m_sd"] == "" for r in rows)  # one trial per level: no sd
     # Dense real scans: nearest neighbours sit closer than the noise, so CD is below 2 x 3 sigma^2.
     assert 0.01 < float(rows[1]["chamfer_mean_sq_m2"]) < 6 * 0.3**2
-    runs = [out / "00" / r["run"] for r in rows]
+    trials = read_csv(folder / TRIALS_FILE)
+    assert [t["traffic_seed"] for t in trials] == ["", ""]
+    runs = [out / t["run"] for t in trials]
     for row, run in zip(rows, runs, strict=True):
         assert float(row["ate_m"]) == pytest.approx(
             json.loads((run / METRICS_FILE).read_text())["slam"]["ate_m"]
@@ -190,7 +208,7 @@ def test_static_fraction_sweep_end_to_end(labelled_kitti_head, tmp_path) -> None
     )
     result = run_sweep(config)
     rows = read_csv(result.csv)
-    assert list(rows[0])[:2] == ["static_fraction_kept", "ate_m"]
+    assert list(rows[0])[:3] == ["static_fraction_kept", "n", "ate_m"]
     assert [float(r["static_fraction_kept"]) for r in rows] == [1.0, 0.5]
     assert result.folder == tmp_path / "00" / "sweep-static-fraction-first4"
     assert result.threshold.reference_ate_m == pytest.approx(float(rows[0]["ate_m"]))
@@ -214,3 +232,24 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
     code, _, err = slameval(monkeypatch, capsys, *base, "--marks-from", str(tmp_path / "missing.json"))
     assert code == 2 and "missing.json: missing" in err
     assert not list(tmp_path.rglob(CSV_FILE))
+
+
+def test_a_seeded_sweep_runs_each_level_per_traffic_seed(simtown_root, tmp_path) -> None:
+    config = SweepConfig(
+        seq="05", data=simtown_root, out=tmp_path, levels=[0.3], jobs=1, frames=8, chamfer_frames=2,
+        traffic_seeds=[0, 1], loop_closure=False, seed=5,
+    )  # fmt: skip
+    result = run_sweep(config)
+    assert result.folder == tmp_path / "05" / "sweep-noise-odometry-first8-seeds-0-1"
+    trials = read_csv(result.trials_csv)
+    assert [(t["sigma_m"], t["traffic_seed"], t["corruption_seed"]) for t in trials] == [
+        ("0.0", "0", "5"), ("0.0", "1", "6"), ("0.3", "0", "5"), ("0.3", "1", "6"),
+    ]  # fmt: skip
+    assert [t["run"].split("/")[0] for t in trials] == ["05", "05-t1", "05", "05-t1"]
+    levels = read_csv(result.csv)
+    assert [r["n"] for r in levels] == ["2", "2"]
+    noisy = [float(t["ate_m"]) for t in trials[2:]]
+    assert float(levels[1]["ate_m"]) == pytest.approx(np.mean(noisy))
+    assert float(levels[1]["ate_m_sd"]) == pytest.approx(np.std(noisy, ddof=1))
+    assert result.threshold.reference_ate_m == pytest.approx(np.mean([float(t["ate_m"]) for t in trials[:2]]))
+    assert matplotlib.image.imread(result.figure).shape[2] in (3, 4)

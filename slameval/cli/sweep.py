@@ -20,13 +20,17 @@ from slameval.cli.options import (
     MultiValueCommand,
     NoLoopClosureOption,
     OutOption,
+    SeedsOption,
     SeqOption,
+    TrafficSeedsOption,
+    chosen_seeds,
 )
 from slameval.errors import InputError
 from slameval.sweeps import (
     DEFAULT_LEVELS,
     LEVEL_COLUMN,
     SweepConfig,
+    SweepLevel,
     SweepMode,
     SweepPoint,
     SweepResult,
@@ -38,9 +42,9 @@ from slameval.sweeps import (
 
 
 class SweepCommand(MultiValueCommand):
-    """--levels and --mark take several space-separated values."""
+    """--levels, --mark and --traffic-seeds take several space-separated values."""
 
-    multi_value_options = ("--levels", "--mark")
+    multi_value_options = ("--levels", "--mark", "--traffic-seeds")
 
 
 def parse_marks(marks: list[str]) -> dict[str, float]:
@@ -65,20 +69,31 @@ def _marks(report: Path | None, chamfer: Reduction) -> dict[str, float]:
     return marks_from_dslr_report(rundir.read_json(report), str(report))
 
 
+def _mean_sd(level: SweepLevel, field: str, fmt: str) -> str:
+    mean, sd = level.mean[field], level.sd[field]
+    if mean is None:
+        return "-"
+    return format(mean, fmt) if sd is None else f"{format(mean, fmt)} ± {format(sd, fmt)}"
+
+
 def sweep_table(result: SweepResult) -> Table:
-    """One row per level: the corruption measure and the SLAM scores."""
+    """One row per level: N, the corruption measure and the SLAM scores (mean ± sd over the trials)."""
     config = result.config
     noise = config.mode == "noise"
-    table = Table(title=f"sequence {config.seq}, {config.mode} sweep ({result.points[0].run.name} ...)")
+    trials = "one trial per level" if config.traffic_seeds is None else "mean ± sd over the traffic seeds"
+    table = Table(
+        title=f"sequence {config.seq}, {config.mode} sweep ({result.points[0].run.name} ...), {trials}"
+    )
     headers = ["sigma (m)", f"CD {config.chamfer_reduction} (m²)"] if noise else ["static kept"]
-    headers += ["ATE (m)", "ATE odom. (m)", "drift (m)", "RPE trans (m)", "RPE rot (deg)", "closures / wrong"]
-    for header in headers:
+    headers += ["N", "ATE (m)", "ATE odom. (m)", "drift (m)", "RPE trans (m)", "RPE rot (deg)", "closures"]
+    for header in [*headers, "wrong"]:
         table.add_column(header, justify="right")
-    for p in result.points:
-        cells = [f"{p.level:g}", *([f"{p.chamfer:.4g}"] if p.chamfer is not None else [])]
-        cells += [f"{p.ate_m:.3f}", f"{p.odometry_ate_m:.3f}", f"{p.drift_m:.3f}"]
-        cells += [f"{p.rpe_trans_m:.4f}", f"{p.rpe_rot_deg:.4f}", f"{p.closures} / {p.wrong_closures}"]
-        table.add_row(*cells)
+    scores = [("ate_m", ".3f"), ("odometry_ate_m", ".3f"), ("drift_m", ".3f"), ("rpe_trans_m", ".4f")]
+    scores += [("rpe_rot_deg", ".4f"), ("closures", ".1f")]
+    for level in result.levels:
+        cells = [f"{level.level:g}", *([_mean_sd(level, "chamfer", ".4g")] if noise else []), str(level.n)]
+        cells += [_mean_sd(level, field, fmt) for field, fmt in scores]
+        table.add_row(*cells, str(level.wrong_closures))
     return table
 
 
@@ -125,7 +140,11 @@ def srt_sweep(
     ] = None,
     jobs: Annotated[
         int,
-        typer.Option("--jobs", min=1, help="Sweep points run in parallel (processes). Default: CPU count."),
+        typer.Option(
+            "--jobs",
+            min=1,
+            help="Sweep trials (level x traffic seed) run in parallel (processes). Default: CPU count.",
+        ),
     ] = default_jobs(),
     frames: FramesOption = None,
     data: DataOption = None,
@@ -166,8 +185,15 @@ def srt_sweep(
         typer.Option("--chamfer-frames", min=1, help="Noise mode: frames sampled (seeded) for the Chamfer."),
     ] = 20,
     seed: Annotated[
-        int, typer.Option("--seed", help="Seed of the corruptions and of the Chamfer frame sample.")
+        int,
+        typer.Option(
+            "--seed",
+            help="Seed of the corruptions (a trial with traffic seed K uses --seed + K) and of the Chamfer "
+            "frame sample.",
+        ),
     ] = 0,
+    traffic_seeds: TrafficSeedsOption = None,
+    seeds: SeedsOption = None,
     dynamic_classes: DynamicClassesOption = "movable",
     no_loop_closure: NoLoopClosureOption = False,
 ) -> None:
@@ -176,7 +202,10 @@ def srt_sweep(
     Noise mode: the SLAM Reconstruction Threshold (SRT), the Chamfer distance at which ATE first exceeds
     K x the clean ATE (linearly interpolated). Static-fraction mode: the fraction of static points kept
     below which ATE first exceeds K x. Writes OUT/SEQ/sweep-MODE[-odometry][-firstN]/ (sweep.csv,
-    sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). The --jobs worker
+    sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). With --traffic-seeds
+    or --seeds every level runs once per traffic seed K (the drive through other moving traffic, corruption
+    seed --seed + K): the table, sweep.csv and the curve give the mean ± sd over the seeds (error bars), the
+    threshold rule reads the means, sweep-trials.csv holds every trial. The --jobs worker
     processes end with the sweep (Ctrl-C, kill, kill -9); a rerun resumes from the finished levels. Bad
     input exits 2.
     """
@@ -195,6 +224,7 @@ def srt_sweep(
         chamfer_frames=chamfer_frames,
         chamfer_reduction=chamfer,
         seed=seed,
+        traffic_seeds=chosen_seeds(traffic_seeds, seeds),
         dynamic_classes=dynamic_classes,
         loop_closure=not no_loop_closure,
         marks=_marks(marks_from, chamfer) | parse_marks(mark or []),
@@ -203,10 +233,13 @@ def srt_sweep(
 
     def report(point: SweepPoint) -> None:
         how = "reused" if point.reused else "ran"
-        stderr.print(f"{LEVEL_COLUMN[mode]} {point.level:g}: ATE {point.ate_m:.3f} m ({how} {point.run})")
+        trial = "" if point.traffic_seed is None else f", traffic seed {point.traffic_seed}"
+        stderr.print(
+            f"{LEVEL_COLUMN[mode]} {point.level:g}{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})"
+        )
 
     result = run_sweep(config, report=report)
     console = Console()
     console.print(sweep_table(result))
     console.print(threshold_line(result))
-    stderr.print(f"sweep: {result.csv}, {result.figure}")
+    stderr.print(f"sweep: {result.csv}, {result.trials_csv}, {result.figure}")

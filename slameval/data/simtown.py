@@ -284,6 +284,13 @@ def split_variant(seq: str) -> tuple[str, str | None, int, str]:
     return found["base"], density, int(found["seed"] or 0), found["scenario"] or "none"
 
 
+def traffic_variant(seq: str, traffic_seed: int) -> str:
+    """The id of `seq`'s drive, scenario and density through the moving traffic of `traffic_seed` (a seed in
+    `seq` itself is replaced): ("05", 3) -> "05-t3", ("05-platoon-dense-t2", 0) -> "05-platoon-dense"."""
+    base, density, _, scenario = split_variant(seq)
+    return variant_id(base, density, traffic_seed, scenario)
+
+
 def is_builtin(seq: str) -> bool:
     """Whether `seq` names a built-in SimTown sequence or a variant of one ("05", "05-t3", "05-jam")."""
     base = split_variant(seq)[0]
