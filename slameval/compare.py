@@ -47,6 +47,7 @@ class CompareRow(BaseModel):
     sequence: str = Field(description="the trial's sequence id (a traffic variant: 05-t3)")
     traffic_seed: int | None = Field(description="the trial's traffic seed; None: compare without seeds")
     preprocessor: str = Field(description="run name: preprocessor and options")
+    label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
     frames: int
     ate_m: float | None
     odometry_ate_m: float | None
@@ -150,14 +151,17 @@ class CompareCell(BaseModel):
         return row | dict(zip(COMPARISON_COLUMNS, comparison, strict=True))
 
 
-def compare_row(metrics: RunMetrics, dynamism: Dynamism | None, traffic_seed: int | None) -> CompareRow:
-    """The trial row of one run."""
+def compare_row(
+    metrics: RunMetrics, dynamism: Dynamism | None, traffic_seed: int | None, label: str
+) -> CompareRow:
+    """The trial row of one run (`label`: its preprocessor_label)."""
     slam, odometry = metrics.slam, metrics.odometry
     shares = dynamism.model_dump() if dynamism is not None else dict.fromkeys(Dynamism.model_fields)
     return CompareRow(
         sequence=metrics.sequence,
         traffic_seed=traffic_seed,
         preprocessor=metrics.run,
+        label=label,
         frames=metrics.frames,
         ate_m=None if slam is None else slam.ate_m,
         odometry_ate_m=None if odometry is None else odometry.ate_m,
@@ -192,7 +196,6 @@ def summarise(
     sequence: str,
     seeds: Sequence[int] | None,
     trials: Sequence[CompareRow],
-    label: str,
     reference: Sequence[CompareRow] | None,
 ) -> CompareCell:
     """A cell from its trials (in seed order) and the reference's trials on the same seeds (None: this is
@@ -213,7 +216,7 @@ def summarise(
     return CompareCell(
         sequence=sequence,
         preprocessor=trials[0].preprocessor,
-        label=label,
+        label=trials[0].label,
         traffic_seeds=None if seeds is None else list(seeds),
         frames=trials[0].frames,
         values={field: _values_spread([getattr(t, field) for t in trials]) for field in AVERAGED},
@@ -328,6 +331,86 @@ def _spread_note(cell: CompareCell) -> str:
     return f"{_interval(paired.ratio, paired.ratio_ci, '.2f')} × ref., {cell.verdict}"
 
 
+class SequenceTrials(BaseModel):
+    """One sequence's trials through the preprocessors, and their cells (reference first)."""
+
+    cells: list[CompareCell]
+    rows: list[CompareRow] = Field(description="every trial, seed by seed")
+    skipped: list[str] = Field(description="'SEQ PREPROCESSOR: why' for runs left out")
+
+
+def sequence_cells(
+    seq: str,
+    preprocessors: Sequence[PreprocessConfig],
+    base: RunConfig,
+    seeds: Sequence[int] | None = None,
+    console: Console | None = None,
+    skip_unlabelled: bool = False,
+) -> SequenceTrials:
+    """Run (or reuse) every trial of `seq` (trial_sequences) through the reference and `preprocessors`, and
+    summarise each preprocessor's trials in a cell, compared with the reference's on the same seeds.
+
+    `base` gives everything but the sequence and the preprocessor config. With `skip_unlabelled`,
+    preprocessors that need labels are left out (and listed) for sequences without labels instead of failing.
+    """
+    rows: list[CompareRow] = []
+    skipped: list[str] = []
+    by_run: dict[str, list[CompareRow]] = {}
+    for seed, sid in trial_sequences(seq, seeds):
+        sequence = open_sequence(sid, base.data)
+        shares = sequence_dynamism(sequence)
+        for preprocess in with_reference(preprocessors):
+            if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
+                skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
+                continue
+            outcome = evaluate(base.model_copy(update={"seq": sid, "preprocess": preprocess}), console)
+            row = compare_row(outcome.metrics, shares, seed, preprocessor_label(preprocess))
+            rows.append(row)
+            by_run.setdefault(row.preprocessor, []).append(row)
+    reference = next(iter(by_run.values()))  # the reference runs first
+    table_seq = table_sequence(seq, seeds)
+    cells = [
+        summarise(table_seq, seeds, runs, None if runs is reference else reference)
+        for runs in by_run.values()
+    ]
+    return SequenceTrials(cells=cells, rows=rows, skipped=skipped)
+
+
+def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
+    """OUT/RUNSEQ/compare.png for each trial sequence among `rows`: its runs' SLAM trajectories over the
+    ground truth."""
+    figures = []
+    for sid in dict.fromkeys(row.sequence for row in rows):
+        runs = {
+            row.label: rundir.run_dir_path(out, sid, row.preprocessor) for row in rows if row.sequence == sid
+        }
+        trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
+        figure = rundir.run_dir_path(out, sid, "compare.png")
+        gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
+        compare_figure(figure, f"sequence {sid}: SLAM per preprocessor", trajectories, gt)
+        figures.append(figure)
+    return figures
+
+
+def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
+    """OUT/SEQ/compare-ate.png: each preprocessor's ATE over the seeds, its ratio to the reference and its
+    verdict; None (nothing drawn) without ground truth."""
+    if any(row.ate_m is None for row in trials.rows):
+        return None
+    cells = trials.cells
+    figure = rundir.run_dir_path(out, cells[0].sequence, "compare-ate.png")
+    n = cells[0].n
+    spread_figure(
+        figure,
+        f"sequence {cells[0].sequence}: SLAM ATE per preprocessor over {n} traffic seed{'s' * (n > 1)} "
+        f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
+        {c.label: [r.ate_m for r in trials.rows if r.preprocessor == c.preprocessor] for c in cells},
+        {c.label: _spread_note(c) for c in cells},
+        ylabel="ATE after SE(3) alignment (m)",
+    )
+    return figure
+
+
 def compare_runs(
     seqs: Sequence[str],
     preprocessors: Sequence[PreprocessConfig],
@@ -336,67 +419,28 @@ def compare_runs(
     skip_unlabelled: bool = False,
     seeds: Sequence[int] | None = None,
 ) -> Comparison:
-    """Run (or reuse) every sequence x traffic seed x preprocessor, then write the tables and figures (see
-    the module docstring).
+    """Run (or reuse) every sequence x traffic seed x preprocessor (sequence_cells), then write the tables
+    and figures (see the module docstring).
 
-    `base` gives everything but the sequence and the preprocessor config. `seeds`: the traffic seeds of
-    every sequence's trials (None: one run of each sequence as given). The reference, Pure-Dynamic, is run
-    too when `preprocessors` lacks it (first row of each sequence). With `skip_unlabelled`, preprocessors
-    that need labels are left out (and listed in `skipped`) for sequences without labels instead of failing.
+    `seeds`: the traffic seeds of every sequence's trials (None: one run of each sequence as given). The
+    reference, Pure-Dynamic, is run too when `preprocessors` lacks it (first row of each sequence).
     """
+    require_writable_folder(base.out, "--out")
+    for seq in seqs:  # every input checked before the work
+        for _, sid in trial_sequences(seq, seeds):
+            open_sequence(sid, base.data)
     cells: list[CompareCell] = []
     rows: list[CompareRow] = []
     figures: list[Path] = []
     skipped: list[str] = []
-    require_writable_folder(base.out, "--out")
-    preprocessors = with_reference(preprocessors)
-    trials_of = {seq: trial_sequences(seq, seeds) for seq in seqs}
-    # every input checked before the work
-    opened = {sid: open_sequence(sid, base.data) for trials in trials_of.values() for _, sid in trials}
-    for seq, trials in trials_of.items():
-        by_run: dict[str, list[CompareRow]] = {}
-        labels: dict[str, str] = {}
-        for seed, sid in trials:
-            sequence = opened[sid]
-            shares = sequence_dynamism(sequence)
-            trajectories: dict[str, np.ndarray] = {}
-            gt = None
-            for preprocess in preprocessors:
-                config = base.model_copy(update={"seq": sid, "preprocess": preprocess})
-                if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
-                    skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
-                    continue
-                outcome = evaluate(config, console)
-                row = compare_row(outcome.metrics, shares, seed)
-                rows.append(row)
-                by_run.setdefault(row.preprocessor, []).append(row)
-                label = labels[row.preprocessor] = preprocessor_label(preprocess)
-                trajectories[label] = read_tum_trajectory(outcome.path / "poses_tum.txt")[0]
-                gt = _trajectory(outcome.path / "gt_tum.txt")
-            if trajectories:
-                figure = rundir.run_dir_path(base.out, sequence.seq, "compare.png")
-                compare_figure(figure, f"sequence {sequence.seq}: SLAM per preprocessor", trajectories, gt)
-                figures.append(figure)
-        table_seq = table_sequence(seq, seeds)
-        reference = next(iter(by_run.values()))  # the reference runs first
-        seq_cells = [
-            summarise(table_seq, seeds, runs, labels[name], None if runs is reference else reference)
-            for name, runs in by_run.items()
-        ]
-        cells += seq_cells
-        if any(r.ate_m is None for r in rows):  # no ground truth: nothing to draw
-            continue
-        figure = rundir.run_dir_path(base.out, table_seq, "compare-ate.png")
-        n = seq_cells[0].n
-        spread_figure(
-            figure,
-            f"sequence {table_seq}: SLAM ATE per preprocessor over {n} traffic seed{'s' * (n > 1)} "
-            f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
-            {cell.label: [r.ate_m for r in by_run[cell.preprocessor]] for cell in seq_cells},
-            {cell.label: _spread_note(cell) for cell in seq_cells},
-            ylabel="ATE after SE(3) alignment (m)",
-        )
-        figures.append(figure)
+    for seq in seqs:
+        trials = sequence_cells(seq, preprocessors, base, seeds, console, skip_unlabelled)
+        cells += trials.cells
+        rows += trials.rows
+        skipped += trials.skipped
+        figures += trajectory_figures(base.out, trials.rows)
+        spread = ate_spread_figure(base.out, trials)
+        figures += [] if spread is None else [spread]
     out = Path(base.out)
     markdown, csv, runs_csv = out / "compare.md", out / "compare.csv", out / "compare-runs.csv"
     write_comparison(markdown, csv, runs_csv, cells, rows)

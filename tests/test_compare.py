@@ -24,8 +24,10 @@ from slameval.rundir import METRICS_FILE
 
 
 def trial(seed: int, ate: float, name: str = "dslr-seg-gt") -> CompareRow:
+    label = "Pure-Dynamic" if name == "pure-dynamic" else "DSLR-Seg (GT-Seg)"
     return CompareRow(
-        sequence="05" if seed == 0 else f"05-t{seed}", traffic_seed=seed, preprocessor=name, frames=30,
+        sequence="05" if seed == 0 else f"05-t{seed}", traffic_seed=seed, preprocessor=name, label=label,
+        frames=30,
         ate_m=ate, odometry_ate_m=ate, drift_m=2 * ate, rpe_trans_m=0.01, rpe_rot_deg=0.05,
         loop_closures=seed % 2, wrong_closures=0, chamfer_m2=0.5, static_pct=90.0, stationary_dynamic_pct=7.0,
         moving_dynamic_pct=3.0,
@@ -59,8 +61,8 @@ def test_cells_carry_n_spread_interval_and_verdict() -> None:
     seeds = list(range(8))
     reference = [trial(k, 0.04 + 0.005 * k, "pure-dynamic") for k in seeds]
     halved = [trial(k, (0.02 + 0.0025 * k) * (1.05 if k % 2 else 0.95)) for k in seeds]
-    base = summarise("05", seeds, reference, "Pure-Dynamic", None)
-    cell = summarise("05", seeds, halved, "DSLR-Seg (GT-Seg)", reference)
+    base = summarise("05", seeds, reference, None)
+    cell = summarise("05", seeds, halved, reference)
     assert base.verdict == REFERENCE_VERDICT and base.versus_reference is None
     assert cell.n == 8 and cell.verdict == "better" and cell.versus_reference.ratio_ci[1] < 1
     assert cell.values["ate_m"].n == 8 and cell.values["ate_m"].sd > 0
@@ -78,7 +80,7 @@ def test_cells_carry_n_spread_interval_and_verdict() -> None:
 
 def test_one_trial_is_no_decision() -> None:
     reference = [trial(0, 0.04, "pure-dynamic")]
-    cell = summarise("05", None, [trial(0, 0.02)], "DSLR-Seg (GT-Seg)", reference)
+    cell = summarise("05", None, [trial(0, 0.02)], reference)
     assert cell.n == 1 and cell.verdict == "no decision (1 trial)" and cell.values["ate_m"].sd is None
     table = markdown_table([cell])
     assert "| 0.020 |" in table and "N = 1: one run per cell" in table
