@@ -31,6 +31,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "slameval.cli.compare",
     "slameval.cli.simulate",
     "slameval.cli.sweep",
+    "slameval.cli.dynamism_sweep",
 )
 
 

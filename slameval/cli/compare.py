@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, get_args
+from typing import Annotated
 
 import typer
 from rich.console import Console
 
 from slameval.cli.app import app
 from slameval.cli.options import (
+    ALL,
     CompositionOption,
     DataOption,
     DynamicClassesOption,
@@ -19,19 +20,19 @@ from slameval.cli.options import (
     NoLoopClosureOption,
     OnRaysOption,
     OutOption,
+    PreprocListOption,
     SeedsOption,
+    SegListOption,
     SegWeightsOption,
     SensorOption,
     TrafficSeedsOption,
     WeightsOption,
     chosen_seeds,
+    chosen_variants,
 )
 from slameval.cli.run import build_run_config
 from slameval.compare import compare_runs, markdown_table
-from slameval.errors import InputError
-from slameval.preprocess import PreprocessConfig, SegSource, preprocess_variants, preprocessor_names
-
-ALL = "all"
+from slameval.preprocess import PreprocessConfig
 
 
 @app.command(cls=MultiValueCommand)
@@ -40,24 +41,10 @@ def compare(
         list[str],
         typer.Option("--seq", help="Sequence ids, one or several: --seq 00 05 07 (KITTI or SimTown ids)."),
     ] = ["05"],  # noqa: B006 (typer needs a list default; it is not mutated)
-    preproc: Annotated[
-        list[str],
-        typer.Option(
-            "--preproc",
-            help=f"Preprocessors, one or several, or '{ALL}' (every one of: "
-            f"{', '.join(preprocessor_names())}; those needing labels are skipped for unlabelled sequences).",
-        ),
-    ] = [ALL],  # noqa: B006
+    preproc: PreprocListOption = [ALL],  # noqa: B006 (typer needs a list default; it is not mutated)
     data: DataOption = None,
     out: OutOption = Path("runs"),
-    seg: Annotated[
-        list[str],
-        typer.Option(
-            "--seg",
-            help="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one or "
-            "both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
-        ),
-    ] = ["gt"],  # noqa: B006
+    seg: SegListOption = ["gt"],  # noqa: B006
     dynamic_classes: DynamicClassesOption = "movable",
     weights: WeightsOption = None,
     seg_weights: SegWeightsOption = None,
@@ -85,10 +72,6 @@ def compare(
     after an interruption resumes; --force recomputes. Bad input exits with code 2.
     """
     trial_seeds = chosen_seeds(traffic_seeds, seeds)
-    use_all = ALL in preproc
-    if use_all and len(preproc) > 1:
-        raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(preproc)})")
-    names = preprocessor_names() if use_all else list(dict.fromkeys(preproc))
     preprocess = PreprocessConfig(
         dynamic_classes=dynamic_classes,
         weights=weights,
@@ -97,11 +80,8 @@ def compare(
         on_rays=on_rays,
         sensor=sensor,
     )
-    segs = list(dict.fromkeys(seg))
-    unknown = [s for s in segs if s not in get_args(SegSource)]
-    if unknown:
-        raise InputError(f"--seg {unknown[0]!r}: not a segmentation source; use gt, model or both")
-    variants = preprocess_variants(names, segs, preprocess)  # type: ignore[arg-type]
+    variants = chosen_variants(preproc, seg, preprocess)
+    use_all = ALL in preproc
     base = build_run_config(seq[0], preprocess, data, out, no_loop_closure, force, frames)
     stderr = Console(stderr=True)
     seqs = list(dict.fromkeys(seq))

@@ -3,14 +3,24 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, get_args
 
 import click
 import typer
 from typer.core import TyperCommand
 
 from slameval.errors import InputError
-from slameval.preprocess import Composition, DynamicClasses, SegSource, Sensor
+from slameval.preprocess import (
+    Composition,
+    DynamicClasses,
+    PreprocessConfig,
+    SegSource,
+    Sensor,
+    preprocess_variants,
+    preprocessor_names,
+)
+
+ALL = "all"
 
 DataOption = Annotated[
     Path | None,
@@ -31,6 +41,41 @@ SeqOption = Annotated[
         "or the id of a built-in SimTown sequence.",
     ),
 ]
+
+PreprocListOption = Annotated[
+    list[str],
+    typer.Option(
+        "--preproc",
+        help=f"Preprocessors, one or several, or '{ALL}' (every one of: "
+        f"{', '.join(preprocessor_names())}; those needing labels are skipped for unlabelled sequences).",
+    ),
+]
+
+SegListOption = Annotated[
+    list[str],
+    typer.Option(
+        "--seg",
+        help="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one or "
+        "both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
+    ),
+]
+
+
+def chosen_variants(
+    preproc: list[str], seg: list[str], preprocess: PreprocessConfig
+) -> list[PreprocessConfig]:
+    """The preprocessor configs --preproc and --seg name (`preprocess` with each name, once per segmentation
+    source for those that segment); InputError for 'all' among other names or an unknown source."""
+    use_all = ALL in preproc
+    if use_all and len(preproc) > 1:
+        raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(preproc)})")
+    names = preprocessor_names() if use_all else list(dict.fromkeys(preproc))
+    segs = list(dict.fromkeys(seg))
+    unknown = [s for s in segs if s not in get_args(SegSource)]
+    if unknown:
+        raise InputError(f"--seg {unknown[0]!r}: not a segmentation source; use gt, model or both")
+    return preprocess_variants(names, segs, preprocess)  # type: ignore[arg-type]
+
 
 SegOption = Annotated[
     SegSource,

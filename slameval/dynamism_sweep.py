@@ -1,0 +1,295 @@
+"""The dynamism sweep: how SLAM error grows with the share of moving points, per preprocessor.
+
+The same SimTown drive (its town, route, parked cars and scenario) at increasing moving-traffic densities
+(simtown.TRAFFIC_DENSITIES names or numbers of movers per 100 m of road; "none", nothing moving, always
+included as the reference), each density over several traffic seeds, every chosen preprocessor (and
+Pure-Dynamic). Each density is an ordinary seeded comparison (slameval.compare.sequence_cells), so runs are
+reused and an interrupted sweep resumes. The x of a density is its sequences' moving-point share MD% (mean
+over the seeds; the percent of a scan's points on moving objects, from the labels, as in metadata.json's
+"dynamism"), the y each preprocessor's mean ATE (m) with its sample sd.
+
+Per preprocessor the crossing: the MD% at which its mean ATE first exceeds k x its mean ATE at density
+"none", linearly interpolated between the two densities around it (sweeps.first_crossing).
+
+Outputs, written together in one atomic rename: OUT/SEQ/dynamism[-odometry][-firstN]-seeds-K-.../ with
+dynamism.md (ATE per preprocessor and density, the crossings, the method), dynamism.csv (one row per density
+x preprocessor: the compare cell's columns), dynamism-trials.csv (one row per run), dynamism.json and
+dynamism.png.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from pydantic import BaseModel, Field
+from rich.console import Console
+
+from dslr.atomic_files import staged_dir
+from slameval import rundir
+from slameval.compare import (
+    CELL_COLUMNS,
+    ROW_COLUMNS,
+    CompareCell,
+    CompareRow,
+    sequence_cells,
+    trial_sequences,
+    with_reference,
+)
+from slameval.data.kitti import normalize_sequence_id
+from slameval.data.simtown import split_variant, traffic_density, variant_id
+from slameval.data.sources import open_sequence
+from slameval.errors import InputError
+from slameval.evaluate import RunConfig
+from slameval.output_folder import require_writable_folder
+from slameval.paired_stats import method_text
+from slameval.plots import dynamism_figure
+from slameval.preprocess import PreprocessConfig
+from slameval.sweeps import first_crossing
+
+REFERENCE_DENSITY = "none"
+MD_FIELD = "moving_dynamic_pct"
+
+MARKDOWN_FILE = "dynamism.md"
+CSV_FILE = "dynamism.csv"
+TRIALS_FILE = "dynamism-trials.csv"
+JSON_FILE = "dynamism.json"
+PLOT_FILE = "dynamism.png"
+
+
+class DynamismSweepConfig(BaseModel):
+    """One dynamism sweep (each field is one `slameval dynamism-sweep` flag or a group of them)."""
+
+    seq: str = Field("05", description="a built-in SimTown id (its scenario kept, its density replaced)")
+    densities: list[str] = Field(
+        default_factory=lambda: ["none", "light", "normal", "dense", "jam"],
+        description="density names or numbers (movers per 100 m of road); 'none' is always added",
+    )
+    traffic_seeds: list[int] = Field(default_factory=lambda: [0, 1, 2], min_length=1)
+    k: float = Field(2.0, gt=1.0, description="crossing rule: mean ATE first exceeds k x its value at 'none'")
+    preprocessors: list[PreprocessConfig] = Field(default_factory=lambda: [PreprocessConfig()])
+    run: RunConfig = Field(
+        default_factory=lambda: RunConfig(seq="05"),
+        description="data, out, frames, force and SLAM settings of every run (its seq and preprocess unused)",
+    )
+
+
+class DensityLevel(BaseModel):
+    """One density of the sweep: its sequences and every preprocessor's cell over the seeds."""
+
+    density: str = Field(description="the density as given (a name or a number)")
+    movers_per_100m: float
+    sequence: str = Field(description="the density's seed-0 sequence id")
+    cells: list[CompareCell] = Field(description="the reference first")
+    rows: list[CompareRow] = Field(description="every run")
+
+    @property
+    def md_pct(self) -> float:
+        """MD%, the mean over the seeds (the sequences are the same for every preprocessor)."""
+        spread = self.cells[0].values[MD_FIELD]
+        if spread is None:
+            raise InputError(f"sequence {self.sequence} has no labels: no moving-point share")
+        return spread.mean
+
+
+class Crossing(BaseModel):
+    """Where one preprocessor's mean ATE first exceeds k x its mean ATE at density 'none'."""
+
+    preprocessor: str = Field(description="run name")
+    label: str
+    reference_ate_m: float = Field(description="mean ATE at density 'none', m")
+    threshold_ate_m: float = Field(description="k x reference_ate_m")
+    md_pct: float | None = Field(description="MD% of the crossing, interpolated; None: never exceeded")
+    between: tuple[str, str] | None = Field(description="the densities around the crossing")
+    max_ratio: float = Field(description="largest mean ATE over the densities / reference_ate_m")
+
+
+class DynamismSweepResult(BaseModel):
+    """What a dynamism sweep produced."""
+
+    config: DynamismSweepConfig
+    levels: list[DensityLevel]
+    crossings: list[Crossing]
+    folder: Path
+    markdown: Path
+    figure: Path
+
+
+def sweep_densities(densities: Sequence[str]) -> list[str]:
+    """The densities to run, 'none' first, then by increasing movers per 100 m, each once; InputError for a
+    bad one."""
+    by_value: dict[float, str] = {traffic_density(REFERENCE_DENSITY): REFERENCE_DENSITY}
+    for name in densities:
+        by_value.setdefault(traffic_density(name), name)
+    return [by_value[value] for value in sorted(by_value)]
+
+
+def density_sequence(seq: str, density: str | None) -> str:
+    """The seed-0 id of `seq`'s drive and scenario at `density` (None: the drive's own traffic)."""
+    base, _, _, scenario = split_variant(seq)
+    return normalize_sequence_id(variant_id(base, density, 0, scenario))
+
+
+def crossing(levels: Sequence[DensityLevel], index: int, k: float) -> Crossing:
+    """The crossing of the preprocessor of cell `index` (the same at every level)."""
+    ate = [level.cells[index].values["ate_m"].mean for level in levels]  # type: ignore[union-attr]
+    x = [level.md_pct for level in levels]
+    threshold = k * ate[0]
+    md = first_crossing(x, ate, threshold)
+    above = next((i for i, y in enumerate(ate) if y > threshold), None)
+    between = None if above is None or above == 0 else (levels[above - 1].density, levels[above].density)
+    cell = levels[0].cells[index]
+    return Crossing(
+        preprocessor=cell.preprocessor,
+        label=cell.label,
+        reference_ate_m=ate[0],
+        threshold_ate_m=threshold,
+        md_pct=md,
+        between=between,
+        max_ratio=max(ate) / ate[0],
+    )
+
+
+def crossing_text(c: Crossing, k: float) -> str:
+    """One crossing in words."""
+    if c.md_pct is None:
+        return f"{c.label}: never above {k:g} x its {c.reference_ate_m:.3f} m (largest {c.max_ratio:.2f} x)"
+    where = "" if c.between is None else f", between {c.between[0]} and {c.between[1]}"
+    return (
+        f"{c.label}: ATE first above {k:g} x its {c.reference_ate_m:.3f} m at MD {c.md_pct:.1f}%{where} "
+        f"(largest {c.max_ratio:.2f} x)"
+    )
+
+
+def _ate(cell: CompareCell) -> str:
+    ate = cell.values["ate_m"]
+    if ate is None:
+        return "-"
+    sd = "" if ate.sd is None else f" ± {ate.sd:.3f}"
+    return f"{ate.mean:.3f}{sd}" + ("" if cell.versus_reference is None else f" ({cell.verdict})")
+
+
+def markdown_report(result: DynamismSweepResult) -> str:
+    """The sweep as Markdown: mean ATE ± sd per preprocessor and density (verdict against Pure-Dynamic in
+    brackets), MD% per density, the crossings, and the method."""
+    levels, config = result.levels, result.config
+    headers = [f"{lv.density} (MD {lv.md_pct:.1f}%)" for lv in levels]
+    lines = [
+        "| ATE (m) | " + " | ".join(headers) + f" | {config.k:g} x 'none' reached at |",
+        "|:---|" + "---:|" * (len(levels) + 1),
+    ]
+    for index, c in enumerate(result.crossings):
+        reached = "never" if c.md_pct is None else f"MD {c.md_pct:.1f}%"
+        lines.append(
+            f"| {c.label} | " + " | ".join(_ate(lv.cells[index]) for lv in levels) + f" | {reached} |"
+        )
+    n = len(config.traffic_seeds)
+    seeds = " ".join(map(str, config.traffic_seeds))
+    notes = [
+        "",
+        *(f"- {crossing_text(c, config.k)}" for c in result.crossings),
+        "",
+        f"N = {n} traffic seeds ({seeds}) per density; cells: mean ATE ± sample sd over the seeds; MD%: the "
+        f"share of a scan's points on moving objects, mean over the seeds. Crossing: the MD% at which the "
+        f"mean ATE first exceeds {config.k:g} x the mean ATE at density none, linearly interpolated. "
+        f"Verdicts in brackets, against Pure-Dynamic at the same density: {method_text()}.",
+    ]
+    return "\n".join(lines + notes) + "\n"
+
+
+def sweep_folder(config: DynamismSweepConfig) -> Path:
+    """OUT/SEQ/dynamism[-odometry][-firstN]-seeds-K-... (SEQ: the drive and scenario, no density)."""
+    run = config.run
+    name = "dynamism"
+    if not run.slam.loops.enabled:
+        name += "-odometry"
+    if run.frames is not None:
+        name += f"-first{run.frames}"
+    name += "-seeds-" + "-".join(map(str, config.traffic_seeds))
+    return rundir.run_dir_path(run.out, density_sequence(config.seq, None), name)
+
+
+def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
+    config, levels = result.config, result.levels
+    (folder / MARKDOWN_FILE).write_text(markdown_report(result))
+    method = method_text()
+    cells = [
+        {"density": lv.density, "movers_per_100m": lv.movers_per_100m, **c.csv_row(method)}
+        for lv in levels
+        for c in lv.cells
+    ]
+    rundir.write_csv(folder / CSV_FILE, cells, ["density", "movers_per_100m", *CELL_COLUMNS])
+    trials = [{"density": lv.density} | row.model_dump() for lv in levels for row in lv.rows]
+    rundir.write_csv(folder / TRIALS_FILE, trials, ["density", *ROW_COLUMNS])
+    rundir.write_json(
+        folder / JSON_FILE,
+        {
+            "config": config.model_dump(mode="json"),
+            "crossings": [c.model_dump(mode="json") for c in result.crossings],
+            "levels": [lv.model_dump(mode="json") for lv in levels],
+            "versions": rundir.package_versions(),
+        },
+    )
+    md_sd = [lv.cells[0].values[MD_FIELD].sd or 0.0 for lv in levels]  # type: ignore[union-attr]
+    curves = {
+        c.label: (
+            [lv.cells[i].values["ate_m"].mean for lv in levels],  # type: ignore[union-attr]
+            [lv.cells[i].values["ate_m"].sd or 0.0 for lv in levels],  # type: ignore[union-attr]
+        )
+        for i, c in enumerate(result.crossings)
+    }
+    n = len(config.traffic_seeds)
+    dynamism_figure(
+        folder / PLOT_FILE,
+        title=f"SimTown {density_sequence(config.seq, None)}: SLAM error as moving traffic grows "
+        f"(mean ± sd over {n} traffic seeds per density)\ndashed: {config.k:g} x each preprocessor's ATE "
+        f"with no moving traffic; x: where its mean ATE first exceeds that",
+        md_pct=[lv.md_pct for lv in levels],
+        md_sd=md_sd,
+        curves=curves,
+        thresholds={c.label: c.threshold_ate_m for c in result.crossings},
+        crossings={c.label: c.md_pct for c in result.crossings},
+        densities={f"{lv.density}\n{lv.movers_per_100m:g}/100 m": lv.md_pct for lv in levels},
+    )
+
+
+def run_dynamism_sweep(config: DynamismSweepConfig, console: Console | None = None) -> DynamismSweepResult:
+    """Run (or reuse) every density x traffic seed x preprocessor, find each preprocessor's crossing and
+    write the sweep folder (see the module docstring). Every sequence is opened (generated when missing,
+    without --data) before the first run; InputError for a bad density, a sequence that is not a built-in
+    SimTown id, or one without ground truth or labels."""
+    run = config.run
+    require_writable_folder(run.out, "--out")
+    densities = sweep_densities(config.densities)
+    for density in densities:
+        for _, sid in trial_sequences(density_sequence(config.seq, density), config.traffic_seeds):
+            sequence = open_sequence(sid, run.data)
+            if sequence.poses is None or not sequence.has_labels:
+                raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
+    preprocessors = with_reference(config.preprocessors)
+    levels = []
+    for density in densities:
+        seq = density_sequence(config.seq, density)
+        trials = sequence_cells(seq, preprocessors, run, config.traffic_seeds, console)
+        levels.append(
+            DensityLevel(
+                density=density,
+                movers_per_100m=traffic_density(density),
+                sequence=seq,
+                cells=trials.cells,
+                rows=trials.rows,
+            )
+        )
+    crossings = [crossing(levels, i, config.k) for i in range(len(levels[0].cells))]
+    folder = sweep_folder(config)
+    result = DynamismSweepResult(
+        config=config,
+        levels=levels,
+        crossings=crossings,
+        folder=folder,
+        markdown=folder / MARKDOWN_FILE,
+        figure=folder / PLOT_FILE,
+    )
+    with staged_dir(folder) as staging:
+        _write_outputs(staging, result)
+    return result
