@@ -166,14 +166,23 @@ def _ate(cell: CompareCell) -> str:
     if ate is None:
         return "-"
     sd = "" if ate.sd is None else f" ± {ate.sd:.3f}"
-    return f"{ate.mean:.3f}{sd}" + ("" if cell.versus_reference is None else f" ({cell.verdict})")
+    paired = cell.versus_reference
+    if paired is None:
+        return f"{ate.mean:.3f}{sd}"
+    return f"{ate.mean:.3f}{sd} (×{paired.ratio:.2f}, {cell.verdict.split(' (')[0]})"
+
+
+def _md(level: DensityLevel) -> str:
+    spread = level.cells[0].values[MD_FIELD]
+    sd = "" if spread is None or spread.sd is None else f" ± {spread.sd:.1f}"
+    return f"{level.md_pct:.1f}{sd}"
 
 
 def markdown_report(result: DynamismSweepResult) -> str:
     """The sweep as Markdown: mean ATE ± sd per preprocessor and density (verdict against Pure-Dynamic in
     brackets), MD% per density, the crossings, and the method."""
     levels, config = result.levels, result.config
-    headers = [f"{lv.density} (MD {lv.md_pct:.1f}%)" for lv in levels]
+    headers = [f"{lv.density} (MD {_md(lv)}%)" for lv in levels]
     lines = [
         "| ATE (m) | " + " | ".join(headers) + f" | {config.k:g} x 'none' reached at |",
         "|:---|" + "---:|" * (len(levels) + 1),
@@ -189,10 +198,11 @@ def markdown_report(result: DynamismSweepResult) -> str:
         "",
         *(f"- {crossing_text(c, config.k)}" for c in result.crossings),
         "",
-        f"N = {n} traffic seeds ({seeds}) per density; cells: mean ATE ± sample sd over the seeds; MD%: the "
-        f"share of a scan's points on moving objects, mean over the seeds. Crossing: the MD% at which the "
-        f"mean ATE first exceeds {config.k:g} x the mean ATE at density none, linearly interpolated. "
-        f"Verdicts in brackets, against Pure-Dynamic at the same density: {method_text()}.",
+        f"N = {n} traffic seeds ({seeds}) per density; cells: mean ATE ± sample sd over the seeds, in "
+        f"brackets the ATE ratio to Pure-Dynamic and the verdict; MD%: the share of a scan's points on "
+        f"moving objects, mean ± sd over the seeds. Crossing: the MD% at which the mean ATE first exceeds "
+        f"{config.k:g} x the mean ATE at density none, linearly interpolated. "
+        f"Against Pure-Dynamic at the same density: {method_text()}.",
     ]
     return "\n".join(lines + notes) + "\n"
 
@@ -230,7 +240,6 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
             "versions": rundir.package_versions(),
         },
     )
-    md_sd = [lv.cells[0].values[MD_FIELD].sd or 0.0 for lv in levels]  # type: ignore[union-attr]
     curves = {
         c.label: (
             [lv.cells[i].values["ate_m"].mean for lv in levels],  # type: ignore[union-attr]
@@ -245,11 +254,11 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
         f"(mean ± sd over {n} traffic seeds per density)\ndashed: {config.k:g} x each preprocessor's ATE "
         f"with no moving traffic; x: where its mean ATE first exceeds that",
         md_pct=[lv.md_pct for lv in levels],
-        md_sd=md_sd,
         curves=curves,
         thresholds={c.label: c.threshold_ate_m for c in result.crossings},
         crossings={c.label: c.md_pct for c in result.crossings},
         densities={f"{lv.density}\n{lv.movers_per_100m:g}/100 m": lv.md_pct for lv in levels},
+        k=config.k,
     )
 
 

@@ -127,33 +127,36 @@ def dynamism_figure(
     path: Path,
     title: str,
     md_pct: Sequence[float],
-    md_sd: Sequence[float],
     curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
     thresholds: Mapping[str, float],
     crossings: Mapping[str, float | None],
     densities: Mapping[str, float],
+    k: float,
 ) -> None:
     """SLAM error against the share of moving points: one curve per preprocessor (name -> (mean ATE, sd),
-    m, one value per density), error bars +- sd in both directions (`md_sd`: sd of MD%, percent); per
-    preprocessor a dashed line in its colour at its threshold ATE (`thresholds`, m) and a cross where its
-    curve first exceeds it (`crossings`: MD%, None: never). `densities` (name -> MD%) label the top axis."""
-    fig = Figure(figsize=(9, 6))
+    m, one value per density, at `md_pct`, percent), error bars +- sd; per preprocessor a dashed line in its
+    colour at its threshold ATE (`thresholds`, m: k x its value with no moving traffic) and a cross where
+    its curve first exceeds it (`crossings`: MD%, None: never). `densities` (name -> MD%) label the top
+    axis."""
+    fig = Figure(figsize=(9, 6.5))
     ax = fig.add_subplot()
     for i, (name, (ate, sd)) in enumerate(curves.items()):
         color = COLORS[i % len(COLORS)]
-        ax.errorbar(md_pct, ate, xerr=md_sd, yerr=sd, fmt="o-", color=color, lw=1.5, capsize=3, label=name)
+        ax.errorbar(md_pct, ate, yerr=sd, fmt="o-", color=color, lw=1.5, capsize=3, label=name)
         ax.axhline(thresholds[name], color=color, ls="--", lw=1.0, alpha=0.8)
         at = crossings.get(name)
         if at is not None:
             ax.plot([at], [thresholds[name]], "x", color=color, ms=11, mew=2.5)
+    ax.plot([], [], "--", color="gray", lw=1.0, label=f"{k:g} x the ATE with no moving traffic (its colour)")
+    ax.plot([], [], "x", color="gray", ms=9, mew=2, label=f"mean ATE first exceeds {k:g} x")
     top = ax.secondary_xaxis("top")
     top.set_xticks(list(densities.values()), list(densities), fontsize="x-small")
     top.set_xlabel("moving-traffic density (name, moving cars and pedestrians per 100 m of road)")
-    ax.set_xlabel("moving points MD% (percent of a scan's points on moving objects, mean over the sequence)")
+    ax.set_xlabel("moving points MD% (percent of a scan's points on moving objects, mean over the seeds)")
     ax.set_ylabel("ATE after SE(3) alignment (m)")
-    ax.set_title(title, fontsize="medium")
+    fig.suptitle(title, fontsize="medium")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", fontsize="small", title="preprocessor")
+    ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
     _save(fig, path)
 
