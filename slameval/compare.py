@@ -328,7 +328,7 @@ def _spread_note(cell: CompareCell) -> str:
     paired = cell.versus_reference
     if paired is None:
         return cell.verdict
-    return f"{_interval(paired.ratio, paired.ratio_ci, '.2f')} × ref., {cell.verdict}"
+    return f"×{_interval(paired.ratio, paired.ratio_ci, '.2f')}\n{cell.verdict}"
 
 
 class SequenceTrials(BaseModel):

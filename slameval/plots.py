@@ -106,7 +106,7 @@ def spread_figure(
     (name -> text) go under the group's name on the x axis; a dashed line marks the first group's mean
     (the reference)."""
     names = list(groups)
-    fig = Figure(figsize=(max(6.0, 1.9 * len(names)), 5.5))
+    fig = Figure(figsize=(max(6.0, 2.3 * len(names)), 5.5))
     ax = fig.add_subplot()
     data = [np.asarray(groups[name], dtype=np.float64) for name in names]
     ax.boxplot(data, positions=range(len(names)), widths=0.5, showfliers=False)
