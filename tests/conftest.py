@@ -17,6 +17,23 @@ def kitti_head() -> Path:
     return KITTI_HEAD
 
 
+@pytest.fixture
+def cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    """Run `slameval ARGS...` in this process: cli(*args) -> (exit code, stdout, stderr)."""
+    import sys
+
+    from slameval.cli import main
+
+    def run(*args: str) -> tuple[int, str, str]:
+        monkeypatch.setattr(sys, "argv", ["slameval", *args])
+        with pytest.raises(SystemExit) as exit_info:
+            main()
+        out, err = capsys.readouterr()
+        return exit_info.value.code, out, err
+
+    return run
+
+
 CAR, ROAD = 10, 40  # SemanticKITTI classes
 
 

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import csv
-import sys
 from pathlib import Path
 
 import pytest
 
-from slameval.cli import main
 from slameval.compare import (
     CELL_COLUMNS,
     REFERENCE_VERDICT,
@@ -86,19 +84,11 @@ def test_one_trial_is_no_decision() -> None:
     assert "| 0.020 |" in table and "N = 1: one run per cell" in table
 
 
-def slameval(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *args: str):
-    monkeypatch.setattr(sys, "argv", ["slameval", *args])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    out, err = capsys.readouterr()
-    return exit_info.value.code, out, err
-
-
-def test_compare_over_two_traffic_seeds_end_to_end(simtown_root, tmp_path, monkeypatch, capsys) -> None:
+def test_compare_over_two_traffic_seeds_end_to_end(simtown_root, tmp_path, cli) -> None:
     out = tmp_path / "runs"
     args = ["compare", "--seq", "05", "--traffic-seeds", "0", "1", "--preproc", "detect-delete"]
     args += ["--data", str(simtown_root), "--out", str(out), "--no-loop-closure"]
-    code, stdout, err = slameval(monkeypatch, capsys, *args)
+    code, stdout, err = cli(*args)
     assert code == 0, err
     assert (out / "compare.md").read_text() == stdout
     assert "N = 2 traffic seeds (0 1)" in stdout
@@ -122,16 +112,14 @@ def test_compare_over_two_traffic_seeds_end_to_end(simtown_root, tmp_path, monke
     # a rerun reuses every run
     stamps = {p: p.stat().st_mtime_ns for p in out.glob(f"*/*/{METRICS_FILE}")}
     assert len(stamps) == 4
-    code, _, _ = slameval(monkeypatch, capsys, *args)
+    code, _, _ = cli(*args)
     assert code == 0 and {p: p.stat().st_mtime_ns for p in stamps} == stamps
 
 
-def test_seed_flags_exclude_each_other_and_missing_variants_fail_early(
-    simtown_root, tmp_path, monkeypatch, capsys
-) -> None:
+def test_seed_flags_exclude_each_other_and_missing_variants_fail_early(simtown_root, tmp_path, cli) -> None:
     base = ["compare", "--seq", "05", "--data", str(simtown_root), "--out", str(tmp_path), "--frames", "3"]
-    code, _, err = slameval(monkeypatch, capsys, *base, "--traffic-seeds", "0", "1", "--seeds", "2")
+    code, _, err = cli(*base, "--traffic-seeds", "0", "1", "--seeds", "2")
     assert code == 2 and "exclude each other" in err and "Traceback" not in err
-    code, _, err = slameval(monkeypatch, capsys, *base, "--seeds", "3")
+    code, _, err = cli(*base, "--seeds", "3")
     assert code == 2 and "no sequence 05-t2 under" in err
     assert not list(tmp_path.rglob(METRICS_FILE))

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import csv
-import sys
 from pathlib import Path
 
 import matplotlib.image
 import pytest
 
-from slameval.cli import main
 from slameval.compare import CompareRow, summarise
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.dynamism_sweep import (
@@ -89,14 +87,11 @@ def density_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-def test_dynamism_sweep_end_to_end(density_root, tmp_path, monkeypatch, capsys) -> None:
+def test_dynamism_sweep_end_to_end(density_root, tmp_path, cli) -> None:
     args = ["dynamism-sweep", "--seq", "05", "--traffic", "jam", "--seeds", "2", "--preproc", "pure-dynamic"]
     args += ["--data", str(density_root), "--out", str(tmp_path), "--no-loop-closure"]
-    monkeypatch.setattr(sys, "argv", ["slameval", *args])
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    out, err = capsys.readouterr()
-    assert exit_info.value.code == 0, err
+    code, out, err = cli(*args)
+    assert code == 0, err
     folder = tmp_path / "05" / "dynamism-odometry-seeds-0-1"
     assert "| Pure-Dynamic |" in out and "N = 2 traffic seeds (0 1) per density" in out
     with open(folder / CSV_FILE, newline="") as f:
