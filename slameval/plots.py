@@ -94,6 +94,73 @@ def compare_figure(
     _save(fig, path)
 
 
+def spread_figure(
+    path: Path,
+    title: str,
+    groups: Mapping[str, Sequence[float]],
+    notes: Mapping[str, str],
+    ylabel: str,
+) -> None:
+    """One box per group (name -> its trials' values, e.g. a preprocessor's ATE in m over traffic seeds):
+    quartiles, median, whiskers to the farthest value within 1.5 IQR, and every trial as a dot. `notes`
+    (name -> text) go under the group's name on the x axis; a dashed line marks the first group's mean
+    (the reference)."""
+    names = list(groups)
+    fig = Figure(figsize=(max(6.0, 2.3 * len(names)), 5.5))
+    ax = fig.add_subplot()
+    data = [np.asarray(groups[name], dtype=np.float64) for name in names]
+    ax.boxplot(data, positions=range(len(names)), widths=0.5, showfliers=False)
+    for i, values in enumerate(data):
+        offsets = np.linspace(-0.12, 0.12, len(values)) if len(values) > 1 else np.zeros(1)
+        ax.plot(i + offsets, values, "o", color=COLORS[i % len(COLORS)], alpha=0.8, ms=5)
+    ax.axhline(float(data[0].mean()), color="gray", ls="--", lw=1.0, label=f"{names[0]} mean")
+    ax.set_xticks(range(len(names)), [f"{name}\n{notes.get(name, '')}" for name in names], fontsize="small")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize="medium", wrap=True)
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def dynamism_figure(
+    path: Path,
+    title: str,
+    md_pct: Sequence[float],
+    curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    thresholds: Mapping[str, float],
+    crossings: Mapping[str, float | None],
+    densities: Mapping[str, float],
+    k: float,
+) -> None:
+    """SLAM error against the share of moving points: one curve per preprocessor (name -> (mean ATE, sd),
+    m, one value per density, at `md_pct`, percent), error bars +- sd; per preprocessor a dashed line in its
+    colour at its threshold ATE (`thresholds`, m: k x its value with no moving traffic) and a cross where
+    its curve first exceeds it (`crossings`: MD%, None: never). `densities` (name -> MD%) label the top
+    axis."""
+    fig = Figure(figsize=(9, 6.5))
+    ax = fig.add_subplot()
+    for i, (name, (ate, sd)) in enumerate(curves.items()):
+        color = COLORS[i % len(COLORS)]
+        ax.errorbar(md_pct, ate, yerr=sd, fmt="o-", color=color, lw=1.5, capsize=3, label=name)
+        ax.axhline(thresholds[name], color=color, ls="--", lw=1.0, alpha=0.8)
+        at = crossings.get(name)
+        if at is not None:
+            ax.plot([at], [thresholds[name]], "x", color=color, ms=11, mew=2.5)
+    ax.plot([], [], "--", color="gray", lw=1.0, label=f"{k:g} x the ATE with no moving traffic (its colour)")
+    ax.plot([], [], "x", color="gray", ms=9, mew=2, label=f"mean ATE first exceeds {k:g} x")
+    top = ax.secondary_xaxis("top")
+    top.set_xticks(list(densities.values()), list(densities), fontsize="x-small")
+    top.set_xlabel("moving-traffic density (name, moving cars and pedestrians per 100 m of road)")
+    ax.set_xlabel("moving points MD% (percent of a scan's points on moving objects, mean over the seeds)")
+    ax.set_ylabel("ATE after SE(3) alignment (m)")
+    fig.suptitle(title, fontsize="medium")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def sweep_figure(
     path: Path,
     title: str,
@@ -105,8 +172,10 @@ def sweep_figure(
     crossing_label: str | None = None,
     marks: Mapping[str, float] | None = None,
     reverse_x: bool = False,
+    ate_sd: Sequence[float] | None = None,
 ) -> None:
-    """A corruption sweep: ATE (m) against the corruption measure `x` (one point per sweep level).
+    """A corruption sweep: ATE (m) against the corruption measure `x` (one point per sweep level); with
+    `ate_sd` (m, per level) the ATE is a mean over trials, drawn with +- sd error bars.
 
     Draws the horizontal threshold line (k x the clean ATE), the crossing of the curve with it as a red
     vertical line (the SRT in a noise sweep) or a note that the curve never crosses, and one dotted
@@ -115,7 +184,8 @@ def sweep_figure(
     """
     fig = Figure(figsize=(8, 5))
     ax = fig.add_subplot()
-    ax.plot(x, ate, "o-", color="tab:blue", lw=1.5, label="SLAM ATE")
+    label = "SLAM ATE" if ate_sd is None else "SLAM ATE, mean ± sd over the traffic seeds"
+    ax.errorbar(x, ate, yerr=ate_sd, fmt="o-", color="tab:blue", lw=1.5, capsize=3, label=label)
     ax.axhline(threshold_ate, color="gray", ls="--", lw=1.0, label=f"threshold ATE {threshold_ate:.3f} m")
     if crossing is not None:
         ax.axvline(crossing, color="tab:red", lw=1.5, label=crossing_label)

@@ -17,6 +17,23 @@ def kitti_head() -> Path:
     return KITTI_HEAD
 
 
+@pytest.fixture
+def cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    """Run `slameval ARGS...` in this process: cli(*args) -> (exit code, stdout, stderr)."""
+    import sys
+
+    from slameval.cli import main
+
+    def run(*args: str) -> tuple[int, str, str]:
+        monkeypatch.setattr(sys, "argv", ["slameval", *args])
+        with pytest.raises(SystemExit) as exit_info:
+            main()
+        out, err = capsys.readouterr()
+        return exit_info.value.code, out, err
+
+    return run
+
+
 CAR, ROAD = 10, 40  # SemanticKITTI classes
 
 
@@ -39,4 +56,16 @@ def labelled_kitti_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFacto
             writer.add(
                 Scan(scan.points, scan.intensity, labels), source.poses[i], float(source.times[i]), static
             )
+    return root
+
+
+@pytest.fixture(scope="session")
+def simtown_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A data root with SimTown 05 and its traffic variant 05-t1 (the same drive, other moving traffic), the
+    first 30 frames of each."""
+    from slameval.data.simtown import builtin_config, generate_sequence
+
+    root = tmp_path_factory.mktemp("simtown")
+    for seq in ("05", "05-t1"):
+        generate_sequence(builtin_config(seq, frames=30), root)
     return root

@@ -3,13 +3,24 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, get_args
 
 import click
 import typer
 from typer.core import TyperCommand
 
-from slameval.preprocess import Composition, DynamicClasses, SegSource, Sensor
+from slameval.errors import InputError
+from slameval.preprocess import (
+    Composition,
+    DynamicClasses,
+    PreprocessConfig,
+    SegSource,
+    Sensor,
+    preprocess_variants,
+    preprocessor_names,
+)
+
+ALL = "all"
 
 DataOption = Annotated[
     Path | None,
@@ -30,6 +41,41 @@ SeqOption = Annotated[
         "or the id of a built-in SimTown sequence.",
     ),
 ]
+
+PreprocListOption = Annotated[
+    list[str],
+    typer.Option(
+        "--preproc",
+        help=f"Preprocessors, one or several, or '{ALL}' (every one of: "
+        f"{', '.join(preprocessor_names())}; those needing labels are skipped for unlabelled sequences).",
+    ),
+]
+
+SegListOption = Annotated[
+    list[str],
+    typer.Option(
+        "--seg",
+        help="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one or "
+        "both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
+    ),
+]
+
+
+def chosen_variants(
+    preproc: list[str], seg: list[str], preprocess: PreprocessConfig
+) -> list[PreprocessConfig]:
+    """The preprocessor configs --preproc and --seg name (`preprocess` with each name, once per segmentation
+    source for those that segment); InputError for 'all' among other names or an unknown source."""
+    use_all = ALL in preproc
+    if use_all and len(preproc) > 1:
+        raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(preproc)})")
+    names = preprocessor_names() if use_all else list(dict.fromkeys(preproc))
+    segs = list(dict.fromkeys(seg))
+    unknown = [s for s in segs if s not in get_args(SegSource)]
+    if unknown:
+        raise InputError(f"--seg {unknown[0]!r}: not a segmentation source; use gt, model or both")
+    return preprocess_variants(names, segs, preprocess)  # type: ignore[arg-type]
+
 
 SegOption = Annotated[
     SegSource,
@@ -140,6 +186,39 @@ FramesOption = Annotated[
 ]
 
 
+TrafficSeedsOption = Annotated[
+    list[int] | None,
+    typer.Option(
+        "--traffic-seeds",
+        min=0,
+        help="Traffic seeds, several space-separated: --traffic-seeds 0 1 2 3 4. Each sequence is run once "
+        "per seed K on its SimTown variant <id>[-<scenario>][-<density>]-t<K> (the same drive through other "
+        "moving traffic; 0 is the sequence itself), generated on first use. Excludes --seeds.",
+        show_default=False,
+    ),
+]
+
+SeedsOption = Annotated[
+    int | None,
+    typer.Option(
+        "--seeds",
+        min=1,
+        help="N: the traffic seeds 0 .. N-1 (as --traffic-seeds 0 1 ... N-1). Excludes --traffic-seeds.",
+        show_default=False,
+    ),
+]
+
+
+def chosen_seeds(traffic_seeds: list[int] | None, seeds: int | None) -> list[int] | None:
+    """The traffic seeds of --traffic-seeds or --seeds N (0 .. N-1), in the order given, each once; None when
+    neither is given. InputError when both are."""
+    if traffic_seeds and seeds is not None:
+        raise InputError("--traffic-seeds and --seeds exclude each other; give one")
+    if seeds is not None:
+        return list(range(seeds))
+    return list(dict.fromkeys(traffic_seeds)) if traffic_seeds else None
+
+
 def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
     """Rewrite `--opt a b c` as `--opt a --opt b --opt c` for the option names in `names`.
 
@@ -163,8 +242,8 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 
 class MultiValueCommand(TyperCommand):
-    """A command whose --seq, --preproc, --seg, --scenario, --traffic and --traffic-seed options take several
-    space-separated values."""
+    """A command whose --seq, --preproc, --seg, --scenario, --traffic, --traffic-seed and --traffic-seeds
+    options take several space-separated values."""
 
     multi_value_options: tuple[str, ...] = (
         "--seq",
@@ -173,6 +252,7 @@ class MultiValueCommand(TyperCommand):
         "--scenario",
         "--traffic",
         "--traffic-seed",
+        "--traffic-seeds",
     )
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
