@@ -256,7 +256,8 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
         "sequence_metadata": sequence.metadata,
         "frames": n,
         "preprocessor": preprocessor.settings(),
-        "slam": slam.model_dump(mode="json"),
+        # An odometry-only run does not depend on the loop-closure settings: reusable when they change.
+        "slam": slam.model_dump(mode="json", exclude=None if slam.loops.enabled else {"loops"}),
     }
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None)
