@@ -1,8 +1,9 @@
 """Benchmark the SLAM backend on one sequence: KISS-ICP alone, then the full SLAM (loops + pose graph).
 
 Prints one table row per run: frames/s (wall), CPU ms per frame (all threads), ATE (m, SE(3)-aligned RMSE
-via slameval.metrics), closures accepted and wrong among them (GT relative pose off by more than 1 m), and
-the loop / graph time (s); then every closure with its GT error, and the peak RSS.
+via slameval.metrics), closures accepted and wrong among them (GT relative pose off by more than
+ReturnsConfig's tolerances, 1 m / 3 deg), and the loop / graph time (s); then every closure with its
+candidate source and GT error, and the peak RSS.
 
     .venv/bin/python scripts/bench_slam.py --data ROOT --seq 05 [--frames N] [--config '{"loops": {...}}']
 """
@@ -20,8 +21,7 @@ import numpy as np
 from slameval.data.kitti import KittiSequence
 from slameval.metrics import relative_pose_error, trajectory_metrics
 from slameval.slam import SlamConfig, run_slam
-
-WRONG_CLOSURE_M = 1.0
+from slameval.slam.returns import ReturnsConfig, closure_is_wrong
 
 
 def main() -> None:
@@ -40,6 +40,7 @@ def main() -> None:
     base = SlamConfig.model_validate(json.loads(args.config))
     odometry_only = base.model_copy(deep=True)
     odometry_only.loops.enabled = False
+    tolerances = ReturnsConfig()
 
     print(f"sequence {args.seq}, {n} frames, config {base.model_dump_json()}")
     header = (
@@ -56,7 +57,9 @@ def main() -> None:
         wrong = 0
         if gt is not None:
             wrong = sum(
-                relative_pose_error(gt, c.query_frame, c.target_frame, c.relative_pose)[0] > WRONG_CLOSURE_M
+                closure_is_wrong(
+                    *relative_pose_error(gt, c.query_frame, c.target_frame, c.relative_pose), tolerances
+                )
                 for c in accepted
             )
         t = result.timings
@@ -68,7 +71,8 @@ def main() -> None:
             for c in result.closures:
                 t_err, r_err = relative_pose_error(gt, c.query_frame, c.target_frame, c.relative_pose)
                 print(
-                    f"    closure {c.target_frame:>5d} <- {c.query_frame:>5d}  inliers {c.inliers:>4d}  "
+                    f"    closure {c.target_frame:>5d} <- {c.query_frame:>5d}  {c.source:<12}  "
+                    f"inliers {'-' if c.inliers is None else c.inliers:>4}  "
                     f"fitness {c.fitness:.2f}  overlap {c.overlap:.2f}  scan {c.scan_fitness:.2f}  "
                     f"accepted {c.accepted!s:<5}  "
                     f"GT error {t_err:.2f} m {r_err:.2f} deg"

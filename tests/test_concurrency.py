@@ -173,7 +173,7 @@ def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:
     sequence = KittiSequence(kitti_head, "00")
     source, target = sequence[0].points[::4], sequence[3].points[::4]
     threads = o3d.utility.get_max_threads()
-    results = {register(source, target, np.eye(4), 0.5, 1.0, 50, 1)[0].tobytes() for _ in range(5)}
+    results = {register(source, target, np.eye(4), 0.5, 1.0, 50, 1).transform.tobytes() for _ in range(5)}
     assert len(results) == 1
     assert o3d.utility.get_max_threads() == threads  # the limit holds only within the call
 

@@ -18,6 +18,7 @@ from slameval.slam import (
     run_slam,
     seeding,
 )
+from slameval.slam.loops import LocalMap, proximity_candidates
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +79,74 @@ def test_loop_detector_finds_and_verifies_revisit(kitti_scans):
     gt_translation = (np.linalg.inv(gt[0]) @ gt[5])[:3, 3]
     assert translation[0] > 0
     assert 0.75 < np.linalg.norm(translation) / np.linalg.norm(gt_translation) < 0.9
+
+
+def _drive_map(anchor_xy: tuple[float, float], heading: float, start: float, length: float) -> LocalMap:
+    """A local map of a straight drive: `length` m from anchor_xy (m) at `heading` (rad), kept scans every
+    5 m, the run's odometer at `start` m when it begins; no points (proximity looks at poses only)."""
+    steps = np.arange(0.0, length + 1e-9, 1.0)
+    poses = np.stack([_se3([0, 0, 0], [s, 0, 0]) for s in steps])
+    return LocalMap(
+        points=np.empty((0, 3)),
+        anchor=_se3([0, 0, heading], [*anchor_xy, 0]),
+        frames=np.arange(len(steps)),
+        poses=poses,
+        travelled=start + steps,
+        keyscans=np.arange(0, len(steps), 5),
+        scans=[],
+    )
+
+
+def test_proximity_candidate_is_an_earlier_map_the_odometry_comes_back_near():
+    config = LoopClosureConfig()
+    maps = [
+        _drive_map((0, 0), 0.0, 0.0, 50),  # east from the origin
+        _drive_map((50, 0), np.pi / 2, 51, 50),  # north, away
+        _drive_map((50, 50), np.pi, 102, 50),  # west, 50 m north of map 0: not near
+        _drive_map((12, 48), -np.pi / 2, 153, 40),  # south to (12, 8): its last kept scan 8 m from map 0's
+    ]
+    candidates = proximity_candidates(maps, config)
+    assert [(c.reference_id, c.query_id, c.source, c.inliers) for c in candidates] == [
+        (0, 3, "proximity", None)
+    ]
+    # The initial alignment is the odometry's: map 0's anchor (the origin) seen from map 3's anchor.
+    np.testing.assert_allclose(candidates[0].initial, np.linalg.inv(maps[3].anchor) @ maps[0].anchor)
+    # Farther than proximity_radius, or too little driving back: no candidate.
+    assert proximity_candidates(maps, LoopClosureConfig(proximity_radius=7.0)) == []
+    assert proximity_candidates(maps, LoopClosureConfig(proximity_min_travel=160.0)) == []
+
+
+def test_loop_detector_verifies_proximity_candidates(kitti_scans):
+    """Proximity alone (MapClosures' candidates off): scan 5 (map 4) closes on map 0, 4.3 m back."""
+    scans, gt = kitti_scans
+    config = LoopClosureConfig(map_distance=0.01, candidates=("proximity",), proximity_min_travel=3.0)
+    detector = LoopDetector(config)
+    closures = []
+    for frame, scan in enumerate(scans):
+        closures += detector.add_frame(frame, gt[frame], scan.points.astype(np.float64))
+    closures += detector.finish()
+    assert closures and all(c.source == "proximity" and c.inliers is None for c in closures)
+    accepted = [c for c in closures if c.accepted]
+    assert [(c.target_map, c.query_map, c.target_frame, c.query_frame) for c in accepted] == [(0, 4, 0, 5)]
+    assert accepted[0].fitness >= config.min_fitness and accepted[0].overlap >= config.min_overlap
+    # The odometry (here the ground truth) was the initial guess; ICP moves it by the scans' 0.81 x GT scale.
+    translation = accepted[0].relative_pose[:3, 3]
+    gt_translation = (np.linalg.inv(gt[0]) @ gt[5])[:3, 3]
+    assert 0.75 < np.linalg.norm(translation) / np.linalg.norm(gt_translation) < 0.9
+
+
+def test_a_scan_is_constrained_once_when_several_map_pairs_agree(kitti_scans):
+    """With 1.5 m of driving back enough, scan 5 (map 4) is near maps 0, 1 and 2: one closure for it."""
+    scans, gt = kitti_scans
+    config = LoopClosureConfig(map_distance=0.01, candidates=("proximity",), proximity_min_travel=1.5)
+    detector = LoopDetector(config)
+    closures = []
+    for frame, scan in enumerate(scans):
+        closures += detector.add_frame(frame, gt[frame], scan.points.astype(np.float64))
+    closures += detector.finish()
+    assert [c.reference_id for c in proximity_candidates(detector.maps, config)] == [0, 1, 2]
+    assert [(c.target_map, c.query_map) for c in closures if c.query_frame == 5] == [(0, 4)]
+    assert all(c.accepted for c in closures) and len({c.query_frame for c in closures}) == len(closures)
 
 
 def test_run_slam_with_loop_closure_on_real_scans(kitti_scans):

@@ -1,4 +1,5 @@
-"""The SLAM backend: KISS-ICP odometry, MapClosures loop closure with ICP verification, a GTSAM pose graph."""
+"""The SLAM backend: KISS-ICP odometry, loop closure (proximity and MapClosures candidates, ICP-verified), a
+GTSAM pose graph; slameval.slam.returns judges the closures against the ground truth."""
 
 from slameval.slam.graph import PoseGraphConfig, optimize_pose_graph
 from slameval.slam.loops import LoopClosure, LoopClosureConfig, LoopDetector

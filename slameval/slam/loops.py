@@ -1,13 +1,23 @@
-"""Loop closures: local maps every N metres, MapClosures candidates, ICP verification, scan-level constraints.
+"""Loop closures: local maps every N metres, two sources of candidates, ICP verification, scan constraints.
 
-Frames of reference: a local map is stored in the LiDAR frame of its first scan (its anchor frame).
-MapClosures (package map-closures) matches each completed local map against all earlier ones (except the 3
-most recent) by their ground-aligned density images and returns the reference map's points -> query map
-transform. A candidate is registered whole with point-to-plane ICP (Open3D) on the voxelised maps and kept
-when the ICP fitness and the voxel overlap after alignment are high enough. The constraints themselves are
-then measured scan to scan: each map keeps a voxelised copy of one scan every keyscan_distance metres, and
-where the two drives meet, one pair of those scans every closure_spacing metres is registered directly. The
-odometry's error inside a map (e.g. KISS-ICP's slow start) so never enters a constraint.
+Frames of reference: a local map is stored in the LiDAR frame of its first scan (its anchor frame); the
+odometry's world is the first scan's frame. Each completed local map gets candidate earlier maps from two
+sources. Proximity: every earlier map, at least proximity_min_travel metres of driving back, whose kept
+scans' odometry positions come within proximity_radius of the new map's; the odometry gives the initial
+alignment. Descriptors: MapClosures (package map-closures) matches the map against all earlier ones (except
+the 3 most recent) by their ground-aligned density images and returns the reference map's points -> query
+map transform, with its RANSAC inlier count. The proximity candidates come first: they do not hinge on a
+few RANSAC inliers (whose count changes with the float results of the scans' preprocessing, e.g. torch's
+CPU kernels), and MapClosures still proposes revisits the odometry has drifted too far to see.
+
+Each map pair is verified until one of its candidates is accepted: registered whole with point-to-plane ICP
+(Open3D) on the voxelised maps and kept when the ICP fitness and the voxel overlap after alignment are high
+enough (the ICP's RMSE is recorded, not tested: on SimTown 00/05/07 correct map pairs gave 0.51-0.89 m, a
+wrong one 0.91 m). The constraints themselves are then measured scan to scan: each map keeps a voxelised
+copy of one scan every keyscan_distance metres, and where the two drives meet, one pair of those scans every
+closure_spacing metres is registered directly. The odometry's error inside a map (e.g. KISS-ICP's slow
+start) so never enters a constraint. A scan of the new map is constrained once: where two of its accepted
+map pairs pick the same scan, the first wins.
 """
 
 from __future__ import annotations
@@ -20,25 +30,47 @@ from typing import Literal
 import numpy as np
 import open3d as o3d
 from map_closures.config import MapClosuresConfig
-from map_closures.map_closures import ClosureCandidate, MapClosures
+from map_closures.map_closures import MapClosures
 from map_closures.voxel_map import VoxelMap
 from pydantic import BaseModel, Field
 
 from slameval.slam.seeding import seeded_ransac
 
+CandidateSource = Literal["proximity", "map-closures"]
+
 
 class LoopClosureConfig(BaseModel):
-    """Loop-closure detection (local maps + MapClosures), verification (ICP fitness, voxel overlap) and the
-    scan-to-scan constraints."""
+    """Loop-closure detection (local maps; proximity and MapClosures candidates), verification (ICP
+    fitness, voxel overlap) and the scan-to-scan constraints."""
 
     enabled: bool = Field(True, description="Detect loop closures; False: odometry alone.")
-    detector: Literal["map-closures"] = Field("map-closures", description="Candidate detector.")
+    candidates: tuple[CandidateSource, ...] = Field(
+        ("proximity", "map-closures"),
+        min_length=1,
+        description="Where candidate map pairs come from, in the order they are verified: 'proximity' (the "
+        "odometry trajectory comes back near an earlier map) and 'map-closures' (density-image "
+        "descriptors, RANSAC).",
+    )
+    proximity_radius: float = Field(
+        15.0,
+        gt=0,
+        description="Proximity candidate: an earlier map one of whose kept scans lies this near one of the "
+        "new map's, by the odometry (m). Above the ground-truth return radius (10 m) by the odometry's "
+        "drift on a loop; the verification ICP then has to converge from the odometry's alignment.",
+    )
+    proximity_min_travel: float = Field(
+        100.0,
+        gt=0,
+        description="Proximity candidate: the earlier map ends at least this much driving before the new "
+        "map begins (m), so that a street driven on is no revisit.",
+    )
     map_distance: float = Field(
         50.0,
         gt=0,
         description="A local map is completed every this many metres of travel (m). kiss-slam uses 100 m "
-        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (closures on SimTown 00/05/07: "
-        "3/4/3 at 50 m, 1/8/0 at 100 m, none wrong).",
+        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (Pure-Dynamic closures on SimTown "
+        "v6 00/05/07 with both candidate sources: 6/3/5 at 50 m, 5/1/3 at 100 m, none wrong; MapClosures "
+        "alone, earlier: 3/4/3 and 1/8/0).",
     )
     map_max_range: float = Field(
         100.0, gt=0, description="Points farther than this from the map's anchor are dropped (m)."
@@ -54,7 +86,10 @@ class LoopClosureConfig(BaseModel):
         2.0, ge=0, description="A scan enters the local map only this far from the last one that did (m)."
     )
     min_inliers: int = Field(
-        5, ge=1, description="A candidate needs at least this many RANSAC inliers (density-image keypoints)."
+        5,
+        ge=1,
+        description="A MapClosures candidate needs at least this many RANSAC inliers (density-image "
+        "keypoints).",
     )
     verify_voxel_size: float = Field(
         1.0, gt=0, description="Voxel size of the maps that verification ICP and the overlap test use (m)."
@@ -107,18 +142,21 @@ class LoopClosure:
     target_frame (in the older one, target_map).
 
     relative_pose: (4, 4) float64 T_target<-query in the LiDAR frame, i.e. pose_target^-1 @ pose_query as
-    measured by scan-to-scan ICP. inliers: MapClosures RANSAC inliers of the map pair. fitness, overlap:
-    scores in [0, 1] of the two maps registered whole; scan_fitness: of the two scans. A map pair that
-    agrees gives one closure every closure_spacing metres along the stretch where the drives meet; one that
-    does not, a single rejected closure.
+    measured by scan-to-scan ICP. source: where the map pair's candidate came from; inliers: MapClosures
+    RANSAC inliers of the map pair (None for a proximity candidate). fitness, overlap: scores in [0, 1] of
+    the two maps registered whole, rmse (m) the RMSE of their ICP correspondences; scan_fitness: of the two
+    scans. A map pair that agrees gives one closure every closure_spacing metres along the stretch where
+    the drives meet; one that does not, a single rejected closure.
     """
 
     query_frame: int
     target_frame: int
     relative_pose: np.ndarray
-    inliers: int
+    source: CandidateSource
+    inliers: int | None
     fitness: float
     overlap: float
+    rmse: float
     accepted: bool
     query_map: int
     target_map: int
@@ -126,19 +164,39 @@ class LoopClosure:
 
 
 @dataclass
+class Candidate:
+    """A map pair to verify: the earlier map reference_id, the new one query_id, and initial, the 4x4 guess
+    of T_query<-reference (anchor frames). inliers: MapClosures' RANSAC inliers, None for proximity."""
+
+    reference_id: int
+    query_id: int
+    initial: np.ndarray
+    source: CandidateSource
+    inliers: int | None
+
+
+@dataclass
 class LocalMap:
     """A completed local map.
 
-    points: (N, 3) voxelised map (m, anchor frame). frames: (k,) its scans' indices; poses: (k, 4, 4) their
-    poses relative to the anchor (anchor^-1 @ pose). keyscans: indices into `frames` of the kept scans;
-    scans: those scans, voxelised, (M_i, 3) float32 m in their own sensor frame.
+    points: (N, 3) voxelised map (m, anchor frame). anchor: (4, 4) the anchor scan's odometry pose (anchor
+    -> world). frames: (k,) its scans' indices; poses: (k, 4, 4) their poses relative to the anchor
+    (anchor^-1 @ pose); travelled: (k,) metres driven from the run's first scan to each. keyscans: indices
+    into `frames` of the kept scans; scans: those scans, voxelised, (M_i, 3) float32 m in their own sensor
+    frame.
     """
 
     points: np.ndarray
+    anchor: np.ndarray
     frames: np.ndarray
     poses: np.ndarray
+    travelled: np.ndarray
     keyscans: np.ndarray
     scans: list[np.ndarray]
+
+    def keyscan_positions(self) -> np.ndarray:
+        """(K, 3) odometry positions of the kept scans in the world frame (m)."""
+        return _transformed(self.poses[self.keyscans, :3, 3], self.anchor)
 
 
 def _cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
@@ -179,6 +237,16 @@ def open3d_threads(count: int) -> Iterator[None]:
         o3d.utility.set_max_threads(previous)
 
 
+@dataclass
+class Registration:
+    """An ICP result: transform (4x4 T_target<-source), fitness (fraction of source points with a target
+    point within the correspondence distance), rmse (RMSE of those correspondences, m)."""
+
+    transform: np.ndarray
+    fitness: float
+    rmse: float
+
+
 def register(
     source: np.ndarray,
     target: np.ndarray,
@@ -187,12 +255,11 @@ def register(
     max_distance: float,
     max_iterations: int,
     num_threads: int,
-) -> tuple[np.ndarray, float]:
+) -> Registration:
     """Point-to-plane ICP (Open3D, on `num_threads` threads, 0: all) of `source` onto `target`, (N, 3)
-    clouds voxelised at voxel_size (m).
+    clouds voxelised at voxel_size (m), correspondences up to max_distance (m) apart.
 
-    initial: 4x4 guess of T_target<-source. Returns the refined T_target<-source and the fitness (fraction
-    of source points with a target point within max_distance, m).
+    initial: 4x4 guess of T_target<-source.
     """
     with open3d_threads(num_threads):
         target_cloud = _cloud(target)
@@ -205,18 +272,20 @@ def register(
             o3d.pipelines.registration.TransformationEstimationPointToPlane(),
             o3d.pipelines.registration.ICPConvergenceCriteria(max_iteration=max_iterations),
         )
-    return np.asarray(result.transformation).copy(), float(result.fitness)
+    return Registration(
+        np.asarray(result.transformation).copy(), float(result.fitness), float(result.inlier_rmse)
+    )
 
 
 def verify_maps(
     reference: LocalMap, query: LocalMap, initial: np.ndarray, config: LoopClosureConfig
-) -> tuple[np.ndarray, float, float]:
+) -> tuple[Registration, float]:
     """Register two local maps whole and score the result.
 
-    initial: 4x4 guess of T_query<-reference (MapClosures' alignment of the anchor frames). Returns the
-    refined T_query<-reference, the ICP fitness and the voxel overlap after alignment.
+    initial: 4x4 guess of T_query<-reference (anchor frames). Returns the registration (T_query<-reference)
+    and the voxel overlap after alignment.
     """
-    transform, fitness = register(
+    registration = register(
         reference.points,
         query.points,
         initial,
@@ -225,8 +294,8 @@ def verify_maps(
         config.icp_max_iterations,
         config.num_threads,
     )
-    overlap = voxel_overlap(_transformed(reference.points, transform), query.points, config.verify_voxel_size)
-    return transform, fitness, overlap
+    aligned = _transformed(reference.points, registration.transform)
+    return registration, voxel_overlap(aligned, query.points, config.verify_voxel_size)
 
 
 def meeting_pairs(
@@ -243,8 +312,7 @@ def meeting_pairs(
     distances = np.linalg.norm(query_xyz[:, None, :] - reference_xyz[None, :, :], axis=2)
     nearest = distances.argmin(axis=1)
     nearest_distance = distances[np.arange(len(query_xyz)), nearest]
-    all_xyz = query.poses[:, :3, 3]
-    travelled = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(all_xyz, axis=0), axis=1))][query.keyscans]
+    travelled = query.travelled[query.keyscans]
     pairs: list[tuple[int, int]] = []
     last = -np.inf
     for q in np.flatnonzero(nearest_distance < config.pair_max_distance):
@@ -263,15 +331,15 @@ def scan_constraint(
     transform: np.ndarray,
     pair: tuple[int, int],
     config: LoopClosureConfig,
-) -> tuple[int, int, np.ndarray, float]:
+) -> tuple[int, int, Registration]:
     """Register one pair of kept scans directly, starting from the maps' alignment.
 
-    transform: T_query<-reference of the whole maps. Returns (reference frame, query frame,
-    T_reference_scan<-query_scan (4x4), scan ICP fitness).
+    transform: T_query<-reference of the whole maps. Returns (reference frame, query frame, the scans'
+    registration: T_reference_scan<-query_scan).
     """
     r, q = reference.keyscans[pair[0]], query.keyscans[pair[1]]
     initial = np.linalg.inv(reference.poses[r]) @ np.linalg.inv(transform) @ query.poses[q]
-    relative, fitness = register(
+    registration = register(
         query.scans[pair[1]],
         reference.scans[pair[0]],
         initial,
@@ -280,7 +348,29 @@ def scan_constraint(
         config.icp_max_iterations,
         config.num_threads,
     )
-    return int(reference.frames[r]), int(query.frames[q]), relative, fitness
+    return int(reference.frames[r]), int(query.frames[q]), registration
+
+
+def proximity_candidates(maps: list[LocalMap], config: LoopClosureConfig) -> list[Candidate]:
+    """The earlier maps the last map of `maps` comes back near, by the odometry, oldest first.
+
+    An earlier map qualifies when it ends at least proximity_min_travel metres of driving before the last
+    map begins and one of its kept scans lies within proximity_radius (m, world frame) of one of the last
+    map's; the initial alignment is the odometry's, T_query<-reference = anchor_query^-1 @ anchor_reference.
+    """
+    query_id = len(maps) - 1
+    query = maps[query_id]
+    query_xyz = query.keyscan_positions()
+    candidates = []
+    for reference_id, reference in enumerate(maps[:query_id]):
+        if reference.travelled[-1] > query.travelled[0] - config.proximity_min_travel:
+            break
+        reference_xyz = reference.keyscan_positions()
+        gap = np.linalg.norm(query_xyz[:, None, :] - reference_xyz[None, :, :], axis=2).min()
+        if gap <= config.proximity_radius:
+            initial = np.linalg.inv(query.anchor) @ reference.anchor
+            candidates.append(Candidate(reference_id, query_id, initial, "proximity", None))
+    return candidates
 
 
 class LoopDetector:
@@ -302,28 +392,30 @@ class LoopDetector:
         )
         self.maps: list[LocalMap] = []
         self._map = VoxelMap(config.density_resolution, config.map_max_range)
-        self._anchor_inverse: np.ndarray | None = None
+        self._anchor: np.ndarray | None = None
         self._frames: list[int] = []
         self._poses: list[np.ndarray] = []
+        self._travelled: list[float] = []
         self._keyscans: list[int] = []
         self._scans: list[np.ndarray] = []
         self._last_position: np.ndarray | None = None
         self._last_keyframe: np.ndarray | None = None
         self._last_keyscan: np.ndarray | None = None
-        self._travelled = 0.0
+        self._distance = 0.0
+        self._map_start = 0.0
 
     def add_frame(self, frame: int, pose: np.ndarray, points: np.ndarray) -> list[LoopClosure]:
         """Add one registered scan: its index, pose (4x4 sensor -> world) and points ((N, 3) m, sensor frame).
 
         Returns the loop closures (accepted and rejected) when this scan completes a local map.
         """
-        if self._anchor_inverse is None:
-            self._anchor_inverse = np.linalg.inv(pose)
+        if self._anchor is None:
+            self._anchor = pose.copy()
         position = pose[:3, 3].copy()
         if self._last_position is not None:
-            self._travelled += float(np.linalg.norm(position - self._last_position))
+            self._distance += float(np.linalg.norm(position - self._last_position))
         self._last_position = position
-        relative = self._anchor_inverse @ pose
+        relative = np.linalg.inv(self._anchor) @ pose
         if (
             self._last_keyscan is None
             or np.linalg.norm(position - self._last_keyscan) >= self.config.keyscan_distance
@@ -333,68 +425,95 @@ class LoopDetector:
             self._last_keyscan = position
         self._frames.append(frame)
         self._poses.append(relative)
+        self._travelled.append(self._distance)
         if (
             self._last_keyframe is None
             or np.linalg.norm(position - self._last_keyframe) >= self.config.keyframe_distance
         ):
             self._map.integrate_frame(points, relative)
             self._last_keyframe = position
-        if self._travelled < self.config.map_distance:
+        if self._distance - self._map_start < self.config.map_distance:
             return []
         return self._complete_map()
 
     def finish(self) -> list[LoopClosure]:
         """Complete the last (partial) local map and return its loop closures."""
-        if self._anchor_inverse is None:
+        if self._anchor is None:
             return []
         return self._complete_map()
 
     def _complete_map(self) -> list[LoopClosure]:
+        assert self._anchor is not None
         points = self._map.point_cloud()
         map_id = len(self.maps)
         with seeded_ransac(self.config.seed + map_id):
-            candidates = self._closures.get_closures(map_id, points)
+            found = self._closures.get_closures(map_id, points)
         self.maps.append(
             LocalMap(
                 points=_voxelised(points, self.config.verify_voxel_size),
+                anchor=self._anchor,
                 frames=np.array(self._frames),
                 poses=np.stack(self._poses),
+                travelled=np.array(self._travelled),
                 keyscans=np.array(self._keyscans),
                 scans=self._scans,
             )
         )
         self._map.clear()
-        self._anchor_inverse = None
-        self._frames, self._poses, self._keyscans, self._scans = [], [], [], []
+        self._anchor = None
+        self._frames, self._poses, self._travelled, self._keyscans, self._scans = [], [], [], [], []
         self._last_keyframe = self._last_keyscan = None
-        self._travelled = 0.0
-        closures = []
-        for candidate in candidates:
-            if candidate.number_of_inliers >= self.config.min_inliers:
-                closures += self._verify(int(candidate.source_id), int(candidate.target_id), candidate)
+        self._map_start = self._distance
+        descriptor = [
+            Candidate(
+                int(c.source_id),
+                int(c.target_id),
+                np.asarray(c.pose),
+                "map-closures",
+                int(c.number_of_inliers),
+            )
+            for c in found
+            if c.number_of_inliers >= self.config.min_inliers
+        ]
+        sources = {"proximity": proximity_candidates(self.maps, self.config), "map-closures": descriptor}
+        closures: list[LoopClosure] = []
+        closed: set[int] = set()
+        constrained: set[int] = set()
+        for source in self.config.candidates:
+            for candidate in sources[source]:
+                if candidate.reference_id in closed:
+                    continue
+                verified = self._verify(candidate)
+                if any(closure.accepted for closure in verified):
+                    closed.add(candidate.reference_id)
+                    verified = [c for c in verified if c.query_frame not in constrained]
+                    constrained.update(c.query_frame for c in verified)
+                closures += verified
         return closures
 
-    def _verify(self, reference_id: int, query_id: int, candidate: ClosureCandidate) -> list[LoopClosure]:
-        reference, query = self.maps[reference_id], self.maps[query_id]
-        transform, fitness, overlap = verify_maps(reference, query, np.asarray(candidate.pose), self.config)
-        maps_agree = fitness >= self.config.min_fitness and overlap >= self.config.min_overlap
+    def _verify(self, candidate: Candidate) -> list[LoopClosure]:
+        reference, query = self.maps[candidate.reference_id], self.maps[candidate.query_id]
+        maps, overlap = verify_maps(reference, query, candidate.initial, self.config)
+        maps_agree = maps.fitness >= self.config.min_fitness and overlap >= self.config.min_overlap
         closures = []
-        for pair in meeting_pairs(reference, query, transform, self.config):
-            target_frame, query_frame, relative, scan_fitness = scan_constraint(
-                reference, query, transform, pair, self.config
+        for pair in meeting_pairs(reference, query, maps.transform, self.config):
+            target_frame, query_frame, scans = scan_constraint(
+                reference, query, maps.transform, pair, self.config
             )
             closures.append(
                 LoopClosure(
                     query_frame=query_frame,
                     target_frame=target_frame,
-                    relative_pose=relative,
-                    inliers=int(candidate.number_of_inliers),
-                    fitness=fitness,
+                    relative_pose=scans.transform,
+                    source=candidate.source,
+                    inliers=candidate.inliers,
+                    fitness=maps.fitness,
                     overlap=overlap,
-                    accepted=maps_agree and scan_fitness >= self.config.min_fitness,
-                    query_map=query_id,
-                    target_map=reference_id,
-                    scan_fitness=scan_fitness,
+                    rmse=maps.rmse,
+                    accepted=maps_agree and scans.fitness >= self.config.min_fitness,
+                    query_map=candidate.query_id,
+                    target_map=candidate.reference_id,
+                    scan_fitness=scans.fitness,
                 )
             )
             if not maps_agree:
