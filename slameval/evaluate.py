@@ -40,13 +40,11 @@ from slameval.plots import trajectory_figure
 from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
+from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
 # The source this process runs (looked up now, at import, not when a long run ends).
 rundir.source_revision()
-
-# A closure whose relative pose is farther than this from the ground truth's is a wrong closure (metres).
-WRONG_CLOSURE_M = 1.0
 
 
 class RunConfig(BaseModel):
@@ -62,6 +60,10 @@ class RunConfig(BaseModel):
     )
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
     slam: SlamConfig = Field(default_factory=SlamConfig)
+    returns: ReturnsConfig = Field(
+        default_factory=ReturnsConfig,
+        description="how the ground truth's returns are counted and when a closure is wrong",
+    )
 
 
 class ClosureRecord(BaseModel):
@@ -69,13 +71,17 @@ class ClosureRecord(BaseModel):
 
     query_frame: int
     target_frame: int
-    inliers: int = Field(description="MapClosures RANSAC inliers")
+    source: str = Field(description="where the map pair's candidate came from: proximity or map-closures")
+    inliers: int | None = Field(description="MapClosures RANSAC inliers; None for a proximity candidate")
     fitness: float = Field(description="verification ICP fitness, [0, 1]")
     overlap: float = Field(description="voxel overlap after alignment, [0, 1]")
+    rmse: float = Field(description="RMSE of the verification ICP's correspondences, metres")
     accepted: bool
     gt_translation_error_m: float | None = Field(description="|t| of gt_relative^-1 @ relative_pose, metres")
     gt_rotation_error_deg: float | None = Field(description="rotation angle of the same, degrees")
-    wrong: bool | None = Field(description=f"gt_translation_error_m > {WRONG_CLOSURE_M} m")
+    wrong: bool | None = Field(
+        description="an error above ReturnsConfig's max_translation_error or max_rotation_error"
+    )
 
 
 CLOSURE_COLUMNS = tuple(ClosureRecord.model_fields)
@@ -93,7 +99,16 @@ class RunMetrics(BaseModel):
     odometry: TrajectoryMetrics | None
     closures_accepted: int
     closures_rejected: int
-    closures_wrong: int | None = Field(description=f"accepted closures off by more than {WRONG_CLOSURE_M} m")
+    closures_wrong: int | None = Field(
+        description="accepted closures off the ground truth's relative pose by more than the tolerances "
+        "(ReturnsConfig: max_translation_error m, max_rotation_error deg)"
+    )
+    gt_returns: int | None = Field(
+        None, description="times the drive comes back to a place it passed earlier (ReturnsConfig)"
+    )
+    returns_closed: int | None = Field(
+        None, description="ground-truth returns with a correct accepted closure whose query frame is in them"
+    )
     no_score_reason: str | None = None
     static_chamfer_m2: float | None = Field(
         None,
@@ -165,29 +180,40 @@ def preprocessed_scans(sequence: KittiSequence, preprocessor: Preprocessor, n: i
         yield scan
 
 
-def closure_records(result: SlamResult, gt: np.ndarray | None) -> list[ClosureRecord]:
+def closure_records(result: SlamResult, gt: np.ndarray | None, config: ReturnsConfig) -> list[ClosureRecord]:
     """The SLAM result's closures with their ground-truth errors (None without ground truth)."""
     records = []
     for closure in result.closures:
         t_err = r_err = None
+        wrong = None
         if gt is not None:
             t_err, r_err = relative_pose_error(
                 gt, closure.query_frame, closure.target_frame, closure.relative_pose
             )
+            wrong = closure_is_wrong(t_err, r_err, config)
         records.append(
             ClosureRecord(
                 query_frame=closure.query_frame,
                 target_frame=closure.target_frame,
+                source=closure.source,
                 inliers=closure.inliers,
                 fitness=closure.fitness,
                 overlap=closure.overlap,
+                rmse=closure.rmse,
                 accepted=closure.accepted,
                 gt_translation_error_m=t_err,
                 gt_rotation_error_deg=r_err,
-                wrong=None if t_err is None else t_err > WRONG_CLOSURE_M,
+                wrong=wrong,
             )
         )
     return records
+
+
+def returns_closed(gt: np.ndarray, closures: list[ClosureRecord], config: ReturnsConfig) -> tuple[int, int]:
+    """(ground-truth returns, how many of them a correct accepted closure closes); gt: (n, 4, 4) poses."""
+    returns = ground_truth_returns(gt, config)
+    correct = [c.query_frame for c in closures if c.accepted and c.wrong is False]
+    return len(returns), sum(closed_returns(returns, correct))
 
 
 def _write_run(
@@ -248,6 +274,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
         "frames": n,
         "preprocessor": preprocessor.settings(),
         "slam": config.slam.model_dump(mode="json"),
+        "returns": config.returns.model_dump(mode="json"),
     }
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None)
@@ -275,8 +302,9 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
             if len(result.poses) != n:
                 raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
             gt = None if sequence.poses is None else sequence.poses[:n]
-            closures = closure_records(result, gt)
+            closures = closure_records(result, gt, config.returns)
             accepted = [c for c in closures if c.accepted]
+            returns, closed = (None, None) if gt is None else returns_closed(gt, closures, config.returns)
             metrics = RunMetrics(
                 sequence=sequence.seq,
                 run=name,
@@ -288,6 +316,8 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
                 closures_accepted=len(accepted),
                 closures_rejected=len(closures) - len(accepted),
                 closures_wrong=None if gt is None else sum(bool(c.wrong) for c in accepted),
+                gt_returns=returns,
+                returns_closed=closed,
                 no_score_reason=None
                 if gt is not None
                 else f"no ground-truth poses for sequence {sequence.seq}",

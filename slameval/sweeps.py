@@ -137,7 +137,7 @@ class SweepPoint(BaseModel):
     rpe_trans_m: float
     rpe_rot_deg: float
     closures: int = Field(description="loop closures accepted")
-    wrong_closures: int = Field(description="accepted closures more than 1 m off the ground truth")
+    wrong_closures: int = Field(description="accepted closures more than 1 m or 3 deg off the ground truth")
     run: Path = Field(description="the level's run directory")
     reused: bool = Field(description="the run directory existed and was reused")
 

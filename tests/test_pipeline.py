@@ -79,6 +79,9 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     # 4.3 m of real driving: KISS-ICP from a cold start is off by decimetres, not metres.
     assert 0.0 < scores["slam"]["ate_m"] < 1.0
     assert scores["frames"] == 6 and scores["slam"]["kitti_t_err_pct"] is None  # too short for segments
+    # 4.3 m of driving straight on: no return to close, none closed, no closure wrong.
+    assert (scores["gt_returns"], scores["returns_closed"], scores["closures_wrong"]) == (0, 0, 0)
+    assert "ground-truth returns closed / all" in stdout
     config = json.loads((run / CONFIG_FILE).read_text())
     assert config["run"]["sequence"] == "00" and config["run"]["preprocessor"] == {"name": "pure-dynamic"}
     assert {"kiss-icp", "map-closures", "gtsam", "evo", "open3d", "numpy"} <= config["versions"].keys()
@@ -185,6 +188,7 @@ def test_a_sequence_without_poses_runs_but_is_not_scored(kitti_head, tmp_path, m
     assert "no score possible" in err
     scores = json.loads((out / "00" / "pure-dynamic-first3" / METRICS_FILE).read_text())
     assert scores["slam"] is None and "no ground-truth poses" in scores["no_score_reason"]
+    assert scores["gt_returns"] is None and scores["returns_closed"] is None
     assert (out / "00" / "pure-dynamic-first3" / "poses_tum.txt").is_file()
 
 

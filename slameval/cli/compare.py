@@ -68,9 +68,9 @@ def compare(
     """Run every sequence through every preprocessor (reusing finished runs) and print the SLAM table.
 
     Rows sequence x preprocessor; columns ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m)
-    and rotation (deg), loop closures accepted and wrong (> 1 m off the ground truth), and the sequence's
-    dynamism S% / SD% / MD%. Writes OUT/compare.md, OUT/compare.csv and OUT/SEQ/compare.png. A rerun after an
-    interruption resumes; --force recomputes. Bad input exits with code 2.
+    and rotation (deg), loop closures accepted and wrong (> 1 m or 3 deg off the ground truth), and the
+    sequence's dynamism S% / SD% / MD%. Writes OUT/compare.md, OUT/compare.csv and OUT/SEQ/compare.png. A
+    rerun after an interruption resumes; --force recomputes. Bad input exits with code 2.
     """
     use_all = ALL in preproc
     if use_all and len(preproc) > 1:

@@ -72,6 +72,8 @@ def outcome_table(outcome: RunOutcome) -> Table:
         table.add_row(label, *(_fmt(None if s is None else getattr(s, field), digits) for s in scores))
     wrong = "-" if m.closures_wrong is None else str(m.closures_wrong)
     table.add_row("loop closures accepted / wrong", f"{m.closures_accepted} / {wrong}", "")
+    if m.gt_returns is not None:
+        table.add_row("ground-truth returns closed / all", f"{m.returns_closed} / {m.gt_returns}", "")
     return table
 
 
