@@ -40,6 +40,7 @@ from slameval.plots import trajectory_figure
 from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
+from slameval.slam.loops import CandidateSource
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
@@ -71,7 +72,7 @@ class ClosureRecord(BaseModel):
 
     query_frame: int
     target_frame: int
-    source: str = Field(description="where the map pair's candidate came from: proximity or map-closures")
+    source: CandidateSource = Field(description="where the map pair's candidate came from")
     inliers: int | None = Field(description="MapClosures RANSAC inliers; None for a proximity candidate")
     fitness: float = Field(description="verification ICP fitness, [0, 1]")
     overlap: float = Field(description="voxel overlap after alignment, [0, 1]")
