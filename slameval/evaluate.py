@@ -76,6 +76,9 @@ class ClosureRecord(BaseModel):
     inliers: int | None = Field(description="MapClosures RANSAC inliers; None for a proximity candidate")
     fitness: float = Field(description="verification ICP fitness, [0, 1]")
     overlap: float = Field(description="voxel overlap after alignment, [0, 1]")
+    structure_overlap: float = Field(
+        description="voxel overlap of the maps' structure after alignment, [0, 1]"
+    )
     rmse: float = Field(description="RMSE of the verification ICP's correspondences, metres")
     accepted: bool
     gt_translation_error_m: float | None = Field(description="|t| of gt_relative^-1 @ relative_pose, metres")
@@ -200,6 +203,7 @@ def closure_records(result: SlamResult, gt: np.ndarray | None, config: ReturnsCo
                 inliers=closure.inliers,
                 fitness=closure.fitness,
                 overlap=closure.overlap,
+                structure_overlap=closure.structure_overlap,
                 rmse=closure.rmse,
                 accepted=closure.accepted,
                 gt_translation_error_m=t_err,

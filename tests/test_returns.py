@@ -103,6 +103,7 @@ def test_only_a_correct_accepted_closure_closes_a_return() -> None:
             inliers=None,
             fitness=0.8,
             overlap=0.6,
+            structure_overlap=0.5,
             rmse=0.5,
             accepted=accepted,
             gt_translation_error_m=2.0 if wrong else 0.1,

@@ -18,7 +18,7 @@ from slameval.slam import (
     run_slam,
     seeding,
 )
-from slameval.slam.loops import LocalMap, proximity_candidates
+from slameval.slam.loops import LocalMap, proximity_candidates, structure_points, verify_maps
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +88,7 @@ def _drive_map(anchor_xy: tuple[float, float], heading: float, start: float, len
     poses = np.stack([_se3([0, 0, 0], [s, 0, 0]) for s in steps])
     return LocalMap(
         points=np.empty((0, 3)),
+        structure=np.empty((0, 3)),
         anchor=_se3([0, 0, heading], [*anchor_xy, 0]),
         frames=np.arange(len(steps)),
         poses=poses,
@@ -114,6 +115,53 @@ def test_proximity_candidate_is_an_earlier_map_the_odometry_comes_back_near():
     # Farther than proximity_radius, or too little driving back: no candidate.
     assert proximity_candidates(maps, LoopClosureConfig(proximity_radius=7.0)) == []
     assert proximity_candidates(maps, LoopClosureConfig(proximity_min_travel=160.0)) == []
+
+
+def _street_map(rng: np.random.Generator) -> LocalMap:
+    """A 100 m street (x) of flat road (z = -1.7 m) between buildings as SimTown builds them (3-6 m fronts
+    2-12 m high, 9-14 m from the street's axis, 6-14 m apart) and poles at irregular x: points on a 1 m
+    lattice, as a verification map is voxelised."""
+    x, y = np.meshgrid(np.arange(0.0, 100.0), np.arange(-14.0, 14.5))
+    parts = [np.c_[x.ravel(), y.ravel(), np.full(x.size, -1.7)]]
+    for side in (-1.0, 1.0):
+        start = rng.uniform(0.0, 10.0)
+        while start < 100.0:
+            front = np.arange(start, start + rng.uniform(3.0, 6.0))
+            wx, wz = np.meshgrid(front, np.arange(-1.7, rng.uniform(2.0, 12.0)))
+            parts.append(
+                np.c_[wx.ravel(), np.full(wx.size, side * round(rng.uniform(9.0, 14.0))), wz.ravel()]
+            )
+            start = front[-1] + rng.uniform(6.0, 14.0)
+    for pole_x in np.cumsum(rng.uniform(6.0, 17.0, 8)):
+        parts.append(np.c_[np.full(7, pole_x), np.full(7, rng.choice([-6.0, 6.0])), np.arange(-1.7, 5.0)])
+    points = np.concatenate(parts)
+    points = points[points[:, 0] < 100.0] + [0.5, 0.5, 0.0]  # off the voxel borders
+    return LocalMap(
+        points=points,
+        structure=structure_points(points, 1.0, LoopClosureConfig().structure_normal_z),
+        anchor=np.eye(4),
+        frames=np.arange(1),
+        poses=np.eye(4)[None],
+        travelled=np.zeros(1),
+        keyscans=np.arange(1),
+        scans=[],
+    )
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_structure_overlap_rejects_a_map_pair_aligned_along_the_street(seed):
+    """Started 10 m along the street, ICP aligns two copies of one map road on road: fitness and voxel
+    overlap pass; only the structure overlap tells that the buildings and poles no longer meet."""
+    config = LoopClosureConfig()
+    street = _street_map(np.random.default_rng(seed))
+    assert 0.1 < len(street.structure) / len(street.points) < 0.3  # buildings and poles, not the road
+    registration, overlap, structure = verify_maps(street, street, np.eye(4), config)
+    np.testing.assert_allclose(registration.transform, np.eye(4), atol=1e-6)
+    assert (registration.fitness, overlap, structure) == pytest.approx((1.0, 1.0, 1.0))
+    registration, overlap, structure = verify_maps(street, street, _se3([0, 0, 0], [10, 0, 0]), config)
+    assert abs(registration.transform[0, 3]) > 5.0  # ICP stays near the wrong guess
+    assert registration.fitness >= config.min_fitness and overlap >= config.min_overlap
+    assert structure < config.min_structure_overlap
 
 
 def test_loop_detector_verifies_proximity_candidates(kitti_scans):

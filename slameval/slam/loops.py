@@ -11,9 +11,17 @@ few RANSAC inliers (whose count changes with the float results of the scans' pre
 CPU kernels), and MapClosures still proposes revisits the odometry has drifted too far to see.
 
 Each map pair is verified until one of its candidates is accepted: registered whole with point-to-plane ICP
-(Open3D) on the voxelised maps and kept when the ICP fitness and the voxel overlap after alignment are high
-enough (the ICP's RMSE is recorded, not tested: on SimTown 00/05/07 correct map pairs gave 0.51-0.89 m, a
-wrong one 0.91 m). The constraints themselves are then measured scan to scan: each map keeps a voxelised
+(Open3D) on the voxelised maps and kept when the ICP fitness, the voxel overlap and the structure overlap
+after alignment are high enough. The structure overlap is the voxel overlap of the maps' structure alone
+(walls, poles, trunks, vehicles: voxels whose normal is far from vertical). A map pair aligned 5-20 m
+along the street or turned 180 degrees still shares most of its road surface, so its ICP fitness and voxel
+overlap can stay as high as a correct alignment's; its structure overlap cannot (measured on SimTown v6
+00/05/07, ICP started from deliberately wrong guesses: 48 wrong alignments passed fitness and overlap, with
+structure overlaps 0.03-0.12; the correct alignments of the same map pairs 0.40-0.72). It is no proof:
+where buildings stand in one plane along the street, walls shifted along it still meet walls (a constructed
+street with coplanar fronts: 0.1-0.5 for alignments 10-20 m off). The ICP's RMSE is recorded, not tested
+(wrong 0.82-1.07 m, correct 0.51-1.04 m). The constraints themselves are then measured
+scan to scan: each map keeps a voxelised
 copy of one scan every keyscan_distance metres, and where the two drives meet, one pair of those scans every
 closure_spacing metres is registered directly. The odometry's error inside a map (e.g. KISS-ICP's slow
 start) so never enters a constraint. A scan of the new map is constrained once: where two of its accepted
@@ -41,7 +49,7 @@ CandidateSource = Literal["proximity", "map-closures"]
 
 class LoopClosureConfig(BaseModel):
     """Loop-closure detection (local maps; proximity and MapClosures candidates), verification (ICP
-    fitness, voxel overlap) and the scan-to-scan constraints."""
+    fitness, voxel and structure overlap) and the scan-to-scan constraints."""
 
     enabled: bool = Field(True, description="Detect loop closures; False: odometry alone.")
     candidates: tuple[CandidateSource, ...] = Field(
@@ -112,6 +120,21 @@ class LoopClosureConfig(BaseModel):
         description="Accept only if this fraction of the smaller map's voxels is occupied in both maps "
         "after alignment.",
     )
+    structure_normal_z: float = Field(
+        0.8,
+        gt=0,
+        le=1,
+        description="A map voxel whose unit normal has a vertical component (anchor frame, z up) below this "
+        "is structure; above, ground-like (road, roofs). 0.8: tilted more than 37 deg.",
+    )
+    min_structure_overlap: float = Field(
+        0.25,
+        ge=0,
+        le=1,
+        description="Accept only if this fraction of the smaller map's structure voxels is occupied by "
+        "structure of both maps after alignment (wrong alignments on SimTown: at most 0.12; correct: at "
+        "least 0.40).",
+    )
     keyscan_distance: float = Field(
         5.0, gt=0, description="Each local map keeps one voxelised scan every this many metres (m)."
     )
@@ -143,10 +166,10 @@ class LoopClosure:
 
     relative_pose: (4, 4) float64 T_target<-query in the LiDAR frame, i.e. pose_target^-1 @ pose_query as
     measured by scan-to-scan ICP. source: where the map pair's candidate came from; inliers: MapClosures
-    RANSAC inliers of the map pair (None for a proximity candidate). fitness, overlap: scores in [0, 1] of
-    the two maps registered whole, rmse (m) the RMSE of their ICP correspondences; scan_fitness: of the two
-    scans. A map pair that agrees gives one closure every closure_spacing metres along the stretch where
-    the drives meet; one that does not, a single rejected closure.
+    RANSAC inliers of the map pair (None for a proximity candidate). fitness, overlap, structure_overlap:
+    scores in [0, 1] of the two maps registered whole, rmse (m) the RMSE of their ICP correspondences;
+    scan_fitness: of the two scans. A map pair that agrees gives one closure every closure_spacing metres
+    along the stretch where the drives meet; one that does not, a single rejected closure.
     """
 
     query_frame: int
@@ -156,6 +179,7 @@ class LoopClosure:
     inliers: int | None
     fitness: float
     overlap: float
+    structure_overlap: float
     rmse: float
     accepted: bool
     query_map: int
@@ -179,7 +203,8 @@ class Candidate:
 class LocalMap:
     """A completed local map.
 
-    points: (N, 3) voxelised map (m, anchor frame). anchor: (4, 4) the anchor scan's odometry pose (anchor
+    points: (N, 3) voxelised map (m, anchor frame); structure: the (S, 3) of them that are structure (see
+    LoopClosureConfig.structure_normal_z). anchor: (4, 4) the anchor scan's odometry pose (anchor
     -> world). frames: (k,) its scans' indices; poses: (k, 4, 4) their poses relative to the anchor
     (anchor^-1 @ pose); travelled: (k,) metres driven from the run's first scan to each. keyscans: indices
     into `frames` of the kept scans; scans: those scans, voxelised, (M_i, 3) float32 m in their own sensor
@@ -187,6 +212,7 @@ class LocalMap:
     """
 
     points: np.ndarray
+    structure: np.ndarray
     anchor: np.ndarray
     frames: np.ndarray
     poses: np.ndarray
@@ -224,6 +250,14 @@ def voxel_overlap(points_a: np.ndarray, points_b: np.ndarray, voxel_size: float)
     both = np.concatenate([keys_a, keys_b])
     shared = len(both) - len(np.unique(both, axis=0))
     return shared / min(len(keys_a), len(keys_b))
+
+
+def structure_points(points: np.ndarray, voxel_size: float, max_normal_z: float) -> np.ndarray:
+    """The points of an (N, 3) cloud voxelised at voxel_size (m, z up) whose local normal (fitted to the
+    neighbours within 3 voxels) has a vertical component below max_normal_z: (S, 3), a subset."""
+    cloud = _cloud(points)
+    cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel_size, max_nn=20))
+    return points[np.abs(np.asarray(cloud.normals)[:, 2]) < max_normal_z]
 
 
 @contextmanager
@@ -279,11 +313,11 @@ def register(
 
 def verify_maps(
     reference: LocalMap, query: LocalMap, initial: np.ndarray, config: LoopClosureConfig
-) -> tuple[Registration, float]:
+) -> tuple[Registration, float, float]:
     """Register two local maps whole and score the result.
 
-    initial: 4x4 guess of T_query<-reference (anchor frames). Returns the registration (T_query<-reference)
-    and the voxel overlap after alignment.
+    initial: 4x4 guess of T_query<-reference (anchor frames). Returns the registration (T_query<-reference),
+    the voxel overlap and the structure overlap after alignment.
     """
     registration = register(
         reference.points,
@@ -294,8 +328,12 @@ def verify_maps(
         config.icp_max_iterations,
         config.num_threads,
     )
-    aligned = _transformed(reference.points, registration.transform)
-    return registration, voxel_overlap(aligned, query.points, config.verify_voxel_size)
+    size = config.verify_voxel_size
+    overlap = voxel_overlap(_transformed(reference.points, registration.transform), query.points, size)
+    structure = voxel_overlap(
+        _transformed(reference.structure, registration.transform), query.structure, size
+    )
+    return registration, overlap, structure
 
 
 def meeting_pairs(
@@ -448,9 +486,13 @@ class LoopDetector:
         map_id = len(self.maps)
         with seeded_ransac(self.config.seed + map_id):
             found = self._closures.get_closures(map_id, points)
+        voxelised = _voxelised(points, self.config.verify_voxel_size)
         self.maps.append(
             LocalMap(
-                points=_voxelised(points, self.config.verify_voxel_size),
+                points=voxelised,
+                structure=structure_points(
+                    voxelised, self.config.verify_voxel_size, self.config.structure_normal_z
+                ),
                 anchor=self._anchor,
                 frames=np.array(self._frames),
                 poses=np.stack(self._poses),
@@ -493,8 +535,12 @@ class LoopDetector:
 
     def _verify(self, candidate: Candidate) -> list[LoopClosure]:
         reference, query = self.maps[candidate.reference_id], self.maps[candidate.query_id]
-        maps, overlap = verify_maps(reference, query, candidate.initial, self.config)
-        maps_agree = maps.fitness >= self.config.min_fitness and overlap >= self.config.min_overlap
+        maps, overlap, structure = verify_maps(reference, query, candidate.initial, self.config)
+        maps_agree = (
+            maps.fitness >= self.config.min_fitness
+            and overlap >= self.config.min_overlap
+            and structure >= self.config.min_structure_overlap
+        )
         closures = []
         for pair in meeting_pairs(reference, query, maps.transform, self.config):
             target_frame, query_frame, scans = scan_constraint(
@@ -509,6 +555,7 @@ class LoopDetector:
                     inliers=candidate.inliers,
                     fitness=maps.fitness,
                     overlap=overlap,
+                    structure_overlap=structure,
                     rmse=maps.rmse,
                     accepted=maps_agree and scans.fitness >= self.config.min_fitness,
                     query_map=candidate.query_id,
