@@ -63,13 +63,13 @@ def compare(
     Rows sequence x preprocessor; columns N (trials), ATE (m), ATE of odometry alone (m), drift (m), RPE
     translation (m) and rotation (deg), loop closures accepted, the Chamfer distance to the static scene
     (m²), the sequence's dynamism S% / SD% / MD% (each the mean ± sd over the traffic seeds), wrong closures
-    (> 1 m or 3 deg off the ground truth, total), and the comparison with pure-dynamic (always run, the reference) on
-    the same seeds: the ATE ratio (geometric mean) and difference with 95% percentile-bootstrap intervals, the
-    Wilcoxon signed-rank p, and the verdict: better / worse when the whole ratio interval lies below / above
-    1, else no decision (always with fewer than 4 seeds; without seeds "no decision (1 trial)"). Writes
-    OUT/compare.md, OUT/compare.csv (one row per cell), OUT/compare-runs.csv (one row per run),
-    OUT/SEQ/compare-ate.png (ATE spread per preprocessor) and OUT/RUNSEQ/compare.png (trajectories). A rerun
-    after an interruption resumes; --force recomputes. Bad input exits with code 2.
+    (> 1 m or 3 deg off the ground truth, total), and the comparison with pure-dynamic (always run, the
+    reference) on the same seeds: the ATE ratio (geometric mean) and difference with 95% percentile-bootstrap
+    intervals, the Wilcoxon signed-rank p, and the verdict: better / worse when the whole ratio interval lies
+    below / above 1, else no decision (always with fewer than 4 seeds; without seeds "no decision (1
+    trial)"). Writes OUT/compare.md, OUT/compare.csv (one row per cell), OUT/compare-runs.csv (one row per
+    run), OUT/SEQ/compare-ate.png (ATE spread per preprocessor) and OUT/RUNSEQ/compare.png (trajectories). A
+    rerun after an interruption resumes; --force recomputes. Bad input exits with code 2.
     """
     trial_seeds = chosen_seeds(traffic_seeds, seeds)
     preprocess = PreprocessConfig(
