@@ -147,7 +147,10 @@ def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(kitti_head, tmp_pat
 
         driver.kill()
         driver.wait()
-        deadline = time.monotonic() + 5
+        # The kernel ends them at once; on a machine loaded by other jobs a worker still running its
+        # initializer, or the resource tracker cleaning up, can take seconds to be scheduled (5 s was exceeded
+        # once at load 5).
+        deadline = time.monotonic() + 30
         while alive(children) and time.monotonic() < deadline:
             time.sleep(0.02)
         assert alive(children) == [], "workers or the resource tracker outlived the killed sweep"
