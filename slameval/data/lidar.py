@@ -141,14 +141,17 @@ class Lidar:
         n = len(self.directions)
         beams, columns = len(cfg.elevations_deg), cfg.azimuth_steps
         poses = np.broadcast_to(column_poses, (columns, 4, 4))
-        # Elementwise products, not `@` or einsum: a threaded BLAS call on a busy machine costs tens of ms.
-        rot = poses[:, :3, :3]
-        local = self.directions.reshape(beams, columns, 3)
-        world_dirs = (
-            (local[..., 0:1] * rot[:, :, 0] + local[..., 1:2] * rot[:, :, 1] + local[..., 2:3] * rot[:, :, 2])
-            .reshape(n, 3)
-            .astype(np.float32)
-        )
+        # einsum and elementwise products, not `@`: a threaded BLAS call on a busy machine costs tens of ms.
+        if column_poses.ndim == 2:  # one pose: version 6's arithmetic, byte for byte
+            world_dirs = np.einsum("ij,kj->ik", self.directions, column_poses[:3, :3]).astype(np.float32)
+        else:
+            rot = poses[:, :3, :3].astype(np.float32)
+            local = self.directions.reshape(beams, columns, 3).astype(np.float32)
+            world_dirs = (
+                local[..., 0:1] * rot[:, :, 0]
+                + local[..., 1:2] * rot[:, :, 1]
+                + local[..., 2:3] * rot[:, :, 2]
+            ).reshape(n, 3)
         rays = np.empty((n, 6), np.float32)
         rays[:, :3] = np.broadcast_to(poses[None, :, :3, 3], (beams, columns, 3)).reshape(n, 3)
         rays[:, 3:] = world_dirs
