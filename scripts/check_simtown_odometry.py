@@ -61,29 +61,35 @@ def main() -> None:
         columns += [f"ATE {which} (m)", f"drift {which} (m)", f"final {which} (%)", f"t_err {which} (%)"]
     for col in [*columns, "ATE ratio", "drift ratio"]:
         table.add_column(col, justify="right")
-    for seq, setting in ((seq, setting) for seq in args.seq for setting in args.deskew):
+    for seq in args.seq:
         sequence = open_sequence(seq, args.data)
-        deskew = sequence.motion_distorted if setting == "auto" else setting == "on"
         static = sequence.static()
         if static is None:
             raise SystemExit(f"{sequence.path}: no static counterparts (velodyne_static/)")
         n = len(sequence) if args.frames is None else min(args.frames, len(sequence))
         length = path_length(sequence.poses[:n])
         dynamism = sequence_dynamism(sequence)
-        cells = [
-            seq,
-            "on" if deskew else "off",
-            str(n),
-            f"{length:.1f}",
-            "-" if dynamism is None else f"{dynamism.moving_dynamic_pct:.1f}",
-        ]
-        results = [odometry_metrics(sequence, scans, n, deskew) for scans in (static, sequence)]
-        for metrics, final in results:
-            t_err = "-" if metrics.kitti_t_err_pct is None else f"{metrics.kitti_t_err_pct:.3f}"
-            cells += [f"{metrics.ate_m:.3f}", f"{metrics.drift_m:.3f}", f"{100 * final / length:.2f}", t_err]
-        (clean, _), (dirty, _) = results
-        cells += [f"{dirty.ate_m / clean.ate_m:.2f}", f"{dirty.drift_m / clean.drift_m:.2f}"]
-        table.add_row(*cells)
+        for setting in args.deskew:
+            deskew = sequence.motion_distorted if setting == "auto" else setting == "on"
+            cells = [
+                seq,
+                "on" if deskew else "off",
+                str(n),
+                f"{length:.1f}",
+                "-" if dynamism is None else f"{dynamism.moving_dynamic_pct:.1f}",
+            ]
+            results = [odometry_metrics(sequence, scans, n, deskew) for scans in (static, sequence)]
+            for metrics, final in results:
+                t_err = "-" if metrics.kitti_t_err_pct is None else f"{metrics.kitti_t_err_pct:.3f}"
+                cells += [
+                    f"{metrics.ate_m:.3f}",
+                    f"{metrics.drift_m:.3f}",
+                    f"{100 * final / length:.2f}",
+                    t_err,
+                ]
+            (clean, _), (dirty, _) = results
+            cells += [f"{dirty.ate_m / clean.ate_m:.2f}", f"{dirty.drift_m / clean.drift_m:.2f}"]
+            table.add_row(*cells)
     Console(width=220).print(table)  # a wide report: never truncated, also in a pipe
 
 

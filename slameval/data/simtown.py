@@ -426,9 +426,9 @@ def junction_waits(
     arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(lane, axis=0), axis=1))]
     heading = np.unwrap(np.arctan2(*np.gradient(lane, axis=0).T[::-1]))
     behind = config.stop_line_m + max(config.queue_gaps_m, default=0.0)
+    first_lap = arc < arc[-1] / max(route.laps, 1.0)
     waits = []
     for node in route_nodes(town, route):
-        first_lap = arc < min(arc[-1], 1.0 * arc[-1] / max(route.laps, 1.0))
         at = int(np.argmin(np.where(first_lap, np.linalg.norm(lane - town.nodes[node], axis=1), np.inf)))
         turn = np.interp(arc[at] + 25.0, arc, heading) - np.interp(arc[at] - 25.0, arc, heading)
         if abs(turn) < np.deg2rad(20.0) and arc[at] - behind > 30.0 and len(town.neighbours(node)) == 4:
