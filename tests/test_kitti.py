@@ -12,6 +12,7 @@ from kiss_icp.datasets.kitti import KITTIOdometryDataset
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from slameval.data import kitti
 from slameval.data.kitti import (
     KittiSequence,
     KittiSequenceWriter,
@@ -183,6 +184,28 @@ def test_writer_failure_leaves_nothing(real: KittiSequence, tmp_path: Path) -> N
         with KittiSequenceWriter(tmp_path, "07", real.Tr) as writer:
             writer.add(real[0], real.poses[0], 0.0)
             raise RuntimeError("simulated crash")
+    assert list((tmp_path / "sequences").iterdir()) == []
+    assert not (tmp_path / "poses").exists()
+
+
+def test_failed_background_write_is_raised_and_publishes_nothing(
+    real: KittiSequence, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Scans are written on the writer's thread: a write that fails there still fails the sequence."""
+    assert real.poses is not None
+    calls = []
+
+    def failing_write_bin(path: Path, points: np.ndarray, intensity: np.ndarray) -> None:
+        calls.append(path.name)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(kitti, "write_bin", failing_write_bin)
+    with pytest.raises(OSError, match="No space left"):
+        with KittiSequenceWriter(tmp_path, "07", real.Tr) as writer:
+            for k in range(3):
+                writer.add(real[k], real.poses[k], 0.1 * k)
+    assert calls == ["000000.bin", "000001.bin"]  # the error stops the writing at the next scan
     assert list((tmp_path / "sequences").iterdir()) == []
     assert not (tmp_path / "poses").exists()
 

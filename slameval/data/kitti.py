@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from pathlib import Path
 from types import TracebackType
@@ -453,6 +454,9 @@ class KittiSequenceWriter:
     (dslr.atomic_files.staged_dir). On an exception the temp folder is removed; a killed process leaves only
     a .partial folder (or, killed while publishing, a .NN.old-* folder): neither is ever read as sequence NN.
     The KITTI layout has no place for per-point times or rings: Scan.times and Scan.rings are not written.
+    A scan's files are written behind, on one thread, while the caller makes the next scan (at most one
+    scan is pending; its error is raised by the next `add` or on exit): an added scan's arrays must not
+    change.
     """
 
     def __init__(self, root: Path, seq: str | int, Tr: np.ndarray, metadata: dict | None = None) -> None:
@@ -468,12 +472,20 @@ class KittiSequenceWriter:
         self._parts: dict[str, bool] | None = None  # which sub-folders every scan writes into
         self._tmp: Path | None = None
         self._staging: AbstractContextManager[Path] | None = None
+        self._io: ThreadPoolExecutor | None = None
+        self._pending: Future[None] | None = None
 
     def __enter__(self) -> KittiSequenceWriter:
+        self._io = ThreadPoolExecutor(1, thread_name_prefix="kitti-writer")
         self._staging = staged_dir(self.path)
         self._tmp = self._staging.__enter__()
         (self._tmp / SCAN_DIR).mkdir()
         return self
+
+    def _wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
 
     def add(self, scan: Scan, pose_lidar: np.ndarray, time: float, static_scan: Scan | None = None) -> None:
         """Write the next scan (and its static counterpart) with its LiDAR-frame pose (4, 4) and time (s)."""
@@ -495,19 +507,22 @@ class KittiSequenceWriter:
         elif parts != self._parts:
             raise ValueError(f"scan parts {parts} differ from the first scan's {self._parts}")
         name = frame_name(len(self._poses))
-        self._write_scan(scan, SCAN_DIR, name)
-        if static_scan is not None:
-            self._write_scan(static_scan, STATIC_SCAN_DIR, name)
+        writes = [(scan, SCAN_DIR)] + ([(static_scan, STATIC_SCAN_DIR)] if static_scan is not None else [])
+        for part, _ in writes:
+            if part.labels is not None and len(part.labels) != len(part):
+                raise ValueError(f"scan {name}: {len(part.labels)} labels for {len(part)} points")
+        self._wait()
+        assert self._io is not None
+        self._pending = self._io.submit(self._write_scans, self._tmp, writes, name)
         self._poses.append(pose)
         self._times.append(float(time))
 
-    def _write_scan(self, scan: Scan, velodyne: str, name: str) -> None:
-        assert self._tmp is not None
-        write_bin(self._tmp / velodyne / f"{name}.bin", scan.points, scan.intensity)
-        if scan.labels is not None:
-            if len(scan.labels) != len(scan):
-                raise ValueError(f"scan {name}: {len(scan.labels)} labels for {len(scan)} points")
-            write_labels(self._tmp / label_dir_name(velodyne) / f"{name}.label", scan.labels)
+    @staticmethod
+    def _write_scans(tmp: Path, writes: list[tuple[Scan, str]], name: str) -> None:
+        for scan, velodyne in writes:
+            write_bin(tmp / velodyne / f"{name}.bin", scan.points, scan.intensity)
+            if scan.labels is not None:
+                write_labels(tmp / label_dir_name(velodyne) / f"{name}.label", scan.labels)
 
     def __exit__(
         self,
@@ -516,9 +531,17 @@ class KittiSequenceWriter:
         tb: TracebackType | None,
     ) -> None:
         tmp, staging, self._tmp, self._staging = self._tmp, self._staging, None, None
-        if tmp is None or staging is None:
+        io, self._io = self._io, None
+        if tmp is None or staging is None or io is None:
             return
         try:
+            try:
+                self._wait()
+            except Exception:
+                if exc_type is None:
+                    raise  # a failed write; with another error under way, that one is reported
+            finally:
+                io.shutdown()
             if exc_type is None:
                 self._finish(tmp)
         except BaseException as err:

@@ -159,21 +159,27 @@ class Lidar:
         t = hit["t_hit"].numpy()
         prim = np.where(np.isfinite(t), hit["primitive_ids"].numpy(), 0)
         labels = self.static.labels[prim]
-        refl = self.static.reflectivity[prim]
         normals = hit["primitive_normals"].numpy()
         range_noise = rng.standard_normal(n, dtype=np.float32) * np.float32(cfg.range_noise_m)
         kept = rng.random(n, dtype=np.float32) >= cfg.dropout
         intensity_noise = rng.standard_normal(n, dtype=np.float32) * np.float32(cfg.intensity_noise)
 
-        def finish(t: np.ndarray, labels: np.ndarray, refl: np.ndarray, normals: np.ndarray) -> Scan:
-            valid = np.flatnonzero(kept & (t >= cfg.min_range_m) & (t <= cfg.max_range_m))
-            r = t[valid] + range_noise[valid]
-            cos = np.abs(np.einsum("ij,ij->i", normals[valid], world_dirs[valid]))
-            inten = np.clip(refl[valid] * (0.35 + 0.65 * cos) + intensity_noise[valid], 0.0, 1.0)
-            points = (self.directions[valid] * r[:, None]).astype(np.float32)
-            return Scan(points, inten.astype(np.float32), labels[valid], rings=self.rings[valid])
+        def returns(t: np.ndarray, refl: np.ndarray, normals: np.ndarray, rays: np.ndarray) -> tuple:
+            """Range and intensity of the rays `rays` hitting at t, with reflectivity refl and normals."""
+            cos = np.abs(np.einsum("ij,ij->i", normals, world_dirs[rays]))
+            inten = np.clip(refl * (0.35 + 0.65 * cos) + intensity_noise[rays], 0.0, 1.0)
+            return t + range_noise[rays], inten.astype(np.float32)
 
-        static_scan = finish(t, labels, refl, normals)
+        # Every ray's return in the static scene; the scan with the movable objects differs only in the rays
+        # they intercept, so only those are computed again.
+        r, inten = returns(t, self.static.reflectivity[prim], normals, slice(None))
+
+        def finish(t: np.ndarray, r: np.ndarray, inten: np.ndarray, labels: np.ndarray) -> Scan:
+            valid = np.flatnonzero(kept & (t >= cfg.min_range_m) & (t <= cfg.max_range_m))
+            points = (self.directions[valid] * r[valid, None]).astype(np.float32)
+            return Scan(points, inten[valid], labels[valid], rings=self.rings[valid])
+
+        static_scan = finish(t, r, inten, labels)
         if movable is None or len(movable.triangles) == 0:
             return static_scan, static_scan
         shifted = rays.copy()
@@ -182,9 +188,10 @@ class Lidar:
         t_mov = hit_mov["t_hit"].numpy()
         nearer = t_mov < t
         idx, prim_mov = np.flatnonzero(nearer), hit_mov["primitive_ids"].numpy()[nearer]
-        t, labels, refl, normals = t.copy(), labels.copy(), refl.copy(), normals.copy()
-        t[idx] = t_mov[nearer]
+        t, r, inten, labels = t.copy(), r.copy(), inten.copy(), labels.copy()
+        t[idx] = t_mov[idx]
+        r[idx], inten[idx] = returns(
+            t[idx], movable.reflectivity[prim_mov], hit_mov["primitive_normals"].numpy()[idx], idx
+        )
         labels[idx] = movable.labels[prim_mov]
-        refl[idx] = movable.reflectivity[prim_mov]
-        normals[idx] = hit_mov["primitive_normals"].numpy()[nearer]
-        return finish(t, labels, refl, normals), static_scan
+        return finish(t, r, inten, labels), static_scan
