@@ -35,7 +35,7 @@ def odometry_metrics(
 ) -> tuple[TrajectoryMetrics, float]:
     """KISS-ICP over the first n `scans`, scored against the sequence's poses; and the final error (m)."""
     max_range = float((sequence.metadata or {}).get("sensor", {}).get("max_range_m", 100.0))
-    odometry = Odometry(OdometryConfig(max_range=max_range, deskew=deskew))
+    odometry = Odometry(OdometryConfig(data={"max_range": max_range, "deskew": deskew}))
     est = np.stack([odometry.register(scans[i].points)[0] for i in range(n)])
     gt = np.linalg.inv(sequence.poses[0]) @ sequence.poses[:n]
     return trajectory_metrics(gt, est), float(np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]))

@@ -34,11 +34,51 @@ from slameval.evaluate import RunConfig, RunMetrics, evaluate
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
 from slameval.plots import compare_figure, spread_figure
-from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_label
+from slameval.preprocess import (
+    ALL,
+    PreprocessConfig,
+    SegSource,
+    make_preprocessor,
+    preprocess_variants,
+    preprocessor_label,
+)
 from slameval.trajectory_files import read_tum_trajectory
 
 REFERENCE = "pure-dynamic"  # every preprocessor is compared with this one
 REFERENCE_VERDICT = "reference"
+
+
+class CompareConfig(BaseModel):
+    """One comparison: the tree `slameval compare --config` reads."""
+
+    seqs: list[str] = Field(
+        default_factory=lambda: ["05"], description="Sequence ids, one or several (KITTI or SimTown ids)."
+    )
+    preprocessors: list[str] = Field(
+        default_factory=lambda: [ALL],
+        description=f"Preprocessor names, or [{ALL}] (every registered one; those needing labels are skipped "
+        "for unlabelled sequences). pure-dynamic, the reference, is always run.",
+    )
+    segs: list[SegSource] = Field(
+        default_factory=lambda: ["gt"],
+        description="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one "
+        "or both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
+    )
+    traffic_seeds: list[int] | None = Field(
+        None,
+        description="Traffic seeds: each sequence is run once per seed K on its SimTown variant "
+        "<id>[-<scenario>][-<density>]-t<K> (the same drive through other moving traffic; 0 is the sequence "
+        "itself), generated on first use. null: each sequence once, as given.",
+    )
+    run: RunConfig = Field(
+        default_factory=RunConfig,
+        description="The settings every run shares; its seq and its preprocess name and seg are each "
+        "run's own.",
+    )
+
+    def variants(self) -> list[PreprocessConfig]:
+        """The preprocessor configs of the table's rows (run.preprocess with each name and source)."""
+        return preprocess_variants(self.preprocessors, self.segs, self.run.preprocess)
 
 
 class CompareRow(BaseModel):

@@ -37,14 +37,14 @@ from slameval.compare import (
     with_reference,
 )
 from slameval.data.kitti import normalize_sequence_id
-from slameval.data.simtown import split_variant, traffic_density, variant_id
+from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_density, variant_id
 from slameval.data.sources import open_sequence
 from slameval.errors import InputError
 from slameval.evaluate import RunConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
 from slameval.plots import dynamism_figure
-from slameval.preprocess import PreprocessConfig
+from slameval.preprocess import ALL, SegSource, preprocess_variants
 from slameval.sweeps import first_crossing
 
 REFERENCE_DENSITY = "none"
@@ -58,19 +58,40 @@ PLOT_FILE = "dynamism.png"
 
 
 class DynamismSweepConfig(BaseModel):
-    """One dynamism sweep (each field is one `slameval dynamism-sweep` flag or a group of them)."""
+    """One dynamism sweep: the tree `slameval dynamism-sweep --config` reads."""
 
-    seq: str = Field("05", description="a built-in SimTown id (its scenario kept, its density replaced)")
     densities: list[str] = Field(
-        default_factory=lambda: ["none", "light", "normal", "dense", "jam"],
-        description="density names or numbers (movers per 100 m of road); 'none' is always added",
+        default_factory=lambda: list(TRAFFIC_DENSITIES),
+        description="Moving-traffic densities: "
+        + ", ".join(f"{name} ({value:g})" for name, value in TRAFFIC_DENSITIES.items())
+        + " moving cars and pedestrians per 100 m of road, or numbers. none (nothing moving) is always run: "
+        "each preprocessor's reference.",
     )
-    traffic_seeds: list[int] = Field(default_factory=lambda: [0, 1, 2], min_length=1)
-    k: float = Field(2.0, gt=1.0, description="crossing rule: mean ATE first exceeds k x its value at 'none'")
-    preprocessors: list[PreprocessConfig] = Field(default_factory=lambda: [PreprocessConfig()])
+    traffic_seeds: list[int] = Field(
+        default_factory=lambda: [0, 1, 2],
+        min_length=1,
+        description="Traffic seeds: each density runs once per seed K on <seq>-<density>[-t<K>].",
+    )
+    k: float = Field(
+        2.0,
+        gt=1.0,
+        description="Crossing rule: a preprocessor's mean ATE first exceeds K (> 1) x its ATE at none.",
+    )
+    preprocessors: list[str] = Field(
+        default_factory=lambda: [ALL],
+        description=f"Preprocessor names, or [{ALL}] (every registered one); pure-dynamic, the reference, "
+        "is always run.",
+    )
+    segs: list[SegSource] = Field(
+        default_factory=lambda: ["gt"],
+        description="Segmentation sources for the preprocessors that segment (gt, model or both); one row "
+        "per source.",
+    )
     run: RunConfig = Field(
-        default_factory=lambda: RunConfig(seq="05"),
-        description="data, out, frames, force and SLAM settings of every run (its seq and preprocess unused)",
+        default_factory=RunConfig,
+        description="The runs' settings; seq: a built-in SimTown drive (00-10, or a scenario such as "
+        "05-platoon) whose town, route, parked cars and scenario are kept and whose moving traffic is set by "
+        "densities; its preprocess name and seg are each run's own.",
     )
 
 
@@ -216,7 +237,7 @@ def sweep_folder(config: DynamismSweepConfig) -> Path:
     if run.frames is not None:
         name += f"-first{run.frames}"
     name += "-seeds-" + "-".join(map(str, config.traffic_seeds))
-    return rundir.run_dir_path(run.out, density_sequence(config.seq, None), name)
+    return rundir.run_dir_path(run.out, density_sequence(config.run.seq, None), name)
 
 
 def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
@@ -250,7 +271,7 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
     n = len(config.traffic_seeds)
     dynamism_figure(
         folder / PLOT_FILE,
-        title=f"SimTown {density_sequence(config.seq, None)}: SLAM error as moving traffic grows "
+        title=f"SimTown {density_sequence(config.run.seq, None)}: SLAM error as moving traffic grows "
         f"(mean ± sd over {n} traffic seeds per density)\ndashed: {config.k:g} x each preprocessor's ATE "
         f"with no moving traffic; x: where its mean ATE first exceeds that",
         md_pct=[lv.md_pct for lv in levels],
@@ -271,14 +292,16 @@ def run_dynamism_sweep(config: DynamismSweepConfig, console: Console | None = No
     require_writable_folder(run.out, "--out")
     densities = sweep_densities(config.densities)
     for density in densities:
-        for _, sid in trial_sequences(density_sequence(config.seq, density), config.traffic_seeds):
+        for _, sid in trial_sequences(density_sequence(config.run.seq, density), config.traffic_seeds):
             sequence = open_sequence(sid, run.data)
             if sequence.poses is None or not sequence.has_labels:
                 raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
-    preprocessors = with_reference(config.preprocessors)
+    preprocessors = with_reference(
+        preprocess_variants(config.preprocessors, config.segs, config.run.preprocess)
+    )
     levels = []
     for density in densities:
-        seq = density_sequence(config.seq, density)
+        seq = density_sequence(config.run.seq, density)
         trials = sequence_cells(seq, preprocessors, run, config.traffic_seeds, console)
         levels.append(
             DensityLevel(

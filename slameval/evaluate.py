@@ -49,21 +49,33 @@ rundir.source_revision()
 
 
 class RunConfig(BaseModel):
-    """Everything one run depends on (each field is one `slameval run` flag, or a group of them)."""
+    """Everything one run depends on: the tree `slameval run --config` reads and config.json records."""
 
-    seq: str = Field(description="sequence id (KITTI id under `data`, or a built-in SimTown id)")
-    data: Path | None = Field(None, description="KITTI odometry root; None: the default data root")
-    out: Path = Field(Path("runs"), description="folder that run directories go into (OUT/SEQ/NAME)")
-    frames: int | None = Field(None, ge=2, description="use only the first N frames; None: all")
-    force: bool = Field(False, description="recompute even when a finished run with this config exists")
+    seq: str = Field(
+        "05",
+        description="Sequence id: a KITTI odometry sequence under data (two digits, e.g. 05), or the id of a "
+        "built-in SimTown sequence.",
+    )
+    data: Path | None = Field(
+        None,
+        description="KITTI odometry root (holds sequences/NN/ and poses/NN.txt). null: $SLAMEVAL_DATA, else "
+        "the per-user cache, where built-in SimTown sequences are generated on first use.",
+    )
+    out: Path = Field(Path("runs"), description="Folder for run directories; each run goes to OUT/SEQ/NAME.")
+    frames: int | None = Field(
+        None, ge=2, description="Use only the first N frames (at least 2), for quick tries. null: all frames."
+    )
+    force: bool = Field(
+        False, description="Recompute a run even when a finished run directory with the same config exists."
+    )
     chamfer_frames: int = Field(
-        10, ge=0, description="frames sampled (seeded) for the Chamfer distance to the static ground truth"
+        10, ge=0, description="Frames sampled (seeded) for the Chamfer distance to the static ground truth."
     )
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
     slam: SlamConfig = Field(default_factory=SlamConfig)
     returns: ReturnsConfig = Field(
         default_factory=ReturnsConfig,
-        description="how the ground truth's returns are counted and when a closure is wrong",
+        description="How the ground truth's returns are counted and when a closure is wrong.",
     )
 
 
@@ -143,8 +155,9 @@ def run_name(
     parts = [settings["name"], *(str(v) for k, v in settings.items() if k != "name")]
     if not slam.loops.enabled:
         parts.append("odometry")
-    if slam.odometry.deskew is not None and slam.odometry.deskew != motion_distorted:
-        parts.append("deskew" if slam.odometry.deskew else "no-deskew")
+    deskew = slam.odometry.data.deskew
+    if deskew is not None and deskew != motion_distorted:
+        parts.append("deskew" if deskew else "no-deskew")
     if frames is not None:
         parts.append(f"first{frames}")
     return "-".join(parts)
@@ -236,6 +249,7 @@ def _write_run(
     metrics: RunMetrics,
     closures: list[ClosureRecord],
     run_config: dict[str, Any],
+    config: RunConfig,
 ) -> None:
     n = metrics.frames
     stamps = sequence.times[:n] if sequence.times is not None else np.arange(n, dtype=np.float64)
@@ -251,7 +265,7 @@ def _write_run(
     title = f"sequence {metrics.sequence}, {metrics.run}"
     trajectory_figure(path / rundir.PLOT_FILE, title, result.poses, result.odometry_poses, gt, accepted)
     rundir.write_json(path / rundir.METRICS_FILE, metrics)
-    rundir.write_config(path, run_config)
+    rundir.write_config(path, run_config, config.model_dump(mode="json", exclude={"force"}))
 
 
 def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
@@ -279,9 +293,9 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     if n < 2:
         raise InputError(f"{sequence.path}: {n} scan(s); a run needs at least 2")
     slam = config.slam
-    if slam.odometry.deskew is None:
-        odometry = slam.odometry.model_copy(update={"deskew": sequence.motion_distorted})
-        slam = slam.model_copy(update={"odometry": odometry})
+    if slam.odometry.data.deskew is None:
+        slam = slam.model_copy(deep=True)
+        slam.odometry.data.deskew = sequence.motion_distorted
     name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted)
     run_config = {
         "sequence": sequence.seq,
@@ -294,6 +308,11 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
         "slam": slam.model_dump(mode="json", exclude=None if slam.loops.enabled else {"loops"}),
         **({"returns": config.returns.model_dump(mode="json")} if slam.loops.enabled else {}),
     }
+    # What `--config` reads back to repeat this run: the config with every default the sequence decided
+    # filled in, and the data root it was read from.
+    resolved = config.model_copy(
+        update={"data": data_root(config.data).resolve(), "preprocess": preprocess, "slam": slam}
+    )
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None)
     waiting = None if console is None else lambda: console.print(f"waiting for another run writing {path}")
@@ -345,7 +364,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
                 ),
             )
             try:
-                _write_run(staging, sequence, result, gt, metrics, closures, run_config)
+                _write_run(staging, sequence, result, gt, metrics, closures, run_config, resolved)
             except OSError as err:  # a full disk, say: the staged folder vanishes, nothing is published
                 raise InputError(f"{path}: cannot write the run ({err.strerror or err})") from None
     return RunOutcome(path=path, metrics=metrics, reused=False, not_reused_because=not_reused_because)

@@ -28,36 +28,59 @@ Sensor = Literal["hdl64", "vlp16"]
 class PreprocessConfig(BaseModel):
     """Which preprocessor, and the options the ones that segment use."""
 
-    name: str = Field("pure-dynamic", description="registered preprocessor name, see `preprocessor_names()`")
+    name: str = Field(
+        "pure-dynamic",
+        description="Preprocessor: a registered name (`slameval run --help` lists them; the corruptions "
+        "gaussian-noise and static-subsample are the sweeps').",
+    )
     seg: SegSource = Field(
-        "gt", description="where the dynamic/static segmentation comes from: 'gt' labels or a 'model'"
+        "gt",
+        description="Where detect-delete's and dslr-seg's dynamic/static segmentation comes from: gt = the "
+        "per-point labels (GT-Seg), model = the shipped U-Net or seg_weights (Model-Seg).",
     )
     dynamic_classes: DynamicClasses = Field(
         "movable",
-        description="which labels count as dynamic: 'moving' (252-259) or 'movable' (also parked cars etc.)",
+        description="Which labels count as dynamic: moving = the moving classes 252-259 only; movable = also "
+        "every movable class (parked cars, standing people), as in the paper.",
     )
     noise_sigma_m: float = Field(
-        0.0, ge=0.0, description="corruption gaussian-noise: noise std on each coordinate, metres"
+        0.0, ge=0.0, description="Corruption gaussian-noise: noise std on each coordinate (m)."
     )
     static_keep_fraction: float = Field(
-        1.0, ge=0.0, le=1.0, description="corruption static-subsample: fraction of static points kept, [0, 1]"
+        1.0,
+        ge=0.0,
+        le=1.0,
+        description="Corruption static-subsample: fraction of static points kept, [0, 1].",
     )
-    corruption_seed: int = Field(0, description="seed of the corruptions' random numbers")
-    weights: Path | None = Field(None, description="DSLR autoencoder weights file; None: the shipped ones")
-    seg_weights: Path | None = Field(None, description="U-Net weights file (--seg model); None: the shipped")
+    corruption_seed: int = Field(0, description="Seed of the corruptions' random numbers.")
+    weights: Path | None = Field(
+        None,
+        description="DSLR autoencoder weights file for dslr and dslr-seg (what `dslr train adv` writes). "
+        "null: the shipped dslr/weights/dslr.pt (16-beam sequences: dslr/weights/vlp16/dslr.pt).",
+    )
+    seg_weights: Path | None = Field(
+        None,
+        description="U-Net weights file for seg model (what `dslr train seg` writes). null: the shipped "
+        "dslr/weights/seg.pt (16-beam sequences: dslr/weights/vlp16/seg.pt).",
+    )
     composition: Composition = Field(
         "range-image",
-        description="dslr-seg: 'range-image' the paper's mask * reconstruction + (1 - mask) * input (the "
-        "lower ATE on SimTown 00-10); 'full-resolution' keeps every static input point and adds "
-        "reconstructed points in the dynamic cells (the lower Chamfer distance to the static scene)",
+        description="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input "
+        "on the network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their "
+        "points), the lower ATE on SimTown 00-10; full-resolution = every static input point kept, "
+        "reconstructed points added only in the dynamic cells, the lower Chamfer distance to the static "
+        "scene.",
     )
     on_rays: bool = Field(
         True,
-        description="dslr, dslr-seg: each reconstructed point on its range-image cell's ray (the mean "
-        "direction of the input points there) at the network's range; False: the decoder's x, y, z (paper)",
+        description="dslr, dslr-seg: put each reconstructed point on its range-image cell's ray (the mean "
+        "direction of the scan's points there) at the network's range; false: keep the decoder's own x, y, "
+        "z (the paper's output, blurred between cells).",
     )
     sensor: Sensor | None = Field(
-        None, description="LiDAR preset for range images; None: the sequence's metadata.json, else hdl64"
+        None,
+        description="LiDAR preset the range-image models assume (hdl64 or vlp16). null: the sequence's "
+        "metadata.json, else hdl64 (KITTI).",
     )
 
 
@@ -293,14 +316,22 @@ class DslrSeg(Segmenting):
         return _reconstructed_scan(added, kept=scan.select(~dynamic))
 
 
+ALL = "all"
+
+
 def preprocess_variants(
     names: Sequence[str], segs: Sequence[SegSource], base: PreprocessConfig
 ) -> list[PreprocessConfig]:
-    """`base` with each name, once per segmentation source in `segs` for those that segment (the paper's
-    Model-Seg and GT-Seg rows), once for the others."""
+    """`base` with each name (or every registered one for ['all']), once per segmentation source in `segs`
+    for those that segment (the paper's Model-Seg and GT-Seg rows), once for the others. InputError for
+    'all' among other names."""
+    if ALL in names:
+        if len(names) > 1:
+            raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(names)})")
+        names = preprocessor_names()
     variants = []
-    for name in names:
+    for name in dict.fromkeys(names):
         segmenting = issubclass(_REGISTRY.get(name, Preprocessor), Segmenting)
-        for seg in segs if segmenting else [base.seg]:
+        for seg in dict.fromkeys(segs) if segmenting else [base.seg]:
             variants.append(base.model_copy(update={"name": name, "seg": seg}))
     return variants

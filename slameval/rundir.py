@@ -1,7 +1,8 @@
 """Run directories: everything one `slameval run` produced, published atomically.
 
     OUT/SEQ/NAME/
-        config.json            the exact configuration ("run": what the numbers depend on) + package versions
+        config.json            what the numbers depend on ("run"), the config tree that repeats the run
+                               ("config", a `slameval run --config` file) and the package versions
         metrics.json           scores of the SLAM and odometry-only trajectories (or why there are none)
         poses_kitti.txt        SLAM poses, KITTI format, camera frame (see slameval.trajectory_files)
         poses_tum.txt          SLAM poses, TUM format, LiDAR frame
@@ -147,10 +148,12 @@ def write_json(path: Path, content: Any) -> None:
     Path(path).write_text(json.dumps(content, indent=2, sort_keys=False) + "\n")
 
 
-def write_config(path: Path, run_config: dict[str, Any]) -> None:
-    """config.json: the run configuration plus the versions of the packages (and source) that computed it."""
+def write_config(path: Path, run_config: dict[str, Any], config: dict[str, Any]) -> None:
+    """config.json: what the run depends on ("run", compared for reuse), the configuration tree that repeats
+    it ("config", what `slameval run --config config.json` reads) and the versions of the packages (and
+    source) that computed it."""
     versions = {**package_versions(), "slameval_source": source_revision()}
-    write_json(path / CONFIG_FILE, {"run": run_config, "versions": versions})
+    write_json(path / CONFIG_FILE, {"run": run_config, "config": config, "versions": versions})
 
 
 def write_csv(path: Path, rows: Sequence[BaseModel | Mapping[str, Any]], columns: Sequence[str]) -> None:

@@ -54,9 +54,8 @@ from slameval.evaluate import RunConfig, evaluate
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
 from slameval.plots import sweep_figure
-from slameval.preprocess import DynamicClasses, PreprocessConfig, make_preprocessor
+from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.reconstruction_error import sample_frames
-from slameval.slam import LoopClosureConfig, SlamConfig
 
 SweepMode = Literal["noise", "static-fraction"]
 
@@ -105,36 +104,51 @@ def default_jobs() -> int:
 
 
 class SweepConfig(BaseModel):
-    """One sweep (each field is one `slameval srt-sweep` flag)."""
+    """One sweep: the tree `slameval srt-sweep --config` reads."""
 
-    mode: SweepMode = Field("noise", description="'noise' (Gaussian noise, the SRT) or 'static-fraction'")
+    mode: SweepMode = Field(
+        "noise",
+        description="noise = Gaussian noise of sigma metres on every point (ATE vs Chamfer, the SRT); "
+        "static-fraction = keep a random fraction of each scan's static points (needs labels).",
+    )
     levels: list[float] | None = Field(
         None,
-        description="noise: sigmas in metres; static-fraction: fractions of static points kept in [0, 1]; "
-        "None: DEFAULT_LEVELS of the mode. The clean level (0 / 1.0) is always added.",
+        description="Sweep levels: noise sigmas in metres (null: "
+        f"{' '.join(f'{v:g}' for v in DEFAULT_LEVELS['noise'])}) or fractions of static points kept "
+        f"(null: {' '.join(f'{v:g}' for v in DEFAULT_LEVELS['static-fraction'])}). The clean level "
+        "(0 m / 1.0) is always run as the reference.",
     )
-    jobs: int = Field(default_factory=default_jobs, ge=1, description="sweep points run in parallel")
-    seq: str = Field("05", description="sequence id (KITTI id under `data`, or a built-in SimTown id)")
-    data: Path | None = Field(None, description="KITTI odometry root; None: the default data root")
-    out: Path = Field(Path("runs"), description="folder for run directories (OUT/SEQ/NAME) and the sweep")
-    frames: int | None = Field(None, ge=2, description="use only the first N frames; None: all")
-    force: bool = Field(False, description="recompute every sweep point even when its run exists")
-    k: float = Field(2.0, gt=1.0, description="threshold rule: ATE first exceeds k x the clean ATE")
-    chamfer_frames: int = Field(20, ge=1, description="noise mode: frames sampled (seeded) for the Chamfer")
-    chamfer_reduction: Reduction = Field("mean", description="Chamfer convention, see dslr.metrics")
+    jobs: int = Field(
+        default_factory=default_jobs,
+        ge=1,
+        description="Sweep trials (level x traffic seed) run in parallel (processes). Default: CPU count.",
+    )
+    k: float = Field(2.0, gt=1.0, description="Threshold rule: ATE first exceeds K (> 1) x the clean ATE.")
+    chamfer_frames: int = Field(20, ge=1, description="Noise mode: frames sampled (seeded) for the Chamfer.")
+    chamfer_reduction: Reduction = Field(
+        "mean",
+        description="Chamfer convention, squared nearest-neighbour distances in m², both directions added: "
+        "mean = each direction averaged over its points; sum = summed (the paper's, grows with points).",
+    )
     seed: int = Field(
-        0, description="seed of the corruptions (plus the traffic seed) and of the Chamfer frames"
+        0,
+        description="Seed of the corruptions (a trial with traffic seed K uses seed + K) and of the Chamfer "
+        "frame sample.",
     )
     traffic_seeds: list[int] | None = Field(
-        None, description="traffic seeds of each level's trials; None: one trial on `seq` itself"
+        None,
+        description="Traffic seeds of each level's trials: each level runs once per seed K on the sequence's "
+        "SimTown variant through other moving traffic. null: one trial on the sequence itself.",
     )
-    dynamic_classes: DynamicClasses = Field(
-        "movable", description="static-fraction: which labels are dynamic"
-    )
-    loop_closure: bool = Field(True, description="False: odometry alone")
     marks: dict[str, float] = Field(
         default_factory=dict,
-        description="noise mode: name -> measured Chamfer distance, marked on the figure",
+        description="Noise mode: name -> a preprocessor's measured Chamfer distance (same convention, m²), "
+        "drawn as a vertical line on the figure.",
+    )
+    run: RunConfig = Field(
+        default_factory=RunConfig,
+        description="The runs' settings: the sweep's sequence, data, output folder, frames and SLAM; the "
+        "preprocessor is each level's corruption (its dynamic_classes kept for static-fraction).",
     )
 
 
@@ -243,26 +257,21 @@ def trial_seeds(config: SweepConfig) -> list[int | None]:
 
 def trial_sequence(config: SweepConfig, traffic_seed: int | None) -> str:
     """The sequence of one trial: `seq` itself, or its variant through the traffic of `traffic_seed`."""
-    return config.seq if traffic_seed is None else traffic_variant(config.seq, traffic_seed)
+    return config.run.seq if traffic_seed is None else traffic_variant(config.run.seq, traffic_seed)
 
 
 def level_run_config(config: SweepConfig, level: float, traffic_seed: int | None = None) -> RunConfig:
     """The run of one trial of a sweep level: the mode's corruption preprocessor at `level`, seeded with
     `seed` + the traffic seed, on the trial's sequence."""
-    preprocess = PreprocessConfig(
-        name=CORRUPTION[config.mode],
-        dynamic_classes=config.dynamic_classes,
-        corruption_seed=config.seed + (traffic_seed or 0),
-        **({"noise_sigma_m": level} if config.mode == "noise" else {"static_keep_fraction": level}),
+    preprocess = config.run.preprocess.model_copy(
+        update={
+            "name": CORRUPTION[config.mode],
+            "corruption_seed": config.seed + (traffic_seed or 0),
+            ("noise_sigma_m" if config.mode == "noise" else "static_keep_fraction"): level,
+        }
     )
-    return RunConfig(
-        seq=trial_sequence(config, traffic_seed),
-        data=config.data,
-        out=config.out,
-        frames=config.frames,
-        force=config.force,
-        preprocess=preprocess,
-        slam=SlamConfig(loops=LoopClosureConfig(enabled=config.loop_closure)),
+    return config.run.model_copy(
+        update={"seq": trial_sequence(config, traffic_seed), "preprocess": preprocess}
     )
 
 
@@ -291,7 +300,7 @@ def run_trial(config: SweepConfig, level: float, traffic_seed: int | None) -> Sw
     if config.mode == "noise" and level == CLEAN_LEVEL["noise"]:
         chamfer = 0.0  # the clean scans themselves
     elif config.mode == "noise":
-        sequence = KittiSequence(data_root(config.data), run_config.seq)
+        sequence = KittiSequence(data_root(config.run.data), run_config.seq)
         frames = sample_frames(outcome.metrics.frames, config.chamfer_frames, config.seed)
         scans = (sequence[i] for i in frames)
         chamfer = mean_corruption_chamfer(scans, run_config.preprocess, config.chamfer_reduction)
@@ -354,13 +363,13 @@ def estimate_threshold(points: Sequence[SweepLevel], mode: SweepMode, k: float) 
 def sweep_folder(config: SweepConfig) -> Path:
     """OUT/SEQ/sweep-MODE[-odometry][-firstN][-seeds-K-...]."""
     name = f"sweep-{config.mode}"
-    if not config.loop_closure:
+    if not config.run.slam.loops.enabled:
         name += "-odometry"
-    if config.frames is not None:
-        name += f"-first{config.frames}"
+    if config.run.frames is not None:
+        name += f"-first{config.run.frames}"
     if config.traffic_seeds is not None:
         name += "-seeds-" + "-".join(map(str, config.traffic_seeds))
-    return rundir.run_dir_path(config.out, normalize_sequence_id(config.seq), name)
+    return rundir.run_dir_path(config.run.out, normalize_sequence_id(config.run.seq), name)
 
 
 SCORES = ("ate_m", "odometry_ate_m", "drift_m", "rpe_trans_m", "rpe_rot_deg", "closures")
@@ -425,7 +434,7 @@ def _write_outputs(folder: Path, result: SweepResult) -> None:
     trials = f", mean ± sd over {n} traffic seeds" if config.traffic_seeds is not None else ""
     sweep_figure(
         folder / PLOT_FILE,
-        title=f"sequence {config.seq}: ATE under {'Gaussian noise' if noise else 'static-point deletion'}"
+        title=f"sequence {config.run.seq}: ATE under {'Gaussian noise' if noise else 'static-point deletion'}"
         + trials,
         x=[level.chamfer if noise else level.level for level in levels],
         ate=[level.ate_m for level in levels],
@@ -488,9 +497,9 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
     generated first if missing.
     """
     levels = sweep_levels(config)
-    require_writable_folder(config.out, "--out")
+    require_writable_folder(config.run.out, "--out")
     for seed in trial_seeds(config):  # every trial's sequence checked (or generated) before the work
-        sequence = open_sequence(trial_sequence(config, seed), config.data)
+        sequence = open_sequence(trial_sequence(config, seed), config.run.data)
         if sequence.poses is None:
             raise InputError(
                 f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"

@@ -168,7 +168,7 @@ def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> 
         assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
     # KISS-ICP keeps a process's first thread count: asking for another is an error, not silently ignored.
     with pytest.raises(ValueError, match="num_threads=0: KISS-ICP runs with num_threads=1"):
-        Odometry(OdometryConfig(num_threads=0))
+        Odometry(OdometryConfig(registration={"max_num_threads": 0}))
 
 
 def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:

@@ -280,7 +280,7 @@ def test_static_scans_odometry_does_not_drift(root05: Path) -> None:
     assert length > 30.0
     final = {}
     for deskew in (True, False):
-        odometry = Odometry(OdometryConfig(max_range=120.0, deskew=deskew))
+        odometry = Odometry(OdometryConfig(data={"max_range": 120.0, "deskew": deskew}))
         est = np.stack([odometry.register(scan.points)[0] for scan in seq.static()])
         final[deskew] = np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]) / length
     assert final[True] < 0.01

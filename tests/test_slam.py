@@ -72,7 +72,7 @@ def test_loop_detector_finds_and_verifies_revisit(kitti_scans):
     assert len(accepted) >= 1
     best = max(accepted, key=lambda c: c.fitness)
     assert (best.target_frame, best.query_frame, best.target_map, best.query_map) == (0, 5, 0, 4)
-    assert best.inliers >= config.min_inliers
+    assert best.inliers >= config.map_closures.inliers_threshold
     assert best.fitness >= config.min_fitness and best.overlap >= config.min_overlap
     # T_target<-query: scan 5 seen from scan 0 lies ahead (+x) by the registered 0.81 x GT distance.
     translation = best.relative_pose[:3, 3]

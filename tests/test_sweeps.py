@@ -15,6 +15,7 @@ from slameval.cli import main
 from slameval.corruption import GaussianNoise, StaticSubsample
 from slameval.data.scan import Scan
 from slameval.errors import InputError
+from slameval.evaluate import RunConfig
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
 from slameval.rundir import METRICS_FILE
 from slameval.sweeps import (
@@ -188,7 +189,9 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
 
     stamps = [(run / METRICS_FILE).stat().st_mtime_ns for run in runs]
     again = run_sweep(
-        SweepConfig(seq="00", data=kitti_head, out=out, levels=[0.3], jobs=1, frames=4, chamfer_frames=2)
+        SweepConfig(
+            run=RunConfig(seq="00", data=kitti_head, out=out, frames=4), levels=[0.3], jobs=1, chamfer_frames=2
+        )
     )
     assert all(p.reused for p in again.points)
     assert [p.run for p in again.points] == runs
@@ -199,12 +202,9 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
 def test_static_fraction_sweep_end_to_end(labelled_kitti_head, tmp_path) -> None:
     config = SweepConfig(
         mode="static-fraction",
-        seq="00",
-        data=labelled_kitti_head,
-        out=tmp_path,
+        run=RunConfig(seq="00", data=labelled_kitti_head, out=tmp_path, frames=4),
         levels=[0.5],
         jobs=1,
-        frames=4,
     )
     result = run_sweep(config)
     rows = read_csv(result.csv)
@@ -224,7 +224,7 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
     code, _, err = slameval(monkeypatch, capsys, *base, "--mark", "dslr")
     assert code == 2 and "NAME=CD" in err
     code, _, err = slameval(monkeypatch, capsys, *base, "--k", "1")
-    assert code == 2 and "above 1" in err
+    assert code == 2 and err.startswith("slameval: error: --k 1: k: Input should be greater than 1")
     report = tmp_path / "not-a-report.json"
     report.write_text('{"frames": 3}')
     code, _, err = slameval(monkeypatch, capsys, *base, "--marks-from", str(report))
@@ -236,8 +236,8 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
 
 def test_a_seeded_sweep_runs_each_level_per_traffic_seed(simtown_root, tmp_path) -> None:
     config = SweepConfig(
-        seq="05", data=simtown_root, out=tmp_path, levels=[0.3], jobs=1, frames=8, chamfer_frames=2,
-        traffic_seeds=[0, 1], loop_closure=False, seed=5,
+        run=RunConfig(seq="05", data=simtown_root, out=tmp_path, frames=8, slam={"loops": {"enabled": False}}),
+        levels=[0.3], jobs=1, chamfer_frames=2, traffic_seeds=[0, 1], seed=5,
     )  # fmt: skip
     result = run_sweep(config)
     assert result.folder == tmp_path / "05" / "sweep-noise-odometry-first8-seeds-0-1"

@@ -1,4 +1,5 @@
-"""The typer app and the entry point that turns InputError (and OSError) into one line on stderr, exit 2."""
+"""The typer app and the entry point that turns InputError, ConfigError (and OSError) into one line on stderr,
+exit 2."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import sys
 
 import typer
 
+from configtree import ConfigError
 from slameval.errors import InputError
 
 app = typer.Typer(
@@ -32,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "slameval.cli.simulate",
     "slameval.cli.sweep",
     "slameval.cli.dynamism_sweep",
+    "slameval.cli.config",
 )
 
 
@@ -45,7 +48,7 @@ def main() -> None:
     _register_commands()
     try:
         app()
-    except InputError as err:
+    except (InputError, ConfigError) as err:
         print(f"slameval: error: {err}", file=sys.stderr)
         sys.exit(InputError.exit_code)
     except OSError as err:  # the machine, not the code: a full disk, a folder removed under a running job

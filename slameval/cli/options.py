@@ -1,180 +1,46 @@
-"""CLI options shared by several commands, defined once."""
+"""What several commands share: the flags that set fields of a run's config tree, the options of `info`
+and `simulate`, traffic seeds, and several values after one flag."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, get_args
+from typing import Annotated
 
 import click
 import typer
 from typer.core import TyperCommand
 
-from slameval.errors import InputError
-from slameval.preprocess import (
-    Composition,
-    DynamicClasses,
-    PreprocessConfig,
-    SegSource,
-    Sensor,
-    preprocess_variants,
-    preprocessor_names,
-)
+from configtree import ConfigError, FieldFlag
+from slameval.evaluate import RunConfig
 
-ALL = "all"
+# The flags of a RunConfig's fields (relative paths; configtree.prefixed places them in a bigger tree). Type,
+# help and default come from the fields; every other field is reached through --config or --set.
+RUN_FLAGS: tuple[FieldFlag, ...] = (
+    FieldFlag("--data", "data"),
+    FieldFlag("--out", "out"),
+    FieldFlag("--frames", "frames"),
+    FieldFlag("--force", "force", switch_value=True),
+    FieldFlag("--dynamic-classes", "preprocess.dynamic_classes"),
+    FieldFlag("--no-loop-closure", "slam.loops.enabled", switch_value=False),
+)
+# The flags of the options of the preprocessors that reconstruct (dslr, dslr-seg).
+RECONSTRUCTION_FLAGS: tuple[FieldFlag, ...] = (
+    FieldFlag("--weights", "preprocess.weights"),
+    FieldFlag("--seg-weights", "preprocess.seg_weights"),
+    FieldFlag("--composition", "preprocess.composition"),
+    FieldFlag("--on-rays/--network-xyz", "preprocess.on_rays"),
+    FieldFlag("--sensor", "preprocess.sensor"),
+)
 
 DataOption = Annotated[
     Path | None,
     typer.Option(
         "--data",
-        help="KITTI odometry root (holds sequences/NN/ and poses/NN.txt); only `simulate` writes into a "
-        "folder named here. Default: $SLAMEVAL_DATA, else the per-user cache, where built-in SimTown "
-        "sequences are generated on first use.",
+        help=f"{RunConfig.model_fields['data'].description} Only `simulate` writes into a folder named here.",
         show_default=False,
     ),
 ]
-
-SeqOption = Annotated[
-    str,
-    typer.Option(
-        "--seq",
-        help="Sequence id: a KITTI odometry sequence under --data (two digits, e.g. 05), "
-        "or the id of a built-in SimTown sequence.",
-    ),
-]
-
-PreprocListOption = Annotated[
-    list[str],
-    typer.Option(
-        "--preproc",
-        help=f"Preprocessors, one or several, or '{ALL}' (every one of: "
-        f"{', '.join(preprocessor_names())}; those needing labels are skipped for unlabelled sequences).",
-    ),
-]
-
-SegListOption = Annotated[
-    list[str],
-    typer.Option(
-        "--seg",
-        help="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one or "
-        "both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
-    ),
-]
-
-
-def chosen_variants(
-    preproc: list[str], seg: list[str], preprocess: PreprocessConfig
-) -> list[PreprocessConfig]:
-    """The preprocessor configs --preproc and --seg name (`preprocess` with each name, once per segmentation
-    source for those that segment); InputError for 'all' among other names or an unknown source."""
-    use_all = ALL in preproc
-    if use_all and len(preproc) > 1:
-        raise InputError(f"--preproc {ALL} cannot be combined with other names ({' '.join(preproc)})")
-    names = preprocessor_names() if use_all else list(dict.fromkeys(preproc))
-    segs = list(dict.fromkeys(seg))
-    unknown = [s for s in segs if s not in get_args(SegSource)]
-    if unknown:
-        raise InputError(f"--seg {unknown[0]!r}: not a segmentation source; use gt, model or both")
-    return preprocess_variants(names, segs, preprocess)  # type: ignore[arg-type]
-
-
-SegOption = Annotated[
-    SegSource,
-    typer.Option(
-        "--seg",
-        help="Where detect-delete's and dslr-seg's dynamic/static segmentation comes from: gt = the "
-        "per-point labels (GT-Seg), model = the shipped U-Net or --seg-weights (Model-Seg).",
-    ),
-]
-
-DynamicClassesOption = Annotated[
-    DynamicClasses,
-    typer.Option(
-        "--dynamic-classes",
-        help="Which labels count as dynamic: moving = the moving classes 252-259 only; movable = also every "
-        "movable class (parked cars, standing people), as in the paper.",
-    ),
-]
-
-WeightsOption = Annotated[
-    Path | None,
-    typer.Option(
-        "--weights",
-        help="DSLR autoencoder weights file for dslr and dslr-seg (what `dslr train adv` writes). "
-        "Default: the shipped dslr/weights/dslr.pt (16-beam sequences: dslr/weights/vlp16/dslr.pt).",
-        show_default=False,
-    ),
-]
-
-SegWeightsOption = Annotated[
-    Path | None,
-    typer.Option(
-        "--seg-weights",
-        help="U-Net weights file for --seg model (what `dslr train seg` writes). "
-        "Default: the shipped dslr/weights/seg.pt (16-beam sequences: dslr/weights/vlp16/seg.pt).",
-        show_default=False,
-    ),
-]
-
-CompositionOption = Annotated[
-    Composition,
-    typer.Option(
-        "--composition",
-        help="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input on the "
-        "network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their points), the "
-        "lower ATE on SimTown 00-10; full-resolution = every static input point kept, reconstructed points "
-        "added only in the dynamic cells, the lower Chamfer distance to the static scene.",
-    ),
-]
-
-OnRaysOption = Annotated[
-    bool,
-    typer.Option(
-        "--on-rays/--network-xyz",
-        help="dslr, dslr-seg: put each reconstructed point on its range-image cell's ray (the mean "
-        "direction of the scan's points there) at the network's range, or keep the decoder's own x, y, z "
-        "(the paper's output, blurred between cells).",
-    ),
-]
-
-SensorOption = Annotated[
-    Sensor | None,
-    typer.Option(
-        "--sensor",
-        help="LiDAR preset the range-image models assume (hdl64 or vlp16). "
-        "Default: the sequence's metadata.json, else hdl64 (KITTI).",
-        show_default=False,
-    ),
-]
-
-OutOption = Annotated[
-    Path,
-    typer.Option("--out", help="Folder for run directories; each run goes to OUT/SEQ/NAME."),
-]
-
-NoLoopClosureOption = Annotated[
-    bool,
-    typer.Option("--no-loop-closure", help="Odometry alone: no loop-closure detection, no pose graph."),
-]
-
-DeskewOption = Annotated[
-    bool | None,
-    typer.Option(
-        "--deskew/--no-deskew",
-        help="KISS-ICP's motion compensation of each scan, point times from the azimuths. Default: on where "
-        "the sequence's metadata says its scans are motion-distorted (SimTown's sweeping sensor), off "
-        "otherwise (KITTI odometry's scans come motion-compensated). A run that differs from the default "
-        "is named ...-deskew / ...-no-deskew.",
-        show_default=False,
-    ),
-]
-
-ForceOption = Annotated[
-    bool,
-    typer.Option(
-        "--force", help="Recompute a run even when a finished run directory with the same config exists."
-    ),
-]
-
+SeqOption = Annotated[str, typer.Option("--seq", help=RunConfig.model_fields["seq"].description)]
 FramesOption = Annotated[
     int | None,
     typer.Option(
@@ -186,37 +52,23 @@ FramesOption = Annotated[
 ]
 
 
-TrafficSeedsOption = Annotated[
-    list[int] | None,
-    typer.Option(
-        "--traffic-seeds",
-        min=0,
-        help="Traffic seeds, several space-separated: --traffic-seeds 0 1 2 3 4. Each sequence is run once "
-        "per seed K on its SimTown variant <id>[-<scenario>][-<density>]-t<K> (the same drive through other "
-        "moving traffic; 0 is the sequence itself), generated on first use. Excludes --seeds.",
-        show_default=False,
-    ),
-]
+def _seed_range(n: int) -> list[int]:
+    if n < 1:
+        raise ConfigError(f"--seeds {n}: give at least 1")
+    return list(range(n))
 
-SeedsOption = Annotated[
-    int | None,
-    typer.Option(
+
+# The traffic seeds of compare and the sweeps, as a list or as a count.
+SEED_FLAGS: tuple[FieldFlag, ...] = (
+    FieldFlag("--traffic-seeds", "traffic_seeds"),
+    FieldFlag(
         "--seeds",
-        min=1,
-        help="N: the traffic seeds 0 .. N-1 (as --traffic-seeds 0 1 ... N-1). Excludes --traffic-seeds.",
-        show_default=False,
+        "traffic_seeds",
+        value_type=int,
+        convert=_seed_range,
+        help="N: the traffic seeds 0 .. N-1 (as --traffic-seeds 0 1 ... N-1).",
     ),
-]
-
-
-def chosen_seeds(traffic_seeds: list[int] | None, seeds: int | None) -> list[int] | None:
-    """The traffic seeds of --traffic-seeds or --seeds N (0 .. N-1), in the order given, each once; None when
-    neither is given. InputError when both are."""
-    if traffic_seeds and seeds is not None:
-        raise InputError("--traffic-seeds and --seeds exclude each other; give one")
-    if seeds is not None:
-        return list(range(seeds))
-    return list(dict.fromkeys(traffic_seeds)) if traffic_seeds else None
+)
 
 
 def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
@@ -242,8 +94,8 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 
 class MultiValueCommand(TyperCommand):
-    """A command whose --seq, --preproc, --seg, --scenario, --traffic, --traffic-seed and --traffic-seeds
-    options take several space-separated values."""
+    """A command whose --seq, --preproc, --seg, --scenario, --traffic, --traffic-seed, --traffic-seeds and
+    --set options take several space-separated values."""
 
     multi_value_options: tuple[str, ...] = (
         "--seq",
@@ -253,6 +105,7 @@ class MultiValueCommand(TyperCommand):
         "--traffic",
         "--traffic-seed",
         "--traffic-seeds",
+        "--set",
     )
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:

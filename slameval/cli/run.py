@@ -2,53 +2,29 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Annotated
-
-import typer
 from rich.console import Console
 from rich.table import Table
 
+from configtree import FieldFlag, tree_command
 from slameval.cli.app import app
-from slameval.cli.options import (
-    CompositionOption,
-    DataOption,
-    DeskewOption,
-    DynamicClassesOption,
-    ForceOption,
-    FramesOption,
-    NoLoopClosureOption,
-    OnRaysOption,
-    OutOption,
-    SegOption,
-    SegWeightsOption,
-    SensorOption,
-    SeqOption,
-    WeightsOption,
-)
+from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, MultiValueCommand
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.metrics import TrajectoryMetrics
-from slameval.preprocess import PreprocessConfig, preprocessor_names
-from slameval.slam import LoopClosureConfig, OdometryConfig, SlamConfig
+
+RUN_COMMAND_FLAGS = (
+    FieldFlag("--preproc", "preprocess.name"),
+    FieldFlag("--seq", "seq"),
+    FieldFlag("--seg", "preprocess.seg"),
+    FieldFlag("--deskew/--no-deskew", "slam.odometry.data.deskew"),
+    *RUN_FLAGS,
+    *RECONSTRUCTION_FLAGS,
+)
 
 
-def build_run_config(
-    seq: str,
-    preprocess: PreprocessConfig,
-    data: Path | None,
-    out: Path,
-    no_loop_closure: bool,
-    force: bool,
-    frames: int | None,
-    deskew: bool | None = None,
-) -> RunConfig:
-    """The RunConfig the shared `run` / `compare` flags describe."""
-    slam = SlamConfig(
-        loops=LoopClosureConfig(enabled=not no_loop_closure), odometry=OdometryConfig(deskew=deskew)
-    )
-    return RunConfig(
-        seq=seq, data=data, out=out, frames=frames, force=force, preprocess=preprocess, slam=slam
-    )
+class RunCommand(MultiValueCommand):
+    """--set takes several space-separated values."""
+
+    multi_value_options = ("--set",)
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -81,52 +57,22 @@ def outcome_table(outcome: RunOutcome) -> Table:
     return table
 
 
-PreprocOption = Annotated[
-    str,
-    typer.Option("--preproc", help=f"Preprocessor, one of: {', '.join(preprocessor_names())}."),
-]
-
-
-@app.command()
-def run(
-    preproc: PreprocOption = "pure-dynamic",
-    seq: SeqOption = "05",
-    data: DataOption = None,
-    out: OutOption = Path("runs"),
-    seg: SegOption = "gt",
-    dynamic_classes: DynamicClassesOption = "movable",
-    weights: WeightsOption = None,
-    seg_weights: SegWeightsOption = None,
-    composition: CompositionOption = "range-image",
-    on_rays: OnRaysOption = True,
-    sensor: SensorOption = None,
-    no_loop_closure: NoLoopClosureOption = False,
-    deskew: DeskewOption = None,
-    force: ForceOption = False,
-    frames: FramesOption = None,
-) -> None:
+@app.command(cls=RunCommand)
+@tree_command(RunConfig, RUN_COMMAND_FLAGS, recorded_key="config")
+def run(config: RunConfig) -> None:
     """Run one sequence through one preprocessor and KISS-ICP + loop-closure SLAM; score it against GT.
 
-    Writes OUT/SEQ/NAME/ (poses in KITTI and TUM format, metrics.json, config.json, loop_closures.csv,
+    The run is the config tree (`slameval config dump` writes it with every field's help): the defaults,
+    then --config FILE (a run's config.json repeats that run), then the flags, then --set. Writes
+    OUT/SEQ/NAME/ (poses in KITTI and TUM format, metrics.json, config.json, loop_closures.csv,
     trajectory.png) atomically and prints the scores. A finished run with the same config is reused
     (recomputed, with a warning, when the installed package versions differ from those it recorded). Runs
     of the same config into the same OUT take turns: a second one waits for the first, then reuses it.
     Without ground-truth poses the run is written but not scored. Bad input exits with code 2 before the
-    work: --out not writable, an empty or truncated scan (under 100 points or 5 % of the median), frame
-    numbers with gaps, non-rigid poses, times that do not increase; a scan the preprocessor empties stops
-    the run naming its file and frame.
+    work: a config that does not fit the tree, --out not writable, an empty or truncated scan (under 100
+    points or 5 % of the median), frame numbers with gaps, non-rigid poses, times that do not increase; a
+    scan the preprocessor empties stops the run naming its file and frame.
     """
-    preprocess = PreprocessConfig(
-        name=preproc,
-        seg=seg,
-        dynamic_classes=dynamic_classes,
-        weights=weights,
-        seg_weights=seg_weights,
-        composition=composition,
-        on_rays=on_rays,
-        sensor=sensor,
-    )
-    config = build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames, deskew)
     stderr = Console(stderr=True)
     outcome = evaluate(config, console=stderr)
     Console().print(outcome_table(outcome))

@@ -9,42 +9,41 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from configtree import FieldFlag, prefixed, tree_command
 from dslr.metrics import Reduction
 from slameval import rundir
 from slameval.cli.app import app
-from slameval.cli.options import (
-    DataOption,
-    DynamicClassesOption,
-    ForceOption,
-    FramesOption,
-    MultiValueCommand,
-    NoLoopClosureOption,
-    OutOption,
-    SeedsOption,
-    SeqOption,
-    TrafficSeedsOption,
-    chosen_seeds,
-)
+from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, MultiValueCommand
 from slameval.errors import InputError
 from slameval.sweeps import (
-    DEFAULT_LEVELS,
     LEVEL_COLUMN,
     SweepConfig,
     SweepLevel,
-    SweepMode,
     SweepPoint,
     SweepResult,
     chamfer_column,
-    default_jobs,
     marks_from_dslr_report,
     run_sweep,
+)
+
+SWEEP_FLAGS = (
+    FieldFlag("--seq", "run.seq"),
+    FieldFlag("--mode", "mode"),
+    FieldFlag("--levels", "levels"),
+    FieldFlag("--jobs", "jobs"),
+    FieldFlag("--k", "k"),
+    FieldFlag("--chamfer", "chamfer_reduction"),
+    FieldFlag("--chamfer-frames", "chamfer_frames"),
+    FieldFlag("--seed", "seed"),
+    *SEED_FLAGS,
+    *prefixed("run", RUN_FLAGS),
 )
 
 
 class SweepCommand(MultiValueCommand):
     """--levels, --mark and --traffic-seeds take several space-separated values."""
 
-    multi_value_options = ("--levels", "--mark", "--traffic-seeds")
+    multi_value_options = ("--levels", "--mark", "--traffic-seeds", "--set")
 
 
 def parse_marks(marks: list[str]) -> dict[str, float]:
@@ -82,7 +81,7 @@ def sweep_table(result: SweepResult) -> Table:
     noise = config.mode == "noise"
     trials = "one trial per level" if config.traffic_seeds is None else "mean ± sd over the traffic seeds"
     table = Table(
-        title=f"sequence {config.seq}, {config.mode} sweep ({result.points[0].run.name} ...), {trials}"
+        title=f"sequence {config.run.seq}, {config.mode} sweep ({result.points[0].run.name} ...), {trials}"
     )
     headers = ["sigma (m)", f"CD {config.chamfer_reduction} (m²)"] if noise else ["static kept"]
     headers += ["N", "ATE (m)", "ATE odom. (m)", "drift (m)", "RPE trans (m)", "RPE rot (deg)", "closures"]
@@ -117,45 +116,15 @@ def threshold_line(result: SweepResult) -> str:
 
 
 @app.command("srt-sweep", cls=SweepCommand)
+@tree_command(SweepConfig, SWEEP_FLAGS)
 def srt_sweep(
-    seq: SeqOption = "05",
-    mode: Annotated[
-        SweepMode,
-        typer.Option(
-            "--mode",
-            help="noise = Gaussian noise of sigma metres on every point (ATE vs Chamfer, the SRT); "
-            "static-fraction = keep a random fraction of each scan's static points (needs labels).",
-        ),
-    ] = "noise",
-    levels: Annotated[
-        list[float] | None,
-        typer.Option(
-            "--levels",
-            help="Sweep levels, several space-separated: noise sigmas in metres (default "
-            f"{' '.join(f'{v:g}' for v in DEFAULT_LEVELS['noise'])}) or fractions of static points kept "
-            f"(default {' '.join(f'{v:g}' for v in DEFAULT_LEVELS['static-fraction'])}). The clean level "
-            "(0 m / 1.0) is always run as the reference.",
-            show_default=False,
-        ),
-    ] = None,
-    jobs: Annotated[
-        int,
-        typer.Option(
-            "--jobs",
-            min=1,
-            help="Sweep trials (level x traffic seed) run in parallel (processes). Default: CPU count.",
-        ),
-    ] = default_jobs(),
-    frames: FramesOption = None,
-    data: DataOption = None,
-    out: OutOption = Path("runs"),
-    force: ForceOption = False,
+    config: SweepConfig,
     mark: Annotated[
         list[str] | None,
         typer.Option(
             "--mark",
-            help="Noise mode: NAME=CD, several space-separated, a preprocessor's measured Chamfer distance "
-            "(same convention as --chamfer, m²) drawn as a vertical line on the figure.",
+            help="Noise mode: NAME=CD, several space-separated, added to the tree's marks "
+            f"({SweepConfig.model_fields['marks'].description})",
             show_default=False,
         ),
     ] = None,
@@ -168,74 +137,29 @@ def srt_sweep(
             show_default=False,
         ),
     ] = None,
-    k: Annotated[
-        float,
-        typer.Option("--k", help="Threshold rule: ATE first exceeds K (> 1) x the clean ATE."),
-    ] = 2.0,
-    chamfer: Annotated[
-        Reduction,
-        typer.Option(
-            "--chamfer",
-            help="Chamfer convention, squared nearest-neighbour distances in m², both directions added: "
-            "mean = each direction averaged over its points; sum = summed (the paper's, grows with points).",
-        ),
-    ] = "mean",
-    chamfer_frames: Annotated[
-        int,
-        typer.Option("--chamfer-frames", min=1, help="Noise mode: frames sampled (seeded) for the Chamfer."),
-    ] = 20,
-    seed: Annotated[
-        int,
-        typer.Option(
-            "--seed",
-            help="Seed of the corruptions (a trial with traffic seed K uses --seed + K) and of the Chamfer "
-            "frame sample.",
-        ),
-    ] = 0,
-    traffic_seeds: TrafficSeedsOption = None,
-    seeds: SeedsOption = None,
-    dynamic_classes: DynamicClassesOption = "movable",
-    no_loop_closure: NoLoopClosureOption = False,
 ) -> None:
     """Sweep a corruption over levels, one resumable run per level, and find where ATE crosses K x clean.
 
-    Noise mode: the SLAM Reconstruction Threshold (SRT), the Chamfer distance at which ATE first exceeds
-    K x the clean ATE (linearly interpolated). Static-fraction mode: the fraction of static points kept
-    below which ATE first exceeds K x. Writes OUT/SEQ/sweep-MODE[-odometry][-firstN]/ (sweep.csv,
-    sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). With --traffic-seeds
-    or --seeds every level runs once per traffic seed K (the drive through other moving traffic, corruption
-    seed --seed + K): the table, sweep.csv and the curve give the mean ± sd over the seeds (error bars), the
-    threshold rule reads the means, sweep-trials.csv holds every trial. The --jobs worker
-    processes end with the sweep (Ctrl-C, kill, kill -9); a rerun resumes from the finished levels. Bad
-    input exits 2.
+    The sweep is the config tree (`slameval config dump srt-sweep`): the defaults, then --config FILE, then
+    the flags, then --set. Noise mode: the SLAM Reconstruction Threshold (SRT), the Chamfer distance at
+    which ATE first exceeds K x the clean ATE (linearly interpolated). Static-fraction mode: the fraction of
+    static points kept below which ATE first exceeds K x. Writes OUT/SEQ/sweep-MODE[-odometry][-firstN]/
+    (sweep.csv, sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). With
+    --traffic-seeds or --seeds every level runs once per traffic seed K (the drive through other moving
+    traffic, corruption seed --seed + K): the table, sweep.csv and the curve give the mean ± sd over the
+    seeds (error bars), the threshold rule reads the means, sweep-trials.csv holds every trial. The --jobs
+    worker processes end with the sweep (Ctrl-C, kill, kill -9); a rerun resumes from the finished levels.
+    Bad input exits 2.
     """
-    if k <= 1.0:
-        raise InputError(f"--k {k:g}: the threshold factor must be above 1")
-    config = SweepConfig(
-        mode=mode,
-        levels=levels or None,
-        jobs=jobs,
-        seq=seq,
-        data=data,
-        out=out,
-        frames=frames,
-        force=force,
-        k=k,
-        chamfer_frames=chamfer_frames,
-        chamfer_reduction=chamfer,
-        seed=seed,
-        traffic_seeds=chosen_seeds(traffic_seeds, seeds),
-        dynamic_classes=dynamic_classes,
-        loop_closure=not no_loop_closure,
-        marks=_marks(marks_from, chamfer) | parse_marks(mark or []),
-    )
+    marks = config.marks | _marks(marks_from, config.chamfer_reduction) | parse_marks(mark or [])
+    config = config.model_copy(update={"marks": marks})
     stderr = Console(stderr=True)
 
     def report(point: SweepPoint) -> None:
         how = "reused" if point.reused else "ran"
         trial = "" if point.traffic_seed is None else f", traffic seed {point.traffic_seed}"
         stderr.print(
-            f"{LEVEL_COLUMN[mode]} {point.level:g}{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})"
+            f"{LEVEL_COLUMN[config.mode]} {point.level:g}{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})"
         )
 
     result = run_sweep(config, report=report)

@@ -83,21 +83,14 @@ class LoopClosureConfig(BaseModel):
     map_max_range: float = Field(
         100.0, gt=0, description="Points farther than this from the map's anchor are dropped (m)."
     )
-    density_resolution: float = Field(
-        0.5, gt=0, description="Local-map voxel size and density-image cell size of MapClosures (m)."
-    )
-    density_threshold: float = Field(0.05, ge=0, le=1, description="MapClosures density-image threshold.")
-    hamming_distance_threshold: int = Field(
-        50, ge=0, description="MapClosures: ORB descriptor matches farther than this are dropped (bits)."
+    map_closures: MapClosuresConfig = Field(
+        default_factory=MapClosuresConfig,
+        description="MapClosures' own configuration (map_closures.config.MapClosuresConfig): density-image "
+        "cell size (m, also the local maps' voxel size), density threshold, ORB descriptor Hamming distance "
+        "(bits), and inliers_threshold, the RANSAC inliers (density-image keypoints) a candidate needs.",
     )
     keyframe_distance: float = Field(
         2.0, ge=0, description="A scan enters the local map only this far from the last one that did (m)."
-    )
-    min_inliers: int = Field(
-        5,
-        ge=1,
-        description="A MapClosures candidate needs at least this many RANSAC inliers (density-image "
-        "keypoints).",
     )
     verify_voxel_size: float = Field(
         1.0, gt=0, description="Voxel size of the maps that verification ICP and the overlap test use (m)."
@@ -420,16 +413,9 @@ class LoopDetector:
 
     def __init__(self, config: LoopClosureConfig) -> None:
         self.config = config
-        self._closures = MapClosures(
-            MapClosuresConfig(
-                density_map_resolution=config.density_resolution,
-                density_threshold=config.density_threshold,
-                hamming_distance_threshold=config.hamming_distance_threshold,
-                inliers_threshold=config.min_inliers,
-            )
-        )
+        self._closures = MapClosures(config.map_closures)
         self.maps: list[LocalMap] = []
-        self._map = VoxelMap(config.density_resolution, config.map_max_range)
+        self._map = VoxelMap(config.map_closures.density_map_resolution, config.map_max_range)
         self._anchor: np.ndarray | None = None
         self._frames: list[int] = []
         self._poses: list[np.ndarray] = []
@@ -515,7 +501,7 @@ class LoopDetector:
                 int(c.number_of_inliers),
             )
             for c in found
-            if c.number_of_inliers >= self.config.min_inliers
+            if c.number_of_inliers >= self.config.map_closures.inliers_threshold
         ]
         sources = {"proximity": proximity_candidates(self.maps, self.config), "map-closures": descriptor}
         closures: list[LoopClosure] = []

@@ -3,60 +3,49 @@
 from __future__ import annotations
 
 import numpy as np
-from kiss_icp.config import KISSConfig, load_config
+from kiss_icp.config import KISSConfig
+from kiss_icp.config.config import DataConfig, RegistrationConfig
 from kiss_icp.kiss_icp import KissICP
-from pydantic import BaseModel, Field
+from pydantic import Field
 
 from slameval.data.scan import sweep_times
 
 
-class OdometryConfig(BaseModel):
-    """KISS-ICP settings, taken from the sensor."""
+class OdometryData(DataConfig):
+    """KISS-ICP's DataConfig (max_range, min_range in m), with deskew also left open to the sequence."""
 
-    max_range: float = Field(
-        100.0, gt=0, description="Points farther than this from the sensor are dropped (m)."
-    )
-    min_range: float = Field(0.0, ge=0, description="Points nearer than this to the sensor are dropped (m).")
-    voxel_size: float | None = Field(
-        None, gt=0, description="Local-map voxel size (m); None: max_range / 100, as KISS-ICP chooses."
-    )
-    deskew: bool | None = Field(
+    deskew: bool | None = Field(  # type: ignore[assignment]
         None,
         description="Motion-compensate each scan (KISS-ICP's constant-velocity deskewing) with its per-point "
         "times, or with times from each point's azimuth when the scan has none (slameval.data.scan."
-        "sweep_times, KISS-ICP's KITTI-raw convention). None: on for sequences whose metadata says the "
+        "sweep_times, KISS-ICP's KITTI-raw convention). null: on for sequences whose metadata says the "
         "scans are motion-distorted (SimTown from version 7), off otherwise (KITTI odometry's scans come "
-        "motion-compensated).",
-    )
-    max_points_per_voxel: int = Field(20, ge=1, description="Points kept per local-map voxel.")
-    initial_threshold: float = Field(2.0, gt=0, description="Initial ICP correspondence threshold (m).")
-    min_motion: float = Field(
-        0.1, ge=0, description="Motion below which a frame does not update the adaptive threshold (m)."
-    )
-    max_iterations: int = Field(500, ge=1, description="ICP iterations per scan at most.")
-    convergence: float = Field(1e-4, gt=0, description="ICP stops when the update is below this (m / rad).")
-    num_threads: int = Field(
-        1,
-        ge=0,
-        description="Threads for KISS-ICP's registration. 1 (default): two identical runs write identical "
-        "bytes; 0: all cores, whose sums come in varying order (poses differ at 1e-14 m run to run). "
-        "KISS-ICP applies the first value a process uses to the whole process.",
+        "motion-compensated). A run that differs from the sequence's need is named ...-deskew / "
+        "...-no-deskew.",
     )
 
 
-def kiss_config(config: OdometryConfig) -> KISSConfig:
-    """The KISSConfig for `config` (built through load_config, which fills defaults KISSConfig() lacks)."""
-    kiss = load_config(None)
-    kiss.data.max_range = config.max_range
-    kiss.data.min_range = config.min_range
-    kiss.data.deskew = bool(config.deskew)
-    kiss.mapping.voxel_size = config.voxel_size if config.voxel_size is not None else config.max_range / 100.0
-    kiss.mapping.max_points_per_voxel = config.max_points_per_voxel
-    kiss.adaptive_threshold.initial_threshold = config.initial_threshold
-    kiss.adaptive_threshold.min_motion_th = config.min_motion
-    kiss.registration.max_num_iterations = config.max_iterations
-    kiss.registration.convergence_criterion = config.convergence
-    kiss.registration.max_num_threads = config.num_threads
+class OdometryConfig(KISSConfig):
+    """KISS-ICP's own configuration tree (kiss_icp.config.KISSConfig: data, registration, mapping,
+    adaptive_threshold; a kiss-icp YAML file's content fits here), with two defaults of slameval's.
+
+    data.deskew: null, decided per sequence (OdometryData). registration.max_num_threads: 1, so that two
+    identical runs write identical bytes (0: all cores, whose sums come in varying order: poses differ at
+    1e-14 m run to run); KISS-ICP applies the first value a process uses to the whole process.
+    mapping.voxel_size null: max_range / 100, as KISS-ICP's load_config chooses. out_dir is
+    kiss_icp_pipeline's and unused here."""
+
+    data: OdometryData = Field(default_factory=OdometryData)
+    registration: RegistrationConfig = Field(default_factory=lambda: RegistrationConfig(max_num_threads=1))
+
+
+def kiss_config(config: OdometryConfig, deskew: bool) -> KISSConfig:
+    """The KISSConfig KissICP runs with: `config` with deskewing decided and the voxel size filled in (as
+    load_config fills it)."""
+    kiss = KISSConfig.model_validate(config.model_dump(exclude={"data": {"deskew"}}))
+    kiss.data.deskew = deskew
+    if kiss.mapping.voxel_size is None:
+        kiss.mapping.voxel_size = kiss.data.max_range / 100.0
     return kiss
 
 
@@ -68,17 +57,20 @@ _process_threads: dict[str, int] = {}
 class Odometry:
     """KISS-ICP odometry. Poses are 4x4 float64 LiDAR poses in the first scan's frame (pose 0 = identity).
 
-    ValueError when `config.num_threads` differs from the one this process's first Odometry used."""
+    ValueError when `config.registration.max_num_threads` differs from the one this process's first
+    Odometry used."""
 
     def __init__(self, config: OdometryConfig) -> None:
-        first = _process_threads.setdefault("num_threads", config.num_threads)
-        if config.num_threads != first:
+        threads = config.registration.max_num_threads
+        first = _process_threads.setdefault("num_threads", threads)
+        if threads != first:
             raise ValueError(
-                f"num_threads={config.num_threads}: KISS-ICP runs with num_threads={first} in this process "
+                f"num_threads={threads}: KISS-ICP runs with num_threads={first} in this process "
                 "(it keeps the first value a process uses); use a new process"
             )
         self.config = config
-        self._kiss = KissICP(kiss_config(config))
+        self.deskew = bool(config.data.deskew)
+        self._kiss = KissICP(kiss_config(config, self.deskew))
         self._no_times = np.empty(0, dtype=np.float64)
 
     @property
@@ -95,7 +87,7 @@ class Odometry:
         deskewing, cropped to [min_range, max_range].
         """
         points = np.asarray(points, dtype=np.float64)
-        if not self.config.deskew:
+        if not self.deskew:
             stamps = self._no_times
         else:
             stamps = sweep_times(points) if times is None else np.asarray(times, dtype=np.float64)

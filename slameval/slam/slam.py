@@ -18,9 +18,17 @@ from slameval.slam.odometry import Odometry, OdometryConfig
 class SlamConfig(BaseModel):
     """The whole SLAM backend: odometry, loop closure, pose graph."""
 
-    odometry: OdometryConfig = Field(default_factory=OdometryConfig)
-    loops: LoopClosureConfig = Field(default_factory=LoopClosureConfig)
-    graph: PoseGraphConfig = Field(default_factory=PoseGraphConfig)
+    odometry: OdometryConfig = Field(
+        default_factory=OdometryConfig,
+        description="KISS-ICP's configuration tree (kiss_icp.config.KISSConfig; out_dir unused), data.deskew "
+        "null: per sequence, registration.max_num_threads 1: repeatable runs.",
+    )
+    loops: LoopClosureConfig = Field(
+        default_factory=LoopClosureConfig, description="Loop-closure detection, verification, constraints."
+    )
+    graph: PoseGraphConfig = Field(
+        default_factory=PoseGraphConfig, description="The GTSAM pose graph's noise models and robust kernel."
+    )
 
 
 @dataclass

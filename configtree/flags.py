@@ -1,0 +1,179 @@
+"""Typer commands whose options are fields of a model tree: `--config FILE`, `--set PATH=VALUE`, and named
+flags each mapped to one field, their type and help taken from the field (nothing re-declared)."""
+
+from __future__ import annotations
+
+import functools
+import inspect
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Annotated, Any, get_args, get_origin, get_type_hints
+
+import typer
+from pydantic import BaseModel
+from pydantic.fields import FieldInfo
+
+from configtree.tree import ConfigError, TreeSources, build_tree, field_at, union_members
+from configtree.yaml_dump import flow_scalar
+
+# FieldFlag.switch_value of a flag that takes a value.
+TAKES_VALUE: Any = object()
+
+
+@dataclass(frozen=True)
+class FieldFlag:
+    """A command-line flag that sets one field of a tree.
+
+    names: the click names: "--seq", or "--deskew/--no-deskew" for a boolean field. path: the dotted field
+    ("slam.loops.enabled"). switch_value: for a flag without a value (--no-loop-closure), what it sets the
+    field to; TAKES_VALUE: the flag takes the field's value. A flag whose value is not the field's own
+    (--seeds N for the seeds 0 .. N-1) names its value_type, the convert from it to the field's value, and
+    its help."""
+
+    names: str
+    path: str
+    switch_value: Any = TAKES_VALUE
+    value_type: Any = None
+    convert: Callable[[Any], Any] | None = None
+    help: str | None = None
+
+    @property
+    def name(self) -> str:
+        """The flag's first long name ("--no-loop-closure")."""
+        return self.names.split("/")[0]
+
+    @property
+    def parameter(self) -> str:
+        """The Python parameter typer passes the flag's value in."""
+        return "flag_" + self.name.lstrip("-").replace("-", "_")
+
+
+def prefixed(prefix: str, flags: Sequence[FieldFlag]) -> list[FieldFlag]:
+    """`flags` of a subtree, for the tree that holds it at field `prefix`."""
+    return [replace(f, path=f"{prefix}.{f.path}") for f in flags]
+
+
+def _value_type(info: FieldInfo, path: str) -> Any:
+    """The type click parses a flag's value as; pydantic then validates it as the field's."""
+    members = [m for m in union_members(info.annotation) if m is not type(None)]
+    if len(members) != 1:
+        raise TypeError(f"{path}: a flag needs a field of one type, not {info.annotation}")
+    value_type = members[0]
+    if get_origin(value_type) is list and get_args(value_type)[0] not in (str, int, float, Path):
+        return list[str]  # typer takes lists of plain types only (a list of Literal values, say, it does not)
+    return value_type
+
+
+def field_help(info: FieldInfo, path: str, default: Any) -> str:
+    """A flag's help: the field's description, its dotted path and default."""
+    shown = "" if default is None else f", default {flow_scalar(default)}"
+    return f"{info.description or ''} [{path}{shown}]".strip()
+
+
+def _flag_parameter(model: type[BaseModel], flag: FieldFlag) -> inspect.Parameter:
+    info = field_at(model, flag.path)
+    default = info.get_default(call_default_factory=True)
+    if isinstance(default, BaseModel):
+        raise TypeError(
+            f"{flag.path}: a flag sets one value, not the group of fields {type(default).__name__}"
+        )
+    if flag.switch_value is not TAKES_VALUE:
+        help_text = f"Sets {flag.path} to {flow_scalar(flag.switch_value)}: {info.description or ''}".strip()
+        annotation: Any = Annotated[bool, typer.Option(flag.names, help=help_text)]
+        return inspect.Parameter(
+            flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=False, annotation=annotation
+        )
+    value_type = flag.value_type or _value_type(info, flag.path)
+    help_text = flag.help or field_help(info, flag.path, default)
+    annotation = Annotated[value_type | None, typer.Option(flag.names, help=help_text, show_default=False)]
+    return inspect.Parameter(
+        flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=annotation
+    )
+
+
+def _field_value(flag: FieldFlag, value: Any) -> Any:
+    """What a given flag sets its field to."""
+    if flag.switch_value is not TAKES_VALUE:
+        return flag.switch_value
+    value = list(value) if isinstance(value, tuple) else value
+    return value if flag.convert is None else flag.convert(value)
+
+
+def _label(flag: FieldFlag, value: Any) -> str:
+    if flag.switch_value is not TAKES_VALUE:
+        return flag.name
+    if isinstance(value, bool) and "/" in flag.names:
+        return flag.names.split("/")[0 if value else 1]
+    shown = " ".join(map(str, value)) if isinstance(value, list | tuple) else value
+    return f"{flag.name} {shown}"
+
+
+ConfigFileOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--config",
+        help="YAML file of the configuration tree (`slameval config dump` writes one); a run's config.json "
+        "works too. Flags and --set override its fields.",
+        show_default=False,
+    ),
+]
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="PATH=VALUE, several space-separated: set the field at the dotted PATH of the tree "
+        "(slam.loops.enabled=false, slam.odometry.data.max_range=80); VALUE is YAML. Applied last.",
+        show_default=False,
+    ),
+]
+
+
+def tree_command(
+    model: type[BaseModel],
+    flags: Sequence[FieldFlag] = (),
+    parameter: str = "config",
+    recorded_key: str | None = None,
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """Decorate a typer command that takes its configuration as `parameter: model`.
+
+    The command gets --config, --set and `flags` as options, and is called with the tree they describe
+    (build_tree: defaults < file < flags < --set) instead of them. recorded_key: see build_tree."""
+    generated = [_flag_parameter(model, flag) for flag in flags]
+
+    def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
+        hints = get_type_hints(func, include_extras=True)
+        own = [
+            p.replace(annotation=hints.get(p.name, p.annotation))
+            for p in inspect.signature(func).parameters.values()
+            if p.name != parameter
+        ]
+        extra = [
+            inspect.Parameter(
+                "config_file", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=ConfigFileOption
+            ),
+            inspect.Parameter(
+                "set_fields", inspect.Parameter.KEYWORD_ONLY, default=None, annotation=SetOption
+            ),
+        ]
+
+        @functools.wraps(func)
+        def command(**kwargs: Any) -> Any:
+            sources = TreeSources(file=kwargs.pop("config_file"), sets=list(kwargs.pop("set_fields") or []))
+            given: dict[str, str] = {}
+            for flag in flags:
+                value = kwargs.pop(flag.parameter)
+                if value is None or value is False and flag.switch_value is not TAKES_VALUE:
+                    continue
+                if flag.path in given:
+                    raise ConfigError(f"{given[flag.path]} and {flag.name} exclude each other; give one")
+                given[flag.path] = flag.name
+                sources.flags.append((_label(flag, value), flag.path, _field_value(flag, value)))
+            return func(**kwargs, **{parameter: build_tree(model, sources, recorded_key)})
+
+        parameters = [*own, *generated, *extra]
+        command.__signature__ = inspect.Signature(parameters)  # type: ignore[attr-defined]
+        command.__annotations__ = {p.name: p.annotation for p in parameters}
+        return command
+
+    return decorate
