@@ -16,6 +16,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from configtree import ConfigError, FieldFlag, tree_command
 from dslr.atomic_files import atomic_file, unwritable_reason
 from dslr.data import (
     DataConfig,
@@ -37,9 +38,8 @@ from dslr.infer import (
     shipped_weights_dir,
 )
 from dslr.lqi import LQIError
-from dslr.models import AutoencoderConfig
 from dslr.range_image import RangeImageConfig, RangeImageError
-from dslr.train import STAGES, OptimizerConfig, RunContext, StageSteps, TrainConfig, check_run_dir, run_stage
+from dslr.train import STAGES, RunContext, TrainConfig, check_run_dir, run_stage
 
 app = typer.Typer(
     name="dslr",
@@ -50,7 +50,17 @@ app = typer.Typer(
 )
 
 TRAIN_IDS = ",".join(f"train{k:02d}" for k in range(6))
-DEFAULTS = TrainConfig()
+# --STAGE-steps flag name -> StageSteps field.
+STEP_FLAG_STAGES = {
+    "ae": "ae",
+    "disc": "disc",
+    "adv": "adv",
+    "chcp": "chcp_ae",
+    "seg": "seg",
+    "dslr-pp": "dslr_pp",
+    "uda": "uda",
+    "lqi": "lqi",
+}
 
 DataDir = Annotated[
     Path | None,
@@ -134,8 +144,25 @@ def _load(root: Path, ids: list[str], config: DataConfig, cache: Path | None) ->
     return [load_sequence(root, seq, config, cache) for seq in ids]
 
 
+# The flags of TrainConfig's fields; every other field is reached through --config or --set.
+TRAIN_FLAGS = (
+    FieldFlag("--base-channels", "autoencoder.base_channels"),
+    FieldFlag("--batch-size", "batch_size"),
+    FieldFlag("--lr", "optimizer.lr"),
+    FieldFlag("--finetune-lr", "optimizer.finetune_lr"),
+    FieldFlag("--alpha", "alpha"),
+    FieldFlag("--mmd-lambda", "mmd_lambda"),
+    *(FieldFlag(f"--{stage}-steps", f"steps.{field}") for stage, field in STEP_FLAG_STAGES.items()),
+    FieldFlag("--seed", "seed"),
+    FieldFlag("--threads", "threads"),
+    FieldFlag("--checkpoint-every", "checkpoint_every"),
+)
+
+
 @app.command()
+@tree_command(TrainConfig, TRAIN_FLAGS)
 def train(
+    config: TrainConfig,
     stage: Annotated[
         str, typer.Argument(help=f"Stage to train: {', '.join(STAGES)}, or all (in that order).")
     ],
@@ -155,64 +182,13 @@ def train(
     frames: FramesOpt = None,
     stride: StrideOpt = 1,
     cache: CacheOpt = None,
-    base_channels: Annotated[
-        int, typer.Option("--base-channels", min=1, help="Channels of the autoencoder's first conv layer.")
-    ] = DEFAULTS.autoencoder.base_channels,
-    batch_size: Annotated[int, typer.Option("--batch-size", min=2, help="Range images per step.")] = (
-        DEFAULTS.batch_size
-    ),
-    lr: Annotated[
-        float,
-        typer.Option(
-            "--lr", help="Adam learning rate of the stages trained from scratch (ae, chcp-ae, seg)."
-        ),
-    ] = DEFAULTS.optimizer.lr,
-    finetune_lr: Annotated[
-        float,
-        typer.Option("--finetune-lr", help="Adam learning rate of disc, adv, dslr++, uda (paper: 6e-4)."),
-    ] = DEFAULTS.optimizer.finetune_lr,
-    alpha: Annotated[
-        float, typer.Option("--alpha", help="Weight of the discriminator BCE in the dual losses (paper: 10).")
-    ] = DEFAULTS.alpha,
-    mmd_lambda: Annotated[
-        float, typer.Option("--mmd-lambda", help="Weight of the MMD^2 term in the uda stage (paper: 0.01).")
-    ] = DEFAULTS.mmd_lambda,
-    ae_steps: Annotated[
-        int, typer.Option("--ae-steps", min=0, help="Steps of the ae stage.")
-    ] = DEFAULTS.steps.ae,
-    disc_steps: Annotated[int, typer.Option("--disc-steps", min=0, help="Steps of the disc stage.")] = (
-        DEFAULTS.steps.disc
-    ),
-    adv_steps: Annotated[int, typer.Option("--adv-steps", min=0, help="Steps of the adv stage.")] = (
-        DEFAULTS.steps.adv
-    ),
-    chcp_steps: Annotated[int, typer.Option("--chcp-steps", min=0, help="Steps of the chcp-ae baseline.")] = (
-        DEFAULTS.steps.chcp_ae
-    ),
-    seg_steps: Annotated[int, typer.Option("--seg-steps", min=0, help="Steps of the seg stage (U-Net).")] = (
-        DEFAULTS.steps.seg
-    ),
-    dslr_pp_steps: Annotated[
-        int, typer.Option("--dslr-pp-steps", min=0, help="Steps of the dslr++ stage.")
-    ] = (DEFAULTS.steps.dslr_pp),
-    uda_steps: Annotated[int, typer.Option("--uda-steps", min=0, help="Steps of the uda stage.")] = (
-        DEFAULTS.steps.uda
-    ),
-    lqi_steps: Annotated[int, typer.Option("--lqi-steps", min=0, help="Steps of the lqi stage.")] = (
-        DEFAULTS.steps.lqi
-    ),
-    seed: Annotated[
-        int, typer.Option("--seed", help="Seeds initialisation and batch sampling.")
-    ] = DEFAULTS.seed,
-    threads: Annotated[int, typer.Option("--threads", min=1, help="torch CPU threads.")] = DEFAULTS.threads,
-    checkpoint_every: Annotated[
-        int, typer.Option("--checkpoint-every", min=1, help="Steps between checkpoints (resume points).")
-    ] = DEFAULTS.checkpoint_every,
     progress: Annotated[bool, typer.Option(help="Draw progress bars with the running losses.")] = True,
 ) -> None:
     """Train STAGE (ae, disc, adv, chcp-ae, seg, dslr++, uda, lqi, or all of them in that order), and any
     prerequisite not yet in RUN_DIR, on SimTown training sequences. A stage whose RUN_DIR/<stage>.pt exists is
-    reused; an interrupted stage resumes from its last checkpoint."""
+    reused; an interrupted stage resumes from its last checkpoint. The training config is a tree
+    (dslr.train.TrainConfig): the defaults, then --config FILE (YAML), then the flags, then --set
+    PATH=VALUE; the autoencoder's rows and cols come from the data."""
     if stage != "all" and stage not in STAGES:
         raise typer.BadParameter(f"{stage!r}; choose one of {', '.join(STAGES)} or all", param_hint="STAGE")
     _check_output_folder(run_dir, "--run-dir")
@@ -222,29 +198,9 @@ def train(
     data_config = DataConfig(stride=stride, max_frames=frames)
     train_images = _load(root, _ids(seq), data_config, cache)
     target = _load(root, _ids(uda_seq), data_config, cache) if stage in ("uda", "all") else None
-    config = TrainConfig(
-        autoencoder=AutoencoderConfig(
-            rows=train_images[0].dynamic.shape[2],
-            cols=train_images[0].dynamic.shape[3],
-            base_channels=base_channels,
-        ),
-        optimizer=OptimizerConfig(lr=lr, finetune_lr=finetune_lr),
-        steps=StageSteps(
-            ae=ae_steps,
-            disc=disc_steps,
-            adv=adv_steps,
-            chcp_ae=chcp_steps,
-            seg=seg_steps,
-            dslr_pp=dslr_pp_steps,
-            uda=uda_steps,
-            lqi=lqi_steps,
-        ),
-        batch_size=batch_size,
-        alpha=alpha,
-        mmd_lambda=mmd_lambda,
-        seed=seed,
-        threads=threads,
-        checkpoint_every=checkpoint_every,
+    rows, cols = train_images[0].dynamic.shape[2:4]
+    config = config.model_copy(
+        update={"autoencoder": config.autoencoder.model_copy(update={"rows": rows, "cols": cols})}
     )
     training = TrainingSet.from_sequences(train_images, target)
     Console(stderr=True).print(f"training {stage} on {training.describe()}")
@@ -425,7 +381,7 @@ def main() -> None:
     logging.basicConfig(format="dslr: warning: %(message)s", level=logging.WARNING)
     try:
         app()
-    except (DataError, WeightsError, RangeImageError, LQIError, OptionError) as err:
+    except (DataError, WeightsError, RangeImageError, LQIError, OptionError, ConfigError) as err:
         _fail(str(err))
     except OSError as err:  # reading the data or writing an output went wrong during the work
         _fail(f"{err.filename}: {err.strerror}" if err.filename else str(err))

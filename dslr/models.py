@@ -25,7 +25,9 @@ class AutoencoderConfig(BaseModel):
     rows: int = Field(40, ge=4, description="input rows (beams of the network window)")
     cols: int = Field(512, ge=16, description="input columns (azimuth bins)")
     channels: int = Field(3, ge=1, description="input/output channels (normalised x, y, z)")
-    base_channels: int = Field(16, ge=1, description="channels of the first conv layer; doubled per layer")
+    base_channels: int = Field(
+        16, ge=1, description="Channels of the autoencoder's first conv layer; doubled per layer."
+    )
     max_channels_factor: int = Field(4, ge=1, description="channel growth stops at base_channels * this")
     depth: int = Field(5, ge=1, le=8, description="number of stride-2 conv layers (width / 2**depth remains)")
     min_rows: int = Field(4, ge=1, description="the height is halved only while it stays >= this")

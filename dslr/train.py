@@ -69,9 +69,15 @@ class OptimizerConfig(BaseModel):
     reconstruction MSE per cell was 6.5e-4 against 1.6e-3 with the paper's settings; our step budget is about
     600 times smaller than the paper's 600 epochs."""
 
-    lr: float = Field(2e-3, gt=0, description="learning rate of the stages trained from scratch")
+    lr: float = Field(
+        2e-3, gt=0, description="Adam learning rate of the stages trained from scratch (ae, chcp-ae, seg)."
+    )
     beta1: float = Field(0.5, ge=0, lt=1, description="Adam beta1 of the stages trained from scratch")
-    finetune_lr: float = Field(6e-4, gt=0, description="learning rate of the fine-tuning stages (paper's)")
+    finetune_lr: float = Field(
+        6e-4,
+        gt=0,
+        description="Adam learning rate of the fine-tuning stages disc, adv, dslr++, uda (paper: 6e-4).",
+    )
     finetune_beta1: float = Field(0.1, ge=0, lt=1, description="Adam beta1 of the fine-tuning stages")
     beta2: float = Field(0.999, ge=0, lt=1, description="Adam beta2")
     weight_decay: float = Field(1e-5, ge=0, description="L2 weight decay")
@@ -80,14 +86,16 @@ class OptimizerConfig(BaseModel):
 class StageSteps(BaseModel):
     """Optimiser steps per stage (one step = one batch)."""
 
-    ae: int = Field(1200, ge=0)
-    disc: int = Field(600, ge=0)
-    adv: int = Field(500, ge=0)
-    chcp_ae: int = Field(1700, ge=0, description="the baseline's budget: ae + adv steps")
-    seg: int = Field(300, ge=0)
-    dslr_pp: int = Field(500, ge=0)
-    uda: int = Field(300, ge=0)
-    lqi: int = Field(500, ge=0)
+    ae: int = Field(1200, ge=0, description="Steps of the ae stage.")
+    disc: int = Field(600, ge=0, description="Steps of the disc stage.")
+    adv: int = Field(500, ge=0, description="Steps of the adv stage.")
+    chcp_ae: int = Field(
+        1700, ge=0, description="Steps of the chcp-ae baseline (its budget: ae + adv steps)."
+    )
+    seg: int = Field(300, ge=0, description="Steps of the seg stage (U-Net).")
+    dslr_pp: int = Field(500, ge=0, description="Steps of the dslr++ stage.")
+    uda: int = Field(300, ge=0, description="Steps of the uda stage.")
+    lqi: int = Field(500, ge=0, description="Steps of the lqi stage.")
 
 
 class TrainConfig(BaseModel):
@@ -99,17 +107,21 @@ class TrainConfig(BaseModel):
     lqi: LQIConfig = LQIConfig(threads=1)
     optimizer: OptimizerConfig = OptimizerConfig()
     steps: StageSteps = StageSteps()
-    batch_size: int = Field(16, ge=2, description="range images per step")
-    alpha: float = Field(10.0, ge=0, description="weight of the discriminator's BCE in the dual losses")
-    mmd_lambda: float = Field(0.01, ge=0, description="weight of the MMD^2 term of the uda stage")
+    batch_size: int = Field(16, ge=2, description="Range images per step.")
+    alpha: float = Field(
+        10.0, ge=0, description="Weight of the discriminator's BCE in the dual losses (paper: 10)."
+    )
+    mmd_lambda: float = Field(
+        0.01, ge=0, description="Weight of the MMD^2 term of the uda stage (paper: 0.01)."
+    )
     mmd_bandwidths: tuple[float, ...] = Field(
         (0.25, 1.0, 4.0),
         description="Gaussian kernel widths, multiples of the median squared latent distance",
     )
-    seed: int = Field(0, description="seeds initialisation and batch sampling")
+    seed: int = Field(0, description="Seeds initialisation and batch sampling.")
     # measured on the shared 2-core machine under load: 1 thread 0.4 s per ae step, 2 threads 2.3 s
-    threads: int = Field(1, ge=1, description="torch CPU threads")
-    checkpoint_every: int = Field(100, ge=1, description="steps between checkpoints")
+    threads: int = Field(1, ge=1, description="torch CPU threads.")
+    checkpoint_every: int = Field(100, ge=1, description="Steps between checkpoints (resume points).")
     log_every: int = Field(10, ge=1, description="steps between log.csv rows")
 
 

@@ -190,7 +190,10 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
     stamps = [(run / METRICS_FILE).stat().st_mtime_ns for run in runs]
     again = run_sweep(
         SweepConfig(
-            run=RunConfig(seq="00", data=kitti_head, out=out, frames=4), levels=[0.3], jobs=1, chamfer_frames=2
+            run=RunConfig(seq="00", data=kitti_head, out=out, frames=4),
+            levels=[0.3],
+            jobs=1,
+            chamfer_frames=2,
         )
     )
     assert all(p.reused for p in again.points)
@@ -224,7 +227,7 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
     code, _, err = slameval(monkeypatch, capsys, *base, "--mark", "dslr")
     assert code == 2 and "NAME=CD" in err
     code, _, err = slameval(monkeypatch, capsys, *base, "--k", "1")
-    assert code == 2 and err.startswith("slameval: error: --k 1: k: Input should be greater than 1")
+    assert code == 2 and err.startswith("slameval: error: --k 1.0: k: Input should be greater than 1")
     report = tmp_path / "not-a-report.json"
     report.write_text('{"frames": 3}')
     code, _, err = slameval(monkeypatch, capsys, *base, "--marks-from", str(report))
@@ -235,9 +238,9 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
 
 
 def test_a_seeded_sweep_runs_each_level_per_traffic_seed(simtown_root, tmp_path) -> None:
+    run = RunConfig(seq="05", data=simtown_root, out=tmp_path, frames=8, slam={"loops": {"enabled": False}})
     config = SweepConfig(
-        run=RunConfig(seq="05", data=simtown_root, out=tmp_path, frames=8, slam={"loops": {"enabled": False}}),
-        levels=[0.3], jobs=1, chamfer_frames=2, traffic_seeds=[0, 1], seed=5,
+        run=run, levels=[0.3], jobs=1, chamfer_frames=2, traffic_seeds=[0, 1], seed=5,
     )  # fmt: skip
     result = run_sweep(config)
     assert result.folder == tmp_path / "05" / "sweep-noise-odometry-first8-seeds-0-1"
