@@ -30,8 +30,8 @@ class PreprocessConfig(BaseModel):
 
     name: str = Field(
         "pure-dynamic",
-        description="Preprocessor: a registered name (`slameval run --help` lists them; the corruptions "
-        "gaussian-noise and static-subsample are the sweeps').",
+        description="Preprocessor: a name in slameval.preprocess's registry: pure-dynamic (the scan as it "
+        "is) and the cleaning ones; an unknown name is refused with the list of names.",
     )
     seg: SegSource = Field(
         "gt",
