@@ -27,14 +27,12 @@ LQI in its own unstated scale; compare our numbers only with each other.
 from __future__ import annotations
 
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import torch
 from pydantic import BaseModel, Field
 from torch import nn
 
-from dslr.atomic_files import atomic_file
 from dslr.models import model_state
 
 ARCHITECTURE = "lqi"
@@ -185,27 +183,3 @@ def lqi_from_state(state: dict) -> LQINet:
     except (KeyError, ValueError, RuntimeError) as err:
         raise LQIError(f"LQI weights do not fit the LQI network: {str(err).splitlines()[0]}") from None
     return model.eval()
-
-
-def save_lqi(model: LQINet, path: Path) -> None:
-    """Write the network to `path` atomically (a temporary file in the same folder, then a rename)."""
-    with atomic_file(path) as tmp:
-        torch.save(lqi_state(model), tmp)
-
-
-def load_lqi(path: Path) -> LQINet:
-    """Read a network written by `save_lqi` (torch.load with weights_only=True).
-
-    Raises LQIError naming the file when it is missing, unreadable/truncated or not LQI weights.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise LQIError(f"{path}: LQI weights file not found")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # torch raises RuntimeError, EOFError, pickle errors ... for a damaged file
-        raise LQIError(f"{path}: not a readable weights file ({type(err).__name__})") from None
-    try:
-        return lqi_from_state(state)
-    except LQIError as err:
-        raise LQIError(f"{path}: {err}") from None

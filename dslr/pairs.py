@@ -16,7 +16,6 @@ Matching uses a KD-tree over static positions, so runs of many thousand scans pa
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -53,23 +52,6 @@ class Correspondences:
 
     def __len__(self) -> int:
         return int(self.dynamic_index.shape[0])
-
-
-@dataclass(frozen=True)
-class ScanPair:
-    """One training pair: the dynamic scan and the static scan moved into the dynamic scan's sensor frame.
-
-    dynamic_points: (N, 3) metres, dynamic sensor frame (the input array itself, not a copy).
-    static_points: (M, 3) float32 metres, the static scan mapped by relative_pose into the dynamic sensor
-    frame, in the static scan's point order (its own ring indices still label its beams; for rings as the
-    dynamic sensor would see them, bin `static_points` by elevation: `range_image.rings_from_elevation`).
-    """
-
-    dynamic_index: int
-    static_index: int
-    relative_pose: np.ndarray
-    dynamic_points: np.ndarray
-    static_points: np.ndarray
 
 
 def _check_poses(poses: np.ndarray, name: str) -> np.ndarray:
@@ -127,31 +109,3 @@ def transform_points(points: np.ndarray, transform: np.ndarray) -> np.ndarray:
         raise ValueError(f"points must be (N, 3), got shape {points.shape}")
     transform = np.asarray(transform, dtype=np.float64)
     return (points[:, :3] @ transform[:3, :3].T + transform[:3, 3]).astype(np.float32)
-
-
-def make_pairs(
-    dynamic_scans: Sequence[np.ndarray],
-    dynamic_poses: np.ndarray,
-    static_scans: Sequence[np.ndarray],
-    static_poses: np.ndarray,
-    config: PairingConfig,
-) -> Iterator[ScanPair]:
-    """The paired-correspondence dataset M of the appendix, one `ScanPair` at a time.
-
-    dynamic_scans / static_scans: per-scan (N_k, 3) point arrays in their sensor frames (any Sequence, so
-    a lazy loader works; only the matched scans are read); poses as in `match_poses`.
-    """
-    if len(dynamic_scans) != len(dynamic_poses):
-        raise ValueError(f"{len(dynamic_scans)} dynamic scans but {len(dynamic_poses)} dynamic poses")
-    if len(static_scans) != len(static_poses):
-        raise ValueError(f"{len(static_scans)} static scans but {len(static_poses)} static poses")
-    matches = match_poses(dynamic_poses, static_poses, config)
-    pairs = zip(matches.dynamic_index, matches.static_index, matches.relative_pose, strict=True)
-    for i, j, relative in pairs:
-        yield ScanPair(
-            dynamic_index=int(i),
-            static_index=int(j),
-            relative_pose=relative,
-            dynamic_points=dynamic_scans[int(i)],
-            static_points=transform_points(static_scans[int(j)], relative),
-        )

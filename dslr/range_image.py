@@ -258,27 +258,6 @@ def network_window(
     return grid[rows].copy(), mask[rows].copy()
 
 
-def place_window(
-    window_grid: np.ndarray,
-    window_mask: np.ndarray,
-    config: RangeImageConfig,
-    base_grid: np.ndarray | None = None,
-    base_mask: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of `network_window`: a full (rows, cols, 3) grid and (rows, cols) mask with the window rows
-    replaced by `window_grid` / `window_mask`; the other rows come from `base_grid` / `base_mask` (e.g. the
-    input scan's outer rings) or are empty when no base is given."""
-    shape = (config.rows, config.cols)
-    grid = np.zeros((*shape, 3), np.float32) if base_grid is None else np.array(base_grid, np.float32)
-    mask = np.zeros(shape, bool) if base_mask is None else np.array(base_mask, bool)
-    if grid.shape != (*shape, 3) or mask.shape != shape:
-        raise RangeImageError(f"base grid {grid.shape} / mask {mask.shape} do not match {shape}")
-    rows = slice(config.window_start, config.window_start + config.window_rows)
-    grid[rows] = window_grid
-    mask[rows] = window_mask
-    return grid, mask
-
-
 def fill_holes(grid: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Grid (H, W, 3) with every empty cell set to the x, y, z of its nearest non-empty cell.
 

@@ -14,10 +14,9 @@ from dslr.lqi import (
     LQIError,
     LQINet,
     add_noise,
-    load_lqi,
+    lqi_from_state,
     lqi_score,
     lqi_state,
-    save_lqi,
     train_lqi,
 )
 from dslr.range_image import (
@@ -82,34 +81,22 @@ def test_tiny_lqi_ranks_held_out_noise_levels(kitti_images: np.ndarray) -> None:
     assert per_level[0] < 0.1 and per_level[-1] > 0.5  # variances in m^2: 0 and 1 true
 
 
-def test_save_load_round_trip(tmp_path: Path) -> None:
+def test_state_round_trip(tmp_path: Path) -> None:
+    """What training writes (lqi_state, torch.save) loads back with weights_only=True as the same network."""
     model = LQINet(TINY)
-    path = tmp_path / "weights" / "lqi.pt"
-    save_lqi(model, path)
-    assert [p.name for p in path.parent.iterdir()] == ["lqi.pt"]  # no temporary file left behind
-    loaded = load_lqi(path)
+    path = tmp_path / "lqi.pt"
+    torch.save(lqi_state(model), path)
+    loaded = lqi_from_state(torch.load(path, map_location="cpu", weights_only=True))
     assert loaded.config == TINY
     images = torch.randn(2, 3, 40, 64) * 0.1
     # stored as float16 tensors: scores agree to half precision
     np.testing.assert_allclose(lqi_score(loaded, images), lqi_score(model, images), rtol=0.02, atol=1e-3)
 
 
-def test_bad_weights_files(tmp_path: Path) -> None:
-    with pytest.raises(LQIError, match="missing.pt: LQI weights file not found"):
-        load_lqi(tmp_path / "missing.pt")
-    good = tmp_path / "good.pt"
-    save_lqi(LQINet(TINY), good)
-    truncated = tmp_path / "truncated.pt"
-    truncated.write_bytes(good.read_bytes()[:200])
-    with pytest.raises(LQIError, match="truncated.pt: not a readable weights file"):
-        load_lqi(truncated)
-    other = tmp_path / "other.pt"
-    torch.save({"architecture": "autoencoder", "config": {}, "state_dict": {}}, other)
-    with pytest.raises(LQIError, match="other.pt: not LQI weights \\(architecture 'autoencoder'\\)"):
-        load_lqi(other)
-    mismatched = tmp_path / "mismatched.pt"
+def test_bad_states() -> None:
+    with pytest.raises(LQIError, match="not LQI weights \\(architecture 'autoencoder'\\)"):
+        lqi_from_state({"architecture": "autoencoder", "config": {}, "state_dict": {}})
     state = lqi_state(LQINet(TINY))
     state["config"]["filters"] = 50
-    torch.save(state, mismatched)
-    with pytest.raises(LQIError, match="mismatched.pt: LQI weights do not fit the LQI network"):
-        load_lqi(mismatched)
+    with pytest.raises(LQIError, match="LQI weights do not fit the LQI network"):
+        lqi_from_state(state)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from dslr.metrics import chamfer_distance
-from dslr.pairs import PairingConfig, make_pairs, match_poses, rotation_angle_deg, transform_points
+from dslr.pairs import PairingConfig, match_poses, rotation_angle_deg, transform_points
 
 
 def pose(x: float, y: float, yaw_deg: float, z: float = 0.0) -> np.ndarray:
@@ -60,16 +60,23 @@ def test_paired_static_scan_overlays_the_dynamic_scan() -> None:
         return [transform_points(world, np.linalg.inv(p)) for p in poses]
 
     dynamic_scans, static_scans = scans_at(dynamic_poses), scans_at(static_poses)
-    pairs = list(make_pairs(dynamic_scans, dynamic_poses, static_scans, static_poses, PairingConfig()))
-    assert [(p.dynamic_index, p.static_index) for p in pairs] == [(0, 0), (1, 2), (2, 4), (3, 6), (4, 8)]
-    for pair in pairs:
-        assert pair.static_points.dtype == np.float32
-        assert pair.dynamic_points is dynamic_scans[pair.dynamic_index]
-        np.testing.assert_allclose(pair.static_points, pair.dynamic_points, atol=1e-4)
+    matches = match_poses(dynamic_poses, static_poses, PairingConfig())
+    assert list(zip(matches.dynamic_index, matches.static_index, strict=True)) == [
+        (0, 0),
+        (1, 2),
+        (2, 4),
+        (3, 6),
+        (4, 8),
+    ]
+    for i, j, relative in zip(
+        matches.dynamic_index, matches.static_index, matches.relative_pose, strict=True
+    ):
+        moved = transform_points(static_scans[j], relative)
+        assert moved.dtype == np.float32
+        np.testing.assert_allclose(moved, dynamic_scans[i], atol=1e-4)
         # without the relative pose the same static scan is far off
-        raw = static_scans[pair.static_index]
-        assert chamfer_distance(raw, pair.dynamic_points, reduction="mean") > 100 * chamfer_distance(
-            pair.static_points, pair.dynamic_points, reduction="mean"
+        assert chamfer_distance(static_scans[j], dynamic_scans[i], reduction="mean") > 100 * chamfer_distance(
+            moved, dynamic_scans[i], reduction="mean"
         )
 
 
@@ -78,5 +85,3 @@ def test_bad_inputs() -> None:
         match_poses(np.eye(4), np.eye(4)[None], PairingConfig())
     with pytest.raises(ValueError, match="non-finite"):
         match_poses(np.full((1, 4, 4), np.nan), np.eye(4)[None], PairingConfig())
-    with pytest.raises(ValueError, match="2 dynamic scans but 1 dynamic poses"):
-        next(make_pairs([np.zeros((3, 3))] * 2, np.eye(4)[None], [], np.zeros((0, 4, 4)), PairingConfig()))

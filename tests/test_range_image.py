@@ -16,7 +16,6 @@ from dslr.range_image import (
     infer_rings,
     network_window,
     normalise,
-    place_window,
     rings_from_elevation,
     rings_from_order,
     to_points,
@@ -95,11 +94,6 @@ def test_shapes_per_sensor(sensor: str, rows: int, window: int) -> None:
     assert win.shape == (window, 512, 3) and win_mask.shape == (window, 512)
     image = normalise(win, config)
     assert image.shape == (3, window, 512) and np.abs(image).max() <= 1.0
-    full, full_mask = place_window(win, win_mask, config)
-    assert full.shape == grid.shape and full_mask.sum() == window * 512
-    restored, restored_mask = place_window(win, win_mask, config, base_grid=grid, base_mask=mask)
-    np.testing.assert_array_equal(restored, grid)
-    np.testing.assert_array_equal(restored_mask, mask)
 
 
 def test_cells_hold_the_mean_of_their_points() -> None:
