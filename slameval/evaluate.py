@@ -42,6 +42,7 @@ from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
+from slameval.slam.seeding import ransac_is_seeded
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
 # The source this process runs (looked up now, at import, not when a long run ends).
@@ -114,6 +115,11 @@ class RunMetrics(BaseModel):
     )
     returns_closed: int | None = Field(
         None, description="ground-truth returns with a correct accepted closure whose query frame is in them"
+    )
+    ransac_seeded: bool | None = Field(
+        None,
+        description="whether map-closures' RANSAC ran seeded (repeatable candidates; slameval.slam.seeding); "
+        "None without loop closure",
     )
     no_score_reason: str | None = None
     static_chamfer_m2: float | None = Field(
@@ -337,6 +343,7 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
                 closures_wrong=None if gt is None else sum(bool(c.wrong) for c in accepted),
                 gt_returns=returns,
                 returns_closed=closed,
+                ransac_seeded=ransac_is_seeded() if slam.loops.enabled else None,
                 no_score_reason=None
                 if gt is not None
                 else f"no ground-truth poses for sequence {sequence.seq}",

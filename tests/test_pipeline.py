@@ -81,6 +81,7 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     assert scores["frames"] == 6 and scores["slam"]["kitti_t_err_pct"] is None  # too short for segments
     # 4.3 m of driving straight on: no return to close, none closed, no closure wrong.
     assert (scores["gt_returns"], scores["returns_closed"], scores["closures_wrong"]) == (0, 0, 0)
+    assert scores["ransac_seeded"] is True  # the seed hook works on Linux x86-64 glibc
     assert "ground-truth returns closed / all" in stdout
     config = json.loads((run / CONFIG_FILE).read_text())
     assert config["run"]["sequence"] == "00" and config["run"]["preprocessor"] == {"name": "pure-dynamic"}

@@ -276,3 +276,21 @@ def test_map_closures_ransac_is_seeded():
     assert seeding.ransac_is_seeded()
     rand = ctypes.cast(ctypes.CDLL(None).rand, ctypes.c_void_p).value
     assert ctypes.c_void_p.from_address(seeding.seed_slot_address()).value == rand
+
+
+def test_unseeded_ransac_is_said_once(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture) -> None:
+    """Where the seed hook cannot be installed, RANSAC runs unseeded and the user is told, once."""
+    monkeypatch.setattr(seeding, "seed_slot_address", lambda: None)
+    seeding._libc_seed.cache_clear()
+    seeding._warn_unseeded.cache_clear()
+    try:
+        assert not seeding.ransac_is_seeded()
+        for seed in (1, 2):
+            with seeding.seeded_ransac(seed):
+                pass
+        assert capsys.readouterr().err == f"slameval: warning: {seeding.UNSEEDED}\n"
+    finally:
+        monkeypatch.undo()
+        seeding._libc_seed.cache_clear()
+        seeding._warn_unseeded.cache_clear()
+    assert seeding.ransac_is_seeded()

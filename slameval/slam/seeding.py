@@ -4,7 +4,9 @@ map-closures 2.2.0 exposes no seed: each call of its RansacAlignment2D seeds a s
 std::random_device, so two runs on the same scans can return different closure poses and inlier counts. Its
 extension module imports std::random_device::_M_getval (the call that draws the seed) through its PLT; we
 point that one GOT slot, in that one library only, at libc's rand() and call srand(seed) before each
-detection. Linux/glibc x86-64 only; elsewhere `seeded_ransac` leaves RANSAC as it is.
+detection. Linux/glibc x86-64 only; elsewhere `seeded_ransac` leaves RANSAC as it is and says so, once per
+process (a warning on stderr), and a run records whether its RANSAC was seeded (metrics.json
+`ransac_seeded`): candidates and their inlier counts may then differ between identical runs.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from contextlib import contextmanager
 from functools import cache
 
 from map_closures.pybind import map_closures_pybind
+
+from slameval.errors import warn
 
 _SEED_SYMBOL = b"_ZNSt13random_device9_M_getvalEv"
 _SHT_RELA = 4
@@ -83,10 +87,24 @@ def ransac_is_seeded() -> bool:
     return _libc_seed() is not None
 
 
+UNSEEDED = (
+    "map-closures' RANSAC cannot be seeded on this platform (the seed hook needs Linux x86-64 with glibc): "
+    "loop-closure candidates may differ between identical runs"
+)
+
+
+@cache
+def _warn_unseeded() -> None:
+    warn(UNSEEDED)
+
+
 @contextmanager
 def seeded_ransac(seed: int) -> Iterator[None]:
-    """Within the block, map-closures' RANSAC draws repeat for the same seed (where the platform allows)."""
+    """Within the block, map-closures' RANSAC draws repeat for the same seed where the platform allows;
+    elsewhere it runs unseeded, with a warning (once per process)."""
     srand = _libc_seed()
-    if srand is not None:
+    if srand is None:
+        _warn_unseeded()
+    else:
         srand(seed & 0xFFFFFFFF)
     yield
