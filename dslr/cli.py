@@ -8,6 +8,7 @@ import logging
 import os
 import shutil
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Annotated
 
@@ -16,10 +17,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from dslr.atomic_files import atomic_file, unwritable_reason
 from dslr.data import (
     DataConfig,
-    DataError,
     SequenceImages,
     TrainingSet,
     concat_sequences,
@@ -40,6 +39,9 @@ from dslr.lqi import LQIError
 from dslr.models import AutoencoderConfig
 from dslr.range_image import RangeImageConfig, RangeImageError
 from dslr.train import STAGES, OptimizerConfig, RunContext, StageSteps, TrainConfig, check_run_dir, run_stage
+from scanio.atomic_files import atomic_file, unwritable_reason
+from scanio.errors import InputError
+from scanio.progress import ProgressBars
 
 app = typer.Typer(
     name="dslr",
@@ -248,7 +250,8 @@ def train(
     )
     training = TrainingSet.from_sequences(train_images, target)
     Console(stderr=True).print(f"training {stage} on {training.describe()}")
-    run_stage(stage, training, config, RunContext(run_dir, progress))
+    with ProgressBars() if progress else nullcontext() as bars:
+        run_stage(stage, training, config, RunContext(run_dir, bars))
 
 
 def _models(weights_dir: Path | None, sensor: str) -> dict:
@@ -425,7 +428,7 @@ def main() -> None:
     logging.basicConfig(format="dslr: warning: %(message)s", level=logging.WARNING)
     try:
         app()
-    except (DataError, WeightsError, RangeImageError, LQIError, OptionError) as err:
+    except (InputError, WeightsError, RangeImageError, LQIError, OptionError) as err:
         _fail(str(err))
     except OSError as err:  # reading the data or writing an output went wrong during the work
         _fail(f"{err.filename}: {err.strerror}" if err.filename else str(err))

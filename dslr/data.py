@@ -1,6 +1,6 @@
 """Training and evaluation data: SimTown sequences (KITTI layout) as range-image tensors.
 
-Read directly with numpy (dslr never imports slameval):
+Read with scanio.kitti, the reader slameval uses too (dslr never imports slameval):
 
     ROOT/sequences/NN/velodyne/000000.bin         float32 x y z reflectance (metres, sensor frame)
     ROOT/sequences/NN/velodyne_static/000000.bin  the same pose's static counterpart (no movable object)
@@ -31,8 +31,6 @@ import numpy as np
 import torch
 from pydantic import BaseModel, Field
 
-from dslr.atomic_files import atomic_file
-from dslr.infer import SENSOR_PRESETS, unknown_sensor
 from dslr.pairs import PairingConfig, match_poses, transform_points
 from dslr.range_image import (
     RangeImageConfig,
@@ -43,16 +41,13 @@ from dslr.range_image import (
     normalise,
     to_range_image,
 )
+from scanio.atomic_files import atomic_file
+from scanio.errors import InputError
+from scanio.kitti import METADATA_FILE, read_bin, read_labels, read_lidar_poses, read_metadata, sensor_preset
+from scanio.scan import dynamic_mask
 
-# SemanticKITTI movable classes (car, bicycle, bus, motorcycle, on-rails, truck, other-vehicle, person,
-# bicyclist, motorcyclist) and the moving classes 252-259; the same sets as slameval.data.scan.
-DYNAMIC_CLASSES = np.array([10, 11, 13, 15, 16, 18, 20, 30, 31, 32, *range(252, 260)], dtype=np.uint32)
 CACHE_VERSION = 1
 _log = logging.getLogger(__name__)
-
-
-class DataError(ValueError):
-    """A training/evaluation file that is missing or malformed; the message names the file."""
 
 
 class DataConfig(BaseModel):
@@ -73,33 +68,7 @@ class DataConfig(BaseModel):
     thresholds: PairingConfig = PairingConfig()
 
 
-def read_bin(path: Path) -> np.ndarray:
-    """(N, 3) float32 points of a KITTI .bin (x y z reflectance float32 records), metres."""
-    try:
-        raw = np.fromfile(path, dtype=np.float32)
-    except FileNotFoundError:
-        raise DataError(f"{path}: missing scan file") from None
-    except OSError as err:
-        raise DataError(f"{path}: cannot read the scan file ({err.strerror})") from None
-    if raw.size % 4:
-        raise DataError(f"{path}: size {raw.size * 4} bytes is not a multiple of 16 (x y z r float32)")
-    return raw.reshape(-1, 4)[:, :3]
-
-
-def read_labels(path: Path, n_points: int) -> np.ndarray:
-    """(N,) uint32 SemanticKITTI labels; checks the count against the scan's."""
-    try:
-        labels = np.fromfile(path, dtype=np.uint32)
-    except FileNotFoundError:
-        raise DataError(f"{path}: missing label file") from None
-    except OSError as err:
-        raise DataError(f"{path}: cannot read the label file ({err.strerror})") from None
-    if labels.size != n_points:
-        raise DataError(f"{path}: {labels.size} labels for a scan of {n_points} points")
-    return labels
-
-
-def read_json_object(path: Path, error: type[ValueError] = DataError, name: str | None = None) -> dict:
+def read_json_object(path: Path, error: type[Exception] = InputError, name: str | None = None) -> dict:
     """A JSON file holding an object; `error` (a one-line message starting with `name`, default the path)
     when it cannot be read, is not UTF-8, not valid JSON or not an object."""
     name = str(path) if name is None else name
@@ -116,29 +85,12 @@ def read_json_object(path: Path, error: type[ValueError] = DataError, name: str 
     return content
 
 
-def read_metadata(seq_dir: Path) -> dict:
-    """The sequence's metadata.json ({} when there is none)."""
-    path = seq_dir / "metadata.json"
-    return read_json_object(path) if path.exists() else {}
-
-
-def sensor_of(metadata: dict, path: Path | None = None) -> str:
-    """The sensor preset a sequence was recorded with ('hdl64' when metadata does not say). Raises DataError
-    naming `path` (the metadata file, where known) and the preset when it is not one of SENSOR_PRESETS."""
-    sensor = metadata.get("sensor", "hdl64")
-    if isinstance(sensor, dict):
-        sensor = sensor.get("preset", sensor.get("name", "hdl64"))
-    if sensor not in SENSOR_PRESETS:
-        raise DataError(f"{path}: {unknown_sensor(str(sensor))}" if path else unknown_sensor(str(sensor)))
-    return str(sensor)
-
-
 def range_config_for(sensor: str) -> RangeImageConfig:
     """The range-image geometry for a sensor preset (ring inference by elevation: SimTown rays are exact)."""
     try:
         return RangeImageConfig.for_sensor(sensor, ring_method="elevation")  # type: ignore[arg-type]
     except ValueError as err:
-        raise DataError(str(err)) from None
+        raise InputError(str(err)) from None
 
 
 def scan_image(points: np.ndarray, config: RangeImageConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -150,7 +102,7 @@ def scan_image(points: np.ndarray, config: RangeImageConfig) -> tuple[np.ndarray
 
 def dynamic_cells(points: np.ndarray, labels: np.ndarray, config: RangeImageConfig) -> np.ndarray:
     """(R, C) bool: window cells holding at least one point of a movable or moving class."""
-    moving = np.isin(labels & 0xFFFF, DYNAMIC_CLASSES)
+    moving = dynamic_mask(labels, "movable")
     if not moving.any():
         return np.zeros((config.window_rows, config.cols), dtype=bool)
     rings = infer_rings(points, config)
@@ -184,7 +136,7 @@ class SequenceImages:
 def _frame_list(seq_dir: Path, config: DataConfig) -> list[str]:
     scans = sorted(p.stem for p in (seq_dir / "velodyne").glob("*.bin"))
     if not scans:
-        raise DataError(f"{seq_dir / 'velodyne'}: no .bin scans")
+        raise InputError(f"{seq_dir / 'velodyne'}: no .bin scans")
     scans = scans[:: config.stride]
     return scans[: config.max_frames] if config.max_frames else scans
 
@@ -197,41 +149,24 @@ def _cache_key(seq_dir: Path, metadata: dict, frames: list[str], sensor: str, co
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def read_lidar_poses(root: Path, seq: str) -> np.ndarray:
-    """(N, 4, 4) LiDAR-frame poses of ROOT/poses/SEQ.txt (KITTI camera frame: T_lidar = inv(Tr) T_cam Tr,
-    Tr from sequences/SEQ/calib.txt), metres."""
-    path, calib = root / "poses" / f"{seq}.txt", root / "sequences" / seq / "calib.txt"
-    try:
-        rows = np.loadtxt(path, ndmin=2)
-        tr_line = next(line for line in calib.read_text().splitlines() if line.startswith("Tr:"))
-    except (OSError, ValueError, StopIteration) as err:
-        raise DataError(f"{path} / {calib}: cannot read poses and Tr ({type(err).__name__})") from None
-    if rows.shape[1] != 12:
-        raise DataError(f"{path}: expected 12 numbers per line, found {rows.shape[1]}")
-    tr = np.eye(4)
-    tr[:3] = np.array(tr_line.split()[1:], dtype=np.float64).reshape(3, 4)
-    poses = np.tile(np.eye(4), (len(rows), 1, 1))
-    poses[:, :3] = rows.reshape(-1, 3, 4)
-    return np.linalg.inv(tr) @ poses @ tr
-
-
 def _static_partners(root: Path, seq: str, frames: list[str], config: DataConfig) -> dict:
     """Frame name -> a function reading its static partner's points (N, 3) in the dynamic sensor frame."""
     seq_dir = root / "sequences" / seq
     if config.pairing == "same-pose":
         return {
-            name: (lambda name=name: read_bin(seq_dir / "velodyne_static" / f"{name}.bin")) for name in frames
+            name: (lambda name=name: read_bin(seq_dir / "velodyne_static" / f"{name}.bin")[0])
+            for name in frames
         }
     static_seq = f"{seq}_static"
     dynamic_poses = read_lidar_poses(root, seq)
     static_poses = read_lidar_poses(root, static_seq)
     index = np.array([int(f) for f in frames])
     if index.max() >= len(dynamic_poses):
-        raise DataError(f"{root / 'poses' / seq}.txt: {len(dynamic_poses)} poses for frame {index.max()}")
+        raise InputError(f"{root / 'poses' / seq}.txt: {len(dynamic_poses)} poses for frame {index.max()}")
     matches = match_poses(dynamic_poses[index], static_poses, config.thresholds)
     static_dir = root / "sequences" / static_seq / "velodyne"
     return {
-        frames[i]: (lambda j=j, pose=pose: transform_points(read_bin(static_dir / f"{j:06d}.bin"), pose))
+        frames[i]: (lambda j=j, pose=pose: transform_points(read_bin(static_dir / f"{j:06d}.bin")[0], pose))
         for i, j, pose in zip(matches.dynamic_index, matches.static_index, matches.relative_pose, strict=True)
     }
 
@@ -240,9 +175,9 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     """Range images of one SimTown sequence ROOT/sequences/SEQ (needs velodyne_static/ and labels/)."""
     seq_dir = Path(root) / "sequences" / seq
     if not seq_dir.is_dir():
-        raise DataError(f"{seq_dir}: no such sequence directory")
-    metadata = read_metadata(seq_dir)
-    sensor = config.sensor or sensor_of(metadata, seq_dir / "metadata.json")
+        raise InputError(f"{seq_dir}: no such sequence directory")
+    metadata = read_metadata(seq_dir) or {}
+    sensor = config.sensor or sensor_preset(metadata, seq_dir / METADATA_FILE)
     version = f"{metadata.get('generator', '?')} {metadata.get('generator_version', '?')}"
     frames = _frame_list(seq_dir, config)
     cache = None
@@ -256,14 +191,14 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     frames = [f for f in frames if f in partners]
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("dynamic", "static", "dv", "sv", "dm")}
     for name in frames:
-        points = read_bin(seq_dir / "velodyne" / f"{name}.bin")
+        points = read_bin(seq_dir / "velodyne" / f"{name}.bin")[0]
         static_points = partners[name]()
         labels = read_labels(seq_dir / "labels" / f"{name}.label", len(points))
         try:
             image, valid = scan_image(points, ri)
             static_image, static_valid = scan_image(static_points, ri)
         except RangeImageError as err:
-            raise DataError(f"{seq_dir / 'velodyne' / name}.bin: {err}") from None
+            raise InputError(f"{seq_dir / 'velodyne' / name}.bin: {err}") from None
         values = (image, static_image, valid, static_valid, dynamic_cells(points, labels, ri))
         for key, value in zip(out, values, strict=True):
             out[key].append(value)
@@ -278,9 +213,9 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
 def concat_sequences(sequences: list[SequenceImages]) -> SequenceImages:
     """The frames of several sequences as one (seq = their ids joined by '+'); all share one sensor."""
     if not sequences:
-        raise DataError("no sequences given")
+        raise InputError("no sequences given")
     if len({s.sensor for s in sequences}) > 1:
-        raise DataError(f"sequences {', '.join(s.seq for s in sequences)} mix sensors")
+        raise InputError(f"sequences {', '.join(s.seq for s in sequences)} mix sensors")
     arrays = [
         np.concatenate([getattr(s, f) for s in sequences])
         for f in ("frames", "dynamic", "static", "dynamic_valid", "static_valid", "dynamic_mask")
@@ -347,7 +282,7 @@ class TrainingSet:
     ) -> TrainingSet:
         """Concatenate sequences' frames into one set (all must share the window size)."""
         if not train:
-            raise DataError("no training sequences given")
+            raise InputError("no training sequences given")
         target_images = torch.from_numpy(np.concatenate([t.dynamic for t in target])) if target else None
         return cls(
             dynamic=torch.from_numpy(np.concatenate([s.dynamic for s in train])),

@@ -45,6 +45,7 @@ from dslr.range_image import (
     normalise,
     to_range_image,
 )
+from scanio.scan import SENSOR_PRESETS, unknown_sensor
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 # shipped model name -> (file in WEIGHTS_DIR, role of the network in it)
@@ -69,17 +70,8 @@ STAGE_FILES: dict[str, str] = {
 }
 
 
-# the sensor presets with shipped weights (and a dslr.range_image geometry)
-SENSOR_PRESETS: tuple[str, ...] = ("hdl64", "vlp16")
-
-
 class WeightsError(ValueError):
     """A weights file that is missing, unreadable (e.g. truncated) or made for another network."""
-
-
-def unknown_sensor(sensor: str) -> str:
-    """The message for a sensor preset with no shipped weights or range-image geometry."""
-    return f"unknown sensor preset {sensor!r} (known presets: {', '.join(SENSOR_PRESETS)})"
 
 
 def shipped_weights_dir(sensor: str = "hdl64") -> Path:

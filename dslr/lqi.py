@@ -34,8 +34,8 @@ import torch
 from pydantic import BaseModel, Field
 from torch import nn
 
-from dslr.atomic_files import atomic_file
 from dslr.models import model_state
+from scanio.atomic_files import atomic_file
 
 ARCHITECTURE = "lqi"
 

@@ -35,10 +35,8 @@ from pathlib import Path
 import torch
 import torch.nn.functional as F
 from pydantic import BaseModel, Field
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from torch import nn
 
-from dslr.atomic_files import atomic_file
 from dslr.data import TrainingSet
 from dslr.infer import WeightsError, network_from_weights, read_weights
 from dslr.lqi import LQIConfig, lqi_state, train_lqi
@@ -51,6 +49,8 @@ from dslr.models import (
     UNetConfig,
     model_state,
 )
+from scanio.atomic_files import atomic_file
+from scanio.progress import Progress
 
 STAGES: tuple[str, ...] = ("ae", "disc", "adv", "chcp-ae", "seg", "dslr++", "uda", "lqi")
 # the networks (by role) each finished stage's <stage>.pt holds
@@ -115,10 +115,11 @@ class TrainConfig(BaseModel):
 
 @dataclass
 class RunContext:
-    """Where a run keeps its files (None: nothing written, nothing resumed) and whether to draw progress."""
+    """Where a run keeps its files (None: nothing written, nothing resumed) and who hears of each step
+    (the stage's name, steps done of its total, the running losses; None: nobody)."""
 
     run_dir: Path | None = None
-    progress: bool = True
+    progress: Progress | None = None
 
 
 def _atomic_save(obj: object, path: Path) -> None:
@@ -149,7 +150,8 @@ def _optimise(
     finetune: bool = False,
 ) -> None:
     """Run `steps` optimiser steps of `step_fn` (it returns the loss and its named parts), resuming from and
-    writing `<run_dir>/<name>/checkpoint.pt`; a rich progress bar shows the running (EMA) losses."""
+    writing `<run_dir>/<name>/checkpoint.pt`; `ctx.progress` hears of each step, with the running (EMA)
+    losses."""
     optimizer = _adam(params, config.optimizer, finetune)
     start = 0
     stage_dir = ctx.run_dir / name if ctx.run_dir is not None else None
@@ -177,29 +179,22 @@ def _optimise(
                 writer.writerows(log_rows)
             log_rows.clear()
 
-    columns = (
-        TextColumn(f"[bold]{name}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[losses]}"),
-    )
-    with Progress(*columns, disable=not ctx.progress) as bar:
-        task = bar.add_task(name, total=steps, completed=start, losses="")
-        for step in range(start, steps):
-            generator = torch.Generator().manual_seed(config.seed * 1_000_003 + step)
-            loss, parts = step_fn(generator)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            for key, value in parts.items():
-                running[key] = value if key not in running else 0.95 * running[key] + 0.05 * value
-            if (step + 1) % config.log_every == 0:
-                log_rows.append({"step": step + 1, **parts})
-            text = " ".join(f"{k} {v:.4g}" for k, v in running.items())
-            bar.update(task, advance=1, losses=text)
-            if (step + 1) % config.checkpoint_every == 0 or step + 1 == steps:
-                save(step + 1)
+    if ctx.progress:
+        ctx.progress(name, start, steps)
+    for step in range(start, steps):
+        generator = torch.Generator().manual_seed(config.seed * 1_000_003 + step)
+        loss, parts = step_fn(generator)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        for key, value in parts.items():
+            running[key] = value if key not in running else 0.95 * running[key] + 0.05 * value
+        if (step + 1) % config.log_every == 0:
+            log_rows.append({"step": step + 1, **parts})
+        if ctx.progress:
+            ctx.progress(name, step + 1, steps, " ".join(f"{k} {v:.4g}" for k, v in running.items()))
+        if (step + 1) % config.checkpoint_every == 0 or step + 1 == steps:
+            save(step + 1)
 
 
 def _resume(checkpoint: Path, modules: dict[str, nn.Module], optimizer: torch.optim.Optimizer) -> int:
@@ -231,7 +226,7 @@ def _finished(name: str, ctx: RunContext) -> dict[str, nn.Module] | None:
 def check_run_dir(run_dir: Path) -> None:
     """Before the work (loading the data can take minutes): every finished stage file in `run_dir` holds its
     networks and every checkpoint is readable. Raises WeightsError naming the first bad file."""
-    ctx = RunContext(run_dir, progress=False)
+    ctx = RunContext(run_dir)
     for stage in STAGES:
         _finished(stage, ctx)
         checkpoint = run_dir / stage / "checkpoint.pt"
@@ -408,24 +403,16 @@ def train_segmenter(
 
 
 def _train_lqi(static: torch.Tensor, config: TrainConfig, ctx: RunContext) -> nn.Module:
-    """The lqi stage: dslr.lqi.train_lqi on the clean static scans, with a progress bar (not resumable: it is
-    the shortest stage)."""
-    columns = (
-        TextColumn("[bold]lqi"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[losses]}"),
-    )
-    with Progress(*columns, disable=not ctx.progress) as bar:
-        task = bar.add_task("lqi", total=config.steps.lqi, losses="")
-        running: list[float] = []
+    """The lqi stage: dslr.lqi.train_lqi on the clean static scans, each step (with the running L1 loss)
+    told to `ctx.progress` (not resumable: it is the shortest stage)."""
+    running: list[float] = []
 
-        def progress(step: int, loss: float) -> None:
-            running.append(loss if not running else 0.95 * running[-1] + 0.05 * loss)
-            bar.update(task, completed=step, losses=f"l1 {running[-1]:.4g}")
+    def step_done(step: int, loss: float) -> None:
+        running.append(loss if not running else 0.95 * running[-1] + 0.05 * loss)
+        if ctx.progress:
+            ctx.progress("lqi", step, config.steps.lqi, f"l1 {running[-1]:.4g}")
 
-        return train_lqi(static, config.lqi, config.steps.lqi, progress)
+    return train_lqi(static, config.lqi, config.steps.lqi, step_done)
 
 
 def run_stage(stage: str, data: TrainingSet, config: TrainConfig, ctx: RunContext) -> dict[str, nn.Module]:

@@ -35,7 +35,7 @@ def bench(seq: str, sensor: str, frames: int, motion_distortion: bool) -> dict[s
     start = time.perf_counter()
     with tempfile.TemporaryDirectory() as root:
         generate_sequence(
-            config, root, lambda done, total: stamps.append((time.perf_counter(), time.process_time()))
+            config, root, lambda *report: stamps.append((time.perf_counter(), time.process_time()))
         )
     total = time.perf_counter() - start
     steady = (len(stamps) - 1) / (stamps[-1][0] - stamps[0][0])

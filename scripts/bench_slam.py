@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from slameval.data.kitti import KittiSequence
+from scanio.kitti import KittiSequence
 from slameval.metrics import relative_pose_error, trajectory_metrics
 from slameval.slam import SlamConfig, run_slam
 from slameval.slam.returns import ReturnsConfig, closure_is_wrong

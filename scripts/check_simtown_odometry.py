@@ -23,8 +23,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from scanio.kitti import KittiSequence, path_length
 from slameval.data.dynamism import sequence_dynamism
-from slameval.data.kitti import KittiSequence, path_length
 from slameval.data.sources import open_sequence
 from slameval.metrics import TrajectoryMetrics, trajectory_metrics
 from slameval.slam.odometry import Odometry, OdometryConfig

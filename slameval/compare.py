@@ -22,12 +22,12 @@ from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, Field
-from rich.console import Console
 
-from dslr.atomic_files import atomic_file
+from scanio.atomic_files import atomic_file
+from scanio.kitti import normalize_sequence_id
+from scanio.progress import Progress
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
-from slameval.data.kitti import normalize_sequence_id
 from slameval.data.simtown import traffic_variant
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, RunMetrics, evaluate
@@ -344,7 +344,7 @@ def sequence_cells(
     preprocessors: Sequence[PreprocessConfig],
     base: RunConfig,
     seeds: Sequence[int] | None = None,
-    console: Console | None = None,
+    progress: Progress | None = None,
     skip_unlabelled: bool = False,
 ) -> SequenceTrials:
     """Run (or reuse) every trial of `seq` (trial_sequences) through the reference and `preprocessors`, and
@@ -352,18 +352,19 @@ def sequence_cells(
 
     `base` gives everything but the sequence and the preprocessor config. With `skip_unlabelled`,
     preprocessors that need labels are left out (and listed) for sequences without labels instead of failing.
+    `progress` hears of each run's frames and of SimTown sequences generated on first use.
     """
     rows: list[CompareRow] = []
     skipped: list[str] = []
     by_run: dict[str, list[CompareRow]] = {}
     for seed, sid in trial_sequences(seq, seeds):
-        sequence = open_sequence(sid, base.data)
+        sequence = open_sequence(sid, base.data, progress)
         shares = sequence_dynamism(sequence)
         for preprocess in with_reference(preprocessors):
             if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
                 skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
                 continue
-            outcome = evaluate(base.model_copy(update={"seq": sid, "preprocess": preprocess}), console)
+            outcome = evaluate(base.model_copy(update={"seq": sid, "preprocess": preprocess}), progress)
             row = compare_row(outcome.metrics, shares, seed, preprocessor_label(preprocess))
             rows.append(row)
             by_run.setdefault(row.preprocessor, []).append(row)
@@ -415,7 +416,7 @@ def compare_runs(
     seqs: Sequence[str],
     preprocessors: Sequence[PreprocessConfig],
     base: RunConfig,
-    console: Console | None = None,
+    progress: Progress | None = None,
     skip_unlabelled: bool = False,
     seeds: Sequence[int] | None = None,
 ) -> Comparison:
@@ -428,13 +429,13 @@ def compare_runs(
     require_writable_folder(base.out, "--out")
     for seq in seqs:  # every input checked before the work
         for _, sid in trial_sequences(seq, seeds):
-            open_sequence(sid, base.data)
+            open_sequence(sid, base.data, progress)
     cells: list[CompareCell] = []
     rows: list[CompareRow] = []
     figures: list[Path] = []
     skipped: list[str] = []
     for seq in seqs:
-        trials = sequence_cells(seq, preprocessors, base, seeds, console, skip_unlabelled)
+        trials = sequence_cells(seq, preprocessors, base, seeds, progress, skip_unlabelled)
         cells += trials.cells
         rows += trials.rows
         skipped += trials.skipped

@@ -23,9 +23,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pydantic import BaseModel, Field
-from rich.console import Console
 
-from dslr.atomic_files import staged_dir
+from scanio.atomic_files import staged_dir
+from scanio.errors import InputError
+from scanio.kitti import normalize_sequence_id
+from scanio.progress import Progress
 from slameval import rundir
 from slameval.compare import (
     CELL_COLUMNS,
@@ -36,10 +38,8 @@ from slameval.compare import (
     trial_sequences,
     with_reference,
 )
-from slameval.data.kitti import normalize_sequence_id
 from slameval.data.simtown import split_variant, traffic_density, variant_id
 from slameval.data.sources import open_sequence
-from slameval.errors import InputError
 from slameval.evaluate import RunConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
@@ -262,24 +262,24 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
     )
 
 
-def run_dynamism_sweep(config: DynamismSweepConfig, console: Console | None = None) -> DynamismSweepResult:
+def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = None) -> DynamismSweepResult:
     """Run (or reuse) every density x traffic seed x preprocessor, find each preprocessor's crossing and
     write the sweep folder (see the module docstring). Every sequence is opened (generated when missing,
     without --data) before the first run; InputError for a bad density, a sequence that is not a built-in
-    SimTown id, or one without ground truth or labels."""
+    SimTown id, or one without ground truth or labels. `progress` hears of generation and of each run."""
     run = config.run
     require_writable_folder(run.out, "--out")
     densities = sweep_densities(config.densities)
     for density in densities:
         for _, sid in trial_sequences(density_sequence(config.seq, density), config.traffic_seeds):
-            sequence = open_sequence(sid, run.data)
+            sequence = open_sequence(sid, run.data, progress)
             if sequence.poses is None or not sequence.has_labels:
                 raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
     preprocessors = with_reference(config.preprocessors)
     levels = []
     for density in densities:
         seq = density_sequence(config.seq, density)
-        trials = sequence_cells(seq, preprocessors, run, config.traffic_seeds, console)
+        trials = sequence_cells(seq, preprocessors, run, config.traffic_seeds, progress)
         levels.append(
             DensityLevel(
                 density=density,

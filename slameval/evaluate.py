@@ -15,25 +15,16 @@ from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, Field
-from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    ProgressColumn,
-    Task,
-    TextColumn,
-    TimeElapsedColumn,
-)
-from rich.text import Text
 
-from dslr.atomic_files import destination_lock, staged_dir
+from scanio.atomic_files import destination_lock, staged_dir
+from scanio.errors import InputError
+from scanio.kitti import MIN_SCAN_POINTS, KittiSequence
+from scanio.progress import Progress
+from scanio.scan import Scan
 from slameval import rundir
-from slameval.data.kitti import MIN_SCAN_POINTS, KittiSequence
 from slameval.data.location import data_root
-from slameval.data.scan import Scan
 from slameval.data.sources import open_sequence
-from slameval.errors import InputError, warn
+from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
 from slameval.plots import trajectory_figure
@@ -43,9 +34,6 @@ from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
-
-# The source this process runs (looked up now, at import, not when a long run ends).
-rundir.source_revision()
 
 
 class RunConfig(BaseModel):
@@ -150,27 +138,12 @@ def run_name(
     return "-".join(parts)
 
 
-class FramesPerSecondColumn(ProgressColumn):
-    """Rich progress column: the task's speed in frames/s."""
-
-    def render(self, task: Task) -> Text:
-        speed = task.finished_speed or task.speed
-        return Text("-- frames/s" if speed is None else f"{speed:.1f} frames/s", style="progress.data.speed")
-
-
-def _with_progress(scans: Iterable[Scan], total: int, description: str, console: Console) -> Iterator[Scan]:
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        FramesPerSecondColumn(),
-        TimeElapsedColumn(),
-    )
-    with Progress(*columns, console=console, transient=False) as progress:
-        task = progress.add_task(description, total=total)
-        for scan in scans:
-            yield scan
-            progress.advance(task)
+def _reporting(scans: Iterable[Scan], total: int, task: str, progress: Progress) -> Iterator[Scan]:
+    """`scans`, telling `progress` of each one the consumer has finished with."""
+    progress(task, 0, total)
+    for done, scan in enumerate(scans, start=1):
+        yield scan
+        progress(task, done, total)
 
 
 def preprocessed_scans(sequence: KittiSequence, preprocessor: Preprocessor, n: int) -> Iterator[Scan]:
@@ -254,7 +227,7 @@ def _write_run(
     rundir.write_config(path, run_config)
 
 
-def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
+def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     """Run one sequence through one preprocessor and the SLAM backend, score it, write its run directory.
 
     Reuses a finished run directory made with the same configuration unless `config.force`; not one that
@@ -262,10 +235,10 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     `not_reused_because`). An identical run already writing the directory is waited for, then reused. Raises
     InputError for an unknown sequence or preprocessor, missing labels, or mismatched counts; a sequence
     without ground-truth poses runs and is written, with `no_score_reason` set instead of scores.
-    `console`: where the progress bar goes (None: no progress bar).
+    `progress` hears of a SimTown sequence generated on first use and of each frame of the run.
     """
     require_writable_folder(config.out, "--out")
-    sequence = open_sequence(config.seq, config.data)
+    sequence = open_sequence(config.seq, config.data, progress)
     preprocess = config.preprocess
     if preprocess.sensor is None:
         preprocess = preprocess.model_copy(update={"sensor": sequence.sensor_preset})
@@ -296,9 +269,8 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
     }
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None)
-    waiting = None if console is None else lambda: console.print(f"waiting for another run writing {path}")
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.
-    with destination_lock(path, on_wait=waiting):
+    with destination_lock(path, on_wait=lambda: warn(f"waiting for another run writing {path}")):
         not_reused_because = None
         recorded = None if config.force else rundir.finished_config(path, run_config, files)
         if recorded is not None:
@@ -311,8 +283,8 @@ def evaluate(config: RunConfig, console: Console | None = None) -> RunOutcome:
             warn(f"recomputing the finished run {path}: {not_reused_because}")
 
         scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n)
-        if console is not None:
-            scans = _with_progress(scans, n, f"{sequence.seq} {name}", console)
+        if progress is not None:
+            scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
         with staged_dir(path) as staging:
             start = time.perf_counter()
             result = run_slam(scans, slam)

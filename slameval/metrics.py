@@ -20,7 +20,7 @@ from evo.core.trajectory import PosePath3D
 from kiss_icp.metrics import sequence_error
 from pydantic import BaseModel, Field
 
-from slameval.data.kitti import path_length
+from scanio.kitti import path_length
 
 # evo's Umeyama refuses a covariance of rank < 2 (a perfectly straight or a motionless trajectory).
 ALIGNMENT_UMEYAMA = "umeyama"
@@ -48,7 +48,7 @@ def nearest_rotations(poses: np.ndarray) -> np.ndarray:
     """Poses (n, 4, 4) with each rotation replaced by the nearest rotation matrix (SVD projection onto SO(3)).
 
     Pose files store 6-17 significant digits; evo rejects a rotation that is off orthonormal by more than
-    1e-6, so a file within the reader's tolerance (slameval.data.kitti.ROTATION_TOLERANCE) is projected."""
+    1e-6, so a file within the reader's tolerance (scanio.kitti.ROTATION_TOLERANCE) is projected."""
     poses = np.array(poses, dtype=np.float64)
     u, _, vt = np.linalg.svd(poses[:, :3, :3])
     flip = np.where(np.linalg.det(u @ vt) < 0, -1.0, 1.0)

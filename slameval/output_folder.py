@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from dslr.atomic_files import unwritable_reason
-from slameval.errors import InputError
+from scanio.atomic_files import unwritable_reason
+from scanio.errors import InputError
 
 
 def require_writable_folder(path: Path, option: str) -> Path:

@@ -16,8 +16,8 @@ from matplotlib.axes import Axes
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from dslr.atomic_files import atomic_file
-from slameval.errors import InputError
+from scanio.atomic_files import atomic_file
+from scanio.errors import InputError
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 # Sweep figures: blue is the curve, red the threshold crossing; measured values get the others.

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from dslr.metrics import Reduction, chamfer_distance
-from slameval.data.kitti import KittiSequence
+from scanio.kitti import KittiSequence
 from slameval.preprocess import Preprocessor
 
 

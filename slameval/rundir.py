@@ -12,7 +12,7 @@
         trajectory.png         top view: ground truth, odometry, SLAM, loop-closure edges
 
 A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
-OUT/SEQ/NAME's lock (dslr.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
+OUT/SEQ/NAME's lock (scanio.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
 interrupted run leaves only a .partial folder, which the next run of the same name removes. A
 finished run is reused only when it holds every file above (`run_files`), was made with the same
 configuration, and its recorded package versions are the installed ones (`version_changes`).
@@ -31,7 +31,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from slameval.errors import InputError
+from scanio.errors import InputError
 
 CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
@@ -68,7 +68,7 @@ def package_versions() -> dict[str, str | None]:
 def source_revision() -> str | None:
     """The git commit of the slameval source tree ('+dirty' when it has uncommitted changes), or None.
 
-    Cached: the first call (evaluate does it at import) names the code this process loaded."""
+    Read when the first run is written (write_config), then cached: one process records one revision."""
     here = Path(__file__).resolve().parent
 
     def git(*args: str) -> str:

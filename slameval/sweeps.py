@@ -1,7 +1,7 @@
 """Corruption sweeps: how SLAM error grows as scans get worse, and where it crosses a threshold.
 
 Two modes, each a list of levels, each level one ordinary run (slameval.evaluate) per trial with a corruption
-preprocessor (slameval.corruption), so finished points are reused and an interrupted sweep resumes. A
+preprocessor (slameval.preprocess), so finished points are reused and an interrupted sweep resumes. A
 trial is one traffic seed K (the sequence's SimTown variant through other moving traffic,
 simtown.traffic_variant) with corruption seed `seed` + K; without traffic seeds, one trial on the sequence
 itself with `seed`. A level's values are the mean and sample sd over its trials; the threshold rule reads
@@ -40,16 +40,16 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, Field
 
-import slameval.corruption  # noqa: F401 (registers the corruption preprocessors)
-from dslr.atomic_files import staged_dir
 from dslr.metrics import Reduction, chamfer_distance
+from scanio.atomic_files import staged_dir
+from scanio.errors import InputError
+from scanio.kitti import KittiSequence, normalize_sequence_id
+from scanio.progress import Progress
+from scanio.scan import Scan
 from slameval import rundir
-from slameval.data.kitti import KittiSequence, normalize_sequence_id
 from slameval.data.location import data_root
-from slameval.data.scan import Scan
 from slameval.data.simtown import traffic_variant
 from slameval.data.sources import open_sequence
-from slameval.errors import InputError
 from slameval.evaluate import RunConfig, evaluate
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
@@ -475,10 +475,12 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         worker.join()
 
 
-def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None = None) -> SweepResult:
+def run_sweep(
+    config: SweepConfig, report: Callable[[SweepPoint], None] | None = None, progress: Progress | None = None
+) -> SweepResult:
     """Run every trial of every level of the sweep (in parallel over `config.jobs` processes), estimate the
     threshold and write the sweep folder. `report(point)` is called as each trial finishes (in completion
-    order).
+    order); `progress` hears of SimTown sequences generated on first use.
 
     The worker processes die with this one (kill -9 included); an exception here, Ctrl-C or a failed trial,
     ends them at once. Trials already finished stay published as runs, and a rerun reuses them.
@@ -490,7 +492,7 @@ def run_sweep(config: SweepConfig, report: Callable[[SweepPoint], None] | None =
     levels = sweep_levels(config)
     require_writable_folder(config.out, "--out")
     for seed in trial_seeds(config):  # every trial's sequence checked (or generated) before the work
-        sequence = open_sequence(trial_sequence(config, seed), config.data)
+        sequence = open_sequence(trial_sequence(config, seed), config.data, progress)
         if sequence.poses is None:
             raise InputError(
                 f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"

@@ -16,8 +16,8 @@ import numpy as np
 from evo.core.trajectory import PoseTrajectory3D
 from evo.tools import file_interface
 
-from slameval.data.kitti import lidar_to_camera, write_poses
-from slameval.errors import InputError
+from scanio.errors import InputError
+from scanio.kitti import lidar_to_camera, write_poses
 
 
 def write_kitti_trajectory(path: Path, poses_lidar: np.ndarray, tr: np.ndarray) -> None:

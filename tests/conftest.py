@@ -43,8 +43,8 @@ def labelled_kitti_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFacto
     static counterpart per scan (the same scan without the car), written as a KITTI root with sequence 00."""
     import numpy as np
 
-    from slameval.data.kitti import KittiSequence, KittiSequenceWriter
-    from slameval.data.scan import Scan
+    from scanio.kitti import KittiSequence, KittiSequenceWriter
+    from scanio.scan import Scan
 
     root = tmp_path_factory.mktemp("labelled-head")
     source = KittiSequence(kitti_head, "00")

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scanio.kitti import KittiSequenceWriter, write_bin, write_labels
+from scanio.scan import Scan
 from slameval.cli import main
-from slameval.data.kitti import KittiSequenceWriter, write_bin, write_labels
-from slameval.data.scan import Scan
 
 TR = np.array([[0.0, -1, 0, 0], [0, 0, -1, -0.08], [1, 0, 0, -0.27], [0, 0, 0, 1]])
 

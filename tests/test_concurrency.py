@@ -19,9 +19,9 @@ import open3d as o3d
 import psutil
 import pytest
 
-from dslr.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
+from scanio.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
+from scanio.kitti import KittiSequence
 from slameval import rundir
-from slameval.data.kitti import KittiSequence
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
@@ -187,13 +187,13 @@ def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, mo
     short = lambda seq, **kw: builtin_config(seq, **{**kw, "frames": 3})  # noqa: E731
     generated: list[str] = []
 
-    def generate(config, root):
+    def generate(config, root, progress):
         generated.append(config.seq)
         time.sleep(0.5)  # the other reader arrives while this one writes
-        return generate_sequence(config, root)
+        return generate_sequence(config, root, progress)
 
     monkeypatch.setattr("slameval.data.sources.builtin_config", short)
-    monkeypatch.setattr("slameval.data.sources.generate_with_progress", generate)
+    monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
     monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path))
     lengths: list[int] = []
     readers = [threading.Thread(target=lambda: lengths.append(len(open_sequence("05")))) for _ in range(2)]

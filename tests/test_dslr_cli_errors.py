@@ -21,12 +21,13 @@ import numpy as np
 import pytest
 import torch
 
-import dslr.atomic_files
 import dslr.cli
 import dslr.data
+import scanio.atomic_files
 from dslr.cli import main
-from dslr.infer import SENSOR_PRESETS, STAGE_FILES, WeightsError, load_model, read_weights
+from dslr.infer import STAGE_FILES, WeightsError, load_model, read_weights
 from dslr.range_image import RangeImageConfig
+from scanio.scan import SENSOR_PRESETS
 
 pytestmark = pytest.mark.torch
 
@@ -194,7 +195,7 @@ def test_json_on_a_read_only_place_injected(
     def read_only(*args: object, **kwargs: object) -> None:
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
-    monkeypatch.setattr(dslr.atomic_files.tempfile, "TemporaryFile", read_only)
+    monkeypatch.setattr(scanio.atomic_files.tempfile, "TemporaryFile", read_only)
     code, _, err = run_dslr(capsys, monkeypatch, *eval_args(root, "--json", str(root / "r.json")))
     assert_one_error(code, err, "--json", "r.json", "cannot write there (Read-only file system)")
 
@@ -330,6 +331,13 @@ def _label_is_a_folder(root: Path) -> None:
     label.mkdir()
 
 
+def _nan_point(root: Path) -> None:
+    scan = root / "sequences/00/velodyne/000002.bin"
+    points = np.fromfile(scan, dtype=np.float32)
+    points[0] = np.nan
+    points.tofile(scan)
+
+
 def _metadata(text: bytes) -> Callable[[Path], object]:
     return lambda root: (root / "sequences/00/metadata.json").write_bytes(text)
 
@@ -339,14 +347,15 @@ DATA_CASES: dict[str, tuple[Callable[[Path], object], str, str]] = {
     "scan-unreadable": (
         _scan_is_a_folder,
         "velodyne/000009.bin",
-        "cannot read the scan file (Is a directory)",
+        "cannot read scan (Is a directory)",
     ),
     "label-unreadable": (
         _label_is_a_folder,
         "labels/000001.label",
-        "cannot read the label file (Is a directory)",
+        "cannot read label file (Is a directory)",
     ),
-    "metadata-binary": (_metadata(b"\xff\xfe\x00"), "metadata.json", "not valid JSON (not UTF-8 text)"),
+    "metadata-binary": (_metadata(b"\xff\xfe\x00"), "metadata.json", "metadata.json is not a text file"),
+    "scan-nan": (_nan_point, "velodyne/000002.bin", "NaN/inf coordinates or reflectance in 1 of"),
     "metadata-list": (_metadata(b"[1, 2]"), "metadata.json", "not a JSON object"),
     "unknown-sensor": (
         _metadata(b'{"sensor": {"preset": "ouster128"}}'),

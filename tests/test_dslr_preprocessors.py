@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from dslr.models import Autoencoder, AutoencoderConfig, UNet, UNetConfig, model_state
+from scanio.kitti import KittiSequence
+from scanio.scan import dynamic_mask
 from slameval.cli import main
 from slameval.compare import compare_runs
-from slameval.data.kitti import KittiSequence
-from slameval.data.scan import dynamic_mask
 from slameval.evaluate import RunConfig
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocess_variants
 from slameval.slam import LoopClosureConfig, SlamConfig

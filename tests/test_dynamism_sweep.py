@@ -8,6 +8,7 @@ from pathlib import Path
 import matplotlib.image
 import pytest
 
+from scanio.errors import InputError
 from slameval.compare import CompareRow, summarise
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.dynamism_sweep import (
@@ -19,7 +20,6 @@ from slameval.dynamism_sweep import (
     density_sequence,
     sweep_densities,
 )
-from slameval.errors import InputError
 
 
 def test_densities_start_at_none_and_grow() -> None:

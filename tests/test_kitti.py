@@ -12,8 +12,9 @@ from kiss_icp.datasets.kitti import KITTIOdometryDataset
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-from slameval.data import kitti
-from slameval.data.kitti import (
+from scanio import kitti
+from scanio.errors import InputError
+from scanio.kitti import (
     KittiSequence,
     KittiSequenceWriter,
     camera_to_lidar,
@@ -24,6 +25,7 @@ from slameval.data.kitti import (
     read_labels,
     read_poses,
     read_times,
+    sensor_preset,
     summarize,
     write_bin,
     write_calib,
@@ -31,8 +33,7 @@ from slameval.data.kitti import (
     write_poses,
     write_times,
 )
-from slameval.data.scan import Scan
-from slameval.errors import InputError
+from scanio.scan import Scan
 
 # Tr (velodyne -> camera) of KITTI sequences 00-02, as in kitti-00-head's calib.txt.
 KITTI_00_TR_ROW0 = [4.276802385584e-04, -9.999672484946e-01, -8.084491683471e-03, -1.198459927713e-02]
@@ -106,6 +107,24 @@ def write_copy(real: KittiSequence, root: Path, n: int = 3, metadata: dict | Non
         for i, scan in enumerate(scans):
             writer.add(scan, real.poses[i], real.times[i], static_scan=scan.select(slice(0, None, 2)))
     return scans
+
+
+@pytest.mark.parametrize(
+    ("metadata", "preset"),
+    [
+        (None, "hdl64"),
+        ({"sensor": "vlp16"}, "vlp16"),
+        ({"sensor": {"preset": "vlp16", "name": "hdl64"}}, "vlp16"),
+        ({"sensor": {"name": "vlp16"}}, "vlp16"),
+    ],
+)
+def test_sensor_preset_takes_preset_then_name(metadata: dict | None, preset: str) -> None:
+    assert sensor_preset(metadata, Path("metadata.json")) == preset
+
+
+def test_unknown_sensor_preset_names_the_metadata_file() -> None:
+    with pytest.raises(InputError, match=r"^meta/metadata.json: unknown sensor preset 'ouster128'"):
+        sensor_preset({"sensor": {"name": "ouster128"}}, Path("meta/metadata.json"))
 
 
 def test_round_trip_is_bit_identical(real: KittiSequence, tmp_path: Path) -> None:
@@ -284,7 +303,7 @@ def test_sequence_ids() -> None:
 
 
 def test_written_files_and_folders_get_the_usual_permissions(tmp_path: Path) -> None:
-    from dslr.atomic_files import atomic_file, staged_dir
+    from scanio.atomic_files import atomic_file, staged_dir
 
     with atomic_file(tmp_path / "a.txt") as tmp:
         tmp.write_text("x")

@@ -12,9 +12,9 @@ import pytest
 
 from dslr.infer import load_model, segment, shipped_weights_dir
 from dslr.range_image import RangeImageConfig
+from scanio.kitti import KittiSequence
+from scanio.scan import dynamic_mask
 from slameval.cli import main
-from slameval.data.kitti import KittiSequence
-from slameval.data.scan import dynamic_mask
 from slameval.data.simtown import builtin_config, generate_sequence
 
 pytestmark = pytest.mark.torch

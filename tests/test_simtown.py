@@ -11,11 +11,12 @@ import pytest
 from PIL import Image
 from typer.testing import CliRunner
 
+from scanio.errors import InputError
+from scanio.kitti import KittiSequence, path_length
+from scanio.scan import MOVABLE_CLASSES, MOVING_CLASSES, instance_id, semantic_class
 from slameval.cli.app import _register_commands, app
 from slameval.data.dynamism import dynamism, scan_shares, sequence_dynamism
-from slameval.data.kitti import KittiSequence, path_length
 from slameval.data.lidar import Lidar, lidar_preset
-from slameval.data.scan import MOVABLE_CLASSES, MOVING_CLASSES, instance_id, semantic_class
 from slameval.data.simtown import (
     BUILTIN_IDS,
     EVAL_IDS,
@@ -30,7 +31,6 @@ from slameval.data.simtown import (
 )
 from slameval.data.sources import open_sequence
 from slameval.data.town import CAR_TRIANGLES, Mesh, box_vertices
-from slameval.errors import InputError
 from slameval.metrics import kitti_segment_errors
 from slameval.slam.odometry import Odometry, OdometryConfig
 
@@ -308,7 +308,7 @@ def test_open_sequence_sources(root05: Path, tmp_path: Path) -> None:
 
 
 def test_interrupted_generation_leaves_no_sequence(tmp_path: Path) -> None:
-    def interrupt(done: int, total: int) -> None:
+    def interrupt(task: str, done: int, total: int | None, status: str = "") -> None:
         if done == 2:
             raise KeyboardInterrupt
 
@@ -408,11 +408,11 @@ def test_lidar_noise_dropout_intensity_and_nearer_hit() -> None:
 def test_the_sweep_distorts_as_kiss_icp_deskews() -> None:
     """Driving at 10 m/s towards a wall 20 m ahead, each column fires from where the car is then; the scan's
     pose is the one at the end of the sweep. KISS-ICP's own deskewing (its per-point times from the azimuth,
-    slameval.data.scan.sweep_times) with the true motion of one scan moves the wall back to where the end pose
+    scanio.scan.sweep_times) with the true motion of one scan moves the wall back to where the end pose
     sees it."""
     from kiss_icp.pybind import kiss_icp_pybind
 
-    from slameval.data.scan import sweep_times
+    from scanio.scan import sweep_times
     from slameval.data.simtown import sweep_poses
 
     static, _ = _plane_world()

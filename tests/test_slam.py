@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from slameval.data.kitti import KittiSequence
+from scanio.kitti import KittiSequence
 from slameval.slam import (
     LoopClosureConfig,
     LoopDetector,

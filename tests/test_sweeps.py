@@ -11,11 +11,16 @@ import matplotlib.image
 import numpy as np
 import pytest
 
+from scanio.errors import InputError
+from scanio.scan import Scan
 from slameval.cli import main
-from slameval.corruption import GaussianNoise, StaticSubsample
-from slameval.data.scan import Scan
-from slameval.errors import InputError
-from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
+from slameval.preprocess import (
+    GaussianNoise,
+    PreprocessConfig,
+    StaticSubsample,
+    make_preprocessor,
+    preprocessor_names,
+)
 from slameval.rundir import METRICS_FILE
 from slameval.sweeps import (
     CSV_FILE,

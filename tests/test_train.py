@@ -103,7 +103,7 @@ SEEDS = (0, 1, 2)
 def autoencoder(pairs: TrainingSet) -> Autoencoder:
     """The ae stage, trained once (about 5 s): the seeds' disc and adv stages start from it."""
     config = _tiny_config(ae=AE_STEPS)
-    return train_autoencoder(pairs.static, pairs.static, config, RunContext(None, False), "ae", AE_STEPS)
+    return train_autoencoder(pairs.static, pairs.static, config, RunContext(None), "ae", AE_STEPS)
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +114,7 @@ def stages(
     out = []
     for seed in SEEDS:
         config = _tiny_config(disc=DISC_STEPS, adv=ADV_STEPS).model_copy(update={"seed": seed})
-        ctx = RunContext(None, progress=False)
+        ctx = RunContext(None)
         g1, di = train_discriminator(autoencoder, pairs.static, pairs.dynamic, config, ctx)
         out.append((g1, di, train_adversarial(g1, di, pairs.static, pairs.dynamic, config, ctx)))
     return out
@@ -175,7 +175,7 @@ def test_adversarial_stage_maps_dynamic_to_static_better_than_the_plain_autoenco
 
 def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, tmp_path) -> None:
     config = _tiny_config(ae=20, disc=10, adv=10)
-    ctx = RunContext(tmp_path, progress=False)
+    ctx = RunContext(tmp_path)
     run_stage("adv", pairs, config, ctx)
     for stage in ("ae", "disc", "adv"):
         saved = torch.load(tmp_path / f"{stage}.pt", weights_only=True)
@@ -199,10 +199,8 @@ def test_stages_write_weights_files_logs_and_load_instead_of_retraining(pairs, t
 
 def test_an_interrupted_stage_resumes_to_the_same_weights(pairs, tmp_path) -> None:
     config = _tiny_config().model_copy(update={"checkpoint_every": 3})
-    straight = train_autoencoder(
-        pairs.static, pairs.static, config, RunContext(tmp_path / "a", False), "ae", 6
-    )
-    ctx = RunContext(tmp_path / "b", False)
+    straight = train_autoencoder(pairs.static, pairs.static, config, RunContext(tmp_path / "a"), "ae", 6)
+    ctx = RunContext(tmp_path / "b")
     train_autoencoder(pairs.static, pairs.static, config, ctx, "ae", 3)  # "killed" after its checkpoint at 3
     assert torch.load(tmp_path / "b" / "ae" / "checkpoint.pt", weights_only=True)["step"] == 3
     resumed = train_autoencoder(pairs.static, pairs.static, config, ctx, "ae", 6)
@@ -212,7 +210,7 @@ def test_an_interrupted_stage_resumes_to_the_same_weights(pairs, tmp_path) -> No
 
 def test_segmenter_finds_the_cars(pairs) -> None:
     config = _tiny_config(seg=120)
-    unet = run_stage("seg", pairs, config, RunContext(None, progress=False))["unet"]
+    unet = run_stage("seg", pairs, config, RunContext(None))["unet"]
     with torch.no_grad():
         pred = unet(pairs.dynamic) > 0
     truth = pairs.dynamic_mask > 0.5
@@ -239,7 +237,7 @@ def test_mmd_separates_shifted_latents() -> None:
 
 def test_unknown_stage_is_named() -> None:
     with pytest.raises(ValueError, match="unknown stage 'gan'"):
-        run_stage("gan", _scene_pairs(2, 0), _tiny_config(), RunContext(None, False))
+        run_stage("gan", _scene_pairs(2, 0), _tiny_config(), RunContext(None))
 
 
 def _as_sequence(pairs: TrainingSet) -> SequenceImages:

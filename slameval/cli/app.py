@@ -7,7 +7,7 @@ import sys
 
 import typer
 
-from slameval.errors import InputError
+from scanio.errors import InputError
 
 app = typer.Typer(
     name="slameval",

@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import (
     ALL,
@@ -85,9 +86,10 @@ def compare(
     base = build_run_config(seq[0], preprocess, data, out, no_loop_closure, force, frames)
     stderr = Console(stderr=True)
     seqs = list(dict.fromkeys(seq))
-    comparison = compare_runs(
-        seqs, variants, base, console=stderr, skip_unlabelled=use_all, seeds=trial_seeds
-    )
+    with ProgressBars(stderr) as progress:
+        comparison = compare_runs(
+            seqs, variants, base, progress=progress, skip_unlabelled=use_all, seeds=trial_seeds
+        )
     for note in comparison.skipped:
         stderr.print(f"skipped {note}")
     print(markdown_table(comparison.cells), end="")

@@ -8,6 +8,8 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from scanio.errors import InputError
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import (
     ALL,
@@ -28,7 +30,6 @@ from slameval.cli.options import (
 from slameval.cli.run import build_run_config
 from slameval.data.simtown import TRAFFIC_DENSITIES
 from slameval.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
-from slameval.errors import InputError
 from slameval.preprocess import PreprocessConfig
 
 DEFAULT_SEEDS = 3
@@ -96,6 +97,7 @@ def dynamism_sweep(
         run=build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames),
     )
     stderr = Console(stderr=True)
-    result = run_dynamism_sweep(config, console=stderr)
+    with ProgressBars(stderr) as progress:
+        result = run_dynamism_sweep(config, progress)
     print(markdown_report(result), end="")
     stderr.print(f"sweep: {result.folder} ({result.markdown.name}, {result.figure.name}, CSV, JSON)")

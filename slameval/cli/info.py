@@ -8,9 +8,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from scanio.kitti import SequenceSummary, summarize
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import DataOption, SeqOption
-from slameval.data.kitti import SequenceSummary, summarize
 from slameval.data.sources import open_sequence
 
 
@@ -61,7 +62,8 @@ def info(
     counts; rigid pose rotations; increasing times; scan sizes) and every scan read (with --check the static
     counterparts in velodyne_static/ too); bad input exits with code 2.
     """
-    sequence = open_sequence(seq, data)
+    with ProgressBars() as progress:
+        sequence = open_sequence(seq, data, progress)
     summary = summarize(sequence, read_all_scans=check)
     console = Console()
     console.print(summary.path, soft_wrap=True, highlight=False)

@@ -9,7 +9,7 @@ import click
 import typer
 from typer.core import TyperCommand
 
-from slameval.errors import InputError
+from scanio.errors import InputError
 from slameval.preprocess import (
     Composition,
     DynamicClasses,

@@ -9,6 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import (
     CompositionOption,
@@ -128,7 +129,8 @@ def run(
     )
     config = build_run_config(seq, preprocess, data, out, no_loop_closure, force, frames, deskew)
     stderr = Console(stderr=True)
-    outcome = evaluate(config, console=stderr)
+    with ProgressBars(stderr) as progress:
+        outcome = evaluate(config, progress)
     Console().print(outcome_table(outcome))
     if outcome.reused:
         stderr.print(f"reused the finished run {outcome.path} (--force recomputes)")

@@ -12,19 +12,20 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from scanio.errors import InputError
+from scanio.kitti import KittiSequence, sequence_dir
+from scanio.progress import ProgressBars
+from scanio.scan import SENSOR_PRESETS
 from slameval.cli.app import app
 from slameval.cli.options import DataOption, FramesOption, MultiValueCommand, SeqOption
 from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
-from slameval.data.kitti import KittiSequence, sequence_dir
-from slameval.data.lidar import LIDAR_PRESETS
 from slameval.data.location import data_root
-from slameval.data.simtown import SCENARIOS, builtin_config, static_run_id, variant_id
-from slameval.data.sources import check_generation_root, generate_with_progress, open_sequence, written_from
-from slameval.errors import InputError
+from slameval.data.simtown import SCENARIOS, builtin_config, generate_sequence, static_run_id, variant_id
+from slameval.data.sources import check_generation_root, open_sequence, written_from
 from slameval.output_folder import require_writable_folder
 
-Sensor = Enum("Sensor", {name: name for name in LIDAR_PRESETS}, type=str)
+Sensor = Enum("Sensor", {name: name for name in SENSOR_PRESETS}, type=str)
 
 
 def _exit_on_sigterm() -> None:
@@ -156,7 +157,8 @@ def simulate(
         require_writable_folder(root, "--data")
         wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
         if force or not all(written_from(root, w, config) for w in wanted):
-            written = generate_with_progress(config, root)
+            with ProgressBars(console) as progress:
+                written = generate_sequence(config, root, progress)
             for w in written:
                 console.print(f"wrote {sequence_dir(root, w)} ({len(KittiSequence(root, w))} scans)")
         else:
@@ -186,7 +188,8 @@ def render(
     static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
     Without --data, a missing built-in SimTown id is generated first into the default data root."""
     require_writable_folder(out, "--out")
-    sequence = open_sequence(seq, data)
+    with ProgressBars() as progress:
+        sequence = open_sequence(seq, data, progress)
     if not 0 <= frame < len(sequence):
         raise InputError(
             f"--frame {frame}: sequence {sequence.seq} has {len(sequence)} scans (0-{len(sequence) - 1})"

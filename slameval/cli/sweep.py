@@ -10,6 +10,8 @@ from rich.console import Console
 from rich.table import Table
 
 from dslr.metrics import Reduction
+from scanio.errors import InputError
+from scanio.progress import ProgressBars
 from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import (
@@ -25,7 +27,6 @@ from slameval.cli.options import (
     TrafficSeedsOption,
     chosen_seeds,
 )
-from slameval.errors import InputError
 from slameval.sweeps import (
     DEFAULT_LEVELS,
     LEVEL_COLUMN,
@@ -238,7 +239,8 @@ def srt_sweep(
             f"{LEVEL_COLUMN[mode]} {point.level:g}{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})"
         )
 
-    result = run_sweep(config, report=report)
+    with ProgressBars(stderr) as progress:
+        result = run_sweep(config, report, progress)
     console = Console()
     console.print(sweep_table(result))
     console.print(threshold_line(result))

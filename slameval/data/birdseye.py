@@ -13,7 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from slameval.data.scan import Scan, semantic_class
+from scanio.scan import Scan, semantic_class
 
 # SemanticKITTI's colour map (RGB), for the classes SimTown writes and the common KITTI ones.
 CLASS_COLOURS: dict[int, tuple[str, tuple[int, int, int]]] = {

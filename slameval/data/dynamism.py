@@ -10,8 +10,8 @@ from collections.abc import Iterable
 import numpy as np
 from pydantic import BaseModel, Field
 
-from slameval.data.kitti import KittiSequence, read_labels
-from slameval.data.scan import dynamic_mask
+from scanio.kitti import KittiSequence, read_labels
+from scanio.scan import dynamic_mask
 
 
 class Dynamism(BaseModel):

@@ -2,7 +2,7 @@
 
 Sensor frame (as Velodyne / KITTI): x forward, y left, z up, metres; the origin is the optical centre.
 The sensor sweeps: one revolution takes 1 / rate_hz s, turning clockwise from behind (see
-`slameval.data.scan.sweep_times`), and each azimuth column fires at its own time from the pose the vehicle
+`scanio.scan.sweep_times`), and each azimuth column fires at its own time from the pose the vehicle
 has then, while the traffic moves on; each point is reported in the sensor frame of its own firing time, as
 a real spinning LiDAR reports it (the scan is motion-distorted; KISS-ICP's deskewing undoes the ego part).
 A scan's pose is the sensor's pose at the end of its sweep, the reference KISS-ICP deskews to.
@@ -20,7 +20,7 @@ import numpy as np
 import open3d as o3d
 from pydantic import BaseModel, Field
 
-from slameval.data.scan import Scan, sweep_times
+from scanio.scan import Scan, sweep_times
 from slameval.data.town import Mesh
 
 
@@ -70,9 +70,6 @@ def lidar_preset(name: str) -> LidarConfig:
             mount_height_m=1.2,
         )
     raise ValueError(f"unknown LiDAR preset {name!r} (known: hdl64, vlp16)")
-
-
-LIDAR_PRESETS = ("hdl64", "vlp16")
 
 
 def ray_directions(config: LidarConfig) -> tuple[np.ndarray, np.ndarray]:

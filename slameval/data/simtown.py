@@ -28,7 +28,6 @@ LiDAR's (see slameval.data.lidar) and its pose is the sensor's at the end of the
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -36,8 +35,10 @@ import numpy as np
 from pydantic import BaseModel, Field
 from scipy.spatial.transform import Rotation
 
+from scanio.errors import InputError
+from scanio.kitti import KittiSequenceWriter
+from scanio.progress import Progress
 from slameval.data.dynamism import dynamism
-from slameval.data.kitti import KittiSequenceWriter
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
 from slameval.data.town import Town, TownStyle, generate_town, lane_offset, smooth_path
 from slameval.data.traffic import (
@@ -54,7 +55,6 @@ from slameval.data.traffic import (
     platoon,
     swept_mesh,
 )
-from slameval.errors import InputError
 
 GENERATOR = "simtown"
 GENERATOR_VERSION = "7"
@@ -588,12 +588,10 @@ def traffic_at_density(traffic: TrafficConfig, density: float | None, town: Town
     return traffic.model_copy(update={"cars": cars, "pedestrians": movers - cars})
 
 
-Progress = Callable[[int, int], None]
-
-
 def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | None = None) -> list[str]:
     """Write the sequence `config.seq` (and its static run if config.static_run) under `root` in the KITTI
-    layout; `progress(done, total)` is called after each frame. Returns the sequence ids written."""
+    layout; `progress` hears of each frame written, as task "SimTown <seq>" (frames of both runs). Returns
+    the sequence ids written."""
     town = generate_town(config.style, config.seed)
     path = route_centreline(town, config.route)
     lane = lane_offset(path, config.traffic.lane_offset_m)
@@ -680,7 +678,7 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
             labels.append(dynamic.labels)
             done += 1
             if progress:
-                progress(done, total)
+                progress(f"SimTown {config.seq}", done, total)
         writer.metadata["dynamism"] = dynamism(labels).model_dump()  # written as the sequence is published
     written = [config.seq]
     if static_poses is not None:
@@ -697,6 +695,6 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
                 writer.add(static, world_from_town @ static_poses[k], k / rate)
                 done += 1
                 if progress:
-                    progress(done, total)
+                    progress(f"SimTown {config.seq}", done, total)
         written.append(sid)
     return written

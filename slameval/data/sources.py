@@ -5,11 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-from dslr.atomic_files import destination_lock
-from slameval.data.kitti import METADATA_FILE, KittiSequence, normalize_sequence_id, sequence_dir
+from scanio.atomic_files import destination_lock
+from scanio.errors import InputError
+from scanio.kitti import METADATA_FILE, KittiSequence, normalize_sequence_id, sequence_dir
+from scanio.progress import Progress
 from slameval.data.location import data_root
 from slameval.data.simtown import (
     BUILTIN_IDS,
@@ -20,7 +19,7 @@ from slameval.data.simtown import (
     generate_sequence,
     is_builtin,
 )
-from slameval.errors import InputError, warn
+from slameval.errors import warn
 
 
 def _metadata_of(seq_dir: Path) -> dict:
@@ -86,30 +85,14 @@ def check_generation_root(root: Path) -> None:
         )
 
 
-def generate_with_progress(config: SimTownConfig, root: Path) -> list[str]:
-    """Generate a SimTown sequence under root with a progress bar on stderr; the ids written."""
-    columns = (
-        TextColumn("SimTown {task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("scans"),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task(config.seq, total=None)
-        return generate_sequence(
-            config, root, lambda done, total: bar.update(task, completed=done, total=total)
-        )
-
-
-def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
+def open_sequence(seq: str, data: Path | None = None, progress: Progress | None = None) -> KittiSequence:
     """The sequence `seq` under the data root (data_root(data)).
 
     Reading never writes into a folder the user named: with `data` given, a missing sequence is an
     InputError (`slameval simulate --data` generates built-in ones there), and a built-in sequence written
     by another SimTown version is read as it is, with a warning. Without `data` (the default root,
     $SLAMEVAL_DATA or the per-user cache), a missing or outdated built-in SimTown id is generated there first
-    (with a progress bar), if that root holds only what SimTown wrote. The static run "<id>_static" of a
+    (reported to `progress`), if that root holds only what SimTown wrote. The static run "<id>_static" of a
     built-in id is generated with its sequence."""
     root = data_root(data)
     if root.exists() and not root.is_dir():
@@ -150,5 +133,5 @@ def open_sequence(seq: str, data: Path | None = None) -> KittiSequence:
     # Two processes asking for the same missing sequence: the second waits, then reads what the first wrote.
     with destination_lock(sequence_dir(root, base)):
         if _generator_of(seq_dir)[1] != GENERATOR_VERSION:
-            generate_with_progress(builtin_config(base, static_run=True if base != sid else None), root)
+            generate_sequence(builtin_config(base, static_run=True if base != sid else None), root, progress)
     return KittiSequence(root, sid)

@@ -7,7 +7,7 @@ from kiss_icp.config import KISSConfig, load_config
 from kiss_icp.kiss_icp import KissICP
 from pydantic import BaseModel, Field
 
-from slameval.data.scan import sweep_times
+from scanio.scan import sweep_times
 
 
 class OdometryConfig(BaseModel):
@@ -23,7 +23,7 @@ class OdometryConfig(BaseModel):
     deskew: bool | None = Field(
         None,
         description="Motion-compensate each scan (KISS-ICP's constant-velocity deskewing) with its per-point "
-        "times, or with times from each point's azimuth when the scan has none (slameval.data.scan."
+        "times, or with times from each point's azimuth when the scan has none (scanio.scan."
         "sweep_times, KISS-ICP's KITTI-raw convention). None: on for sequences whose metadata says the "
         "scans are motion-distorted (SimTown from version 7), off otherwise (KITTI odometry's scans come "
         "motion-compensated).",

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydantic import BaseModel, Field
 
-from slameval.data.scan import Scan
+from scanio.scan import Scan
 from slameval.slam.graph import PoseGraphConfig, optimize_pose_graph
 from slameval.slam.loops import LoopClosure, LoopClosureConfig, LoopDetector
 from slameval.slam.odometry import Odometry, OdometryConfig

@@ -1,4 +1,4 @@
-"""The data model: one LiDAR scan."""
+"""The data model: one LiDAR scan, the SemanticKITTI class table and the LiDAR presets a sequence names."""
 
 from __future__ import annotations
 
@@ -10,6 +10,15 @@ import numpy as np
 # person, bicyclist, motorcyclist) and the moving-object classes 252-259.
 MOVABLE_CLASSES = frozenset({10, 11, 13, 15, 16, 18, 20, 30, 31, 32})
 MOVING_CLASSES = frozenset(range(252, 260))
+
+# The LiDAR presets a sequence's metadata.json may name: their beam geometry is slameval.data.lidar's, their
+# range-image window dslr.range_image's, their shipped weights dslr.infer's.
+SENSOR_PRESETS: tuple[str, ...] = ("hdl64", "vlp16")
+
+
+def unknown_sensor(sensor: str) -> str:
+    """The message for a sensor preset that is not one of SENSOR_PRESETS."""
+    return f"unknown sensor preset {sensor!r} (known presets: {', '.join(SENSOR_PRESETS)})"
 
 
 @dataclass(frozen=True)

@@ -30,10 +30,9 @@ from types import TracebackType
 import numpy as np
 from pydantic import BaseModel
 
-from dslr.atomic_files import atomic_file, staged_dir
-from slameval.data.lidar import LIDAR_PRESETS
-from slameval.data.scan import Scan
-from slameval.errors import InputError
+from scanio.atomic_files import atomic_file, staged_dir
+from scanio.errors import InputError
+from scanio.scan import SENSOR_PRESETS, Scan, unknown_sensor
 
 SCAN_DIR = "velodyne"
 STATIC_SCAN_DIR = "velodyne_static"
@@ -319,6 +318,40 @@ def _checked_point_counts(scan_files: list[Path]) -> np.ndarray:
     return counts
 
 
+def read_metadata(seq_dir: Path) -> dict | None:
+    """A sequence folder's metadata.json as a dict, None when it has none; InputError naming the file when it
+    is unreadable, not JSON or not an object."""
+    path = Path(seq_dir) / METADATA_FILE
+    if not path.is_file():
+        return None
+    try:
+        metadata = json.loads(_read_text(path, METADATA_FILE))
+    except json.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
+    if not isinstance(metadata, dict):
+        raise InputError(f"{path}: not a JSON object")
+    return metadata
+
+
+def sensor_preset(metadata: dict | None, path: Path) -> str:
+    """The LiDAR preset (one of SENSOR_PRESETS) a sequence's metadata names ("sensor": a preset name, or an
+    object with "preset", else "name"), 'hdl64' (KITTI's HDL-64E) when it names none; InputError naming
+    `path` (its metadata.json) for an unknown preset."""
+    sensor = (metadata or {}).get("sensor", "hdl64")
+    if isinstance(sensor, dict):
+        sensor = sensor.get("preset", sensor.get("name", "hdl64"))
+    if sensor not in SENSOR_PRESETS:
+        raise InputError(f"{path}: {unknown_sensor(str(sensor))}")
+    return str(sensor)
+
+
+def read_lidar_poses(root: Path, seq: str | int) -> np.ndarray:
+    """LiDAR-frame poses (n, 4, 4) float64 of ROOT/poses/NN.txt, through Tr of sequences/NN/calib.txt."""
+    return camera_to_lidar(
+        read_poses(poses_file(root, seq)), read_calib(sequence_dir(root, seq) / CALIB_FILE)
+    )
+
+
 def normalize_sequence_id(seq: str | int) -> str:
     """KITTI sequence ids are at least two digits: 5 / "5" -> "05"; other names are kept as given."""
     seq = str(seq)
@@ -342,7 +375,8 @@ class KittiSequence:
 
     Cheap checks run at construction: the sequence folder exists, the scan folder holds .bin files,
     calib.txt parses, and poses / times / labels (when present) agree with the number of scans.
-    `poses` are LiDAR-frame (n, 4, 4) float64 (None without poses/NN.txt), `times` (n,) seconds or None.
+    `poses` are LiDAR-frame (n, 4, 4) float64 (None without poses/NN.txt), `times` (n,) seconds or None,
+    `metadata` metadata.json's content or None, `sensor_preset` the LiDAR preset it names (`sensor_preset`).
     """
 
     def __init__(self, root: Path, seq: str | int, velodyne: str = SCAN_DIR) -> None:
@@ -387,21 +421,8 @@ class KittiSequence:
             if len(self.times) != n:
                 raise InputError(f"{times_path}: {len(self.times)} timestamps but {n} scans in {scan_dir}")
 
-        self.metadata: dict | None = None
-        meta_path = self.path / METADATA_FILE
-        if meta_path.is_file():
-            try:
-                self.metadata = json.loads(_read_text(meta_path, METADATA_FILE))
-            except json.JSONDecodeError as err:
-                raise InputError(f"{meta_path}: not valid JSON ({err.msg} at line {err.lineno})") from None
-            if not isinstance(self.metadata, dict):
-                raise InputError(f"{meta_path}: not a JSON object")
-            preset = self.sensor_preset
-            if preset not in LIDAR_PRESETS:
-                raise InputError(
-                    f"{meta_path}: unknown sensor preset {preset!r} "
-                    f"(known presets: {', '.join(LIDAR_PRESETS)})"
-                )
+        self.metadata = read_metadata(self.path)
+        self.sensor_preset = sensor_preset(self.metadata, self.path / METADATA_FILE)
 
     def __len__(self) -> int:
         return len(self.scan_files)
@@ -419,15 +440,6 @@ class KittiSequence:
 
     def __iter__(self) -> Iterator[Scan]:
         return (self[i] for i in range(len(self)))
-
-    @property
-    def sensor_preset(self) -> str:
-        """The LiDAR preset ('hdl64', 'vlp16') metadata.json names ("sensor": a preset name, or an object
-        with "preset" or "name"), else 'hdl64' (KITTI's HDL-64E)."""
-        sensor = (self.metadata or {}).get("sensor", "hdl64")
-        if isinstance(sensor, dict):
-            sensor = sensor.get("preset", sensor.get("name", "hdl64"))
-        return str(sensor)
 
     @property
     def motion_distorted(self) -> bool:
@@ -451,7 +463,7 @@ class KittiSequenceWriter:
     but poses and times). Everything is written into ROOT/sequences/.NN.partial-*/ first; on a clean exit
     calib.txt, times.txt, metadata.json and (atomically) poses/NN.txt, camera frame, are written, an old
     sequence NN is moved aside, the temp folder is renamed to sequences/NN and the old one deleted
-    (dslr.atomic_files.staged_dir). On an exception the temp folder is removed; a killed process leaves only
+    (scanio.atomic_files.staged_dir). On an exception the temp folder is removed; a killed process leaves only
     a .partial folder (or, killed while publishing, a .NN.old-* folder): neither is ever read as sequence NN.
     The KITTI layout has no place for per-point times or rings: Scan.times and Scan.rings are not written.
     A scan's files are written behind, on one thread, while the caller makes the next scan (at most one

@@ -1,15 +1,15 @@
 """Atomic writes: a file or folder is built under a temporary name beside its destination and renamed into
 place only when complete, so an interrupted writer never leaves a result that looks finished.
 
-Standard library only (slameval uses it too, for run folders, sweeps and KITTI sequences; dslr never imports
-slameval); POSIX (flock). Temporary names are `.<name>.partial-*`. A staged folder belongs to its writer
-alone: `staged_dir` holds the destination's lock from before it creates its temp folder until that folder
-is published or removed. A second writer of the same destination waits for the first; the clean-up of stale
-temp folders of earlier interrupted writers runs under the lock, so it never removes a live one. The lock is
-an flock on a file named after the destination's absolute path in a per-user folder (`lock_file`), so the
-destination's folder holds nothing but results and temp folders; writers of one user take turns. The kernel
-drops an flock when its holder dies (kill -9 included): a crash leaves a stale temp folder (removed by the
-next writer) and lock file (reused), never a held lock. A released lock's file is removed.
+Standard library only (used for KITTI sequences, run folders, sweeps, weights and caches); POSIX (flock).
+Temporary names are `.<name>.partial-*`. A staged folder belongs to its writer alone: `staged_dir` holds the
+destination's lock from before it creates its temp folder until that folder is published or removed. A second
+writer of the same destination waits for the first; the clean-up of stale temp folders of earlier interrupted
+writers runs under the lock, so it never removes a live one. The lock is an flock on a file named after the
+destination's absolute path in a per-user folder (`lock_file`), so the destination's folder holds nothing but
+results and temp folders; writers of one user take turns. The kernel drops an flock when its holder dies (kill
+-9 included): a crash leaves a stale temp folder (removed by the next writer) and lock file (reused), never a
+held lock. A released lock's file is removed.
 """
 
 from __future__ import annotations

@@ -1,0 +1,11 @@
+"""The one error type for bad input that reaches the user as a single line (exit code 2, no traceback)."""
+
+
+class InputError(Exception):
+    """Bad user input: a file that is missing, malformed or inconsistent, or an option that does not fit.
+
+    The message is one line and names the file (or id, or option) and the problem; the command lines of
+    slameval and dslr print it and exit 2.
+    """
+
+    exit_code = 2
