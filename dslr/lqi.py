@@ -34,6 +34,7 @@ from pydantic import BaseModel, Field
 from torch import nn
 
 from dslr.models import model_state
+from scanio.atomic_files import atomic_file
 
 ARCHITECTURE = "lqi"
 
