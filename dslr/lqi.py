@@ -34,7 +34,6 @@ from pydantic import BaseModel, Field
 from torch import nn
 
 from dslr.models import model_state
-from scanio.atomic_files import atomic_file
 
 ARCHITECTURE = "lqi"
 
