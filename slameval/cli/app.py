@@ -9,7 +9,7 @@ import sys
 import typer
 
 from configtree import ConfigError
-from slameval.errors import InputError
+from scanio.errors import InputError
 
 app = typer.Typer(
     name="slameval",

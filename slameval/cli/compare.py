@@ -5,6 +5,7 @@ from __future__ import annotations
 from rich.console import Console
 
 from configtree import FieldFlag, prefixed, tree_command
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, SEED_FLAGS, MultiValueCommand
 from slameval.compare import CompareConfig, compare_runs, markdown_table
@@ -39,14 +40,15 @@ def compare(config: CompareConfig) -> None:
     Bad input exits with code 2.
     """
     stderr = Console(stderr=True)
-    comparison = compare_runs(
-        list(dict.fromkeys(config.seqs)),
-        config.variants(),
-        config.run,
-        console=stderr,
-        skip_unlabelled=ALL in config.preprocessors,
-        seeds=list(dict.fromkeys(config.traffic_seeds)) if config.traffic_seeds else None,
-    )
+    with ProgressBars(stderr) as progress:
+        comparison = compare_runs(
+            list(dict.fromkeys(config.seqs)),
+            config.variants(),
+            config.run,
+            progress=progress,
+            skip_unlabelled=ALL in config.preprocessors,
+            seeds=list(dict.fromkeys(config.traffic_seeds)) if config.traffic_seeds else None,
+        )
     for note in comparison.skipped:
         stderr.print(f"skipped {note}")
     print(markdown_table(comparison.cells), end="")

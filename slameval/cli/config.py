@@ -8,11 +8,11 @@ import typer
 from pydantic import BaseModel
 
 from configtree import TreeSources, build_tree, dump_yaml
+from scanio.errors import InputError
 from slameval.cli.app import app
 from slameval.cli.options import MultiValueCommand
 from slameval.compare import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
-from slameval.errors import InputError
 from slameval.evaluate import RunConfig
 from slameval.sweeps import SweepConfig
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from rich.console import Console
 
 from configtree import FieldFlag, prefixed, tree_command
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, MultiValueCommand
 from slameval.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
@@ -38,6 +39,7 @@ def dynamism_sweep(config: DynamismSweepConfig) -> None:
     curve's first value) atomically. Bad input exits 2.
     """
     stderr = Console(stderr=True)
-    result = run_dynamism_sweep(config, console=stderr)
+    with ProgressBars(stderr) as progress:
+        result = run_dynamism_sweep(config, progress)
     print(markdown_report(result), end="")
     stderr.print(f"sweep: {result.folder} ({result.markdown.name}, {result.figure.name}, CSV, JSON)")

@@ -6,6 +6,7 @@ from rich.console import Console
 from rich.table import Table
 
 from configtree import FieldFlag, tree_command
+from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, MultiValueCommand
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
@@ -74,7 +75,8 @@ def run(config: RunConfig) -> None:
     scan the preprocessor empties stops the run naming its file and frame.
     """
     stderr = Console(stderr=True)
-    outcome = evaluate(config, console=stderr)
+    with ProgressBars(stderr) as progress:
+        outcome = evaluate(config, progress)
     Console().print(outcome_table(outcome))
     if outcome.reused:
         stderr.print(f"reused the finished run {outcome.path} (--force recomputes)")

@@ -11,10 +11,11 @@ from rich.table import Table
 
 from configtree import FieldFlag, prefixed, tree_command
 from dslr.metrics import Reduction
+from scanio.errors import InputError
+from scanio.progress import ProgressBars
 from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, MultiValueCommand
-from slameval.errors import InputError
 from slameval.sweeps import (
     LEVEL_COLUMN,
     SweepConfig,
@@ -162,7 +163,8 @@ def srt_sweep(
             f"{LEVEL_COLUMN[config.mode]} {point.level:g}{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})"
         )
 
-    result = run_sweep(config, report=report)
+    with ProgressBars(stderr) as progress:
+        result = run_sweep(config, report, progress)
     console = Console()
     console.print(sweep_table(result))
     console.print(threshold_line(result))

@@ -8,7 +8,7 @@ from kiss_icp.config.config import DataConfig, RegistrationConfig
 from kiss_icp.kiss_icp import KissICP
 from pydantic import Field
 
-from slameval.data.scan import sweep_times
+from scanio.scan import sweep_times
 
 
 class OdometryData(DataConfig):
@@ -17,7 +17,7 @@ class OdometryData(DataConfig):
     deskew: bool | None = Field(  # type: ignore[assignment]
         None,
         description="Motion-compensate each scan (KISS-ICP's constant-velocity deskewing) with its per-point "
-        "times, or with times from each point's azimuth when the scan has none (slameval.data.scan."
+        "times, or with times from each point's azimuth when the scan has none (scanio.scan."
         "sweep_times, KISS-ICP's KITTI-raw convention). null: on for sequences whose metadata says the "
         "scans are motion-distorted (SimTown from version 7), off otherwise (KITTI odometry's scans come "
         "motion-compensated). A run that differs from the sequence's need is named ...-deskew / "
