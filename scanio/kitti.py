@@ -441,6 +441,10 @@ class KittiSequence:
     def __iter__(self) -> Iterator[Scan]:
         return (self[i] for i in range(len(self)))
 
+    def frame_location(self, i: int) -> str:
+        """Where scan i is read from, for messages: its .bin file."""
+        return str(self.scan_files[i])
+
     @property
     def motion_distorted(self) -> bool:
         """Whether metadata.json says the scans are motion-distorted (a sweeping sensor's, not deskewed:

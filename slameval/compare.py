@@ -29,8 +29,7 @@ from scanio.progress import Progress
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.simtown import traffic_variant
-from slameval.data.sources import open_sequence
-from slameval.evaluate import RunConfig, RunMetrics, evaluate
+from slameval.evaluate import RunConfig, RunMetrics, evaluate, open_run_sequence
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
 from slameval.plots import compare_figure, spread_figure
@@ -398,7 +397,7 @@ def sequence_cells(
     skipped: list[str] = []
     by_run: dict[str, list[CompareRow]] = {}
     for seed, sid in trial_sequences(seq, seeds):
-        sequence = open_sequence(sid, base.data, progress)
+        sequence = open_run_sequence(base.model_copy(update={"seq": sid}), progress)
         shares = sequence_dynamism(sequence)
         for preprocess in with_reference(preprocessors):
             if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
@@ -469,7 +468,7 @@ def compare_runs(
     require_writable_folder(base.out, "--out")
     for seq in seqs:  # every input checked before the work
         for _, sid in trial_sequences(seq, seeds):
-            open_sequence(sid, base.data, progress)
+            open_run_sequence(base.model_copy(update={"seq": sid}), progress)
     cells: list[CompareCell] = []
     rows: list[CompareRow] = []
     figures: list[Path] = []

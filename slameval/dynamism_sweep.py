@@ -39,8 +39,7 @@ from slameval.compare import (
     with_reference,
 )
 from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_density, variant_id
-from slameval.data.sources import open_sequence
-from slameval.evaluate import RunConfig
+from slameval.evaluate import RunConfig, open_run_sequence
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
 from slameval.plots import dynamism_figure
@@ -293,7 +292,7 @@ def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = 
     densities = sweep_densities(config.densities)
     for density in densities:
         for _, sid in trial_sequences(density_sequence(config.run.seq, density), config.traffic_seeds):
-            sequence = open_sequence(sid, run.data, progress)
+            sequence = open_run_sequence(run.model_copy(update={"seq": sid}), progress)
             if sequence.poses is None or not sequence.has_labels:
                 raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
     preprocessors = with_reference(

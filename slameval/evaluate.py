@@ -17,8 +17,9 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from scanio.atomic_files import destination_lock, staged_dir
+from scanio.datasets import ScanSequence
 from scanio.errors import InputError
-from scanio.kitti import MIN_SCAN_POINTS, KittiSequence
+from scanio.kitti import MIN_SCAN_POINTS
 from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval import rundir
@@ -43,12 +44,30 @@ class RunConfig(BaseModel):
     seq: str = Field(
         "05",
         description="Sequence id: a KITTI odometry sequence under data (two digits, e.g. 05), or the id of a "
-        "built-in SimTown sequence.",
+        "built-in SimTown sequence. Ignored for a folder of scans or a bag: that is one sequence, named "
+        "after its folder or file.",
     )
     data: Path | None = Field(
         None,
-        description="KITTI odometry root (holds sequences/NN/ and poses/NN.txt). null: $SLAMEVAL_DATA, else "
-        "the per-user cache, where built-in SimTown sequences are generated on first use.",
+        description="Where the scans are: a KITTI odometry root (sequences/NN/velodyne, poses/NN.txt), a "
+        "folder of .bin/.ply/.pcd scans, or a ROS bag (.bag, .mcap, a ROS2 bag folder); the reader is picked "
+        "from what is found there. null: $SLAMEVAL_DATA, else the per-user cache, where built-in SimTown "
+        "sequences are generated on first use.",
+    )
+    dataset: str | None = Field(
+        None,
+        description="The reader of data, instead of the one picked from what is found there: simtown, "
+        "kitti, folder or rosbag. null: picked.",
+    )
+    poses: Path | None = Field(
+        None,
+        description="Ground truth for a folder of scans or a bag: LiDAR poses in the world frame, one per "
+        "scan, in KITTI (12 numbers per line, 3x4 row-major) or TUM format (t x y z qx qy qz qw), told apart "
+        "by the first line. null: the run is written but not scored.",
+    )
+    topic: str | None = Field(
+        None,
+        description="The sensor_msgs/PointCloud2 topic of a bag to read. null: the bag's only one.",
     )
     out: Path = Field(Path("runs"), description="Folder for run directories; each run goes to OUT/SEQ/NAME.")
     frames: int | None = Field(
@@ -165,12 +184,19 @@ def _reporting(scans: Iterable[Scan], total: int, task: str, progress: Progress)
         progress(task, done, total)
 
 
-def preprocessed_scans(sequence: KittiSequence, preprocessor: Preprocessor, n: int) -> Iterator[Scan]:
-    """The first n scans through the preprocessor, one at a time. InputError naming the scan file and frame
-    when the preprocessor fails on it or leaves fewer than MIN_SCAN_POINTS points (an empty scan would
+def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> ScanSequence:
+    """The sequence `config` reads (its seq, data, dataset, poses and topic; slameval.data.sources)."""
+    return open_sequence(
+        config.seq, config.data, progress, dataset=config.dataset, poses=config.poses, topic=config.topic
+    )
+
+
+def preprocessed_scans(sequence: ScanSequence, preprocessor: Preprocessor, n: int) -> Iterator[Scan]:
+    """The first n scans through the preprocessor, one at a time. InputError naming the scan's location and
+    frame when the preprocessor fails on it or leaves fewer than MIN_SCAN_POINTS points (an empty scan would
     silently bend the trajectory)."""
     for i in range(n):
-        where = f"{sequence.scan_files[i]} (frame {i})"
+        where = f"{sequence.frame_location(i)} (frame {i})"
         try:
             scan = preprocessor(sequence[i])
         except InputError as err:
@@ -222,7 +248,7 @@ def returns_closed(gt: np.ndarray, closures: list[ClosureRecord], config: Return
 
 def _write_run(
     path: Path,
-    sequence: KittiSequence,
+    sequence: ScanSequence,
     result: SlamResult,
     gt: np.ndarray | None,
     metrics: RunMetrics,
@@ -258,15 +284,15 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     `progress` hears of a SimTown sequence generated on first use and of each frame of the run.
     """
     require_writable_folder(config.out, "--out")
-    sequence = open_sequence(config.seq, config.data, progress)
+    sequence = open_run_sequence(config, progress)
     preprocess = config.preprocess
     if preprocess.sensor is None:
         preprocess = preprocess.model_copy(update={"sensor": sequence.sensor_preset})
     preprocessor = make_preprocessor(preprocess)
     if preprocessor.needs_labels and not sequence.has_labels:
         raise InputError(
-            f"{sequence.path}: sequence {config.seq} has no labels, which {preprocessor.name} "
-            f"--seg {config.preprocess.seg} needs"
+            f"{sequence.path}: sequence {sequence.seq} has no labels, which {preprocessor.name} "
+            f"--seg {config.preprocess.seg} needs (SemanticKITTI labels)"
         )
     n = len(sequence) if config.frames is None else min(config.frames, len(sequence))
     if n < 2:

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from dslr.metrics import Reduction, chamfer_distance
-from scanio.kitti import KittiSequence
+from scanio.datasets import ScanSequence
 from slameval.preprocess import Preprocessor
 
 
@@ -18,7 +18,7 @@ def sample_frames(n_frames: int, count: int, seed: int) -> list[int]:
 
 
 def static_chamfer(
-    sequence: KittiSequence,
+    sequence: ScanSequence,
     preprocessor: Preprocessor,
     frames: Sequence[int],
     reduction: Reduction = "mean",

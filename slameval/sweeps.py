@@ -43,14 +43,12 @@ from pydantic import BaseModel, Field
 from dslr.metrics import Reduction, chamfer_distance
 from scanio.atomic_files import staged_dir
 from scanio.errors import InputError
-from scanio.kitti import KittiSequence, normalize_sequence_id
+from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval import rundir
-from slameval.data.location import data_root
 from slameval.data.simtown import traffic_variant
-from slameval.data.sources import open_sequence
-from slameval.evaluate import RunConfig, evaluate
+from slameval.evaluate import RunConfig, evaluate, open_run_sequence
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
 from slameval.plots import sweep_figure
@@ -300,7 +298,7 @@ def run_trial(config: SweepConfig, level: float, traffic_seed: int | None) -> Sw
     if config.mode == "noise" and level == CLEAN_LEVEL["noise"]:
         chamfer = 0.0  # the clean scans themselves
     elif config.mode == "noise":
-        sequence = KittiSequence(data_root(config.run.data), run_config.seq)
+        sequence = open_run_sequence(run_config)
         frames = sample_frames(outcome.metrics.frames, config.chamfer_frames, config.seed)
         scans = (sequence[i] for i in frames)
         chamfer = mean_corruption_chamfer(scans, run_config.preprocess, config.chamfer_reduction)
@@ -501,7 +499,8 @@ def run_sweep(
     levels = sweep_levels(config)
     require_writable_folder(config.run.out, "--out")
     for seed in trial_seeds(config):  # every trial's sequence checked (or generated) before the work
-        sequence = open_sequence(trial_sequence(config, seed), config.run.data, progress)
+        trial = config.run.model_copy(update={"seq": trial_sequence(config, seed)})
+        sequence = open_run_sequence(trial, progress)
         if sequence.poses is None:
             raise InputError(
                 f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"

@@ -181,12 +181,12 @@ def test_bad_input_is_one_line_and_exit_2(
 
 @pytest.mark.parametrize(
     ("seq", "problem"),
-    [("42", "'42' is not a built-in SimTown id"), ("9", "never write into a folder named by --data")],
+    [("42", "sequences/42 is not a folder"), ("9", "sequences/09 is not a folder")],
 )
 def test_unknown_sequence_id(
     seq: str, problem: str, root: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A non-existent id: not built in, or built in but --data names the root (nothing generated)."""
+    """A non-existent id in a KITTI root SimTown did not write: nothing generated, built-in id or not."""
     code, _, err = run_info(root, capsys, monkeypatch, "--seq", seq)
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert err.startswith(f"slameval: error: no sequence {seq.zfill(2)} under {root}") and problem in err
@@ -251,14 +251,14 @@ def test_simulate_never_overwrites_a_poses_download(
 def test_reading_commands_never_generate_into_a_named_folder(
     command: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    folder = tmp_path / "ply"
+    folder = tmp_path / "notes"
     folder.mkdir()
-    (folder / "000000.ply").write_text("ply\n")
+    (folder / "notes.txt").write_text("mine\n")
     before = tree(folder)
     out = ["--out", str(tmp_path / "out")] if command != "info" else []
     code, err = cli(monkeypatch, capsys, command, "--data", str(folder), "--seq", "00", *out)
     line = one_error_line(err)
-    assert code == 2 and "never write into a folder named by --data" in line and "000000.ply" in line
+    assert code == 2 and f"{folder}: not a scan source" in line
     assert tree(folder) == before
 
 
@@ -280,8 +280,8 @@ def test_generation_into_the_default_root_refuses_foreign_content(
         (["run", "--out", "{file}"], "--out {file}: cannot write there ({file} is not a folder)"),
         (["render", "--out", "{file}"], "--out {file}: cannot write there ({file} is not a folder)"),
         (["run", "--out", "{file}/sub"], "--out {file}/sub: cannot write there ({file} is not a folder)"),
-        (["info", "--data", "{file}", "--seq", "05"], "{file}: not a folder"),
-        (["run", "--data", "{file}", "--seq", "05"], "{file}: not a folder"),
+        (["info", "--data", "{file}", "--seq", "05"], "{file}: not a scan source"),
+        (["run", "--data", "{file}", "--seq", "05"], "{file}: not a scan source"),
     ],
 )
 def test_output_and_data_paths_are_checked_before_the_work(

@@ -107,7 +107,7 @@ def open_folder(request: SourceRequest, progress: Progress | None = None) -> Fol
 
 FOLDER_READER = DatasetReader(
     name="folder",
-    summary="a folder of .bin, .ply or .pcd scans (--poses FILE for ground truth)",
+    summary="a folder of .bin, .ply or .pcd scans",
     claims=holds_scans,
     open=open_folder,
     accepts=frozenset({"poses"}),

@@ -25,7 +25,7 @@ def open_kitti(request: SourceRequest, progress: Progress | None = None) -> Kitt
 
 KITTI_READER = DatasetReader(
     name="kitti",
-    summary="a KITTI odometry root, ROOT/sequences/NN/velodyne/*.bin (--seq NN)",
+    summary="a KITTI root, sequences/NN/velodyne",
     claims=is_kitti_root,
     open=open_kitti,
 )

@@ -30,7 +30,7 @@ class SourceRequest:
 
 @dataclass(frozen=True)
 class DatasetReader:
-    """One kind of scan source: `name` (what --dataset says), `summary` (one line: what it reads),
+    """One kind of scan source: `name` (what --dataset says), `summary` (a few words: what it reads),
     `claims(path)` (whether --data PATH looks like this kind; path None is the default root), `open` and the
     request options it takes beyond path and seq (`accepts`)."""
 
@@ -71,7 +71,7 @@ class DatasetRegistry:
             if reader.claims(path):
                 return reader
         kinds = "; ".join(f"{r.name}: {r.summary}" for r in self._readers.values())
-        raise InputError(f"{path}: not a scan source this reads (nothing found that fits: {kinds})")
+        raise InputError(f"{path}: not a scan source ({kinds})")
 
     def open(
         self, request: SourceRequest, dataset: str | None = None, progress: Progress | None = None

@@ -151,7 +151,7 @@ def open_bag(request: SourceRequest, progress: Progress | None = None) -> BagSeq
 
 ROSBAG_READER = DatasetReader(
     name="rosbag",
-    summary="a ROS1 .bag, a ROS2 bag folder or an .mcap file with a PointCloud2 topic (--topic, --poses)",
+    summary="a .bag or .mcap file or a ROS2 bag folder",
     claims=is_bag,
     open=open_bag,
     accepts=frozenset({"poses", "topic"}),

@@ -11,7 +11,7 @@ from rich.table import Table
 from scanio.kitti import SequenceSummary, summarize
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import DataOption, SeqOption
+from slameval.cli.options import DataOption, DatasetOption, PosesOption, SeqOption, TopicOption
 from slameval.data.sources import open_sequence
 
 
@@ -45,6 +45,9 @@ def summary_table(summary: SequenceSummary) -> Table:
 def info(
     data: DataOption = None,
     seq: SeqOption = "05",
+    dataset: DatasetOption = None,
+    poses: PosesOption = None,
+    topic: TopicOption = None,
     check: Annotated[
         bool,
         typer.Option(
@@ -63,7 +66,7 @@ def info(
     counterparts in velodyne_static/ too); bad input exits with code 2.
     """
     with ProgressBars() as progress:
-        sequence = open_sequence(seq, data, progress)
+        sequence = open_sequence(seq, data, progress, dataset=dataset, poses=poses, topic=topic)
     summary = summarize(sequence, read_all_scans=check)
     console = Console()
     console.print(summary.path, soft_wrap=True, highlight=False)

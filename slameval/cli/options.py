@@ -17,6 +17,9 @@ from slameval.evaluate import RunConfig
 # help and default come from the fields; every other field is reached through --config or --set.
 RUN_FLAGS: tuple[FieldFlag, ...] = (
     FieldFlag("--data", "data"),
+    FieldFlag("--dataset", "dataset"),
+    FieldFlag("--poses", "poses"),
+    FieldFlag("--topic", "topic"),
     FieldFlag("--out", "out"),
     FieldFlag("--frames", "frames"),
     FieldFlag("--force", "force", switch_value=True),
@@ -41,6 +44,17 @@ DataOption = Annotated[
     ),
 ]
 SeqOption = Annotated[str, typer.Option("--seq", help=RunConfig.model_fields["seq"].description)]
+# The scan-source options of a command that reads a sequence without building a RunConfig (info).
+DatasetOption = Annotated[
+    str | None,
+    typer.Option("--dataset", help=RunConfig.model_fields["dataset"].description, show_default=False),
+]
+PosesOption = Annotated[
+    Path | None, typer.Option("--poses", help=RunConfig.model_fields["poses"].description, show_default=False)
+]
+TopicOption = Annotated[
+    str | None, typer.Option("--topic", help=RunConfig.model_fields["topic"].description, show_default=False)
+]
 FramesOption = Annotated[
     int | None,
     typer.Option(

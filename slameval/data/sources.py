@@ -1,4 +1,5 @@
-"""Where a sequence comes from: the KITTI root on disk, or SimTown, generated on first use."""
+"""Where a sequence comes from: the scan sources slameval reads (SimTown, generated on first use, then
+scanio's KITTI, folder and bag readers), picked by --data or named by --dataset."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import json
 from pathlib import Path
 
 from scanio.atomic_files import destination_lock
+from scanio.datasets import FILE_READERS, DatasetReader, DatasetRegistry, ScanSequence, SourceRequest
 from scanio.errors import InputError
 from scanio.kitti import METADATA_FILE, KittiSequence, normalize_sequence_id, sequence_dir
 from scanio.progress import Progress
@@ -85,8 +87,17 @@ def check_generation_root(root: Path) -> None:
         )
 
 
-def open_sequence(seq: str, data: Path | None = None, progress: Progress | None = None) -> KittiSequence:
-    """The sequence `seq` under the data root (data_root(data)).
+def is_simtown_root(path: Path | None) -> bool:
+    """Whether `path` is where SimTown sequences are read (and, for the default root, generated): None (the
+    default root), a path that does not exist yet, or a folder holding only what SimTown wrote."""
+    if path is None:
+        return True
+    path = Path(path)
+    return not path.exists() or (path.is_dir() and not foreign_entries(path))
+
+
+def open_simtown(request: SourceRequest, progress: Progress | None = None) -> KittiSequence:
+    """The sequence `request.seq` under the data root (data_root(request.path)).
 
     Reading never writes into a folder the user named: with `data` given, a missing sequence is an
     InputError (`slameval simulate --data` generates built-in ones there), and a built-in sequence written
@@ -94,6 +105,7 @@ def open_sequence(seq: str, data: Path | None = None, progress: Progress | None 
     $SLAMEVAL_DATA or the per-user cache), a missing or outdated built-in SimTown id is generated there first
     (reported to `progress`), if that root holds only what SimTown wrote. The static run "<id>_static" of a
     built-in id is generated with its sequence."""
+    seq, data = request.seq, request.path
     root = data_root(data)
     if root.exists() and not root.is_dir():
         raise InputError(f"{root}: not a folder (--data names a KITTI odometry root)")
@@ -135,3 +147,35 @@ def open_sequence(seq: str, data: Path | None = None, progress: Progress | None 
         if _generator_of(seq_dir)[1] != GENERATOR_VERSION:
             generate_sequence(builtin_config(base, static_run=True if base != sid else None), root, progress)
     return KittiSequence(root, sid)
+
+
+SIMTOWN_READER = DatasetReader(
+    name="simtown",
+    summary="no --data, or a folder SimTown wrote",
+    claims=is_simtown_root,
+    open=open_simtown,
+)
+
+
+def dataset_registry() -> DatasetRegistry:
+    """The scan sources slameval reads, in the order --data is matched against them: SimTown's roots
+    first (so that built-in ids are generated or explained), then scanio.datasets.FILE_READERS."""
+    return DatasetRegistry([SIMTOWN_READER, *FILE_READERS])
+
+
+def open_sequence(
+    seq: str,
+    data: Path | None = None,
+    progress: Progress | None = None,
+    *,
+    dataset: str | None = None,
+    poses: Path | None = None,
+    topic: str | None = None,
+) -> ScanSequence:
+    """The sequence a run reads: from the reader named `dataset`, or from the first one that claims `data`
+    (dataset_registry). `seq` chooses the sequence of a SimTown or KITTI root; a folder of scans or a bag is
+    one sequence, named after itself, and ignores it. `poses` (a KITTI or TUM file of LiDAR poses) and
+    `topic` (a bag's PointCloud2 topic) are for folders and bags; InputError for either elsewhere, for an
+    unknown dataset and for a path no reader claims."""
+    request = SourceRequest(path=data, seq=seq, poses=poses, topic=topic)
+    return dataset_registry().open(request, dataset, progress)[1]
