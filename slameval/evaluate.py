@@ -314,9 +314,14 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         **({"returns": config.returns.model_dump(mode="json")} if slam.loops.enabled else {}),
     }
     # What `--config` reads back to repeat this run: the config with every default the sequence decided
-    # filled in, and the data root it was read from.
+    # filled in, and the data root and poses file it was read from.
     resolved = config.model_copy(
-        update={"data": data_root(config.data).resolve(), "preprocess": preprocess, "slam": slam}
+        update={
+            "data": data_root(config.data).resolve(),
+            "poses": None if config.poses is None else config.poses.resolve(),
+            "preprocess": preprocess,
+            "slam": slam,
+        }
     )
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None)

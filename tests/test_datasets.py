@@ -337,5 +337,8 @@ def test_the_same_scans_as_kitti_ply_folder_and_bag_give_the_same_ate(tmp_path: 
         metrics = json.loads((out / seq / "pure-dynamic" / METRICS_FILE).read_text())
         ate[seq] = metrics["slam"]["ate_m"]
     print(f"ATE (m): {ate}")
+    # config.json names the source (data, poses) absolutely: it repeats the run, here reusing it
+    code, _, err = cli("run", "--config", str(out / "drive" / "pure-dynamic" / "config.json"))
+    assert code == 0 and "reused the finished run" in err
     assert ate["ply"] == pytest.approx(ate["00"], abs=1e-6)
     assert ate["drive"] == pytest.approx(ate["00"], abs=1e-6)
