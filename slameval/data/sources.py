@@ -99,9 +99,9 @@ def is_simtown_root(path: Path | None) -> bool:
 def open_simtown(request: SourceRequest, progress: Progress | None = None) -> KittiSequence:
     """The sequence `request.seq` under the data root (data_root(request.path)).
 
-    Reading never writes into a folder the user named: with `data` given, a missing sequence is an
+    Reading never writes into a folder the user named: with a path given (--data), a missing sequence is an
     InputError (`slameval simulate --data` generates built-in ones there), and a built-in sequence written
-    by another SimTown version is read as it is, with a warning. Without `data` (the default root,
+    by another SimTown version is read as it is, with a warning. Without one (the default root,
     $SLAMEVAL_DATA or the per-user cache), a missing or outdated built-in SimTown id is generated there first
     (reported to `progress`), if that root holds only what SimTown wrote. The static run "<id>_static" of a
     built-in id is generated with its sequence."""
