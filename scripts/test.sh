@@ -7,7 +7,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export MPLBACKEND=Agg
-.venv/bin/ruff check slameval dslr scripts tests
+.venv/bin/ruff check slameval dslr scanio configtree scripts tests
 
 kernels() {  # the kernels torch uses under the current ATEN_CPU_CAPABILITY, or "unsupported"
     # torch takes a capability the CPU lacks at its word (measured: avx512 on an AVX2-only EPYC)
