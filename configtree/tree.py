@@ -7,6 +7,7 @@ and the field, in one line (ConfigError).
 
 from __future__ import annotations
 
+import copy
 import json
 import types
 from collections.abc import Iterator, Mapping
@@ -125,11 +126,13 @@ def read_document(path: Path) -> dict[str, Any]:
 class TreeSources:
     """What the command line says about a tree.
 
-    file: a YAML / JSON document of the tree (None: defaults). flags: (label, dotted path, value) of each
+    file: a YAML / JSON document of the tree (None: defaults). document: the tree as a mapping instead of
+    a file (a model's `model_dump()`, from a library caller). flags: (label, dotted path, value) of each
     flag given, the label as the user typed it ("--frames 3"). sets: the `--set PATH=VALUE` texts, VALUE
     read as YAML ("false", "0.5", "[1, 2]", "null")."""
 
     file: Path | None = None
+    document: dict[str, Any] | None = None
     flags: list[tuple[str, str, Any]] = field(default_factory=list)
     sets: list[str] = field(default_factory=list)
 
@@ -176,8 +179,8 @@ def build_tree(model: type[Model], sources: TreeSources, recorded_key: str | Non
 
     recorded_key: a document with this top-level key (a record of a finished job, which also holds other
     things) is read from under it."""
-    data: dict[str, Any] = {}
-    where = "defaults"
+    data: dict[str, Any] = copy.deepcopy(sources.document or {})
+    where = "defaults" if sources.document is None else "the config given"
     if sources.file is not None:
         where = str(sources.file)
         data = read_document(sources.file)

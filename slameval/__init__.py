@@ -1,3 +1,31 @@
-"""slameval: does removing dynamic objects from LiDAR scans make SLAM better, and by how much?"""
+"""slameval: does removing dynamic objects from LiDAR scans make SLAM better, and by how much?
+
+The Python API (slameval.api), the same trees the commands read:
+
+    import slameval
+    slameval.simulate("05", data="simtown", frames=40)
+    outcome = slameval.run(seq="05", data="simtown", preprocess={"name": "detect-delete"})
+    print(outcome.metrics.slam.ate_m)
+"""
 
 __version__ = "0.1.0"
+
+from slameval.api import compare, config_tree, run, run_figure, simulate
+from slameval.comparison import CompareConfig, Comparison
+from slameval.evaluate import RunConfig, RunMetrics, RunOutcome
+from slameval.preprocess import PreprocessConfig, Preprocessor
+
+__all__ = [
+    "CompareConfig",
+    "Comparison",
+    "PreprocessConfig",
+    "Preprocessor",
+    "RunConfig",
+    "RunMetrics",
+    "RunOutcome",
+    "compare",
+    "config_tree",
+    "run",
+    "run_figure",
+    "simulate",
+]

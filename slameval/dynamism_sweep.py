@@ -3,7 +3,7 @@
 The same SimTown drive (its town, route, parked cars and scenario) at increasing moving-traffic densities
 (simtown.TRAFFIC_DENSITIES names or numbers of movers per 100 m of road; "none", nothing moving, always
 included as the reference), each density over several traffic seeds, every chosen preprocessor (and
-Pure-Dynamic). Each density is an ordinary seeded comparison (slameval.compare.sequence_cells), so runs are
+Pure-Dynamic). Each density is an ordinary seeded comparison (slameval.comparison.sequence_cells), so runs are
 reused and an interrupted sweep resumes. The x of a density is its sequences' moving-point share MD% (mean
 over the seeds; the percent of a scan's points on moving objects, from the labels, as in metadata.json's
 "dynamism"), the y each preprocessor's mean ATE (m) with its sample sd.
@@ -29,7 +29,7 @@ from scanio.errors import InputError
 from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from slameval import rundir
-from slameval.compare import (
+from slameval.comparison import (
     CELL_COLUMNS,
     ROW_COLUMNS,
     CompareCell,
@@ -42,7 +42,7 @@ from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_dens
 from slameval.evaluate import RunConfig, open_run_sequence
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
-from slameval.plots import dynamism_figure
+from slameval.plots import dynamism_figure, save_figure
 from slameval.preprocess import ALL, SegSource, preprocess_variants
 from slameval.sweeps import first_crossing
 
@@ -268,8 +268,7 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
         for i, c in enumerate(result.crossings)
     }
     n = len(config.traffic_seeds)
-    dynamism_figure(
-        folder / PLOT_FILE,
+    fig = dynamism_figure(
         title=f"SimTown {density_sequence(config.run.seq, None)}: SLAM error as moving traffic grows "
         f"(mean ± sd over {n} traffic seeds per density)\ndashed: {config.k:g} x each preprocessor's ATE "
         f"with no moving traffic; x: where its mean ATE first exceeds that",
@@ -280,6 +279,7 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
         densities={f"{lv.density}\n{lv.movers_per_100m:g}/100 m": lv.md_pct for lv in levels},
         k=config.k,
     )
+    save_figure(fig, folder / PLOT_FILE)
 
 
 def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = None) -> DynamismSweepResult:

@@ -28,7 +28,7 @@ from slameval.data.sources import open_sequence
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.plots import trajectory_figure
+from slameval.plots import save_figure, trajectory_figure
 from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
@@ -268,7 +268,8 @@ def _write_run(
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
     accepted = [(c.query_frame, c.target_frame, bool(c.wrong)) for c in closures if c.accepted]
     title = f"sequence {metrics.sequence}, {metrics.run}"
-    trajectory_figure(path / rundir.PLOT_FILE, title, result.poses, result.odometry_poses, gt, accepted)
+    figure = trajectory_figure(title, result.poses, result.odometry_poses, gt, accepted)
+    save_figure(figure, path / rundir.PLOT_FILE)
     rundir.write_json(path / rundir.METRICS_FILE, metrics)
     rundir.write_config(path, run_config, config.model_dump(mode="json", exclude={"force"}))
 

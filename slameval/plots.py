@@ -43,7 +43,8 @@ def _finish(ax: Axes, title: str) -> None:
     ax.legend(loc="best", fontsize="small")
 
 
-def _save(fig: Figure, path: Path) -> None:
+def save_figure(fig: Figure, path: Path) -> None:
+    """Write `fig` as a PNG at `path` atomically (120 dpi); InputError naming the file when it cannot."""
     try:
         with atomic_file(path) as tmp:
             fig.savefig(tmp, dpi=120)
@@ -52,13 +53,12 @@ def _save(fig: Figure, path: Path) -> None:
 
 
 def trajectory_figure(
-    path: Path,
     title: str,
     slam: np.ndarray,
     odometry: np.ndarray,
     gt: np.ndarray | None,
     closures: Sequence[tuple[int, int, bool]] = (),
-) -> None:
+) -> Figure:
     """trajectory.png: ground truth, odometry, SLAM, and the accepted loop closures as edges on SLAM.
 
     slam, odometry, gt: (n,4,4) poses. closures: (query_frame, target_frame, wrong) of accepted closures;
@@ -77,12 +77,10 @@ def trajectory_figure(
             label = f"{label} ({len(edges)})"
             ax.add_collection(LineCollection(edges, colors=color, linewidths=1.0, label=label))
     _finish(ax, title)
-    _save(fig, path)
+    return fig
 
 
-def compare_figure(
-    path: Path, title: str, trajectories: Mapping[str, np.ndarray], gt: np.ndarray | None
-) -> None:
+def compare_figure(title: str, trajectories: Mapping[str, np.ndarray], gt: np.ndarray | None) -> Figure:
     """One sequence's SLAM trajectories (name -> (n,4,4) poses) of all preprocessors over the ground truth."""
     fig = Figure(figsize=(7, 7))
     ax = fig.add_subplot()
@@ -91,16 +89,15 @@ def compare_figure(
     for i, (name, poses) in enumerate(trajectories.items()):
         _draw(ax, poses, color=COLORS[i % len(COLORS)], lw=1.2, label=name)
     _finish(ax, title)
-    _save(fig, path)
+    return fig
 
 
 def spread_figure(
-    path: Path,
     title: str,
     groups: Mapping[str, Sequence[float]],
     notes: Mapping[str, str],
     ylabel: str,
-) -> None:
+) -> Figure:
     """One box per group (name -> its trials' values, e.g. a preprocessor's ATE in m over traffic seeds):
     quartiles, median, whiskers to the farthest value within 1.5 IQR, and every trial as a dot. `notes`
     (name -> text) go under the group's name on the x axis; a dashed line marks the first group's mean
@@ -120,11 +117,10 @@ def spread_figure(
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
 def dynamism_figure(
-    path: Path,
     title: str,
     md_pct: Sequence[float],
     curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
@@ -132,7 +128,7 @@ def dynamism_figure(
     crossings: Mapping[str, float | None],
     densities: Mapping[str, float],
     k: float,
-) -> None:
+) -> Figure:
     """SLAM error against the share of moving points: one curve per preprocessor (name -> (mean ATE, sd),
     m, one value per density, at `md_pct`, percent), error bars +- sd; per preprocessor a dashed line in its
     colour at its threshold ATE (`thresholds`, m: k x its value with no moving traffic) and a cross where
@@ -158,11 +154,10 @@ def dynamism_figure(
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
 def sweep_figure(
-    path: Path,
     title: str,
     x: Sequence[float],
     ate: Sequence[float],
@@ -173,7 +168,7 @@ def sweep_figure(
     marks: Mapping[str, float] | None = None,
     reverse_x: bool = False,
     ate_sd: Sequence[float] | None = None,
-) -> None:
+) -> Figure:
     """A corruption sweep: ATE (m) against the corruption measure `x` (one point per sweep level); with
     `ate_sd` (m, per level) the ATE is a mean over trials, drawn with +- sd error bars.
 
@@ -204,4 +199,4 @@ def sweep_figure(
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
-    _save(fig, path)
+    return fig

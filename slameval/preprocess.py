@@ -2,16 +2,20 @@
 
 A preprocessor has a `name`, takes a `Scan` and returns a `Scan` (points stay in the sensor frame, metres).
 It is built from `PreprocessConfig` (the command-line choices) and reports in `settings()` the part of the
-config its output depends on (what a run directory records). A new preprocessor registers itself with
-`@register` and every command that takes `--preproc` offers it. Every built-in one, the corruptions the
-sweeps use included, is defined and registered here, so the registry is complete once this module is loaded.
+config its output depends on (what a run directory records). A built-in preprocessor registers itself
+with `@register` and every command that takes `--preproc` offers it; a user's own comes from an installed
+package's entry point (group `slameval.preprocessors`) or as `--preproc package.module:Class`. Every built-in
+one, the corruptions the sweeps use included, is defined and registered here, so the registry is complete
+once this module is loaded.
 """
 
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Sequence
+import importlib
+from collections.abc import Callable, Sequence
 from dataclasses import replace
+from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
@@ -112,6 +116,8 @@ class Preprocessor:
 
 
 _REGISTRY: dict[str, type[Preprocessor]] = {}
+# Installed packages offer preprocessors under this entry point group: `name = "package.module:Class"`.
+PLUGIN_GROUP = "slameval.preprocessors"
 
 
 def register(cls: type[Preprocessor]) -> type[Preprocessor]:
@@ -120,16 +126,62 @@ def register(cls: type[Preprocessor]) -> type[Preprocessor]:
     return cls
 
 
+def _plugins() -> dict[str, EntryPoint]:
+    """The preprocessors installed packages declare (entry point group PLUGIN_GROUP), by name; looked up
+    when a name is asked for, never at import."""
+    return {ep.name: ep for ep in entry_points(group=PLUGIN_GROUP) if ep.name not in _REGISTRY}
+
+
+def _loaded(name: str, load: Callable[[], object]) -> type[Preprocessor]:
+    try:
+        cls = load()
+    except (ImportError, AttributeError, ValueError) as err:
+        raise InputError(f"preprocessor {name!r}: cannot load it ({type(err).__name__}: {err})") from None
+    if not (
+        isinstance(cls, type)
+        and issubclass(cls, Preprocessor)
+        and isinstance(getattr(cls, "name", None), str)
+    ):
+        raise InputError(
+            f"preprocessor {name!r}: {cls!r} is not a slameval.preprocess.Preprocessor subclass with a name"
+        )
+    return cls
+
+
+def _from_module(spec: str) -> type[Preprocessor]:
+    module, _, attr = spec.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def preprocessor_class(name: str) -> type[Preprocessor]:
+    """The preprocessor class `name` names: a built-in one, one an installed package declares (entry point
+    group PLUGIN_GROUP), or 'package.module:Class' imported from the Python path. InputError otherwise."""
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    plugin = _plugins().get(name)
+    if plugin is not None:
+        return _loaded(name, plugin.load)
+    if ":" in name:
+        return _loaded(name, lambda: _from_module(name))
+    raise InputError(
+        f"unknown preprocessor {name!r}; available: {', '.join(preprocessor_names())}, or "
+        "'package.module:Class' (a slameval.preprocess.Preprocessor subclass)"
+    )
+
+
 def preprocessor_names(include_corruptions: bool = False) -> list[str]:
-    """The registered preprocessor names, in registration order (corruptions only if asked for)."""
-    return [name for name, cls in _REGISTRY.items() if include_corruptions or not cls.corruption]
+    """The built-in preprocessor names in registration order (corruptions only if asked for), then those of
+    installed plugins."""
+    builtin = [name for name, cls in _REGISTRY.items() if include_corruptions or not cls.corruption]
+    return builtin + sorted(_plugins())
 
 
 def preprocessor_label(config: PreprocessConfig) -> str:
     """The preprocessor of `config` as the paper names it, with its segmentation source where it segments:
     'Pure-Dynamic', 'DSLR-Seg (GT-Seg)', 'Detect & Delete (Model-Seg)'; an unknown name as it is."""
-    cls = _REGISTRY.get(config.name)
-    if cls is None:
+    try:
+        cls = preprocessor_class(config.name)
+    except InputError:
         return config.name
     title = cls.title or cls.name
     if issubclass(cls, Segmenting):
@@ -138,13 +190,9 @@ def preprocessor_label(config: PreprocessConfig) -> str:
 
 
 def make_preprocessor(config: PreprocessConfig) -> Preprocessor:
-    """Build the preprocessor `config.name`; InputError for an unknown name or an unavailable option."""
-    cls = _REGISTRY.get(config.name)
-    if cls is None:
-        raise InputError(
-            f"unknown preprocessor {config.name!r}; available: {', '.join(preprocessor_names())}"
-        )
-    return cls(config)
+    """Build the preprocessor `config.name` (see `preprocessor_class`); InputError for an unknown name or an
+    unavailable option."""
+    return preprocessor_class(config.name)(config)
 
 
 @register
@@ -402,7 +450,7 @@ def preprocess_variants(
         names = preprocessor_names()
     variants = []
     for name in dict.fromkeys(names):
-        segmenting = issubclass(_REGISTRY.get(name, Preprocessor), Segmenting)
+        segmenting = issubclass(preprocessor_class(name), Segmenting)
         for seg in dict.fromkeys(segs) if segmenting else [base.seg]:
             variants.append(base.model_copy(update={"name": name, "seg": seg}))
     return variants

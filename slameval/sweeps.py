@@ -51,7 +51,7 @@ from slameval.data.simtown import traffic_variant
 from slameval.evaluate import RunConfig, evaluate, open_run_sequence
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
-from slameval.plots import sweep_figure
+from slameval.plots import save_figure, sweep_figure
 from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.reconstruction_error import sample_frames
 
@@ -430,8 +430,7 @@ def _write_outputs(folder: Path, result: SweepResult) -> None:
     noise = config.mode == "noise"
     n = levels[0].n
     trials = f", mean ± sd over {n} traffic seeds" if config.traffic_seeds is not None else ""
-    sweep_figure(
-        folder / PLOT_FILE,
+    fig = sweep_figure(
         title=f"sequence {config.run.seq}: ATE under {'Gaussian noise' if noise else 'static-point deletion'}"
         + trials,
         x=[level.chamfer if noise else level.level for level in levels],
@@ -444,6 +443,7 @@ def _write_outputs(folder: Path, result: SweepResult) -> None:
         marks=config.marks if noise else {},
         reverse_x=not noise,
     )
+    save_figure(fig, folder / PLOT_FILE)
 
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from slameval.compare import (
+from slameval.comparison import (
     CELL_COLUMNS,
     REFERENCE_VERDICT,
     CompareRow,

@@ -14,7 +14,7 @@ from pydantic import BaseModel
 from configtree import ConfigError, TreeSources, build_tree, dump_yaml
 from configtree.flags import field_help
 from dslr.train import TrainConfig
-from slameval.compare import CompareConfig
+from slameval.comparison import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
 from slameval.evaluate import RunConfig
 from slameval.rundir import CONFIG_FILE, METRICS_FILE

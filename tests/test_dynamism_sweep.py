@@ -9,7 +9,7 @@ import matplotlib.image
 import pytest
 
 from scanio.errors import InputError
-from slameval.compare import CompareRow, summarise
+from slameval.comparison import CompareRow, summarise
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.dynamism_sweep import (
     CSV_FILE,

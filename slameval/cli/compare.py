@@ -8,7 +8,7 @@ from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, SEED_FLAGS, MultiValueCommand
-from slameval.compare import CompareConfig, compare_runs, markdown_table
+from slameval.comparison import CompareConfig, compare_runs, markdown_table
 from slameval.preprocess import ALL
 
 COMPARE_FLAGS = (

@@ -11,7 +11,7 @@ from configtree import TreeSources, build_tree, dump_yaml
 from scanio.errors import InputError
 from slameval.cli.app import app
 from slameval.cli.options import MultiValueCommand
-from slameval.compare import CompareConfig
+from slameval.comparison import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
 from slameval.evaluate import RunConfig
 from slameval.sweeps import SweepConfig

@@ -21,8 +21,8 @@ from slameval.cli.options import DataOption, FramesOption, MultiValueCommand, Se
 from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.location import data_root
-from slameval.data.simtown import SCENARIOS, builtin_config, generate_sequence, static_run_id, variant_id
-from slameval.data.sources import check_generation_root, open_sequence, written_from
+from slameval.data.simtown import SCENARIOS, builtin_config, variant_id
+from slameval.data.sources import open_sequence, write_simtown
 from slameval.output_folder import require_writable_folder
 
 Sensor = Enum("Sensor", {name: name for name in SENSOR_PRESETS}, type=str)
@@ -153,15 +153,11 @@ def simulate(
             static_run=static_run,
             motion_distortion=motion_distortion,
         )
-        check_generation_root(root)
-        require_writable_folder(root, "--data")
-        wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
-        if force or not all(written_from(root, w, config) for w in wanted):
-            with ProgressBars(console) as progress:
-                written = generate_sequence(config, root, progress)
-            for w in written:
-                console.print(f"wrote {sequence_dir(root, w)} ({len(KittiSequence(root, w))} scans)")
-        else:
+        with ProgressBars(console) as progress:
+            written = write_simtown(config, root, force, progress)
+        for w in written:
+            console.print(f"wrote {sequence_dir(root, w)} ({len(KittiSequence(root, w))} scans)")
+        if not written:
             console.print(
                 f"{sequence_dir(root, config.seq)} exists, same generator and settings (--force regenerates)"
             )

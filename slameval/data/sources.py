@@ -20,8 +20,10 @@ from slameval.data.simtown import (
     builtin_config,
     generate_sequence,
     is_builtin,
+    static_run_id,
 )
 from slameval.errors import warn
+from slameval.output_folder import require_writable_folder
 
 
 def _metadata_of(seq_dir: Path) -> dict:
@@ -179,3 +181,18 @@ def open_sequence(
     unknown dataset and for a path no reader claims."""
     request = SourceRequest(path=data, seq=seq, poses=poses, topic=topic)
     return dataset_registry().open(request, dataset, progress)[1]
+
+
+def write_simtown(
+    config: SimTownConfig, root: Path, force: bool = False, progress: Progress | None = None
+) -> list[str]:
+    """Write the SimTown sequence `config` describes (and its static run, if the config has one) under root,
+    unless this generator version already wrote it there from the same config (force: write anyway).
+    Returns the sequence ids written ([] when kept). InputError when root holds anything SimTown did not
+    write, or cannot be written."""
+    check_generation_root(root)
+    require_writable_folder(root, "--data")
+    wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
+    if not force and all(written_from(root, w, config) for w in wanted):
+        return []
+    return generate_sequence(config, root, progress)

@@ -32,7 +32,7 @@ from slameval.data.simtown import traffic_variant
 from slameval.evaluate import RunConfig, RunMetrics, evaluate, open_run_sequence
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
-from slameval.plots import compare_figure, spread_figure
+from slameval.plots import compare_figure, save_figure, spread_figure
 from slameval.preprocess import (
     ALL,
     PreprocessConfig,
@@ -427,7 +427,7 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
         trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
         figure = rundir.run_dir_path(out, sid, "compare.png")
         gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
-        compare_figure(figure, f"sequence {sid}: SLAM per preprocessor", trajectories, gt)
+        save_figure(compare_figure(f"sequence {sid}: SLAM per preprocessor", trajectories, gt), figure)
         figures.append(figure)
     return figures
 
@@ -440,14 +440,14 @@ def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     cells = trials.cells
     figure = rundir.run_dir_path(out, cells[0].sequence, "compare-ate.png")
     n = cells[0].n
-    spread_figure(
-        figure,
+    fig = spread_figure(
         f"sequence {cells[0].sequence}: SLAM ATE per preprocessor over {n} traffic seed{'s' * (n > 1)} "
         f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
         {c.label: [r.ate_m for r in trials.rows if r.preprocessor == c.preprocessor] for c in cells},
         {c.label: _spread_note(c) for c in cells},
         ylabel="ATE after SE(3) alignment (m)",
     )
+    save_figure(fig, figure)
     return figure
 
 

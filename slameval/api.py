@@ -1,0 +1,114 @@
+"""The Python API: what the commands do, callable from a notebook or a script.
+
+Each function takes the same tree its command reads (`slameval config dump run | compare`): a config model,
+a YAML / JSON file of it (a run's config.json included), or nothing for the defaults, and then keyword
+fields of the tree on top, nested as in the YAML (`preprocess={"name": "dslr-seg"}`) or dotted
+(`**{"slam.loops.enabled": False}`). Work is reported to an optional `progress` callback
+(scanio.progress.Progress; `ProgressBars()` draws bars).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+from matplotlib.figure import Figure
+from pydantic import BaseModel
+
+from configtree import TreeSources, build_tree
+from scanio.datasets import ScanSequence
+from scanio.kitti import KittiSequence
+from scanio.progress import Progress
+from slameval import rundir
+from slameval.comparison import CompareConfig, Comparison, compare_runs
+from slameval.data.location import data_root
+from slameval.data.simtown import builtin_config
+from slameval.data.sources import write_simtown
+from slameval.evaluate import ClosureRecord, RunConfig, RunOutcome, evaluate
+from slameval.plots import trajectory_figure
+from slameval.preprocess import ALL
+from slameval.trajectory_files import read_tum_trajectory
+
+Tree = TypeVar("Tree", bound=BaseModel)
+
+
+def _dotted(fields: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, Any]]:
+    """(dotted path, value) of each leaf of nested keyword fields."""
+    for key, value in fields.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            yield from _dotted(value, f"{path}.")
+        else:
+            yield path, value.model_dump(mode="json") if isinstance(value, BaseModel) else value
+
+
+def config_tree(model: type[Tree], config: Tree | str | Path | None = None, **fields: Any) -> Tree:
+    """The tree `model` from `config` (an instance, a YAML / JSON file, or None: the defaults) with `fields`
+    on top; configtree.ConfigError (one line: where, the field, the problem) for a field that does not fit."""
+    sources = TreeSources(flags=[(f"{path}=", path, value) for path, value in _dotted(fields)])
+    if isinstance(config, BaseModel):
+        sources.document = config.model_dump(mode="json")
+    elif config is not None:
+        sources.file = Path(config)
+    return build_tree(model, sources, recorded_key="config")
+
+
+def simulate(
+    seq: str = "05",
+    data: str | Path | None = None,
+    frames: int | None = None,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> ScanSequence:
+    """Write the built-in SimTown sequence `seq` (an id as `slameval simulate` takes: 05, 05-t3,
+    05-platoon, train00 ...; `frames`: only the first N scans) under the data root `data` (None:
+    $SLAMEVAL_DATA or the per-user cache) in the KITTI layout, unless it is there already; returns it."""
+    root = data_root(None if data is None else Path(data))
+    config = builtin_config(seq, frames=frames)
+    write_simtown(config, root, force, progress)
+    return KittiSequence(root, config.seq)
+
+
+def run(
+    config: RunConfig | str | Path | None = None, progress: Progress | None = None, **fields: Any
+) -> RunOutcome:
+    """One sequence through one preprocessor and SLAM, scored (as `slameval run`): the run's folder, its
+    metrics (RunMetrics: `outcome.metrics.slam.ate_m` in m) and whether a finished run was reused."""
+    return evaluate(config_tree(RunConfig, config, **fields), progress)
+
+
+def compare(
+    config: CompareConfig | str | Path | None = None, progress: Progress | None = None, **fields: Any
+) -> Comparison:
+    """Every sequence (x traffic seed) through every preprocessor (as `slameval compare`): the table's cells
+    (mean, sd, paired verdicts), every trial, and the Markdown / CSV files and figures written."""
+    tree = config_tree(CompareConfig, config, **fields)
+    seeds = list(dict.fromkeys(tree.traffic_seeds)) if tree.traffic_seeds else None
+    return compare_runs(
+        list(dict.fromkeys(tree.seqs)),
+        tree.variants(),
+        tree.run,
+        progress=progress,
+        skip_unlabelled=ALL in tree.preprocessors,
+        seeds=seeds,
+    )
+
+
+def run_figure(run: RunOutcome | str | Path) -> Figure:
+    """A finished run's trajectories as its trajectory.png draws them (ground truth, odometry, SLAM, the
+    accepted loop closures), as a matplotlib Figure; `run` is a RunOutcome or a run folder."""
+    path = Path(run.path if isinstance(run, RunOutcome) else run)
+    metrics = rundir.read_json(path / rundir.METRICS_FILE)
+    poses = {name: path / rundir.trajectory_files(name)[1] for name in ("poses", "odometry", "gt")}
+    slam, odometry = (read_tum_trajectory(poses[name])[0] for name in ("poses", "odometry"))
+    gt = read_tum_trajectory(poses["gt"])[0] if poses["gt"].is_file() else None
+    with open(path / rundir.CLOSURES_FILE, newline="") as file:
+        records = [
+            ClosureRecord.model_validate({k: v or None for k, v in row.items()})
+            for row in csv.DictReader(file)
+        ]
+    closures = [(c.query_frame, c.target_frame, bool(c.wrong)) for c in records if c.accepted]
+    title = f"sequence {metrics['sequence']}, {metrics['run']}"
+    return trajectory_figure(title, slam, odometry, gt, closures)

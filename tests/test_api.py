@@ -1,0 +1,133 @@
+"""The Python API: the README's example as it stands, config trees from keywords, a user's own preprocessor
+from a module path and from an installed package's entry point."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import slameval
+from configtree import ConfigError
+from scanio.scan import Scan
+from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_label, preprocessor_names
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+PLUGIN = '''
+import numpy as np
+import slameval
+
+class FarCut(slameval.Preprocessor):
+    """Drop every point farther than 10 m from the sensor."""
+    name = "far-cut"
+
+    def __call__(self, scan):
+        return scan.select(np.linalg.norm(scan.points, axis=1) < 10.0)
+
+class NotOne:
+    name = "not-one"
+'''
+
+
+def readme_example() -> str:
+    """The first Python block of the README's "Python API" section."""
+    section = README.read_text().split("## Python API", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(readme_example(), "README.md", "exec"), namespace)
+    outcome, table = namespace["outcome"], namespace["table"]
+    assert re.fullmatch(r"ATE \d+\.\d{3} m, run folder \S+\n", capsys.readouterr().out)
+    assert 0.0 < outcome.metrics.slam.ate_m < 1.0 and outcome.metrics.frames == 40
+    assert (tmp_path / "runs/05/detect-delete-gt-movable/metrics.json").is_file()
+    assert [c.label for c in table.cells] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
+    assert table.markdown.read_text().count("\n") >= 3
+    assert (tmp_path / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_keywords_nest_like_the_yaml_and_files_load(tmp_path: Path) -> None:
+    tree = slameval.config_tree(
+        slameval.RunConfig,
+        seq="07",
+        preprocess={"name": "dslr-seg", "seg": "model"},
+        **{"slam.loops.enabled": False},
+    )
+    assert (tree.seq, tree.preprocess.name, tree.preprocess.seg, tree.slam.loops.enabled) == (
+        "07",
+        "dslr-seg",
+        "model",
+        False,
+    )
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps({"config": tree.model_dump(mode="json")}))  # as a run's config.json holds it
+    again = slameval.config_tree(slameval.RunConfig, path, frames=12)
+    assert again.model_copy(update={"frames": None}) == tree and again.frames == 12
+    assert slameval.config_tree(slameval.RunConfig, tree) == tree
+    with pytest.raises(ConfigError, match="frames=: frames: Input should be greater than or equal to 2"):
+        slameval.config_tree(slameval.RunConfig, frames=1)
+
+
+def scan(n: int = 200) -> Scan:
+    rng = np.random.default_rng(0)
+    points = rng.uniform(-20, 20, (n, 3)).astype(np.float32)
+    return Scan(points, np.zeros(n, np.float32))
+
+
+def test_preprocessor_from_a_module_path(kitti_head: Path, tmp_path: Path, monkeypatch, cli) -> None:
+    (tmp_path / "plugin_mod.py").write_text(PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    config = PreprocessConfig(name="plugin_mod:FarCut")
+    s = scan()
+    kept = make_preprocessor(config)(s)
+    assert 0 < len(kept) < len(s) and np.linalg.norm(kept.points, axis=1).max() < 10.0
+    assert preprocessor_label(config) == "far-cut"
+    out = tmp_path / "runs"
+    code, stdout, _ = cli(
+        "run", "--preproc", "plugin_mod:FarCut", "--data", str(kitti_head), "--seq", "00", "--out", str(out)
+    )
+    assert code == 0 and "ATE" in stdout
+    metrics = json.loads((out / "00/far-cut/metrics.json").read_text())
+    assert metrics["run"] == "far-cut" and metrics["slam"]["ate_m"] > 0
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        (
+            "no_such_module:FarCut",
+            "preprocessor 'no_such_module:FarCut': cannot load it (ModuleNotFoundError",
+        ),
+        ("plugin_mod:Missing", "preprocessor 'plugin_mod:Missing': cannot load it (AttributeError"),
+        ("plugin_mod:NotOne", "is not a slameval.preprocess.Preprocessor subclass with a name"),
+    ],
+)
+def test_bad_module_paths_exit_2_with_one_line(
+    kitti_head: Path, tmp_path: Path, monkeypatch, cli, name: str, message: str
+) -> None:
+    (tmp_path / "plugin_mod.py").write_text(PLUGIN)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    code, _, err = cli(
+        "run", "--preproc", name, "--data", str(kitti_head), "--seq", "00", "--out", str(tmp_path)
+    )
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_preprocessor_from_an_installed_entry_point(tmp_path: Path, monkeypatch) -> None:
+    """An installed distribution declaring `slameval.preprocessors` entry points (a dist-info on the path)."""
+    (tmp_path / "plugin_ep.py").write_text(PLUGIN)
+    info = tmp_path / "plugin_ep-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: plugin-ep\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[slameval.preprocessors]\nfar-cut-ep = plugin_ep:FarCut\n")
+    assert "far-cut-ep" not in preprocessor_names()
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert preprocessor_names()[-1] == "far-cut-ep"
+    s = scan()
+    assert len(make_preprocessor(PreprocessConfig(name="far-cut-ep"))(s)) < len(s)
