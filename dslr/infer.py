@@ -16,9 +16,8 @@ float32 metres in the sensor frame; outputs too.
 
 `on_rays` (default True): a reconstructed cell's point is put on the mean ray of the input points in that cell
 (the cell's centre ray where it has none) at the range the network gives, instead of the decoder's own
-x, y, z, which blurs directions between neighbouring cells. Measured on SimTown 05 (first 40 frames, GT-Seg,
-full resolution): median distance of the added points to the static ground truth 0.81 m -> 0.24 m, and
-KISS-ICP's final error 4.5 m -> 0.3 m. `on_rays=False` gives the paper's network output.
+x, y, z, which blurs directions between neighbouring cells (docs/results/why-the-defaults.md).
+`on_rays=False` gives the paper's network output.
 """
 
 from __future__ import annotations

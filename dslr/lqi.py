@@ -5,13 +5,8 @@ columns, stride 1, no padding) on a normalised range image (3, H, W), a global m
 pool of each feature map (100 values), two fully connected layers of 800 units (ReLU) and one linear output.
 As in CNN-IQA, which the paper adapts, the network scores patches and an image's score is the mean over its
 non-overlapping full-height patches of `patch_cols` columns (32: 16 patches of a 40 x 512 window; trailing
-columns that do not fill a patch are ignored). Measured on KITTI 00 (4 frames to train, 2 held out, 300
-steps): global pooling over the whole 40 x 512 image let depth edges swamp the noise, and the net collapsed
-to predicting about the median variance at every level (0.20-0.21 m^2 for sigma 0-1 m), while 32-column
-patches tracked it (0.01, 0.05, 0.17, 0.64, 0.86 m^2 predicted for 0, 0.04, 0.20, 0.64, 1.0 m^2 true;
-Spearman 0.95 per patch). The default network, 600 steps on those 4 frames (23 s, one thread): on the 2
-held-out frames it predicts 0.006, 0.019, 0.088, 0.33, 0.90 m^2 for true 0, 0.01, 0.09, 0.36, 1.0 m^2;
-Spearman 0.975 with sigma and 0.971 with the Chamfer distance to the clean scan.
+columns that do not fill a patch are ignored): global pooling over the whole image lets depth edges swamp
+the noise (docs/results/why-the-defaults.md).
 
 Training (`train_lqi`): clean normalised range images (network units = metres / max_range, e.g. the
 `range_image.normalise`d 40 x 512 window with holes filled); each step draws a noise level

@@ -65,9 +65,8 @@ STAGE_ROLES: dict[str, tuple[str, ...]] = {
 class OptimizerConfig(BaseModel):
     """Adam. The paper's appendix: lr 6e-4, beta1 0.1, weight decay 1e-5, kept for the stages that fine-tune a
     trained network (disc, adv, dslr++, uda). Networks trained from scratch (ae, chcp-ae, seg) use lr 2e-3 and
-    beta1 0.5: measured on SimTown (train00-01, 200 ae steps of 16 images, held-out train02), the held-out
-    reconstruction MSE per cell was 6.5e-4 against 1.6e-3 with the paper's settings; our step budget is about
-    600 times smaller than the paper's 600 epochs."""
+    beta1 0.5, which learn faster in our step budget, about 600 times smaller than the paper's 600 epochs
+    (docs/results/why-the-defaults.md)."""
 
     lr: float = Field(
         2e-3, gt=0, description="Adam learning rate of the stages trained from scratch (ae, chcp-ae, seg)."
@@ -119,7 +118,7 @@ class TrainConfig(BaseModel):
         description="Gaussian kernel widths, multiples of the median squared latent distance",
     )
     seed: int = Field(0, description="Seeds initialisation and batch sampling.")
-    # measured on the shared 2-core machine under load: 1 thread 0.4 s per ae step, 2 threads 2.3 s
+    # one thread: more contend for a small machine's cores (docs/results/why-the-defaults.md)
     threads: int = Field(1, ge=1, description="torch CPU threads.")
     checkpoint_every: int = Field(100, ge=1, description="Steps between checkpoints (resume points).")
     log_every: int = Field(10, ge=1, description="steps between log.csv rows")

@@ -58,7 +58,7 @@ def main() -> None:
         if gt is not None:
             wrong = sum(
                 closure_is_wrong(
-                    *relative_pose_error(gt, c.query_frame, c.target_frame, c.relative_pose), tolerances
+                    *relative_pose_error(gt, c.query_frame, c.reference_frame, c.relative_pose), tolerances
                 )
                 for c in accepted
             )
@@ -69,9 +69,9 @@ def main() -> None:
         )
         if name == "slam" and gt is not None:
             for c in result.closures:
-                t_err, r_err = relative_pose_error(gt, c.query_frame, c.target_frame, c.relative_pose)
+                t_err, r_err = relative_pose_error(gt, c.query_frame, c.reference_frame, c.relative_pose)
                 print(
-                    f"    closure {c.target_frame:>5d} <- {c.query_frame:>5d}  {c.source:<12}  "
+                    f"    closure {c.reference_frame:>5d} <- {c.query_frame:>5d}  {c.source:<12}  "
                     f"inliers {'-' if c.inliers is None else c.inliers:>4}  "
                     f"fitness {c.fitness:.2f}  overlap {c.overlap:.2f}  scan {c.scan_fitness:.2f}  "
                     f"accepted {c.accepted!s:<5}  "

@@ -109,6 +109,6 @@ def run_figure(run: RunOutcome | str | Path) -> Figure:
             ClosureRecord.model_validate({k: v or None for k, v in row.items()})
             for row in csv.DictReader(file)
         ]
-    closures = [(c.query_frame, c.target_frame, bool(c.wrong)) for c in records if c.accepted]
+    closures = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in records if c.accepted]
     title = f"sequence {metrics['sequence']}, {metrics['run']}"
     return trajectory_figure(title, slam, odometry, gt, closures)

@@ -85,7 +85,7 @@ class CompareRow(BaseModel):
 
     sequence: str = Field(description="the trial's sequence id (a traffic variant: 05-t3)")
     traffic_seed: int | None = Field(description="the trial's traffic seed; None: compare without seeds")
-    preprocessor: str = Field(description="run name: preprocessor and options")
+    run: str = Field(description="run name: preprocessor and options")
     label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
     frames: int
     ate_m: float | None
@@ -128,7 +128,7 @@ COMPARISON_COLUMNS = (
 )
 CELL_COLUMNS = (
     "sequence",
-    "preprocessor",
+    "run",
     "label",
     "n",
     "traffic_seeds",
@@ -145,7 +145,7 @@ class CompareCell(BaseModel):
     """One cell of the table: one sequence through one preprocessor over its trials."""
 
     sequence: str = Field(description="the sequence as asked for (the traffic variants' seed-0 id)")
-    preprocessor: str = Field(description="run name: preprocessor and options")
+    run: str = Field(description="run name: preprocessor and options")
     label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
     traffic_seeds: list[int] | None = Field(description="the trials' traffic seeds; None: one run, no seeds")
     frames: int
@@ -165,7 +165,7 @@ class CompareCell(BaseModel):
         """The cell as a flat CSV row (CELL_COLUMNS)."""
         row: dict[str, Any] = {
             "sequence": self.sequence,
-            "preprocessor": self.preprocessor,
+            "run": self.run,
             "label": self.label,
             "n": self.n,
             "traffic_seeds": None if self.traffic_seeds is None else " ".join(map(str, self.traffic_seeds)),
@@ -199,7 +199,7 @@ def compare_row(
     return CompareRow(
         sequence=metrics.sequence,
         traffic_seed=traffic_seed,
-        preprocessor=metrics.run,
+        run=metrics.run,
         label=label,
         frames=metrics.frames,
         ate_m=None if slam is None else slam.ate_m,
@@ -209,7 +209,7 @@ def compare_row(
         rpe_rot_deg=None if slam is None else slam.rpe_rot_deg,
         loop_closures=metrics.closures_accepted,
         wrong_closures=metrics.closures_wrong,
-        chamfer_m2=metrics.static_chamfer_m2,
+        chamfer_m2=metrics.chamfer_m2,
         **shares,
     )
 
@@ -254,7 +254,7 @@ def summarise(
         decided = paired.verdict
     return CompareCell(
         sequence=sequence,
-        preprocessor=trials[0].preprocessor,
+        run=trials[0].run,
         label=trials[0].label,
         traffic_seeds=None if seeds is None else list(seeds),
         frames=trials[0].frames,
@@ -406,7 +406,7 @@ def sequence_cells(
             outcome = evaluate(base.model_copy(update={"seq": sid, "preprocess": preprocess}), progress)
             row = compare_row(outcome.metrics, shares, seed, preprocessor_label(preprocess))
             rows.append(row)
-            by_run.setdefault(row.preprocessor, []).append(row)
+            by_run.setdefault(row.run, []).append(row)
     reference = next(iter(by_run.values()))  # the reference runs first
     table_seq = table_sequence(seq, seeds)
     cells = [
@@ -421,9 +421,7 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
     ground truth."""
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
-        runs = {
-            row.label: rundir.run_dir_path(out, sid, row.preprocessor) for row in rows if row.sequence == sid
-        }
+        runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
         trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
         figure = rundir.run_dir_path(out, sid, "compare.png")
         gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
@@ -443,7 +441,7 @@ def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     fig = spread_figure(
         f"sequence {cells[0].sequence}: SLAM ATE per preprocessor over {n} traffic seed{'s' * (n > 1)} "
         f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
-        {c.label: [r.ate_m for r in trials.rows if r.preprocessor == c.preprocessor] for c in cells},
+        {c.label: [r.ate_m for r in trials.rows if r.run == c.run] for c in cells},
         {c.label: _spread_note(c) for c in cells},
         ylabel="ATE after SE(3) alignment (m)",
     )

@@ -115,7 +115,7 @@ class DensityLevel(BaseModel):
 class Crossing(BaseModel):
     """Where one preprocessor's mean ATE first exceeds k x its mean ATE at density 'none'."""
 
-    preprocessor: str = Field(description="run name")
+    run: str = Field(description="run name")
     label: str
     reference_ate_m: float = Field(description="mean ATE at density 'none', m")
     threshold_ate_m: float = Field(description="k x reference_ate_m")
@@ -160,7 +160,7 @@ def crossing(levels: Sequence[DensityLevel], index: int, k: float) -> Crossing:
     between = None if above is None or above == 0 else (levels[above - 1].density, levels[above].density)
     cell = levels[0].cells[index]
     return Crossing(
-        preprocessor=cell.preprocessor,
+        run=cell.run,
         label=cell.label,
         reference_ate_m=ate[0],
         threshold_ate_m=threshold,

@@ -91,7 +91,7 @@ class ClosureRecord(BaseModel):
     """One verified loop-closure candidate and its ground-truth error (a row of loop_closures.csv)."""
 
     query_frame: int
-    target_frame: int
+    reference_frame: int
     source: CandidateSource = Field(description="where the map pair's candidate came from")
     inliers: int | None = Field(description="MapClosures RANSAC inliers; None for a proximity candidate")
     fitness: float = Field(description="verification ICP fitness, [0, 1]")
@@ -141,7 +141,7 @@ class RunMetrics(BaseModel):
         "None without loop closure",
     )
     no_score_reason: str | None = None
-    static_chamfer_m2: float | None = Field(
+    chamfer_m2: float | None = Field(
         None,
         description="mean Chamfer distance (dslr.metrics, reduction 'mean', m^2) of the preprocessed scans "
         "to their static counterparts on `chamfer_frames` sampled frames; None without static counterparts",
@@ -217,13 +217,13 @@ def closure_records(result: SlamResult, gt: np.ndarray | None, config: ReturnsCo
         wrong = None
         if gt is not None:
             t_err, r_err = relative_pose_error(
-                gt, closure.query_frame, closure.target_frame, closure.relative_pose
+                gt, closure.query_frame, closure.reference_frame, closure.relative_pose
             )
             wrong = closure_is_wrong(t_err, r_err, config)
         records.append(
             ClosureRecord(
                 query_frame=closure.query_frame,
-                target_frame=closure.target_frame,
+                reference_frame=closure.reference_frame,
                 source=closure.source,
                 inliers=closure.inliers,
                 fitness=closure.fitness,
@@ -266,7 +266,7 @@ def _write_run(
         write_kitti_trajectory(path / kitti_file, poses, sequence.Tr)
         write_tum_trajectory(path / tum_file, poses, stamps)
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
-    accepted = [(c.query_frame, c.target_frame, bool(c.wrong)) for c in closures if c.accepted]
+    accepted = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in closures if c.accepted]
     title = f"sequence {metrics.sequence}, {metrics.run}"
     figure = trajectory_figure(title, result.poses, result.odometry_poses, gt, accepted)
     save_figure(figure, path / rundir.PLOT_FILE)
@@ -370,7 +370,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
                 no_score_reason=None
                 if gt is not None
                 else f"no ground-truth poses for sequence {sequence.seq}",
-                static_chamfer_m2=static_chamfer(
+                chamfer_m2=static_chamfer(
                     sequence, preprocessor, sample_frames(n, config.chamfer_frames, seed=0)
                 ),
             )

@@ -124,7 +124,7 @@ def kitti_segment_errors(gt: np.ndarray, est: np.ndarray) -> tuple[float | None,
 def relative_pose_error(
     gt: np.ndarray, query: int, target: int, relative_pose: np.ndarray
 ) -> tuple[float, float]:
-    """How far a measured relative pose (4,4) = pose_target^-1 @ pose_query is from the ground truth `gt`.
+    """How far a measured relative pose (4,4) = pose_reference^-1 @ pose_query is from the ground truth `gt`.
 
     Returns (translation error in metres, rotation error in degrees) of gt_relative^-1 @ relative_pose.
     """

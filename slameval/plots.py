@@ -61,7 +61,7 @@ def trajectory_figure(
 ) -> Figure:
     """trajectory.png: ground truth, odometry, SLAM, and the accepted loop closures as edges on SLAM.
 
-    slam, odometry, gt: (n,4,4) poses. closures: (query_frame, target_frame, wrong) of accepted closures;
+    slam, odometry, gt: (n,4,4) poses. closures: (query_frame, reference_frame, wrong) of accepted closures;
     wrong ones (ground-truth error above the threshold) are drawn red, the others green.
     """
     fig = Figure(figsize=(7, 7))

@@ -73,9 +73,8 @@ class PreprocessConfig(BaseModel):
         "range-image",
         description="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input "
         "on the network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their "
-        "points), the lower ATE on SimTown 00-10; full-resolution = every static input point kept, "
-        "reconstructed points added only in the dynamic cells, the lower Chamfer distance to the static "
-        "scene.",
+        "points); full-resolution = every static input point kept, reconstructed points added only in the "
+        "dynamic cells (docs/results/why-the-defaults.md).",
     )
     on_rays: bool = Field(
         True,
@@ -352,17 +351,17 @@ class DslrSeg(Segmenting):
         from dslr.infer import inpaint_dynamic, reconstruct_seg
 
         given = self.gt_dynamic(scan) if self.config.seg == "gt" else None
-        weights = {
+        network = {
             "weights": self.config.weights,
             "seg_weights": self.config.seg_weights,
             "on_rays": self.config.on_rays,
         }
         if self.config.composition == "range-image":
             points = _dslr_call(
-                reconstruct_seg, scan.points, scan.rings, self.sensor, given, outer_rows=True, **weights
+                reconstruct_seg, scan.points, scan.rings, self.sensor, given, outer_rows=True, **network
             )
             return _reconstructed_scan(points)
-        dynamic, added = _dslr_call(inpaint_dynamic, scan.points, scan.rings, self.sensor, given, **weights)
+        dynamic, added = _dslr_call(inpaint_dynamic, scan.points, scan.rings, self.sensor, given, **network)
         return _reconstructed_scan(added, kept=scan.select(~dynamic))
 
 

@@ -24,7 +24,7 @@ from slameval.rundir import METRICS_FILE
 def trial(seed: int, ate: float, name: str = "dslr-seg-gt") -> CompareRow:
     label = "Pure-Dynamic" if name == "pure-dynamic" else "DSLR-Seg (GT-Seg)"
     return CompareRow(
-        sequence="05" if seed == 0 else f"05-t{seed}", traffic_seed=seed, preprocessor=name, label=label,
+        sequence="05" if seed == 0 else f"05-t{seed}", traffic_seed=seed, run=name, label=label,
         frames=30,
         ate_m=ate, odometry_ate_m=ate, drift_m=2 * ate, rpe_trans_m=0.01, rpe_rot_deg=0.05,
         loop_closures=seed % 2, wrong_closures=0, chamfer_m2=0.5, static_pct=90.0, stationary_dynamic_pct=7.0,
@@ -103,7 +103,7 @@ def test_compare_over_two_traffic_seeds_end_to_end(simtown_root, tmp_path, cli) 
         sorted((r["sequence"], r["traffic_seed"]) for r in runs) == [("05", "0")] * 2 + [("05-t1", "1")] * 2
     )
     # the cell is the mean and the ratio the geometric mean of the trials
-    ate = {(r["sequence"], r["preprocessor"].split("-")[0]): float(r["ate_m"]) for r in runs}
+    ate = {(r["sequence"], r["run"].split("-")[0]): float(r["ate_m"]) for r in runs}
     assert float(cells[1]["ate_m"]) == pytest.approx((ate["05", "detect"] + ate["05-t1", "detect"]) / 2)
     ratio = (ate["05", "detect"] / ate["05", "pure"] * ate["05-t1", "detect"] / ate["05-t1", "pure"]) ** 0.5
     assert float(cells[1]["ate_ratio"]) == pytest.approx(ratio)

@@ -103,7 +103,7 @@ def test_compare_reports_the_chamfer_distance_to_the_static_ground_truth(
     )
     variants = preprocess_variants(["pure-dynamic", "detect-delete"], ["gt"], base.preprocess)
     rows = compare_runs(["00"], variants, base).rows
-    cd = {row.preprocessor.split("-")[0]: row.chamfer_m2 for row in rows}
+    cd = {row.run.split("-")[0]: row.chamfer_m2 for row in rows}
     # deleting the (labelled) car leaves exactly the static counterpart: CD 0; the raw scan is farther
     assert cd["detect"] == pytest.approx(0.0, abs=1e-9)
     assert cd["pure"] > 0.01

@@ -37,7 +37,7 @@ def _level(density: str, md: float, ates: dict[str, float]) -> DensityLevel:
         name: CompareRow(
             sequence=f"05-{density}",
             traffic_seed=0,
-            preprocessor=name,
+            run=name,
             label=name.upper(),
             frames=10,
             ate_m=ate,

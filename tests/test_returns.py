@@ -98,7 +98,7 @@ def test_only_a_correct_accepted_closure_closes_a_return() -> None:
     def record(query: int, accepted: bool, wrong: bool) -> ClosureRecord:
         return ClosureRecord(
             query_frame=query,
-            target_frame=5,
+            reference_frame=5,
             source="proximity",
             inliers=None,
             fitness=0.8,

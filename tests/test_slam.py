@@ -71,10 +71,10 @@ def test_loop_detector_finds_and_verifies_revisit(kitti_scans):
     accepted = [c for c in closures if c.accepted]
     assert len(accepted) >= 1
     best = max(accepted, key=lambda c: c.fitness)
-    assert (best.target_frame, best.query_frame, best.target_map, best.query_map) == (0, 5, 0, 4)
+    assert (best.reference_frame, best.query_frame, best.reference_map, best.query_map) == (0, 5, 0, 4)
     assert best.inliers >= config.map_closures.inliers_threshold
     assert best.fitness >= config.min_fitness and best.overlap >= config.min_overlap
-    # T_target<-query: scan 5 seen from scan 0 lies ahead (+x) by the registered 0.81 x GT distance.
+    # T_reference<-query: scan 5 seen from scan 0 lies ahead (+x) by the registered 0.81 x GT distance.
     translation = best.relative_pose[:3, 3]
     gt_translation = (np.linalg.inv(gt[0]) @ gt[5])[:3, 3]
     assert translation[0] > 0
@@ -175,7 +175,8 @@ def test_loop_detector_verifies_proximity_candidates(kitti_scans):
     closures += detector.finish()
     assert closures and all(c.source == "proximity" and c.inliers is None for c in closures)
     accepted = [c for c in closures if c.accepted]
-    assert [(c.target_map, c.query_map, c.target_frame, c.query_frame) for c in accepted] == [(0, 4, 0, 5)]
+    pairs = [(c.reference_map, c.query_map, c.reference_frame, c.query_frame) for c in accepted]
+    assert pairs == [(0, 4, 0, 5)]
     assert accepted[0].fitness >= config.min_fitness and accepted[0].overlap >= config.min_overlap
     # The odometry (here the ground truth) was the initial guess; ICP moves it by the scans' 0.81 x GT scale.
     translation = accepted[0].relative_pose[:3, 3]
@@ -193,7 +194,7 @@ def test_a_scan_is_constrained_once_when_several_map_pairs_agree(kitti_scans):
         closures += detector.add_frame(frame, gt[frame], scan.points.astype(np.float64))
     closures += detector.finish()
     assert [c.reference_id for c in proximity_candidates(detector.maps, config)] == [0, 1, 2]
-    assert [(c.target_map, c.query_map) for c in closures if c.query_frame == 5] == [(0, 4)]
+    assert [(c.reference_map, c.query_map) for c in closures if c.query_frame == 5] == [(0, 4)]
     assert all(c.accepted for c in closures) and len({c.query_frame for c in closures}) == len(closures)
 
 
@@ -204,7 +205,7 @@ def test_run_slam_with_loop_closure_on_real_scans(kitti_scans):
     result = run_slam(iter(scans), config)
     assert result.accepted_closures, "expected a verified closure between the first and the last scans"
     for closure in result.accepted_closures:
-        estimated = np.linalg.inv(result.poses[closure.target_frame]) @ result.poses[closure.query_frame]
+        estimated = np.linalg.inv(result.poses[closure.reference_frame]) @ result.poses[closure.query_frame]
         np.testing.assert_allclose(estimated[:3, 3], closure.relative_pose[:3, 3], atol=0.1)
     assert np.abs(result.poses - result.odometry_poses).max() < 0.2
 

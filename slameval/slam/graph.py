@@ -23,9 +23,8 @@ class PoseGraphConfig(BaseModel):
         15,
         ge=0,
         description="The first this many odometry edges get startup_sigma_scale times the sigmas: KISS-ICP's "
-        "first registrations, against a map of one or a few scans, are unreliable (measured: SimTown 05 "
-        "steps off by up to 0.3 m in the first 15 frames, about 0.02 m later; the 6 real KITTI scans "
-        "register 19% short), so loop closures may correct them.",
+        "first registrations, against a map of one or a few scans, are unreliable, and loop closures may "
+        "correct them (docs/results/why-the-defaults.md).",
     )
     startup_sigma_scale: float = Field(100.0, ge=1, description="Sigma factor of the startup odometry edges.")
     loop_sigma_translation: float = Field(
@@ -78,9 +77,9 @@ def optimize_pose_graph(
     """Poses after optimising the pose graph.
 
     odometry_poses: (n, 4, 4) sensor -> world poses from odometry (world = frame 0); they give the odometry
-    edges (pose_i^-1 @ pose_{i+1}) and the initial estimate. loop_edges: (target, query, T_target<-query),
-    T a 4x4 relative pose in the LiDAR frame (pose_target^-1 @ pose_query). Frame 0 is held fixed.
-    Returns (n, 4, 4) float64; the odometry poses themselves when there are no loop edges.
+    edges (pose_i^-1 @ pose_{i+1}) and the initial estimate. loop_edges: (reference, query,
+    T_reference<-query), T a 4x4 relative pose in the LiDAR frame (pose_reference^-1 @ pose_query). Frame 0
+    is held fixed. Returns (n, 4, 4) float64; the odometry poses themselves when there are no loop edges.
     """
     poses = np.asarray(odometry_poses, dtype=np.float64)
     if len(loop_edges) == 0 or len(poses) < 2:
@@ -99,8 +98,8 @@ def optimize_pose_graph(
             graph.add(gtsam.BetweenFactorPose3(i - 1, i, _pose3(relative), noise))
     known_inliers = list(range(graph.size()))
     loop_noise = _loop_noise(config)
-    for target, query, relative in loop_edges:
-        graph.add(gtsam.BetweenFactorPose3(int(target), int(query), _pose3(relative), loop_noise))
+    for reference, query, relative in loop_edges:
+        graph.add(gtsam.BetweenFactorPose3(int(reference), int(query), _pose3(relative), loop_noise))
 
     lm_params = gtsam.LevenbergMarquardtParams()
     lm_params.setMaxIterations(config.max_iterations)

@@ -15,13 +15,10 @@ Each map pair is verified until one of its candidates is accepted: registered wh
 after alignment are high enough. The structure overlap is the voxel overlap of the maps' structure alone
 (walls, poles, trunks, vehicles: voxels whose normal is far from vertical). A map pair aligned 5-20 m
 along the street or turned 180 degrees still shares most of its road surface, so its ICP fitness and voxel
-overlap can stay as high as a correct alignment's; its structure overlap cannot (measured on SimTown v6
-00/05/07, ICP started from deliberately wrong guesses: 48 wrong alignments passed fitness and overlap, with
-structure overlaps 0.03-0.12; the correct alignments of the same map pairs 0.40-0.72). It is no proof:
-where buildings stand in one plane along the street, walls shifted along it still meet walls (a constructed
-street with coplanar fronts: 0.1-0.5 for alignments 10-20 m off). The ICP's RMSE is recorded, not tested
-(wrong 0.82-1.07 m, correct 0.51-1.04 m). The constraints themselves are then measured
-scan to scan: each map keeps a voxelised
+overlap can stay as high as a correct alignment's; its structure overlap cannot. It is no proof: where
+buildings stand in one plane along the street, walls shifted along it still meet walls. The ICP's RMSE
+separates nothing and is recorded, not tested (the numbers: docs/results/why-the-defaults.md). The
+constraints themselves are then measured scan to scan: each map keeps a voxelised
 copy of one scan every keyscan_distance metres, and where the two drives meet, one pair of those scans every
 closure_spacing metres is registered directly. The odometry's error inside a map (e.g. KISS-ICP's slow
 start) so never enters a constraint. A scan of the new map is constrained once: where two of its accepted
@@ -76,9 +73,7 @@ class LoopClosureConfig(BaseModel):
         50.0,
         gt=0,
         description="A local map is completed every this many metres of travel (m). kiss-slam uses 100 m "
-        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (Pure-Dynamic closures on SimTown "
-        "v6 00/05/07 with both candidate sources: 6/3/5 at 50 m, 5/1/3 at 100 m, none wrong; MapClosures "
-        "alone, earlier: 3/4/3 and 1/8/0).",
+        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (docs/results/why-the-defaults.md).",
     )
     map_max_range: float = Field(
         100.0, gt=0, description="Points farther than this from the map's anchor are dropped (m)."
@@ -155,10 +150,10 @@ class LoopClosureConfig(BaseModel):
 @dataclass
 class LoopClosure:
     """One loop closure between two scans: query_frame (in the newer local map, id query_map) and
-    target_frame (in the older one, target_map).
+    reference_frame (in the older one, reference_map).
 
-    relative_pose: (4, 4) float64 T_target<-query in the LiDAR frame, i.e. pose_target^-1 @ pose_query as
-    measured by scan-to-scan ICP. source: where the map pair's candidate came from; inliers: MapClosures
+    relative_pose: (4, 4) float64 T_reference<-query in the LiDAR frame, i.e. pose_reference^-1 @ pose_query
+    as measured by scan-to-scan ICP. source: where the map pair's candidate came from; inliers: MapClosures
     RANSAC inliers of the map pair (None for a proximity candidate). fitness, overlap, structure_overlap:
     scores in [0, 1] of the two maps registered whole, rmse (m) the RMSE of their ICP correspondences;
     scan_fitness: of the two scans. A map pair that agrees gives one closure every closure_spacing metres
@@ -166,7 +161,7 @@ class LoopClosure:
     """
 
     query_frame: int
-    target_frame: int
+    reference_frame: int
     relative_pose: np.ndarray
     source: CandidateSource
     inliers: int | None
@@ -176,7 +171,7 @@ class LoopClosure:
     rmse: float
     accepted: bool
     query_map: int
-    target_map: int
+    reference_map: int
     scan_fitness: float
 
 
@@ -492,6 +487,7 @@ class LoopDetector:
         self._frames, self._poses, self._travelled, self._keyscans, self._scans = [], [], [], [], []
         self._last_keyframe = self._last_keyscan = None
         self._map_start = self._distance
+        # MapClosures names the earlier map of a pair its source and the new one its target.
         descriptor = [
             Candidate(
                 int(c.source_id),
@@ -529,13 +525,13 @@ class LoopDetector:
         )
         closures = []
         for pair in meeting_pairs(reference, query, maps.transform, self.config):
-            target_frame, query_frame, scans = scan_constraint(
+            reference_frame, query_frame, scans = scan_constraint(
                 reference, query, maps.transform, pair, self.config
             )
             closures.append(
                 LoopClosure(
                     query_frame=query_frame,
-                    target_frame=target_frame,
+                    reference_frame=reference_frame,
                     relative_pose=scans.transform,
                     source=candidate.source,
                     inliers=candidate.inliers,
@@ -545,7 +541,7 @@ class LoopDetector:
                     rmse=maps.rmse,
                     accepted=maps_agree and scans.fitness >= self.config.min_fitness,
                     query_map=candidate.query_id,
-                    target_map=candidate.reference_id,
+                    reference_map=candidate.reference_id,
                     scan_fitness=scans.fitness,
                 )
             )

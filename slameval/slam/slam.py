@@ -84,7 +84,7 @@ def run_slam(
         timings["loops"] += time.perf_counter() - tick
     odometry_poses = np.stack(poses) if poses else np.empty((0, 4, 4))
     tick = time.perf_counter()
-    edges = [(c.target_frame, c.query_frame, c.relative_pose) for c in closures if c.accepted]
+    edges = [(c.reference_frame, c.query_frame, c.relative_pose) for c in closures if c.accepted]
     optimised = optimize_pose_graph(odometry_poses, edges, config.graph)
     timings["graph"] = time.perf_counter() - tick
     timings["total"] = time.perf_counter() - start
