@@ -5,18 +5,20 @@ Used by both `slameval` and `dslr` (it imports neither): each model field declar
 once, and the command line, the YAML file and `config dump` all derive from it.
 """
 
-from configtree.flags import FieldFlag, prefixed, tree_command
+from configtree.flags import FieldFlag, MultiValueCommand, prefixed, spread_multi_values, tree_command
 from configtree.tree import ConfigError, TreeSources, build_tree, field_at, read_document
 from configtree.yaml_dump import dump_yaml
 
 __all__ = [
     "ConfigError",
     "FieldFlag",
+    "MultiValueCommand",
     "TreeSources",
     "build_tree",
     "dump_yaml",
     "field_at",
     "prefixed",
+    "spread_multi_values",
     "read_document",
     "tree_command",
 ]

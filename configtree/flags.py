@@ -10,9 +10,11 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Annotated, Any, get_args, get_origin, get_type_hints
 
+import click
 import typer
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
+from typer.core import TyperCommand
 
 from configtree.tree import ConfigError, TreeSources, build_tree, field_at, union_members
 from configtree.yaml_dump import flow_scalar
@@ -177,3 +179,35 @@ def tree_command(
         return command
 
     return decorate
+
+
+def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
+    """Rewrite `--opt a b c` as `--opt a --opt b --opt c` for the option names in `names`.
+
+    Values after such an option belong to it until the next token that starts with '-'.
+    """
+    spread: list[str] = []
+    current: str | None = None
+    expect_value = False
+    for token in args:
+        if token.startswith("-"):
+            name = token.split("=", 1)[0]
+            current = name if name in names else None
+            expect_value = current is not None and "=" not in token
+            spread.append(token)
+        elif current is not None and not expect_value:
+            spread.extend([current, token])
+        else:
+            expect_value = False
+            spread.append(token)
+    return spread
+
+
+class MultiValueCommand(TyperCommand):
+    """A typer command whose options named in `multi_value_options` (a subclass sets them; here --set) take
+    several space-separated values: `--seq 00 05` as `--seq 00 --seq 05`."""
+
+    multi_value_options: tuple[str, ...] = ("--set",)
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))

@@ -17,7 +17,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from configtree import ConfigError, FieldFlag, tree_command
+from configtree import ConfigError, FieldFlag, MultiValueCommand, tree_command
 from dslr.data import (
     DataConfig,
     SequenceImages,
@@ -51,7 +51,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-TRAIN_IDS = ",".join(f"train{k:02d}" for k in range(6))
+TRAIN_IDS = [f"train{k:02d}" for k in range(6)]
 # --STAGE-steps flag name -> StageSteps field.
 STEP_FLAG_STAGES = {
     "ae": "ae",
@@ -103,8 +103,10 @@ def _data_root(data: Path | None) -> Path:
     return Path(env) if env else Path(platformdirs.user_cache_dir("slameval")) / "simtown"
 
 
-def _ids(text: str) -> list[str]:
-    return [s.strip() for s in text.split(",") if s.strip()]
+class DslrCommand(MultiValueCommand):
+    """A command whose --seq, --uda-seq and --set take several space-separated values (as slameval's)."""
+
+    multi_value_options = ("--seq", "--uda-seq", "--set")
 
 
 def _check_output_file(path: Path, option: str) -> None:
@@ -161,7 +163,7 @@ TRAIN_FLAGS = (
 )
 
 
-@app.command()
+@app.command(cls=DslrCommand)
 @tree_command(TrainConfig, TRAIN_FLAGS)
 def train(
     config: TrainConfig,
@@ -170,14 +172,15 @@ def train(
     ],
     data: DataDir = None,
     seq: Annotated[
-        str, typer.Option("--seq", help="Comma-separated training sequences (paired dynamic/static scans).")
+        list[str],
+        typer.Option("--seq", help="Training sequences, space-separated (paired dynamic/static scans)."),
     ] = TRAIN_IDS,
     uda_seq: Annotated[
-        str,
+        list[str],
         typer.Option(
-            "--uda-seq", help="Comma-separated target-domain sequences for the uda stage (unpaired)."
+            "--uda-seq", help="Target-domain sequences for the uda stage, space-separated (unpaired)."
         ),
-    ] = "uda00,uda01",
+    ] = ["uda00", "uda01"],  # noqa: B006 (typer needs a list default; it is not mutated)
     run_dir: Annotated[
         Path, typer.Option("--run-dir", help="Folder for checkpoints, logs and each stage's <stage>.pt.")
     ] = Path("runs/dslr"),
@@ -198,8 +201,10 @@ def train(
     root = _data_root(data)
     cache = _cache_dir(cache)
     data_config = DataConfig(stride=stride, max_frames=frames)
-    train_images = _load(root, _ids(seq), data_config, cache)
-    target = _load(root, _ids(uda_seq), data_config, cache) if stage in ("uda", "all") else None
+    train_images = _load(root, list(dict.fromkeys(seq)), data_config, cache)
+    target = (
+        _load(root, list(dict.fromkeys(uda_seq)), data_config, cache) if stage in ("uda", "all") else None
+    )
     rows, cols = train_images[0].dynamic.shape[2:4]
     config = config.model_copy(
         update={"autoencoder": config.autoencoder.model_copy(update={"rows": rows, "cols": cols})}
@@ -268,17 +273,19 @@ def _print_report(report: dict, console: Console) -> None:
         )
 
 
-@app.command(name="eval")
+@app.command(name="eval", cls=DslrCommand)
 def eval_command(
     data: DataDir = None,
     seq: Annotated[
-        str,
-        typer.Option("--seq", help="Comma-separated held-out evaluation sequences (with velodyne_static)."),
-    ] = "05,00",
+        list[str],
+        typer.Option("--seq", help="Held-out evaluation sequences, space-separated (with velodyne_static)."),
+    ] = ["05", "00"],  # noqa: B006 (typer needs a list default; it is not mutated)
     uda_seq: Annotated[
-        str,
-        typer.Option("--uda-seq", help="Comma-separated held-out target-domain sequences for the LQI rows."),
-    ] = "uda02",
+        list[str],
+        typer.Option(
+            "--uda-seq", help="Held-out target-domain sequences for the LQI rows, space-separated ('': none)."
+        ),
+    ] = ["uda02"],  # noqa: B006 (typer needs a list default; it is not mutated)
     weights_dir: Annotated[
         Path | None,
         typer.Option(
@@ -307,12 +314,13 @@ def eval_command(
     root = _data_root(data)
     cache = _cache_dir(cache)
     data_config = DataConfig(stride=stride, max_frames=frames)
-    images = concat_sequences(_load(root, _ids(seq), data_config, cache))
-    target = concat_sequences(_load(root, _ids(uda_seq), data_config, cache)) if _ids(uda_seq) else None
+    seq, uda_seq = list(dict.fromkeys(seq)), [s for s in dict.fromkeys(uda_seq) if s]
+    images = concat_sequences(_load(root, seq, data_config, cache))
+    target = concat_sequences(_load(root, uda_seq, data_config, cache)) if uda_seq else None
     models = _models(weights_dir, images.sensor)
     config = EvalConfig(emd_points=emd_points)
     report = evaluate(images, target, models, RangeImageConfig.for_sensor(images.sensor), config)  # type: ignore[arg-type]
-    report["sequences"] = {"eval": _ids(seq), "target": _ids(uda_seq), "frames": frames, "stride": stride}
+    report["sequences"] = {"eval": seq, "target": uda_seq, "frames": frames, "stride": stride}
     _print_report(report, Console())
     if json_out is not None:
         _write_text(json_out, json.dumps(report, indent=2) + "\n")

@@ -17,10 +17,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
-TRAIN=train00,train01,train02,train03,train04,train05
-TARGET=uda00,uda01
+TRAIN=(train00 train01 train02 train03 train04 train05)
+TARGET=(uda00 uda01)
 HELD_OUT_TARGET=uda02
-EVAL=${DSLR_EVAL_SEQ:-05,00}
+read -r -a EVAL <<< "${DSLR_EVAL_SEQ:-05 00}"
 SENSOR=${DSLR_SENSOR:-hdl64}
 DATA=$(.venv/bin/python -c "from slameval.data.location import data_root; print(data_root())")
 RUN=runs/dslr-weights
@@ -31,12 +31,12 @@ if [ "$SENSOR" != hdl64 ]; then
     OUT=$OUT/$SENSOR
 fi
 SIM=(--sensor "$SENSOR" --data "$DATA")
-COMMON=(--data "$DATA" --seq "$TRAIN" --uda-seq "$TARGET" --stride 2 --run-dir "$RUN" --no-progress)
+COMMON=(--data "$DATA" --seq "${TRAIN[@]}" --uda-seq "${TARGET[@]}" --stride 2 --run-dir "$RUN" --no-progress)
 mkdir -p "$RUN"
 start=$(date +%s)
 
-.venv/bin/slameval simulate "${SIM[@]}" --seq ${TRAIN//,/ } ${TARGET//,/ } $HELD_OUT_TARGET --frames 160
-.venv/bin/slameval simulate "${SIM[@]}" --seq ${EVAL//,/ }
+.venv/bin/slameval simulate "${SIM[@]}" --seq "${TRAIN[@]}" "${TARGET[@]}" "$HELD_OUT_TARGET" --frames 160
+.venv/bin/slameval simulate "${SIM[@]}" --seq "${EVAL[@]}"
 
 train() { .venv/bin/dslr train "$1" "${COMMON[@]}" "${@:2}"; }
 ( train adv "$@" && train uda "$@" ) > "$RUN/chain.log" 2>&1 &
@@ -49,7 +49,7 @@ wait "$side" || { echo "training failed: see $RUN/side.log" >&2; exit 1; }
 train all "$@"   # nothing left to train: checks every stage is there
 echo "training wall time: $(( $(date +%s) - start )) s" | tee "$RUN/wall_time.txt"
 
-.venv/bin/dslr eval --data "$DATA" --seq "$EVAL" --uda-seq "$HELD_OUT_TARGET" --weights-dir "$RUN" \
+.venv/bin/dslr eval --data "$DATA" --seq "${EVAL[@]}" --uda-seq "$HELD_OUT_TARGET" --weights-dir "$RUN" \
     --json "$RUN/eval.json"
 .venv/bin/dslr export --run-dir "$RUN" --out "$OUT" --report "$RUN/eval.json" \
     --command "DSLR_SENSOR=$SENSOR bash scripts/train_weights.sh $*"

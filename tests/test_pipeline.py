@@ -14,11 +14,11 @@ from evo.core import metrics as evo_metrics
 from evo.core import sync
 from evo.tools import file_interface
 
+from configtree import spread_multi_values
 from scanio.errors import InputError
 from scanio.kitti import KittiSequence, KittiSequenceWriter, poses_file
 from scanio.scan import Scan
 from slameval.cli import main
-from slameval.cli.options import spread_multi_values
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
 from slameval.rundir import CLOSURES_FILE, CONFIG_FILE, METRICS_FILE, PLOT_FILE
 

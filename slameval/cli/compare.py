@@ -7,7 +7,7 @@ from rich.console import Console
 from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, SEED_FLAGS, MultiValueCommand
+from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, SEED_FLAGS, SlamevalCommand
 from slameval.comparison import CompareConfig, compare_runs, markdown_table
 from slameval.preprocess import ALL
 
@@ -20,7 +20,7 @@ COMPARE_FLAGS = (
 )
 
 
-@app.command(cls=MultiValueCommand)
+@app.command(cls=SlamevalCommand)
 @tree_command(CompareConfig, COMPARE_FLAGS)
 def compare(config: CompareConfig) -> None:
     """Run every sequence (x traffic seed) through every preprocessor (reusing finished runs) and print the

@@ -10,7 +10,7 @@ from pydantic import BaseModel
 from configtree import TreeSources, build_tree, dump_yaml
 from scanio.errors import InputError
 from slameval.cli.app import app
-from slameval.cli.options import MultiValueCommand
+from slameval.cli.options import SlamevalCommand
 from slameval.comparison import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
 from slameval.evaluate import RunConfig
@@ -33,7 +33,7 @@ config_app = typer.Typer(help="Config trees: what `--config FILE` reads.", no_ar
 app.add_typer(config_app, name="config")
 
 
-@config_app.command(cls=MultiValueCommand)
+@config_app.command(cls=SlamevalCommand)
 def dump(
     command: Annotated[
         Literal["run", "compare", "srt-sweep", "dynamism-sweep"],

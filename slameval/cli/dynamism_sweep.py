@@ -7,7 +7,7 @@ from rich.console import Console
 from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, MultiValueCommand
+from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, SlamevalCommand
 from slameval.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
 
 DYNAMISM_FLAGS = (
@@ -21,7 +21,7 @@ DYNAMISM_FLAGS = (
 )
 
 
-@app.command("dynamism-sweep", cls=MultiValueCommand)
+@app.command("dynamism-sweep", cls=SlamevalCommand)
 @tree_command(DynamismSweepConfig, DYNAMISM_FLAGS)
 def dynamism_sweep(config: DynamismSweepConfig) -> None:
     """The same drive at increasing moving-traffic density, every preprocessor, several traffic seeds: SLAM

@@ -6,11 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated
 
-import click
 import typer
-from typer.core import TyperCommand
 
-from configtree import ConfigError, FieldFlag
+from configtree import ConfigError, FieldFlag, MultiValueCommand
 from slameval.evaluate import RunConfig
 
 # The flags of a RunConfig's fields (relative paths; configtree.prefixed places them in a bigger tree). Type,
@@ -85,29 +83,7 @@ SEED_FLAGS: tuple[FieldFlag, ...] = (
 )
 
 
-def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
-    """Rewrite `--opt a b c` as `--opt a --opt b --opt c` for the option names in `names`.
-
-    Values after such an option belong to it until the next token that starts with '-'.
-    """
-    spread: list[str] = []
-    current: str | None = None
-    expect_value = False
-    for token in args:
-        if token.startswith("-"):
-            name = token.split("=", 1)[0]
-            current = name if name in names else None
-            expect_value = current is not None and "=" not in token
-            spread.append(token)
-        elif current is not None and not expect_value:
-            spread.extend([current, token])
-        else:
-            expect_value = False
-            spread.append(token)
-    return spread
-
-
-class MultiValueCommand(TyperCommand):
+class SlamevalCommand(MultiValueCommand):
     """A command whose --seq, --preproc, --seg, --scenario, --traffic, --traffic-seed, --traffic-seeds and
     --set options take several space-separated values."""
 
@@ -121,6 +97,3 @@ class MultiValueCommand(TyperCommand):
         "--traffic-seeds",
         "--set",
     )
-
-    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))

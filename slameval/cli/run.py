@@ -5,10 +5,10 @@ from __future__ import annotations
 from rich.console import Console
 from rich.table import Table
 
-from configtree import FieldFlag, tree_command
+from configtree import FieldFlag, MultiValueCommand, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, MultiValueCommand
+from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.metrics import TrajectoryMetrics
 
@@ -20,12 +20,6 @@ RUN_COMMAND_FLAGS = (
     *RUN_FLAGS,
     *RECONSTRUCTION_FLAGS,
 )
-
-
-class RunCommand(MultiValueCommand):
-    """--set takes several space-separated values."""
-
-    multi_value_options = ("--set",)
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
@@ -58,7 +52,7 @@ def outcome_table(outcome: RunOutcome) -> Table:
     return table
 
 
-@app.command(cls=RunCommand)
+@app.command(cls=MultiValueCommand)
 @tree_command(RunConfig, RUN_COMMAND_FLAGS, recorded_key="config")
 def run(config: RunConfig) -> None:
     """Run one sequence through one preprocessor and KISS-ICP + loop-closure SLAM; score it against GT.

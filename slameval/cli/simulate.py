@@ -17,7 +17,7 @@ from scanio.kitti import KittiSequence, sequence_dir
 from scanio.progress import ProgressBars
 from scanio.scan import SENSOR_PRESETS
 from slameval.cli.app import app
-from slameval.cli.options import DataOption, FramesOption, MultiValueCommand, SeqOption
+from slameval.cli.options import DataOption, FramesOption, SeqOption, SlamevalCommand
 from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.location import data_root
@@ -45,7 +45,7 @@ def dynamism_table(rows: dict[str, Dynamism]) -> Table:
     return table
 
 
-@app.command(cls=MultiValueCommand)
+@app.command(cls=SlamevalCommand)
 def simulate(
     seq: Annotated[
         list[str],

@@ -9,13 +9,13 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from configtree import FieldFlag, prefixed, tree_command
+from configtree import FieldFlag, MultiValueCommand, prefixed, tree_command
 from dslr.metrics import Reduction
 from scanio.errors import InputError
 from scanio.progress import ProgressBars
 from slameval import rundir
 from slameval.cli.app import app
-from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, MultiValueCommand
+from slameval.cli.options import RUN_FLAGS, SEED_FLAGS
 from slameval.sweeps import (
     LEVEL_COLUMN,
     SweepConfig,
