@@ -36,8 +36,10 @@ class PreprocessConfig(BaseModel):
 
     name: str = Field(
         "pure-dynamic",
-        description="Preprocessor: a name in slameval.preprocess's registry: pure-dynamic (the scan as it "
-        "is) and the cleaning ones; an unknown name is refused with the list of names.",
+        description="Preprocessor: a name in slameval.preprocess's registry (pure-dynamic, the scan as it "
+        "is, and the cleaning ones), one an installed package declares (entry point group "
+        "slameval.preprocessors), or package.module:Class, a slameval.Preprocessor subclass of your own; an "
+        "unknown name is refused with the list of names.",
     )
     seg: SegSource = Field(
         "gt",
