@@ -22,13 +22,12 @@ from scanio.datasets import ScanSequence
 from scanio.kitti import KittiSequence
 from scanio.progress import Progress
 from slameval import rundir
-from slameval.comparison import CompareConfig, Comparison, compare_runs
+from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
 from slameval.evaluate import ClosureRecord, RunConfig, RunOutcome, evaluate
 from slameval.plots import trajectory_figure
-from slameval.preprocess import ALL
 from slameval.trajectory_files import read_tum_trajectory
 
 Tree = TypeVar("Tree", bound=BaseModel)
@@ -84,16 +83,7 @@ def compare(
 ) -> Comparison:
     """Every sequence (x traffic seed) through every preprocessor (as `slameval compare`): the table's cells
     (mean, sd, paired verdicts), every trial, and the Markdown / CSV files and figures written."""
-    tree = config_tree(CompareConfig, config, **fields)
-    seeds = list(dict.fromkeys(tree.traffic_seeds)) if tree.traffic_seeds else None
-    return compare_runs(
-        list(dict.fromkeys(tree.seqs)),
-        tree.variants(),
-        tree.run,
-        progress=progress,
-        skip_unlabelled=ALL in tree.preprocessors,
-        seeds=seeds,
-    )
+    return run_comparison(config_tree(CompareConfig, config, **fields), progress)
 
 
 def run_figure(run: RunOutcome | str | Path) -> Figure:

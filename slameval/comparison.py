@@ -491,3 +491,16 @@ def compare_runs(
         figures=figures,
         skipped=skipped,
     )
+
+
+def run_comparison(config: CompareConfig, progress: Progress | None = None) -> Comparison:
+    """The comparison `config` describes (what `slameval compare` and `slameval.compare` run): its sequences
+    and traffic seeds once each, its rows, unlabelled sequences skipped for `all`."""
+    return compare_runs(
+        list(dict.fromkeys(config.seqs)),
+        config.variants(),
+        config.run,
+        progress=progress,
+        skip_unlabelled=ALL in config.preprocessors,
+        seeds=list(dict.fromkeys(config.traffic_seeds)) if config.traffic_seeds else None,
+    )

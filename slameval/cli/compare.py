@@ -8,8 +8,7 @@ from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, SEED_FLAGS, SlamevalCommand
-from slameval.comparison import CompareConfig, compare_runs, markdown_table
-from slameval.preprocess import ALL
+from slameval.comparison import CompareConfig, markdown_table, run_comparison
 
 COMPARE_FLAGS = (
     FieldFlag("--seq", "seqs"),
@@ -41,14 +40,7 @@ def compare(config: CompareConfig) -> None:
     """
     stderr = Console(stderr=True)
     with ProgressBars(stderr) as progress:
-        comparison = compare_runs(
-            list(dict.fromkeys(config.seqs)),
-            config.variants(),
-            config.run,
-            progress=progress,
-            skip_unlabelled=ALL in config.preprocessors,
-            seeds=list(dict.fromkeys(config.traffic_seeds)) if config.traffic_seeds else None,
-        )
+        comparison = run_comparison(config, progress)
     for note in comparison.skipped:
         stderr.print(f"skipped {note}")
     print(markdown_table(comparison.cells), end="")
