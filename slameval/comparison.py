@@ -4,7 +4,8 @@ A trial is one run (slameval.evaluate, reused when finished) of one preprocessor
 traffic seeds, the trials of a sequence are the same drive through other moving traffic (its SimTown
 variants, slameval.data.simtown.variant_id). Per cell: N, and the mean and sample sd over the trials of
 ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m) and rotation (deg), loop closures, the
-Chamfer distance to the static scene (m²) and the sequence's S% / SD% / MD%; wrong closures are summed.
+Chamfer distance to the static scene (m²), the cleaned map's SA / DA / AA (%, slameval.dynamic_scores), the
+U-Net's IoU (Model-Seg rows) and the sequence's S% / SD% / MD%; wrong closures are summed.
 Every preprocessor is compared with Pure-Dynamic on the same seeds (slameval.paired_stats): ATE ratio and
 difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio interval.
 
@@ -96,6 +97,12 @@ class CompareRow(BaseModel):
     loop_closures: int
     wrong_closures: int | None
     chamfer_m2: float | None = Field(description="Chamfer distance of the output to the static ground truth")
+    sa_pct: float | None = Field(
+        None, description="the cleaned map's static accuracy SA (RunMetrics.map_scores)"
+    )
+    da_pct: float | None = Field(None, description="the cleaned map's dynamic accuracy DA")
+    aa_pct: float | None = Field(None, description="the cleaned map's associated accuracy AA = sqrt(SA * DA)")
+    segmentation_iou: float | None = Field(None, description="the U-Net's point-wise IoU (--seg model)")
     static_pct: float | None
     stationary_dynamic_pct: float | None
     moving_dynamic_pct: float | None
@@ -111,10 +118,15 @@ AVERAGED = {
     "rpe_rot_deg": ("RPE rot (deg)", 4),
     "loop_closures": ("closures", 1),
     "chamfer_m2": ("CD to static (m²)", 3),
+    "sa_pct": ("SA%", 1),
+    "da_pct": ("DA%", 1),
+    "aa_pct": ("AA%", 1),
+    "segmentation_iou": ("seg. IoU", 3),
     "static_pct": ("S%", 1),
     "stationary_dynamic_pct": ("SD%", 1),
     "moving_dynamic_pct": ("MD%", 1),
 }
+_MAP_SCORES = {"sa_pct", "da_pct", "aa_pct"}
 _WRONG_AFTER = list(AVERAGED).index("loop_closures") + 1  # the Markdown table's wrong-closures column
 _REFERENCE_LABEL = preprocessor_label(PreprocessConfig(name=REFERENCE))
 COMPARISON_COLUMNS = (
@@ -210,6 +222,8 @@ def compare_row(
         loop_closures=metrics.closures_accepted,
         wrong_closures=metrics.closures_wrong,
         chamfer_m2=metrics.chamfer_m2,
+        **({} if metrics.map_scores is None else metrics.map_scores.model_dump(include=_MAP_SCORES)),
+        segmentation_iou=metrics.segmentation_iou,
         **shares,
     )
 

@@ -9,11 +9,12 @@ or anchor them). See slameval.rundir for what a run directory holds.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from evo.tools import file_interface
 from pydantic import BaseModel, Field
 
 from scanio.atomic_files import destination_lock, staged_dir
@@ -21,15 +22,17 @@ from scanio.datasets import ScanSequence
 from scanio.errors import InputError
 from scanio.kitti import MIN_SCAN_POINTS
 from scanio.progress import Progress
-from scanio.scan import Scan
+from scanio.scan import Scan, dynamic_mask
 from slameval import rundir
+from slameval.cleaned_map import ChunkedMap, MapConfig, transform, within_range, write_ply
 from slameval.data.location import data_root
 from slameval.data.sources import open_sequence
+from slameval.dynamic_scores import RemovalScores, RemovalTally, SegmentationTally
 from slameval.errors import warn
-from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
+from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
 from slameval.plots import save_figure, trajectory_figure
-from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
+from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
@@ -81,6 +84,10 @@ class RunConfig(BaseModel):
     )
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
     slam: SlamConfig = Field(default_factory=SlamConfig)
+    map: MapConfig = Field(
+        default_factory=MapConfig,
+        description="The cleaned map (map.ply) and its dynamic-point scores against the labels.",
+    )
     returns: ReturnsConfig = Field(
         default_factory=ReturnsConfig,
         description="How the ground truth's returns are counted and when a closure is wrong.",
@@ -117,7 +124,9 @@ class RunMetrics(BaseModel):
     sequence: str
     run: str = Field(description="run name: preprocessor and options")
     frames: int
-    seconds: float = Field(description="wall time of reading, preprocessing and SLAM, seconds")
+    seconds: float = Field(
+        description="wall time of reading, preprocessing and SLAM (not the map and its scores'), seconds"
+    )
     frames_per_second: float
     slam: TrajectoryMetrics | None
     odometry: TrajectoryMetrics | None
@@ -145,6 +154,18 @@ class RunMetrics(BaseModel):
         None,
         description="mean Chamfer distance (dslr.metrics, reduction 'mean', m^2) of the preprocessed scans "
         "to their static counterparts on `chamfer_frames` sampled frames; None without static counterparts",
+    )
+    map_scores: RemovalScores | None = Field(
+        None,
+        description="the cleaned map's dynamic-point removal scores against the labels, "
+        "DynamicMap_Benchmark's SA / DA / AA (slameval.dynamic_scores; both maps placed with the "
+        "ground-truth poses); None without labels or ground-truth poses",
+    )
+    segmentation_iou: float | None = Field(
+        None,
+        description="point-wise IoU TP / (TP + FP + FN) of the U-Net's dynamic points against the labels' "
+        "(dynamic_classes) over every scored scan, LiDAR-MOS's moving-object IoU; None unless the "
+        "preprocessor segments with --seg model on a labelled sequence",
     )
 
 
@@ -191,14 +212,21 @@ def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> Sc
     )
 
 
-def preprocessed_scans(sequence: ScanSequence, preprocessor: Preprocessor, n: int) -> Iterator[Scan]:
-    """The first n scans through the preprocessor, one at a time. InputError naming the scan's location and
-    frame when the preprocessor fails on it or leaves fewer than MIN_SCAN_POINTS points (an empty scan would
-    silently bend the trajectory)."""
+def preprocessed_scans(
+    sequence: ScanSequence,
+    preprocessor: Preprocessor,
+    n: int,
+    observe: Callable[[int, Scan, Scan], None] | None = None,
+) -> Iterator[Scan]:
+    """The first n scans through the preprocessor, one at a time; `observe(i, scan, output)` sees each input
+    scan and its output before it is passed on. InputError naming the scan's location and frame when the
+    preprocessor fails on it or leaves fewer than MIN_SCAN_POINTS points (an empty scan would silently bend
+    the trajectory)."""
     for i in range(n):
         where = f"{sequence.frame_location(i)} (frame {i})"
+        raw = sequence[i]
         try:
-            scan = preprocessor(sequence[i])
+            scan = preprocessor(raw)
         except InputError as err:
             raise InputError(f"{where}: {err}") from None
         if len(scan) < MIN_SCAN_POINTS:
@@ -206,7 +234,48 @@ def preprocessed_scans(sequence: ScanSequence, preprocessor: Preprocessor, n: in
                 f"{where}: {preprocessor.name} left {len(scan)} points, fewer than the {MIN_SCAN_POINTS} "
                 "a scan needs for odometry"
             )
+        if observe is not None:
+            observe(i, raw, scan)
         yield scan
+
+
+class MapRecorder:
+    """What a run gathers beside SLAM, scan by scan: the cleaned map (ChunkedMap), its removal scores
+    against the labels (RemovalTally, with the ground-truth poses) and the segmentation's IoU
+    (SegmentationTally, --seg model only); `seconds` is the time spent on them."""
+
+    def __init__(
+        self, config: MapConfig, preprocessor: Preprocessor, gt: np.ndarray | None, labelled: bool
+    ) -> None:
+        self.config = config
+        self.preprocessor = preprocessor
+        self.gt = gt
+        self.map = ChunkedMap(config)
+        self.removal = RemovalTally(config.voxel_size_m) if labelled and gt is not None else None
+        segments = isinstance(preprocessor, Segmenting) and preprocessor.config.seg == "model"
+        self.segmentation = SegmentationTally() if segments and labelled else None
+        self.seconds = 0.0
+
+    def observe(self, index: int, scan: Scan, output: Scan) -> None:
+        """Score one input scan and the preprocessor's output of it (preprocessed_scans' observer)."""
+        if scan.labels is None or (self.removal is None and self.segmentation is None):
+            return
+        start = time.perf_counter()
+        dynamic = dynamic_mask(scan.labels, self.preprocessor.config.dynamic_classes)
+        if self.removal is not None and self.gt is not None:
+            near = within_range(scan.points, self.config.max_range_m)
+            kept = output.points[within_range(output.points, self.config.max_range_m)]
+            pose = self.gt[index]
+            self.removal.add(transform(pose, scan.points[near]), dynamic[near], transform(pose, kept))
+        if self.segmentation is not None and isinstance(self.preprocessor, Segmenting):
+            self.segmentation.add(self.preprocessor.dynamic(scan), dynamic)
+        self.seconds += time.perf_counter() - start
+
+    def registered(self, index: int, pose: np.ndarray, frame: np.ndarray) -> None:
+        """Add one registered scan to the map (run_slam's on_frame)."""
+        start = time.perf_counter()
+        self.map.add(index, pose, frame)
+        self.seconds += time.perf_counter() - start
 
 
 def closure_records(result: SlamResult, gt: np.ndarray | None, config: ReturnsConfig) -> list[ClosureRecord]:
@@ -255,9 +324,15 @@ def _write_run(
     closures: list[ClosureRecord],
     run_config: dict[str, Any],
     config: RunConfig,
+    cleaned_map: ChunkedMap,
 ) -> None:
     n = metrics.frames
     stamps = sequence.times[:n] if sequence.times is not None else np.arange(n, dtype=np.float64)
+    if gt is not None:
+        results = evo_results(gt, result.poses, stamps, f"{metrics.sequence} {metrics.run}")
+        for file, evo_result in zip((rundir.APE_RESULT_FILE, rundir.RPE_RESULT_FILE), results, strict=True):
+            file_interface.save_res_file(path / file, evo_result)
+    write_ply(path / rundir.MAP_FILE, cleaned_map.points(result.poses))
     named = {"poses": result.poses, "odometry": result.odometry_poses}
     if gt is not None:
         named["gt"] = gt
@@ -312,6 +387,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
         # closures to judge): it stays reusable when they change.
         "slam": slam.model_dump(mode="json", exclude=None if slam.loops.enabled else {"loops"}),
+        # The map's scores count the labels' dynamic points by dynamic_classes, whatever the preprocessor.
+        "map": {**config.map.model_dump(mode="json"), "dynamic_classes": preprocess.dynamic_classes},
         **({"returns": config.returns.model_dump(mode="json")} if slam.loops.enabled else {}),
     }
     # What `--config` reads back to repeat this run: the config with every default the sequence decided
@@ -339,16 +416,17 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             # evaluate warns itself: run, compare and the sweeps' workers all reach the user this way
             warn(f"recomputing the finished run {path}: {not_reused_because}")
 
-        scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n)
+        gt = None if sequence.poses is None else sequence.poses[:n]
+        recorder = MapRecorder(config.map, preprocessor, gt, sequence.has_labels)
+        scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n, recorder.observe)
         if progress is not None:
             scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
         with staged_dir(path) as staging:
             start = time.perf_counter()
-            result = run_slam(scans, slam)
-            seconds = time.perf_counter() - start
+            result = run_slam(scans, slam, on_frame=recorder.registered)
+            seconds = time.perf_counter() - start - recorder.seconds  # the run's own time, not the scoring's
             if len(result.poses) != n:
                 raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
-            gt = None if sequence.poses is None else sequence.poses[:n]
             closures = closure_records(result, gt, config.returns)
             accepted = [c for c in closures if c.accepted]
             judged = gt is not None and slam.loops.enabled
@@ -373,9 +451,13 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
                 chamfer_m2=static_chamfer(
                     sequence, preprocessor, sample_frames(n, config.chamfer_frames, seed=0)
                 ),
+                map_scores=None if recorder.removal is None else recorder.removal.scores(),
+                segmentation_iou=None if recorder.segmentation is None else recorder.segmentation.iou(),
             )
             try:
-                _write_run(staging, sequence, result, gt, metrics, closures, run_config, resolved)
+                _write_run(
+                    staging, sequence, result, gt, metrics, closures, run_config, resolved, recorder.map
+                )
             except OSError as err:  # a full disk, say: the staged folder vanishes, nothing is published
                 raise InputError(f"{path}: cannot write the run ({err.strerror or err})") from None
     return RunOutcome(path=path, metrics=metrics, reused=False, not_reused_because=not_reused_because)

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 from evo.core import geometry, lie_algebra, metrics
-from evo.core.trajectory import PosePath3D
+from evo.core.result import Result
+from evo.core.trajectory import PosePath3D, PoseTrajectory3D
 from kiss_icp.metrics import sequence_error
 from pydantic import BaseModel, Field
 
@@ -25,6 +26,7 @@ from scanio.kitti import path_length
 # evo's Umeyama refuses a covariance of rank < 2 (a perfectly straight or a motionless trajectory).
 ALIGNMENT_UMEYAMA = "umeyama"
 ALIGNMENT_DEGENERATE = "degenerate"
+_RPE_TRANSLATION = metrics.PoseRelation.translation_part
 
 
 class TrajectoryMetrics(BaseModel):
@@ -101,16 +103,20 @@ def align_se3(ref: PosePath3D, est: PosePath3D) -> str:
     return ALIGNMENT_UMEYAMA
 
 
-def _ape(ref: PosePath3D, est: PosePath3D, statistic: metrics.StatisticsType) -> float:
+def _ape(ref: PosePath3D, est: PosePath3D) -> metrics.APE:
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, est))
-    return float(ape.get_statistic(statistic))
+    return ape
 
 
-def _rpe_rmse(ref: PosePath3D, est: PosePath3D, relation: metrics.PoseRelation) -> float:
+def _rpe(ref: PosePath3D, est: PosePath3D, relation: metrics.PoseRelation) -> metrics.RPE:
     rpe = metrics.RPE(relation, delta=1, delta_unit=metrics.Unit.frames, all_pairs=False)
     rpe.process_data((ref, est))
-    return float(rpe.get_statistic(metrics.StatisticsType.rmse))
+    return rpe
+
+
+def _statistic(metric: metrics.PE, statistic: metrics.StatisticsType) -> float:
+    return float(metric.get_statistic(statistic))
 
 
 def kitti_segment_errors(gt: np.ndarray, est: np.ndarray) -> tuple[float | None, float | None]:
@@ -145,11 +151,11 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
 
     aligned = _path(est)
     alignment = align_se3(ref, aligned)
-    ate = _ape(ref, aligned, metrics.StatisticsType.rmse)
+    ate = _statistic(_ape(ref, aligned), metrics.StatisticsType.rmse)
 
     anchored = _path(est)
     anchored.align_origin(ref)
-    drift = _ape(ref, anchored, metrics.StatisticsType.mean)
+    drift = _statistic(_ape(ref, anchored), metrics.StatisticsType.mean)
 
     unaligned = _path(est)
     t_err, r_err = kitti_segment_errors(gt, est)
@@ -158,9 +164,54 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
         path_length_m=path_length(gt),
         ate_m=ate,
         drift_m=drift,
-        rpe_trans_m=_rpe_rmse(ref, unaligned, metrics.PoseRelation.translation_part),
-        rpe_rot_deg=_rpe_rmse(ref, unaligned, metrics.PoseRelation.rotation_angle_deg),
+        rpe_trans_m=_statistic(_rpe(ref, unaligned, _RPE_TRANSLATION), metrics.StatisticsType.rmse),
+        rpe_rot_deg=_statistic(
+            _rpe(ref, unaligned, metrics.PoseRelation.rotation_angle_deg), metrics.StatisticsType.rmse
+        ),
         kitti_t_err_pct=t_err,
         kitti_r_err_deg_per_100m=r_err,
         alignment=alignment,
     )
+
+
+def _trajectory(poses: np.ndarray, stamps: np.ndarray) -> PoseTrajectory3D:
+    return PoseTrajectory3D(
+        poses_se3=list(nearest_rotations(poses)), timestamps=np.asarray(stamps, np.float64)
+    )
+
+
+def _with_time_axes(
+    result: Result, stamps: np.ndarray, ref: PoseTrajectory3D, est: PoseTrajectory3D
+) -> Result:
+    """The arrays evo_ape / evo_rpe add for timed trajectories (evo_res indexes errors by them); a relative
+    error has one value fewer than the poses and, as in evo_rpe, starts at the second pose."""
+    skip = len(stamps) - len(result.np_arrays["error_array"])
+    result.add_np_array("seconds_from_start", stamps[skip:] - stamps[0])
+    result.add_np_array("timestamps", stamps[skip:])
+    result.add_np_array("distances_from_start", ref.distances[skip:])
+    result.add_np_array("distances", est.distances[skip:])
+    return result
+
+
+def evo_results(gt: np.ndarray, est: np.ndarray, stamps: np.ndarray, name: str) -> tuple[Result, Result]:
+    """evo's result objects of `est` (n,4,4) against `gt` (n,4,4), what `evo_ape tum gt est -a
+    --save_results` and `evo_rpe tum gt est --delta 1 --delta_unit f --save_results` hold: the APE of the
+    translation after SE(3) Umeyama alignment (its rmse is TrajectoryMetrics.ate_m) and the RPE of the
+    translation between consecutive frames (its rmse is rpe_trans_m), each with both trajectories (the
+    estimate aligned for the APE) and the time axes evo_res reads. `stamps` (n,) seconds; `name` labels the
+    estimate (evo_res needs it unique among the results it compares)."""
+    stamps = np.asarray(stamps, np.float64)
+    ref = _trajectory(gt, stamps)
+    aligned = _trajectory(est, stamps)
+    alignment = align_se3(ref, aligned)
+    ape = _ape(ref, aligned).get_result("ground truth", name)
+    ape.info["title"] = f"{ape.info['title']}\n(with SE(3) Umeyama alignment)"
+    ape.info["alignment"] = alignment
+    ape.add_trajectory("ground truth", ref)
+    ape.add_trajectory(name, aligned)
+
+    unaligned = _trajectory(est, stamps)
+    rpe = _rpe(ref, unaligned, _RPE_TRANSLATION).get_result("ground truth", name)
+    rpe.add_trajectory("ground truth", ref)
+    rpe.add_trajectory(name, unaligned)
+    return _with_time_axes(ape, stamps, ref, aligned), _with_time_axes(rpe, stamps, ref, unaligned)

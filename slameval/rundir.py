@@ -11,6 +11,11 @@
         gt_kitti.txt, gt_tum.txt   the ground truth of the scored frames, same formats (when it exists)
         loop_closures.csv      every verified closure candidate, accepted or not, with its ground-truth error
         trajectory.png         top view: ground truth, odometry, SLAM, loop-closure edges
+        ape.zip, rpe.zip       evo's result files of the SLAM poses (what `evo_ape ... --save_results` and
+                               `evo_rpe ... --save_results` write; `evo_res */ape.zip` compares runs), when
+                               the sequence has ground-truth poses
+        map.ply                the cleaned map: preprocessed scans, voxelised, in the SLAM poses' world frame
+                               (slameval.cleaned_map)
 
 A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
 OUT/SEQ/NAME's lock (scanio.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
@@ -38,6 +43,9 @@ CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
 CLOSURES_FILE = "loop_closures.csv"
 PLOT_FILE = "trajectory.png"
+APE_RESULT_FILE = "ape.zip"
+RPE_RESULT_FILE = "rpe.zip"
+MAP_FILE = "map.ply"
 
 # Packages whose versions change the numbers.
 TRACKED_PACKAGES = (
@@ -95,10 +103,12 @@ def trajectory_files(name: str) -> tuple[str, ...]:
 
 
 def run_files(ground_truth: bool) -> tuple[str, ...]:
-    """Every file a finished run holds; the gt_* files only when the sequence has ground-truth poses."""
+    """Every file a finished run holds; the gt_* files and evo's results only when the sequence has
+    ground-truth poses."""
     names = ("poses", "odometry", *(("gt",) if ground_truth else ()))
     trajectories = tuple(file for name in names for file in trajectory_files(name))
-    return (*trajectories, CLOSURES_FILE, PLOT_FILE, METRICS_FILE, CONFIG_FILE)
+    results = (APE_RESULT_FILE, RPE_RESULT_FILE) if ground_truth else ()
+    return (*trajectories, *results, CLOSURES_FILE, PLOT_FILE, MAP_FILE, METRICS_FILE, CONFIG_FILE)
 
 
 def is_complete(path: Path, files: Sequence[str]) -> bool:

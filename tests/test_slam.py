@@ -39,7 +39,7 @@ def test_odometry_follows_real_kitti(kitti_scans):
     config = SlamConfig()
     config.loops.enabled = False
     frames = []
-    result = run_slam(iter(scans), config, progress=frames.append)
+    result = run_slam(iter(scans), config, on_frame=lambda i, pose, frame: frames.append(i))
     assert frames == list(range(len(scans)))
     assert result.poses.shape == (6, 4, 4) and result.poses.dtype == np.float64
     np.testing.assert_allclose(result.poses[0], np.eye(4), atol=1e-12)

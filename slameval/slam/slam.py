@@ -53,13 +53,16 @@ class SlamResult:
 
 
 def run_slam(
-    scans: Iterable[Scan], config: SlamConfig, progress: Callable[[int], None] | None = None
+    scans: Iterable[Scan],
+    config: SlamConfig,
+    on_frame: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
 ) -> SlamResult:
     """Run SLAM over `scans`, consumed one at a time (raw scans are not kept: see LoopDetector).
 
     Each scan is registered by KISS-ICP; when loops are enabled it also goes into the current local map, and
     every completed local map is matched against the earlier ones. The pose graph is optimised once, at the
-    end, if any closure was accepted. `progress(i)` is called after frame i.
+    end, if any closure was accepted. `on_frame(i, pose, frame)` is called after frame i with its odometry
+    pose (4x4) and the scan as registered (Odometry.register: (M, 3) metres, sensor frame, deskewed).
     """
     start = time.perf_counter()
     odometry = Odometry(config.odometry)
@@ -76,8 +79,8 @@ def run_slam(
         if detector is not None:
             closures += detector.add_frame(index, pose, frame)
             timings["loops"] += time.perf_counter() - tock
-        if progress is not None:
-            progress(index)
+        if on_frame is not None:
+            on_frame(index, pose, frame)
     if detector is not None:
         tick = time.perf_counter()
         closures += detector.finish()
