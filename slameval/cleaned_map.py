@@ -57,7 +57,8 @@ def within_range(points: np.ndarray, max_range_m: float) -> np.ndarray:
 
 def transform(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     """(N, 3) float64: `points` (N, 3) moved by the 4x4 `pose` (sensor -> world)."""
-    return np.asarray(points, np.float64) @ pose[:3, :3].T + pose[:3, 3]
+    # einsum, not a BLAS matmul: BLAS starts a thread per core for this thin product, 7x slower at load.
+    return np.einsum("ij,kj->ik", np.asarray(points, np.float64), pose[:3, :3]) + pose[:3, 3]
 
 
 def voxel_keys(points: np.ndarray, voxel_size_m: float) -> np.ndarray:
