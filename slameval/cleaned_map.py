@@ -103,7 +103,9 @@ class ChunkedMap:
 
     def _close_chunk(self) -> None:
         if self._pending:
-            self._chunks.append(voxel_centroids(np.concatenate(self._pending), self.config.voxel_size_m))
+            centroids, weights = voxel_centroids(np.concatenate(self._pending), self.config.voxel_size_m)
+            # float32 within max_range_m + a chunk's travel of the anchor: micrometres, half the memory
+            self._chunks.append((centroids.astype(np.float32), weights.astype(np.int32)))
         self._pending = []
 
     def points(self, poses: np.ndarray) -> np.ndarray:

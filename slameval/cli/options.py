@@ -23,6 +23,7 @@ RUN_FLAGS: tuple[FieldFlag, ...] = (
     FieldFlag("--force", "force", switch_value=True),
     FieldFlag("--dynamic-classes", "preprocess.dynamic_classes"),
     FieldFlag("--no-loop-closure", "slam.loops.enabled", switch_value=False),
+    FieldFlag("--map-voxel", "map.voxel_size_m"),
 )
 # The flags of the options of the preprocessors that reconstruct (dslr, dslr-seg).
 RECONSTRUCTION_FLAGS: tuple[FieldFlag, ...] = (
