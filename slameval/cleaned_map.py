@@ -90,7 +90,7 @@ class ChunkedMap:
         self.config = config
         self._anchors: list[tuple[int, np.ndarray]] = []  # (first frame, its odometry pose) per chunk
         self._chunks: list[tuple[np.ndarray, np.ndarray]] = []  # (centroids in the anchor frame, weights)
-        self._pending: list[np.ndarray] = []
+        self._pending: list[tuple[np.ndarray, np.ndarray]] = []  # the open chunk's scans, voxelised
 
     def add(self, index: int, pose: np.ndarray, frame: np.ndarray) -> None:
         """Add frame `index`: its registered points (M, 3), sensor frame, and its odometry pose (4x4)."""
@@ -99,11 +99,12 @@ class ChunkedMap:
             self._anchors.append((index, np.asarray(pose, np.float64)))
         anchor_from_sensor = np.linalg.inv(self._anchors[-1][1]) @ pose
         kept = frame[within_range(frame, self.config.max_range_m)]
-        self._pending.append(transform(anchor_from_sensor, kept))
+        self._pending.append(voxel_centroids(transform(anchor_from_sensor, kept), self.config.voxel_size_m))
 
     def _close_chunk(self) -> None:
         if self._pending:
-            centroids, weights = voxel_centroids(np.concatenate(self._pending), self.config.voxel_size_m)
+            points, counts = (np.concatenate(parts) for parts in zip(*self._pending, strict=True))
+            centroids, weights = voxel_centroids(points, self.config.voxel_size_m, counts)
             # float32 within max_range_m + a chunk's travel of the anchor: micrometres, half the memory
             self._chunks.append((centroids.astype(np.float32), weights.astype(np.int32)))
         self._pending = []

@@ -39,7 +39,7 @@ from slameval.cleaned_map import voxel_keys
 
 # Codes are voxel key * 4 + channel: the labelled input's static and dynamic points, the cleaned map's points.
 _STATIC, _DYNAMIC, _CLEANED = 0, 1, 2
-_MERGE_EVERY = 4_000_000  # pending codes gathered before they are merged into the totals (bounds memory)
+_MERGE_EVERY = 1_000_000  # pending codes gathered before they are merged into the totals (bounds memory)
 
 
 class RemovalScores(BaseModel):
