@@ -83,6 +83,26 @@ def voxel_centroids(
     return sums / total[:, None], total.astype(np.int64)
 
 
+class VoxelSums:
+    """Per-key sums of `width` values, kept sorted by key. Merging a batch costs one copy of the totals (not
+    a sort of totals and batch together), so memory stays near twice the occupied keys."""
+
+    def __init__(self, width: int) -> None:
+        self.keys = np.empty(0, np.int64)
+        self.sums = np.empty((0, width), np.float64)
+
+    def add(self, keys: np.ndarray, values: np.ndarray) -> None:
+        """Add `values` (N, width) at `keys` (N,) int64."""
+        new, inverse = np.unique(keys, return_inverse=True)
+        batch = np.stack([np.bincount(inverse, weights=column, minlength=len(new)) for column in values.T], 1)
+        at = np.searchsorted(self.keys, new)
+        found = at < len(self.keys)
+        found[found] = self.keys[at[found]] == new[found]
+        self.sums[at[found]] += batch[found]
+        self.keys = np.insert(self.keys, at[~found], new[~found])
+        self.sums = np.insert(self.sums, at[~found], batch[~found], axis=0)
+
+
 class ChunkedMap:
     """The cleaned map, built from registered scans as they come (see the module docstring)."""
 
@@ -115,13 +135,11 @@ class ChunkedMap:
         self._close_chunk()
         if not self._chunks:
             return np.empty((0, 3), np.float32)
-        placed = [
-            transform(poses[first], centroids)
-            for (first, _), (centroids, _) in zip(self._anchors, self._chunks, strict=True)
-        ]
-        weights = np.concatenate([w for _, w in self._chunks])
-        centroids, _ = voxel_centroids(np.concatenate(placed), self.config.voxel_size_m, weights)
-        return centroids.astype(np.float32)
+        world = VoxelSums(width=4)  # x, y, z sums weighted by point counts, and the counts
+        for (first, _), (centroids, weights) in zip(self._anchors, self._chunks, strict=True):
+            placed = transform(poses[first], centroids)
+            world.add(voxel_keys(placed, self.config.voxel_size_m), np.c_[placed * weights[:, None], weights])
+        return (world.sums[:, :3] / world.sums[:, 3:]).astype(np.float32)
 
 
 def write_ply(path: Path, points: np.ndarray) -> None:

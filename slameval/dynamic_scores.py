@@ -35,7 +35,7 @@ import math
 import numpy as np
 from pydantic import BaseModel, Field
 
-from slameval.cleaned_map import voxel_keys
+from slameval.cleaned_map import VoxelSums, voxel_keys
 
 # Codes are voxel key * 4 + channel: the labelled input's static and dynamic points, the cleaned map's points.
 _STATIC, _DYNAMIC, _CLEANED = 0, 1, 2
@@ -72,8 +72,7 @@ class RemovalTally:
 
     def __init__(self, voxel_size_m: float) -> None:
         self.voxel_size_m = voxel_size_m
-        self._codes = np.empty(0, np.int64)
-        self._counts = np.empty(0, np.int64)
+        self._totals = VoxelSums(width=1)  # points per code
         self._pending: list[tuple[np.ndarray, np.ndarray]] = []
         self._pending_size = 0
 
@@ -93,23 +92,25 @@ class RemovalTally:
             self._merge()
 
     def _merge(self) -> None:
-        codes = np.concatenate([self._codes, *(c for c, _ in self._pending)])
-        counts = np.concatenate([self._counts, *(n for _, n in self._pending)])
-        self._codes, inverse = np.unique(codes, return_inverse=True)
-        self._counts = np.bincount(inverse, weights=counts).astype(np.int64)
+        if self._pending:
+            codes, counts = (np.concatenate(parts) for parts in zip(*self._pending, strict=True))
+            self._totals.add(codes, counts[:, None].astype(np.float64))
         self._pending, self._pending_size = [], 0
 
     def scores(self) -> RemovalScores:
         """SA, DA, AA and HA of the scans added (see the module docstring for the matching)."""
         self._merge()
-        voxels, channel = self._codes >> 2, self._codes & 3
-        occupied = np.isin(voxels, voxels[channel == _CLEANED])
+        codes, counts = self._totals.keys, self._totals.sums[:, 0]
+        voxels, channel = codes >> 2, codes & 3
+        cleaned = voxels[channel == _CLEANED]  # sorted, as the codes are
+        at = np.minimum(np.searchsorted(cleaned, voxels), max(len(cleaned) - 1, 0))
+        occupied = cleaned[at] == voxels if len(cleaned) else np.zeros(len(voxels), bool)
         static, dynamic = channel == _STATIC, channel == _DYNAMIC
         return removal_scores(
-            static_kept=int(self._counts[static & occupied].sum()),
-            static=int(self._counts[static].sum()),
-            dynamic_removed=int(self._counts[dynamic & ~occupied].sum()),
-            dynamic=int(self._counts[dynamic].sum()),
+            static_kept=int(counts[static & occupied].sum()),
+            static=int(counts[static].sum()),
+            dynamic_removed=int(counts[dynamic & ~occupied].sum()),
+            dynamic=int(counts[dynamic].sum()),
         )
 
 
