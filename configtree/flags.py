@@ -14,6 +14,7 @@ import click
 import typer
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
+from rich.markup import escape
 from typer.core import TyperCommand
 
 from configtree.tree import ConfigError, TreeSources, build_tree, field_at, union_members
@@ -82,12 +83,13 @@ def _flag_parameter(model: type[BaseModel], flag: FieldFlag) -> inspect.Paramete
         )
     if flag.switch_value is not TAKES_VALUE:
         help_text = f"Sets {flag.path} to {flow_scalar(flag.switch_value)}: {info.description or ''}".strip()
-        annotation: Any = Annotated[bool, typer.Option(flag.names, help=help_text)]
+        annotation: Any = Annotated[bool, typer.Option(flag.names, help=escape(help_text))]
         return inspect.Parameter(
             flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=False, annotation=annotation
         )
     value_type = flag.value_type or _value_type(info, flag.path)
-    help_text = flag.help or field_help(info, flag.path, default)
+    # typer renders help as rich markup, which would take "[all]" or "[none, light]" for tags and drop them
+    help_text = escape(flag.help or field_help(info, flag.path, default))
     annotation = Annotated[value_type | None, typer.Option(flag.names, help=help_text, show_default=False)]
     return inspect.Parameter(
         flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=annotation

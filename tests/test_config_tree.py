@@ -152,3 +152,14 @@ def test_dslr_train_reads_its_tree(tmp_path: Path, monkeypatch, capsys) -> None:
         main()
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and err.startswith(f"dslr: error: {file}: steps.ae: Input should be")
+
+
+def test_flag_help_keeps_bracketed_defaults_that_rich_markup_would_drop() -> None:
+    from typer.testing import CliRunner
+
+    from slameval.cli import app
+
+    result = CliRunner().invoke(app, ["dynamism-sweep", "--help"], env={"COLUMNS": "400"})
+    assert result.exit_code == 0, result.output
+    assert "or [all] (every registered one)" in result.output
+    assert "[densities, default [none, light, normal, dense, jam]]" in result.output
