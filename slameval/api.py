@@ -9,7 +9,6 @@ fields of the tree on top, nested as in the YAML (`preprocess={"name": "dslr-seg
 
 from __future__ import annotations
 
-import csv
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
@@ -19,6 +18,7 @@ from pydantic import BaseModel
 
 from configtree import TreeSources, build_tree
 from scanio.datasets import ScanSequence
+from scanio.errors import InputError
 from scanio.kitti import KittiSequence
 from scanio.progress import Progress
 from slameval import rundir
@@ -26,9 +26,8 @@ from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
-from slameval.evaluate import ClosureRecord, RunConfig, RunOutcome, evaluate
-from slameval.plots import trajectory_figure
-from slameval.trajectory_files import read_tum_trajectory
+from slameval.evaluate import RunConfig, RunOutcome, evaluate
+from slameval.run_figures import run_dir_figures
 
 Tree = TypeVar("Tree", bound=BaseModel)
 
@@ -86,19 +85,12 @@ def compare(
     return run_comparison(config_tree(CompareConfig, config, **fields), progress)
 
 
-def run_figure(run: RunOutcome | str | Path) -> Figure:
-    """A finished run's trajectories as its trajectory.png draws them (ground truth, odometry, SLAM, the
-    accepted loop closures), as a matplotlib Figure; `run` is a RunOutcome or a run folder."""
+def run_figure(run: RunOutcome | str | Path, name: str = rundir.PLOT_FILE) -> Figure:
+    """A finished run's figure `name` as its run folder holds it (rundir.PLOT_FILE: the aligned trajectory
+    coloured by APE, with the loop closures; APE_PLOT_FILE: APE along the drive; SEGMENTS_PLOT_FILE: KITTI's
+    segment errors), as a matplotlib Figure; `run` is a RunOutcome or a run folder."""
     path = Path(run.path if isinstance(run, RunOutcome) else run)
-    metrics = rundir.read_json(path / rundir.METRICS_FILE)
-    poses = {name: path / rundir.trajectory_files(name)[1] for name in ("poses", "odometry", "gt")}
-    slam, odometry = (read_tum_trajectory(poses[name])[0] for name in ("poses", "odometry"))
-    gt = read_tum_trajectory(poses["gt"])[0] if poses["gt"].is_file() else None
-    with open(path / rundir.CLOSURES_FILE, newline="") as file:
-        records = [
-            ClosureRecord.model_validate({k: v or None for k, v in row.items()})
-            for row in csv.DictReader(file)
-        ]
-    closures = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in records if c.accepted]
-    title = f"sequence {metrics['sequence']}, {metrics['run']}"
-    return trajectory_figure(title, slam, odometry, gt, closures)
+    figures = run_dir_figures(path)
+    if name not in figures:
+        raise InputError(f"{path}: no figure {name} (it has {', '.join(figures)})")
+    return figures[name]

@@ -11,7 +11,8 @@ difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio in
 Outputs (each written atomically): OUT/compare.md (the table and a note with N, the method and the verdict
 rule), OUT/compare.csv (one row per cell, full precision, the method in a column), OUT/compare-runs.csv
 (one row per trial), OUT/SEQ/compare-ate.png (ATE per preprocessor over the seeds: box and dots) and
-OUT/RUNSEQ/compare.png (the trajectories of each trial sequence over its ground truth).
+OUT/RUNSEQ/compare.png (the trajectories of each trial sequence over its ground truth, aligned as scored) and
+OUT/RUNSEQ/compare-ape.png (their APE along the distance travelled).
 """
 
 from __future__ import annotations
@@ -30,9 +31,10 @@ from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.simtown import traffic_variant
 from slameval.evaluate import RunConfig, RunMetrics, evaluate, open_run_sequence
+from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
-from slameval.plots import compare_figure, save_figure, spread_figure
+from slameval.plots import anchored, ape_distance_figure, compare_figure, save_figure, spread_figure
 from slameval.preprocess import (
     ALL,
     PreprocessConfig,
@@ -417,16 +419,31 @@ def sequence_cells(
 
 
 def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
-    """OUT/RUNSEQ/compare.png for each trial sequence among `rows`: its runs' SLAM trajectories over the
-    ground truth."""
+    """For each trial sequence among `rows`: OUT/RUNSEQ/compare.png, its runs' SLAM trajectories over the
+    ground truth, each SE(3)-aligned onto it as ATE scores it (from the first pose without ground truth), and
+    with ground truth OUT/RUNSEQ/compare-ape.png, each run's APE along the distance travelled. Runs are
+    named by their labels ('DSLR-Seg (GT-Seg)')."""
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
         trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
-        figure = rundir.run_dir_path(out, sid, "compare.png")
         gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
-        save_figure(compare_figure(f"sequence {sid}: SLAM per preprocessor", trajectories, gt), figure)
+        if gt is None:
+            drawn = {label: anchored(poses) for label, poses in trajectories.items()}
+            title = f"sequence {sid}: SLAM per preprocessor, from the first pose (no ground truth)"
+        else:
+            scored = {label: aligned_trajectory(gt, poses) for label, poses in trajectories.items()}
+            drawn = {label: s.poses for label, s in scored.items()}
+            title = f"sequence {sid}: SLAM per preprocessor, SE(3)-aligned as ATE scores it"
+        figure = rundir.run_dir_path(out, sid, "compare.png")
+        save_figure(compare_figure(title, drawn, gt), figure)
         figures.append(figure)
+        if gt is not None:
+            distance = distance_travelled(gt)
+            curves = {f"{label} (ATE {s.ate_m:.3f} m)": (distance, s.ape_m) for label, s in scored.items()}
+            figure = rundir.run_dir_path(out, sid, "compare-ape.png")
+            save_figure(ape_distance_figure(f"sequence {sid}: SLAM APE along the drive", curves), figure)
+            figures.append(figure)
     return figures
 
 

@@ -28,9 +28,9 @@ from slameval.data.sources import open_sequence
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.plots import save_figure, trajectory_figure
 from slameval.preprocess import PreprocessConfig, Preprocessor, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
+from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
@@ -268,8 +268,7 @@ def _write_run(
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
     accepted = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in closures if c.accepted]
     title = f"sequence {metrics.sequence}, {metrics.run}"
-    figure = trajectory_figure(title, result.poses, result.odometry_poses, gt, accepted)
-    save_figure(figure, path / rundir.PLOT_FILE)
+    write_run_figures(path, run_figures(title, result.poses, result.odometry_poses, gt, accepted))
     rundir.write_json(path / rundir.METRICS_FILE, metrics)
     rundir.write_config(path, run_config, config.model_dump(mode="json", exclude={"force"}))
 
@@ -334,6 +333,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             changes = rundir.version_changes(recorded)
             if not changes:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
+                write_missing_figures(path)
                 return RunOutcome(path=path, metrics=metrics, reused=True)
             not_reused_because = f"package versions differ from the finished run's: {', '.join(changes)}"
             # evaluate warns itself: run, compare and the sweeps' workers all reach the user this way

@@ -9,7 +9,8 @@ one matching frame i of the other.
 - RPE: RMSE of the relative pose error between consecutive frames (delta = 1 frame), translation part in
   metres and rotation angle in degrees.
 - KITTI segment errors: the benchmark's average over 100..800 m segments, t_err in percent and r_err in
-  degrees per 100 m; None when the path is shorter than the shortest segment (100 m).
+  degrees per 100 m; None when the path is shorter than the shortest segment (100 m). The same errors per
+  segment length (`segment_errors_by_length`) are what the devkit plots.
 """
 
 from __future__ import annotations
@@ -101,10 +102,88 @@ def align_se3(ref: PosePath3D, est: PosePath3D) -> str:
     return ALIGNMENT_UMEYAMA
 
 
-def _ape(ref: PosePath3D, est: PosePath3D, statistic: metrics.StatisticsType) -> float:
+def _ape(ref: PosePath3D, est: PosePath3D) -> metrics.APE:
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, est))
-    return float(ape.get_statistic(statistic))
+    return ape
+
+
+class AlignedTrajectory(BaseModel):
+    """An estimate as ATE scores it: SE(3)-aligned onto the ground truth, and its per-frame error."""
+
+    model_config = {"arbitrary_types_allowed": True}
+
+    poses: np.ndarray = Field(description="(n, 4, 4) aligned poses, in the ground truth's world frame")
+    ape_m: np.ndarray = Field(description="(n,) translational APE per frame, metres; ATE is its RMSE")
+    alignment: str = Field(description=f"'{ALIGNMENT_UMEYAMA}' or '{ALIGNMENT_DEGENERATE}' (align_se3)")
+
+    @property
+    def ate_m(self) -> float:
+        """RMSE of the per-frame APE, metres."""
+        return float(np.sqrt(np.mean(self.ape_m**2)))
+
+
+def aligned_trajectory(gt: np.ndarray, est: np.ndarray) -> AlignedTrajectory:
+    """`est` (n,4,4) SE(3)-aligned onto `gt` (n,4,4) as ATE aligns it (align_se3), with its per-frame APE."""
+    ref, aligned = _path(gt), _path(est)
+    alignment = align_se3(ref, aligned)
+    ape = _ape(ref, aligned)
+    return AlignedTrajectory(
+        poses=np.array(aligned.poses_se3), ape_m=np.asarray(ape.error, np.float64), alignment=alignment
+    )
+
+
+def distance_travelled(poses: np.ndarray) -> np.ndarray:
+    """(n,) metres along the polyline through the translations of poses (n,4,4), 0 at the first pose."""
+    steps = np.linalg.norm(np.diff(np.asarray(poses)[:, :3, 3], axis=0), axis=1)
+    return np.r_[0.0, np.cumsum(steps)]
+
+
+KITTI_SEGMENT_LENGTHS_M = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
+KITTI_STEP_FRAMES = 10  # the devkit starts a segment every 10th frame (1 s at 10 Hz)
+
+
+class SegmentErrors(BaseModel):
+    """The KITTI errors of the segments of one length (the devkit's evaluate_odometry.cpp)."""
+
+    length_m: float = Field(description="segment length along the ground truth, metres")
+    segments: int = Field(description="segments of this length: one per start frame (every 10th) with one")
+    t_err_pct: float = Field(description="mean translational error, percent of the length")
+    r_err_deg_per_100m: float = Field(description="mean rotational error, degrees per 100 m")
+
+
+def segment_errors_by_length(
+    gt: np.ndarray, est: np.ndarray, lengths_m: tuple[float, ...] = KITTI_SEGMENT_LENGTHS_M
+) -> list[SegmentErrors]:
+    """KITTI's errors per segment length, for the lengths the drive has a segment of (shorter than the
+    ground truth's path).
+
+    As the devkit: a segment starts at every KITTI_STEP_FRAMES-th frame f and ends at the first frame l
+    whose distance travelled exceeds f's by the length; its error is E = (est_f^-1 est_l)^-1 (gt_f^-1 gt_l),
+    t_err = |t(E)| / length, r_err = angle(E) / length; averaged per length. `gt`, `est`: (n,4,4), no
+    alignment needed (segments are relative)."""
+    gt, est = np.asarray(gt, np.float64), np.asarray(est, np.float64)
+    dist = distance_travelled(gt)
+    starts = np.arange(0, len(gt), KITTI_STEP_FRAMES)
+    out = []
+    for length in lengths_m:
+        ends = np.searchsorted(dist, dist[starts] + length, side="right")
+        first, last = starts[ends < len(gt)], ends[ends < len(gt)]
+        if len(first) == 0:
+            continue
+        delta_gt = np.linalg.inv(gt[first]) @ gt[last]
+        delta_est = np.linalg.inv(est[first]) @ est[last]
+        error = np.linalg.inv(delta_est) @ delta_gt
+        cos = np.clip((np.trace(error[:, :3, :3], axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        out.append(
+            SegmentErrors(
+                length_m=length,
+                segments=len(first),
+                t_err_pct=float(np.mean(np.linalg.norm(error[:, :3, 3], axis=1)) / length * 100.0),
+                r_err_deg_per_100m=float(np.degrees(np.mean(np.arccos(cos))) / length * 100.0),
+            )
+        )
+    return out
 
 
 def _rpe_rmse(ref: PosePath3D, est: PosePath3D, relation: metrics.PoseRelation) -> float:
@@ -142,25 +221,22 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
     if len(gt) < 2:
         raise ValueError(f"need at least 2 poses to score a trajectory, got {len(gt)}")
     ref = _path(gt)
-
-    aligned = _path(est)
-    alignment = align_se3(ref, aligned)
-    ate = _ape(ref, aligned, metrics.StatisticsType.rmse)
+    aligned = aligned_trajectory(gt, est)
 
     anchored = _path(est)
     anchored.align_origin(ref)
-    drift = _ape(ref, anchored, metrics.StatisticsType.mean)
+    drift = float(_ape(ref, anchored).get_statistic(metrics.StatisticsType.mean))
 
     unaligned = _path(est)
     t_err, r_err = kitti_segment_errors(gt, est)
     return TrajectoryMetrics(
         frames=len(gt),
         path_length_m=path_length(gt),
-        ate_m=ate,
+        ate_m=aligned.ate_m,
         drift_m=drift,
         rpe_trans_m=_rpe_rmse(ref, unaligned, metrics.PoseRelation.translation_part),
         rpe_rot_deg=_rpe_rmse(ref, unaligned, metrics.PoseRelation.rotation_angle_deg),
         kitti_t_err_pct=t_err,
         kitti_r_err_deg_per_100m=r_err,
-        alignment=alignment,
+        alignment=aligned.alignment,
     )

@@ -2,8 +2,9 @@
 
 No pyplot and no evo.tools.plot: figures are rendered by Agg whatever backend the session has set, and
 written atomically (temp file + rename).
-Every trajectory is drawn in the frame of its own first pose (the estimates' world frame), so the ground
-truth and the estimates start at the origin and show drift as it accumulates.
+Trajectories are drawn as the caller gives them: the run and comparison figures pass estimates SE(3)-aligned
+onto the ground truth as ATE scores them (slameval.metrics.aligned_trajectory), so what is drawn is what is
+scored.
 """
 
 from __future__ import annotations
@@ -18,20 +19,18 @@ from matplotlib.figure import Figure
 
 from scanio.atomic_files import atomic_file
 from scanio.errors import InputError
+from slameval.metrics import SegmentErrors
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 # Sweep figures: blue is the curve, red the threshold crossing; measured values get the others.
+# Loop closures on a trajectory: wrong (ground-truth error above the tolerances) -> colour, line style, name.
+CLOSURE_STYLES = {False: ("black", "-", "loop closure"), True: ("magenta", "--", "wrong closure")}
 MARK_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:orange")
 
 
 def anchored(poses: np.ndarray) -> np.ndarray:
     """Poses (n,4,4) re-expressed in the frame of the first one (the first becomes the identity)."""
     return np.linalg.inv(poses[0]) @ poses
-
-
-def _draw(ax: Axes, poses: np.ndarray, **style: object) -> None:
-    xyz = anchored(poses)[:, :3, 3]
-    ax.plot(xyz[:, 0], xyz[:, 1], **style)
 
 
 def _finish(ax: Axes, title: str) -> None:
@@ -54,41 +53,131 @@ def save_figure(fig: Figure, path: Path) -> None:
 
 def trajectory_figure(
     title: str,
-    slam: np.ndarray,
-    odometry: np.ndarray,
+    estimate: np.ndarray,
+    ape_m: np.ndarray | None,
     gt: np.ndarray | None,
     closures: Sequence[tuple[int, int, bool]] = (),
+    odometry: np.ndarray | None = None,
 ) -> Figure:
-    """trajectory.png: ground truth, odometry, SLAM, and the accepted loop closures as edges on SLAM.
+    """trajectory.png: the SLAM trajectory as it is scored, over the ground truth, with its loop closures.
 
-    slam, odometry, gt: (n,4,4) poses. closures: (query_frame, reference_frame, wrong) of accepted closures;
-    wrong ones (ground-truth error above the threshold) are drawn red, the others green.
+    estimate, gt, odometry: (n,4,4) poses in one world frame (the estimates SE(3)-aligned onto the ground
+    truth, metrics.aligned_trajectory), drawn as given. ape_m: (n,) the estimate's APE per frame, metres: the
+    line is coloured by it (evo's colour map, jet, with a colour bar); None (no ground truth): one colour.
+    closures: (query_frame, reference_frame, wrong) of the accepted closures, each a line between its two
+    poses labelled with both frame ids, black, or magenta and dashed when wrong (ground-truth error above
+    the tolerances). odometry: drawn thin and dashed.
     """
-    fig = Figure(figsize=(7, 7))
+    fig = Figure(figsize=(8, 7))
     ax = fig.add_subplot()
     if gt is not None:
-        _draw(ax, gt, color="black", lw=2.0, label="ground truth")
-    _draw(ax, odometry, color="tab:orange", lw=1.2, ls="--", label="odometry")
-    _draw(ax, slam, color="tab:blue", lw=1.2, label="SLAM")
-    xyz = anchored(slam)[:, :3, 3]
-    for wrong, color, label in ((False, "tab:green", "loop closure"), (True, "tab:red", "wrong closure")):
-        edges = [(xyz[q, :2], xyz[t, :2]) for q, t, w in closures if w == wrong]
-        if edges:
-            label = f"{label} ({len(edges)})"
-            ax.add_collection(LineCollection(edges, colors=color, linewidths=1.0, label=label))
+        xy = gt[:, :2, 3]
+        ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=4.0, alpha=0.6, label="ground truth", gid="gt")
+    if odometry is not None:
+        xy = odometry[:, :2, 3]
+        ax.plot(xy[:, 0], xy[:, 1], color="0.25", lw=0.8, ls="--", label="odometry", gid="odometry")
+    xy = estimate[:, :2, 3]
+    segments = np.stack([xy[:-1], xy[1:]], axis=1)
+    if ape_m is None:
+        line = LineCollection(segments, colors="tab:blue", linewidths=1.8, label="SLAM", gid="estimate")
+        ax.add_collection(line)
+    else:
+        # A segment takes the mean APE of its two ends.
+        line = LineCollection(segments, cmap="jet", linewidths=1.8, label="SLAM", gid="estimate")
+        line.set_array(0.5 * (ape_m[:-1] + ape_m[1:]))
+        ax.add_collection(line)
+        fig.colorbar(line, ax=ax, shrink=0.8, label="SLAM APE (m, translation, after SE(3) alignment)")
+    for i, (query, reference, wrong) in enumerate(closures):
+        ends = xy[[query, reference]]
+        color, ls, _ = CLOSURE_STYLES[wrong]
+        style = {"color": color, "ls": ls}
+        ax.plot(
+            ends[:, 0], ends[:, 1], marker="o", ms=3.5, lw=1.2, gid=f"closure {query}-{reference}", **style
+        )
+        # Closures of one return lie close together: their labels alternate sides.
+        ax.annotate(
+            f"{query}\u2194{reference}",
+            ends.mean(axis=0),
+            xytext=(6, 10 - 20 * (i % 2)),
+            textcoords="offset points",
+            fontsize="x-small",
+            color=style["color"],
+            bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7},
+            gid=f"closure label {query}-{reference}",
+        )
+    for wrong, (color, ls, name) in CLOSURE_STYLES.items():
+        count = sum(w == wrong for *_, w in closures)
+        if count:
+            label = f"{name} ({count}), frame ids"
+            ax.plot([], [], color=color, ls=ls, marker="o", ms=7, mfc="none", label=label)
+    ax.autoscale_view()
     _finish(ax, title)
     return fig
 
 
 def compare_figure(title: str, trajectories: Mapping[str, np.ndarray], gt: np.ndarray | None) -> Figure:
-    """One sequence's SLAM trajectories (name -> (n,4,4) poses) of all preprocessors over the ground truth."""
+    """One sequence's SLAM trajectories (name -> (n,4,4) poses, each SE(3)-aligned onto the ground truth, or
+    anchored at its first pose without one) of all preprocessors over the ground truth."""
     fig = Figure(figsize=(7, 7))
     ax = fig.add_subplot()
     if gt is not None:
-        _draw(ax, gt, color="black", lw=2.0, label="ground truth")
+        ax.plot(gt[:, 0, 3], gt[:, 1, 3], color="0.6", lw=4.0, alpha=0.6, label="ground truth")
     for i, (name, poses) in enumerate(trajectories.items()):
-        _draw(ax, poses, color=COLORS[i % len(COLORS)], lw=1.2, label=name)
+        ax.plot(poses[:, 0, 3], poses[:, 1, 3], color=COLORS[i % len(COLORS)], lw=1.2, label=name)
     _finish(ax, title)
+    return fig
+
+
+def ape_distance_figure(
+    title: str, curves: Mapping[str, tuple[np.ndarray, np.ndarray]], closures_at_m: Sequence[float] = ()
+) -> Figure:
+    """APE along the drive: one curve per name -> (distance travelled along the ground truth (n,), metres;
+    APE per frame (n,), metres), e.g. SLAM and odometry of one run, or every preprocessor of a sequence.
+    `closures_at_m`: distances of the accepted closures' query frames, drawn as dotted vertical lines."""
+    fig = Figure(figsize=(9, 4.5))
+    ax = fig.add_subplot()
+    for i, (name, (distance, ape)) in enumerate(curves.items()):
+        ax.plot(distance, ape, color=COLORS[i % len(COLORS)], lw=1.2, label=name, gid=f"ape {name}")
+    for i, at in enumerate(closures_at_m):
+        label = "loop closure (query frame)" if i == 0 else None
+        ax.axvline(at, color="black", ls=":", lw=0.8, label=label, gid=f"closure at {at}")
+    ax.set_xlabel("distance travelled along the ground truth (m)")
+    ax.set_ylabel("APE, translation (m)")
+    ax.set_ylim(bottom=0.0)
+    ax.set_title(title, fontsize="medium")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def segment_errors_figure(title: str, errors: Mapping[str, Sequence[SegmentErrors]]) -> Figure:
+    """KITTI's per-segment errors against the segment length, as the devkit plots them: translation (percent)
+    and rotation (deg/100 m), one line per name -> its lengths' errors (metrics.segment_errors_by_length)."""
+    fig = Figure(figsize=(10, 4.5))
+    t_ax, r_ax = fig.subplots(1, 2)
+    for i, (name, rows) in enumerate(errors.items()):
+        lengths = [row.length_m for row in rows]
+        style = {"color": COLORS[i % len(COLORS)], "marker": "o", "lw": 1.2, "label": name}
+        t_ax.plot(lengths, [row.t_err_pct for row in rows], gid=f"t_err {name}", **style)
+        r_ax.plot(lengths, [row.r_err_deg_per_100m for row in rows], gid=f"r_err {name}", **style)
+    if not any(errors.values()):
+        t_ax.text(
+            0.5,
+            0.5,
+            "no segment: the drive is shorter than the shortest length",
+            ha="center",
+            transform=t_ax.transAxes,
+            wrap=True,
+        )
+    for ax, ylabel in ((t_ax, "translation error (%)"), (r_ax, "rotation error (deg / 100 m)")):
+        ax.set_xlabel("segment length (m)")
+        ax.set_ylabel(ylabel)
+        ax.set_ylim(bottom=0.0)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize="small")
+    fig.suptitle(title, fontsize="medium")
+    fig.tight_layout()
     return fig
 
 

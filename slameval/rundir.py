@@ -10,12 +10,16 @@
         odometry_tum.txt
         gt_kitti.txt, gt_tum.txt   the ground truth of the scored frames, same formats (when it exists)
         loop_closures.csv      every verified closure candidate, accepted or not, with its ground-truth error
-        trajectory.png         top view: ground truth, odometry, SLAM, loop-closure edges
+        trajectory.png         top view of the SLAM trajectory as scored (SE(3)-aligned, coloured by its APE)
+                               over the ground truth, with odometry and the loop closures (frame ids)
+        ape-distance.png       APE of SLAM and odometry along the distance travelled (when scored)
+        kitti-segments.png     KITTI's translation / rotation errors per segment length (when scored)
 
 A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
 OUT/SEQ/NAME's lock (scanio.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
 interrupted run leaves only a .partial folder, which the next run of the same name removes. A
-finished run is reused only when it holds every file above (`run_files`), was made with the same
+finished run is reused only when it holds every file above but the last two figures (`run_files`; those are
+drawn when a reused run lacks them, slameval.run_figures), was made with the same
 configuration, and its recorded package versions are the installed ones (`version_changes`).
 """
 
@@ -38,6 +42,8 @@ CONFIG_FILE = "config.json"
 METRICS_FILE = "metrics.json"
 CLOSURES_FILE = "loop_closures.csv"
 PLOT_FILE = "trajectory.png"
+APE_PLOT_FILE = "ape-distance.png"
+SEGMENTS_PLOT_FILE = "kitti-segments.png"
 
 # Packages whose versions change the numbers.
 TRACKED_PACKAGES = (

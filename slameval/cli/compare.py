@@ -35,8 +35,8 @@ def compare(config: CompareConfig) -> None:
     / worse when the whole ratio interval lies below / above 1, else no decision (always with fewer than 4
     seeds; without seeds "no decision (1 trial)"). Writes OUT/compare.md, OUT/compare.csv (one row per
     cell), OUT/compare-runs.csv (one row per run), OUT/SEQ/compare-ate.png (ATE spread per preprocessor)
-    and OUT/RUNSEQ/compare.png (trajectories). A rerun after an interruption resumes; --force recomputes.
-    Bad input exits with code 2.
+    and OUT/RUNSEQ/compare.png (trajectories, aligned as scored) and compare-ape.png (APE along the drive).
+    A rerun after an interruption resumes; --force recomputes. Bad input exits with code 2.
     """
     stderr = Console(stderr=True)
     with ProgressBars(stderr) as progress:
