@@ -22,9 +22,9 @@ from scanio.errors import InputError
 from slameval.metrics import SegmentErrors
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
-# Sweep figures: blue is the curve, red the threshold crossing; measured values get the others.
 # Loop closures on a trajectory: wrong (ground-truth error above the tolerances) -> colour, line style, name.
 CLOSURE_STYLES = {False: ("black", "-", "loop closure"), True: ("magenta", "--", "wrong closure")}
+# Sweep figures: blue is the curve, red the threshold crossing; measured values get the others.
 MARK_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:orange")
 
 
@@ -137,7 +137,9 @@ def ape_distance_figure(
     fig = Figure(figsize=(9, 4.5))
     ax = fig.add_subplot()
     for i, (name, (distance, ape)) in enumerate(curves.items()):
-        ax.plot(distance, ape, color=COLORS[i % len(COLORS)], lw=1.2, label=name, gid=f"ape {name}")
+        # The first curve on top: the run's SLAM over its odometry, the reference over the others.
+        style = {"color": COLORS[i % len(COLORS)], "lw": 1.2, "zorder": 3 - 0.01 * i}
+        ax.plot(distance, ape, label=name, gid=f"ape {name}", **style)
     for i, at in enumerate(closures_at_m):
         label = "loop closure (query frame)" if i == 0 else None
         ax.axvline(at, color="black", ls=":", lw=0.8, label=label, gid=f"closure at {at}")
@@ -159,6 +161,7 @@ def segment_errors_figure(title: str, errors: Mapping[str, Sequence[SegmentError
     for i, (name, rows) in enumerate(errors.items()):
         lengths = [row.length_m for row in rows]
         style = {"color": COLORS[i % len(COLORS)], "marker": "o", "lw": 1.2, "label": name}
+        style["zorder"] = 3 - 0.01 * i  # the first on top
         t_ax.plot(lengths, [row.t_err_pct for row in rows], gid=f"t_err {name}", **style)
         r_ax.plot(lengths, [row.r_err_deg_per_100m for row in rows], gid=f"r_err {name}", **style)
     if not any(errors.values()):

@@ -20,9 +20,16 @@ from scanio.kitti import KittiSequence, KittiSequenceWriter, poses_file
 from scanio.scan import Scan
 from slameval.cli import main
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
-from slameval.rundir import CLOSURES_FILE, CONFIG_FILE, METRICS_FILE, PLOT_FILE
+from slameval.rundir import (
+    APE_PLOT_FILE,
+    CLOSURES_FILE,
+    CONFIG_FILE,
+    METRICS_FILE,
+    PLOT_FILE,
+    SEGMENTS_PLOT_FILE,
+)
 
-RUN_FILES = (CONFIG_FILE, METRICS_FILE, CLOSURES_FILE, PLOT_FILE)
+RUN_FILES = (CONFIG_FILE, METRICS_FILE, CLOSURES_FILE, PLOT_FILE, APE_PLOT_FILE, SEGMENTS_PLOT_FILE)
 RUN_FILES += tuple(f"{name}_{fmt}.txt" for name in ("poses", "odometry", "gt") for fmt in ("kitti", "tum"))
 CAR, MOVING_CAR, ROAD = 10, 252, 40
 
@@ -140,6 +147,13 @@ def test_reuse_needs_every_file_and_the_installed_package_versions(
     code, _, err = slameval(monkeypatch, capsys, *args)
     assert code == 0 and "reused" in err and "warning" not in err
 
+    # A finished run without one of the figures (written before they existed) is reused and gets it.
+    (run / APE_PLOT_FILE).unlink()
+    stamp = (run / METRICS_FILE).stat().st_mtime_ns
+    code, _, err = slameval(monkeypatch, capsys, *args)
+    assert code == 0 and "reused" in err and (run / APE_PLOT_FILE).is_file()
+    assert (run / METRICS_FILE).stat().st_mtime_ns == stamp
+
 
 def test_detect_delete_removes_the_chosen_dynamic_classes() -> None:
     points = np.array([[6, 3, 0], [6, -3, 0], [20, 0, 0]], np.float32)
@@ -174,6 +188,7 @@ def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys)
     s, sd, md = (float(row[k]) for k in ("static_pct", "stationary_dynamic_pct", "moving_dynamic_pct"))
     assert 0 < sd < 20 and 0 < md < 20 and s + sd + md == pytest.approx(100.0)
     assert (out / "00" / "compare.png").stat().st_size > 10_000
+    assert (out / "00" / "compare-ape.png").stat().st_size > 10_000
     assert len(finished_runs(out)) == 2
     # The runs exist now: a rerun (as after an interruption) reuses them.
     stamps = {p: (p / METRICS_FILE).stat().st_mtime_ns for p in finished_runs(out)}
