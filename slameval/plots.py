@@ -90,10 +90,9 @@ def trajectory_figure(
     for i, (query, reference, wrong) in enumerate(closures):
         ends = xy[[query, reference]]
         color, ls, _ = CLOSURE_STYLES[wrong]
-        style = {"color": color, "ls": ls}
-        ax.plot(
-            ends[:, 0], ends[:, 1], marker="o", ms=3.5, lw=1.2, gid=f"closure {query}-{reference}", **style
-        )
+        # Hollow rings: the two poses of a closure are close (a revisit), the line between them short.
+        style = {"color": color, "ls": ls, "marker": "o", "ms": 8, "mfc": "none", "mew": 1.5, "lw": 1.2}
+        ax.plot(ends[:, 0], ends[:, 1], gid=f"closure {query}-{reference}", **style)
         # Closures of one return lie close together: their labels alternate sides.
         ax.annotate(
             f"{query}\u2194{reference}",
@@ -109,7 +108,7 @@ def trajectory_figure(
         count = sum(w == wrong for *_, w in closures)
         if count:
             label = f"{name} ({count}), frame ids"
-            ax.plot([], [], color=color, ls=ls, marker="o", ms=7, mfc="none", label=label)
+            ax.plot([], [], color=color, ls=ls, marker="o", ms=8, mfc="none", mew=1.5, label=label)
     ax.autoscale_view()
     _finish(ax, title)
     return fig

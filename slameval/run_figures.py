@@ -68,7 +68,7 @@ def run_figures(
     )
     distance = distance_travelled(gt)
     ape = ape_distance_figure(
-        f"{title}: APE along the drive, {ate}",
+        f"{title}: APE along the drive\n{ate}",
         {
             f"SLAM (ATE {scored.ate_m:.3f} m)": (distance, scored.ape_m),
             f"odometry (ATE {odometry_scored.ate_m:.3f} m)": (distance, odometry_scored.ape_m),
