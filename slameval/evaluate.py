@@ -333,7 +333,10 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             changes = rundir.version_changes(recorded)
             if not changes:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
-                write_missing_figures(path)
+                try:
+                    write_missing_figures(path)
+                except InputError as err:  # an older run's files: its scores stay reusable without them
+                    warn(f"figures not drawn: {err}")
                 return RunOutcome(path=path, metrics=metrics, reused=True)
             not_reused_because = f"package versions differ from the finished run's: {', '.join(changes)}"
             # evaluate warns itself: run, compare and the sweeps' workers all reach the user this way

@@ -10,6 +10,7 @@ import pytest
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
+from scanio.errors import InputError
 from scanio.scan import Scan
 from slameval import rundir
 from slameval.comparison import CompareRow, trajectory_figures
@@ -218,3 +219,10 @@ def test_the_route_map_has_a_class_legend(monkeypatch, tmp_path: Path) -> None:
     birdseye.route_birdseye(scans, poses, poses, tmp_path / "route.png")
     texts = [t.get_text() for t in drawn[0].axes[0].get_legend().get_texts()]
     assert texts == ["route", "start", "person", "road", "traffic-sign", "moving-car"]
+
+
+def test_a_closures_file_of_another_layout_is_an_input_error_naming_it(tmp_path: Path) -> None:
+    path = tmp_path / rundir.CLOSURES_FILE
+    path.write_text("query_frame,target_frame,accepted,wrong\n597,0,True,False\n")  # an older layout
+    with pytest.raises(InputError, match=f"{path}: not a loop_closures.csv of this version"):
+        read_closures(path)
