@@ -32,7 +32,7 @@ class FieldFlag:
     ("slam.loops.enabled"). switch_value: for a flag without a value (--no-loop-closure), what it sets the
     field to; TAKES_VALUE: the flag takes the field's value. A flag whose value is not the field's own
     (--seeds N for the seeds 0 .. N-1) names its value_type, the convert from it to the field's value, and
-    its help."""
+    its help. aliases: more click names of a flag that takes a value (a short option: "-o")."""
 
     names: str
     path: str
@@ -40,6 +40,7 @@ class FieldFlag:
     value_type: Any = None
     convert: Callable[[Any], Any] | None = None
     help: str | None = None
+    aliases: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -90,7 +91,8 @@ def _flag_parameter(model: type[BaseModel], flag: FieldFlag) -> inspect.Paramete
     value_type = flag.value_type or _value_type(info, flag.path)
     # typer renders help as rich markup, which would take "[all]" or "[none, light]" for tags and drop them
     help_text = escape(flag.help or field_help(info, flag.path, default))
-    annotation = Annotated[value_type | None, typer.Option(flag.names, help=help_text, show_default=False)]
+    option = typer.Option(flag.names, *flag.aliases, help=help_text, show_default=False)
+    annotation = Annotated[value_type | None, option]
     return inspect.Parameter(
         flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=annotation
     )

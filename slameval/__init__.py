@@ -10,7 +10,7 @@ The Python API (slameval.api), the same trees the commands read:
 
 __version__ = "0.1.0"
 
-from slameval.api import compare, config_tree, run, run_figure, simulate
+from slameval.api import compare, config_tree, report, run, run_figure, simulate
 from slameval.comparison import CompareConfig, Comparison
 from slameval.evaluate import RunConfig, RunMetrics, RunOutcome
 from slameval.preprocess import PreprocessConfig, Preprocessor
@@ -25,6 +25,7 @@ __all__ = [
     "RunOutcome",
     "compare",
     "config_tree",
+    "report",
     "run",
     "run_figure",
     "simulate",

@@ -1,7 +1,7 @@
 """The Python API: what the commands do, callable from a notebook or a script.
 
-Each function takes the same tree its command reads (`slameval config dump run | compare`): a config model,
-a YAML / JSON file of it (a run's config.json included), or nothing for the defaults, and then keyword
+Each function takes the same tree its command reads (`slameval config dump run | compare | report`): a config
+model, a YAML / JSON file of it (a run's config.json included), or nothing for the defaults, and then keyword
 fields of the tree on top, nested as in the YAML (`preprocess={"name": "dslr-seg"}`) or dotted
 (`**{"slam.loops.enabled": False}`). Work is reported to an optional `progress` callback
 (scanio.progress.Progress; `ProgressBars()` draws bars).
@@ -27,6 +27,7 @@ from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
+from slameval.report import ReportConfig, write_report
 from slameval.run_figures import run_dir_figures
 
 Tree = TypeVar("Tree", bound=BaseModel)
@@ -83,6 +84,15 @@ def compare(
     """Every sequence (x traffic seed) through every preprocessor (as `slameval compare`): the table's cells
     (mean, sd, paired verdicts), every trial, and the Markdown / CSV files and figures written."""
     return run_comparison(config_tree(CompareConfig, config, **fields), progress)
+
+
+def report(
+    config: ReportConfig | str | Path | None = None, progress: Progress | None = None, **fields: Any
+) -> Path:
+    """The HTML page of a folder of results (as `slameval report`: `report(runs_dir="runs",
+    output="report.html")`), written atomically; returns its path. InputError for a missing folder or one
+    without results."""
+    return write_report(config_tree(ReportConfig, config, **fields), progress)
 
 
 def run_figure(run: RunOutcome | str | Path, name: str = rundir.PLOT_FILE) -> Figure:

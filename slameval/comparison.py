@@ -17,7 +17,7 @@ OUT/RUNSEQ/compare-ape.png (their APE along the distance travelled).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -128,6 +128,8 @@ COMPARISON_COLUMNS = (
     "ate_diff_ci_high_m",
     "wilcoxon_p",
 )
+# Columns of compare.csv files written before their rename, by their present name.
+RENAMED_COLUMNS = {"preprocessor": "run"}
 CELL_COLUMNS = (
     "sequence",
     "run",
@@ -190,6 +192,49 @@ class CompareCell(BaseModel):
             None if paired is None else paired.wilcoxon_p,
         )
         return row | dict(zip(COMPARISON_COLUMNS, comparison, strict=True))
+
+    @classmethod
+    def from_csv_row(cls, row: Mapping[str, str]) -> CompareCell:
+        """The cell a compare.csv row (csv_row's, as csv.DictReader reads it) holds; an AVERAGED field
+        missing from an older file is None. KeyError / ValueError for a row that is not one."""
+        row = {RENAMED_COLUMNS.get(column, column): value for column, value in row.items()}
+
+        def number(column: str) -> float | None:
+            return float(row[column]) if row.get(column) else None
+
+        def interval(low: str, high: str) -> tuple[float, float] | None:
+            bounds = number(low), number(high)
+            return None if None in bounds else bounds  # type: ignore[return-value]
+
+        n = int(row["n"])
+        values = {}
+        for field in AVERAGED:
+            mean = number(field)
+            values[field] = None if mean is None else Spread(n=n, mean=mean, sd=number(f"{field}_sd"))
+        ratio, difference, p = number("ate_ratio"), number("ate_diff_m"), number("wilcoxon_p")
+        paired = None
+        if ratio is not None and difference is not None and p is not None:
+            paired = PairedComparison(
+                n=n,
+                ratio=ratio,
+                ratio_ci=interval("ate_ratio_ci_low", "ate_ratio_ci_high"),
+                difference=difference,
+                difference_ci=interval("ate_diff_ci_low_m", "ate_diff_ci_high_m"),
+                wilcoxon_p=p,
+                verdict=row["verdict"],
+            )
+        seeds = [int(k) for k in row["traffic_seeds"].split()] if row.get("traffic_seeds") else None
+        return cls(
+            sequence=row["sequence"],
+            run=row["run"],
+            label=row["label"],
+            traffic_seeds=seeds,
+            frames=int(row["frames"]),
+            values=values,
+            wrong_closures=int(row["wrong_closures"]) if row.get("wrong_closures") else None,
+            versus_reference=paired,
+            verdict=row["verdict"],
+        )
 
 
 def compare_row(
@@ -267,7 +312,8 @@ def summarise(
     )
 
 
-def _mean_sd(value: Spread | None, digits: int) -> str:
+def mean_sd_text(value: Spread | None, digits: int) -> str:
+    """'mean ± sd' with `digits` decimals ('mean' for one trial, '-' for no value)."""
     if value is None:
         return "-"
     if value.sd is None:
@@ -275,7 +321,8 @@ def _mean_sd(value: Spread | None, digits: int) -> str:
     return f"{value.mean:.{digits}f} ± {value.sd:.{digits}f}"
 
 
-def _interval(estimate: float, interval: tuple[float, float] | None, fmt: str) -> str:
+def interval_text(estimate: float, interval: tuple[float, float] | None, fmt: str) -> str:
+    """'estimate [low, high]' in format `fmt` (the estimate alone without an interval)."""
     text = format(estimate, fmt)
     return text if interval is None else f"{text} [{format(interval[0], fmt)}, {format(interval[1], fmt)}]"
 
@@ -308,12 +355,12 @@ def markdown_table(cells: Sequence[CompareCell]) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(aligns) + "|"]
     for cell in cells:
         paired = cell.versus_reference
-        values = [_mean_sd(cell.values[field], digits) for field, (_, digits) in AVERAGED.items()]
+        values = [mean_sd_text(cell.values[field], digits) for field, (_, digits) in AVERAGED.items()]
         compared = ["-", "-", "-"]
         if paired is not None:
             compared = [
-                _interval(paired.ratio, paired.ratio_ci, ".3f"),
-                _interval(paired.difference, paired.difference_ci, "+.3f"),
+                interval_text(paired.ratio, paired.ratio_ci, ".3f"),
+                interval_text(paired.difference, paired.difference_ci, "+.3f"),
                 f"{paired.wilcoxon_p:.3g}",
             ]
         wrong = "-" if cell.wrong_closures is None else str(cell.wrong_closures)
@@ -369,7 +416,7 @@ def _spread_note(cell: CompareCell) -> str:
     paired = cell.versus_reference
     if paired is None:
         return cell.verdict
-    return f"×{_interval(paired.ratio, paired.ratio_ci, '.2f')}\n{cell.verdict}"
+    return f"×{interval_text(paired.ratio, paired.ratio_ci, '.2f')}\n{cell.verdict}"
 
 
 class SequenceTrials(BaseModel):

@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "slameval.cli.simulate",
     "slameval.cli.sweep",
     "slameval.cli.dynamism_sweep",
+    "slameval.cli.report",
     "slameval.cli.config",
 )
 

@@ -14,6 +14,7 @@ from slameval.cli.options import SlamevalCommand
 from slameval.comparison import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
 from slameval.evaluate import RunConfig
+from slameval.report import ReportConfig
 from slameval.sweeps import SweepConfig
 
 TREES: dict[str, type[BaseModel]] = {
@@ -21,6 +22,7 @@ TREES: dict[str, type[BaseModel]] = {
     "compare": CompareConfig,
     "srt-sweep": SweepConfig,
     "dynamism-sweep": DynamismSweepConfig,
+    "report": ReportConfig,
 }
 # Where --preproc goes in each tree: one name (run) or a list of names.
 PREPROC_FIELDS: dict[str, str] = {
@@ -36,7 +38,7 @@ app.add_typer(config_app, name="config")
 @config_app.command(cls=SlamevalCommand)
 def dump(
     command: Annotated[
-        Literal["run", "compare", "srt-sweep", "dynamism-sweep"],
+        Literal["run", "compare", "srt-sweep", "dynamism-sweep", "report"],
         typer.Argument(help="The command whose config tree to write."),
     ] = "run",
     preproc: Annotated[
