@@ -7,6 +7,14 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export MPLBACKEND=Agg
+# tests/test_report.py renders the HTML report in a real browser: Debian's chromium, headless
+if ! command -v chromium >/dev/null 2>&1; then
+    echo "test: installing Debian package chromium (the report's browser test)"
+    SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+    $SUDO apt-get install -y -q chromium >/dev/null 2>&1 \
+        || { $SUDO apt-get update -q >/dev/null && $SUDO apt-get install -y -q chromium >/dev/null; } \
+        || echo "test: chromium could not be installed; the report's browser test is skipped" >&2
+fi
 .venv/bin/ruff check slameval dslr scanio configtree scripts tests
 
 kernels() {  # the kernels torch uses under the current ATEN_CPU_CAPABILITY, or "unsupported"

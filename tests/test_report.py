@@ -1,0 +1,195 @@
+"""`slameval report`: the page of a real small comparison and sweep, rendered in headless Chromium; the
+comparison table read back from compare.csv; escaping; bad folders."""
+
+from __future__ import annotations
+
+import base64
+import csv
+import json
+import re
+import shutil
+import subprocess
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from slameval.comparison import CompareCell, CompareRow, markdown_table, summarise
+from slameval.report import report_html
+from slameval.runs_folder import ComparisonResult, RunsFolder, read_runs_folder
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def trial(seed: int, ate: float, name: str, label: str) -> CompareRow:
+    return CompareRow(
+        sequence="05" if seed == 0 else f"05-t{seed}", traffic_seed=seed, run=name, label=label, frames=30,
+        ate_m=ate, odometry_ate_m=ate, drift_m=2 * ate, rpe_trans_m=0.01, rpe_rot_deg=0.05, loop_closures=1,
+        wrong_closures=0, chamfer_m2=None, static_pct=90.0, stationary_dynamic_pct=7.0,
+        moving_dynamic_pct=3.0,
+    )  # fmt: skip
+
+
+def as_csv_row(cell: CompareCell) -> dict[str, str]:
+    """The cell as csv.DictReader reads back what write_comparison writes."""
+    return {k: "" if v is None else str(v) for k, v in cell.csv_row("the method").items()}
+
+
+def test_a_compare_csv_row_reads_back_as_its_cell() -> None:
+    seeds = list(range(5))
+    reference = [trial(k, 0.04 + 0.001 * k, "pure-dynamic", "Pure-Dynamic") for k in seeds]
+    halved = [trial(k, 0.02 + 0.0007 * k, "dslr", "DSLR") for k in seeds]
+    cells = [summarise("05", seeds, reference, None), summarise("05", seeds, halved, reference)]
+    assert cells[1].verdict == "better" and cells[1].values["chamfer_m2"] is None
+    assert [CompareCell.from_csv_row(as_csv_row(c)) for c in cells] == cells
+    one = summarise("05", None, [trial(0, 0.02, "dslr", "DSLR")], reference[:1])
+    assert CompareCell.from_csv_row(as_csv_row(one)) == one and one.versus_reference.ratio_ci is None
+    # the column named `preprocessor` before its rename to `run`
+    older = {("preprocessor" if k == "run" else k): v for k, v in as_csv_row(cells[1]).items()}
+    assert CompareCell.from_csv_row(older) == cells[1]
+
+
+def test_text_from_the_files_is_escaped() -> None:
+    reference = [trial(0, 0.04, "pure-dynamic", "Pure-Dynamic")]
+    cell = summarise("05", None, [trial(0, 0.02, "x", '<script>alert(1)</script> & "q"')], reference)
+    comparison = ComparisonResult(folder=Path("a<b"), cells=[cell], rows=[], method="m <i>", figures=[])
+    page = report_html(RunsFolder(root=Path("/r"), comparisons=[comparison]))
+    assert "<script>alert" not in page and "&lt;script&gt;alert(1)&lt;/script&gt; &amp; &quot;q&quot;" in page
+    assert "a&lt;b/compare.csv" in page and "m &lt;i&gt;" in page
+    assert page.count("<script>") == 1  # the page's own
+
+
+def test_a_missing_or_empty_folder_exits_2_with_one_line(tmp_path, cli) -> None:
+    code, _, err = cli("report", str(tmp_path / "missing"), "-o", str(tmp_path / "r.html"))
+    assert code == 2 and err == f"slameval: error: {tmp_path / 'missing'}: no such folder\n"
+    (tmp_path / "empty" / "sub").mkdir(parents=True)
+    code, _, err = cli("report", str(tmp_path / "empty"), "-o", str(tmp_path / "r.html"))
+    assert code == 2 and err.count("\n") == 1 and "no results in it" in err and "Traceback" not in err
+    assert not (tmp_path / "r.html").exists()
+
+
+@pytest.fixture(scope="module")
+def runs_dir(simtown_root: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A real small comparison (05 over traffic seeds 0 1, Detect & Delete against Pure-Dynamic, 6 frames,
+    odometry), a one-level noise sweep on it, and a `dslr eval --json`-shaped report."""
+    from slameval.api import compare
+    from slameval.evaluate import RunConfig
+    from slameval.sweeps import SweepConfig, run_sweep
+
+    out = tmp_path_factory.mktemp("report") / "runs"
+    run = {"data": simtown_root, "out": out, "frames": 6, "chamfer_frames": 2, "slam.loops.enabled": False}
+    compare(seqs=["05"], traffic_seeds=[0, 1], preprocessors=["detect-delete"], run=run)
+    loops = {"slam": {"loops": {"enabled": False}}}
+    base = RunConfig(seq="05", data=simtown_root, out=out, frames=6, chamfer_frames=2, **loops)
+    run_sweep(SweepConfig(run=base, levels=[0.3], jobs=1, chamfer_frames=2))
+    table = {"DSLR": {"chamfer_m2": 0.05, "chamfer_sum": 1.2, "emd_m": 0.3}, "CHCP-AE": {"chamfer_m2": 0.2}}
+    (out / "eval.json").write_text(json.dumps({"frames": 3, "table": table, "lqi": {"spearman_noise": 0.9}}))
+    return out
+
+
+class PageParser(HTMLParser):
+    """The tables (rows of (text, class) cells) and the img elements' attributes of an HTML page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.tables: list[list[list[tuple[str, str]]]] = []
+        self.images: list[dict[str, str]] = []
+        self._cell: list[str] | None = None
+        self._class = ""
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        attributes = {k: v or "" for k, v in attrs}
+        if tag == "table":
+            self.tables.append([])
+        elif tag == "tr":
+            self.tables[-1].append([])
+        elif tag in ("td", "th"):
+            self._cell, self._class = [], attributes.get("class", "")
+        elif tag == "img":
+            self.images.append(attributes)
+
+    def handle_data(self, data: str) -> None:
+        if self._cell is not None:
+            self._cell.append(data)
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag in ("td", "th") and self._cell is not None:
+            self.tables[-1][-1].append(("".join(self._cell), self._class))
+            self._cell = None
+
+
+def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, tmp_path, cli) -> None:
+    page = tmp_path / "report.html"
+    code, _, err = cli("report", str(runs_dir), "-o", str(page))
+    assert code == 0, err
+    text = page.read_text()
+    assert not re.search(r'(src|href)="(?!data:|#)', text)  # nothing to fetch: every figure is embedded
+    pngs = {p.read_bytes() for p in runs_dir.rglob("*.png")}
+    assert len(pngs) == 4 + 2 + 1 + 2 + 1  # 4 + 2 runs' trajectory.png, compare-ate, 2 compare, sweep.png
+    if CHROMIUM is None:
+        pytest.skip("chromium is not installed (scripts/test.sh installs Debian's chromium)")
+    browser = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"]
+    dom = subprocess.run(
+        [*browser, "--dump-dom", page.as_uri()], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
+    parsed = PageParser()
+    parsed.feed(dom)
+
+    # the comparison's cells, read from compare.csv: one row per preprocessor, verdict cells classed
+    cells = [CompareCell.from_csv_row(r) for r in csv.DictReader(open(runs_dir / "compare.csv", newline=""))]
+    header, *rows = parsed.tables[0]
+    columns = [h for h, _ in header]
+    assert columns[:7] == ["seq", "preprocessor", "N", "seeds", "ATE (m)", "ATE ratio [95% CI]", "verdict"]
+    assert [(r[1][0], r[2][0], r[3][0]) for r in rows] == [
+        ("Pure-Dynamic", "2", "0 1"),
+        ("Detect & Delete (GT-Seg)", "2", "0 1"),
+    ]
+    verdicts = [r[columns.index("verdict")] for r in rows]
+    assert verdicts == [
+        ("reference", "verdict verdict-reference"),
+        ("no decision (N = 2 < 4 pairs)", "verdict verdict-no-decision"),
+    ]
+    ate = cells[1].values["ate_m"]
+    assert rows[1][columns.index("ATE (m)")][0] == f"{ate.mean:.3f} ± {ate.sd:.3f}"
+    assert markdown_table(cells) == (runs_dir / "compare.md").read_text()  # compare.csv holds the table
+    # every trial, the reconstruction report, the sweep's levels, the runs' metrics
+    trials = next(t for t in parsed.tables if t[0][0][0] == "sequence")
+    assert len(trials) - 1 == 4
+    reconstruction = next(t for t in parsed.tables if t[0][0][0] == "method")
+    assert [r[0][0] for r in reconstruction[1:]] == ["DSLR", "CHCP-AE"] and reconstruction[1][1][0] == "0.05"
+    sweep = next(t for t in parsed.tables if t[0][0][0] == "sigma_m")
+    assert [r[0][0] for r in sweep[1:]] == ["0", "0.3"]
+    runs = next(t for t in parsed.tables if t[0][0][0] == "run folder")
+    assert len(runs) - 1 == 6 and "slam.ate_m" in [h for h, _ in runs[0]]
+
+    # every PNG embedded once, decoded by the browser (the page's script records naturalWidth on load)
+    embedded = [base64.b64decode(img["src"].split(",", 1)[1]) for img in parsed.images]
+    assert all(img["src"].startswith("data:image/png;base64,") for img in parsed.images)
+    assert all(png.startswith(PNG_SIGNATURE) for png in embedded)
+    assert len(embedded) == len(pngs) and set(embedded) == pngs
+    assert all(int(img["data-natural-width"]) > 100 for img in parsed.images)
+
+    shot = tmp_path / "report.png"
+    subprocess.run(
+        [*browser, f"--screenshot={shot}", "--window-size=1280,1600", page.as_uri()],
+        capture_output=True, timeout=120, check=True,
+    )  # fmt: skip
+    pixels = np.asarray(Image.open(shot).convert("L"), dtype=np.float64)
+    assert pixels.shape == (1600, 1280)
+    assert (pixels < 200).mean() > 0.02 and pixels.std() > 20  # text, table borders, figures: not blank
+
+
+def test_files_that_do_not_read_are_listed_not_fatal(runs_dir, tmp_path) -> None:
+    broken = tmp_path / "runs"
+    shutil.copytree(runs_dir, broken)
+    (broken / "05" / "sweep-noise-odometry-first6" / "sweep.json").write_text('{"levels": 3}')
+    (broken / "extra").mkdir()
+    (broken / "extra" / "compare.csv").write_text("a,b\n1,2\n")
+    found = read_runs_folder(broken)
+    assert len(found.comparisons) == 1 and not found.srt_sweeps and len(found.reconstruction) == 1
+    assert len(found.skipped) == 2
+    assert any(s.startswith("extra/compare.csv: not a compare table") for s in found.skipped)
+    assert "Files left out" in report_html(found)
