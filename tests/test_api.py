@@ -50,6 +50,7 @@ def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, ca
     assert [c.label for c in table.cells] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
     assert table.markdown.read_text().count("\n") >= 3
     assert (tmp_path / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "Detect &amp; Delete (GT-Seg)" in (tmp_path / "report.html").read_text()
 
 
 def test_keywords_nest_like_the_yaml_and_files_load(tmp_path: Path) -> None:
