@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import base64
 import csv
+import html
 import json
 import re
 import shutil
@@ -17,8 +18,9 @@ import pytest
 from PIL import Image
 
 from slameval.comparison import CompareCell, CompareRow, markdown_table, summarise
+from slameval.dynamism_sweep import DensityLevel, crossing
 from slameval.report import report_html
-from slameval.runs_folder import ComparisonResult, RunsFolder, read_runs_folder
+from slameval.runs_folder import ComparisonResult, DynamismSweepFiles, RunsFolder, read_runs_folder
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -172,6 +174,22 @@ def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, t
     assert len(embedded) == len(pngs) and set(embedded) == pngs
     assert all(int(img["data-natural-width"]) > 100 for img in parsed.images)
 
+    # a click on a header sorts by its column, a second click the other way (the page's script, run on a
+    # copy of the page with the clicks added; each order recorded on <body>)
+    clicked = tmp_path / "clicked.html"
+    click = """<script>
+const table = document.querySelector("table"), th = table.tHead.rows[0].cells[4];
+const order = () => [...table.tBodies[0].rows].map((row) => row.cells[1].textContent).join("|");
+th.click(); document.body.dataset.first = order(); th.click(); document.body.dataset.second = order();
+</script>"""
+    clicked.write_text(text.replace("</body>", click + "</body>"))
+    dom = subprocess.run(
+        [*browser, "--dump-dom", clicked.as_uri()], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
+    orders = {k: html.unescape(v).split("|") for k, v in re.findall(r'data-(first|second)="([^"]*)"', dom)}
+    by_ate = [c.label for c in sorted(cells, key=lambda c: c.values["ate_m"].mean)]
+    assert orders == {"first": by_ate, "second": by_ate[::-1]}
+
     shot = tmp_path / "report.png"
     subprocess.run(
         [*browser, f"--screenshot={shot}", "--window-size=1280,1600", page.as_uri()],
@@ -180,6 +198,35 @@ def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, t
     pixels = np.asarray(Image.open(shot).convert("L"), dtype=np.float64)
     assert pixels.shape == (1600, 1280)
     assert (pixels < 200).mean() > 0.02 and pixels.std() > 20  # text, table borders, figures: not blank
+
+
+def test_a_dynamism_sweep_shows_its_crossings_and_every_cell() -> None:
+    seeds = [0, 1]
+    levels = []
+    for density, ate in (("none", 0.04), ("jam", 0.1)):
+        md = 3.0 if density == "none" else 20.0
+        rows = [
+            trial(k, ate + 0.001 * k, "pure-dynamic", "Pure-Dynamic").model_copy(
+                update={"moving_dynamic_pct": md}
+            )
+            for k in seeds
+        ]
+        cells = [summarise("05", seeds, rows, None)]
+        levels.append(
+            DensityLevel(density=density, movers_per_100m=0 if density == "none" else 8, sequence="05",
+                         cells=cells, rows=rows)
+        )  # fmt: skip
+    crossings = [crossing(levels, 0, 2.0)]
+    sweep = DynamismSweepFiles(folder=Path("05/dynamism-seeds-0-1"), config={"k": 2.0}, levels=levels,
+                               crossings=crossings, figures=[])  # fmt: skip
+    parsed = PageParser()
+    parsed.feed(report_html(RunsFolder(root=Path("/r"), dynamism_sweeps=[sweep])))
+    crossing_table, cell_table = parsed.tables
+    assert crossing_table[1][0][0] == "Pure-Dynamic" and float(crossing_table[1][3][0]) == pytest.approx(
+        crossings[0].md_pct, abs=0.05
+    )
+    assert [r[0][0] for r in cell_table[1:]] == ["none (0/100 m)", "jam (8/100 m)"]
+    assert all(r[7] == ("reference", "verdict verdict-reference") for r in cell_table[1:])
 
 
 def test_files_that_do_not_read_are_listed_not_fatal(runs_dir, tmp_path) -> None:
