@@ -129,8 +129,11 @@ def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, t
     assert code == 0, err
     text = page.read_text()
     assert not re.search(r'(src|href)="(?!data:|#)', text)  # nothing to fetch: every figure is embedded
-    pngs = {p.read_bytes() for p in runs_dir.rglob("*.png")}
-    assert len(pngs) == 4 + 2 + 1 + 2 + 1  # 4 + 2 runs' trajectory.png, compare-ate, 2 compare, sweep.png
+    written = sorted(p.relative_to(runs_dir).as_posix() for p in runs_dir.rglob("*.png"))
+    assert sum(p.endswith("/trajectory.png") for p in written) == 4 + 2  # the comparison runs, the sweep runs
+    assert {"05/compare-ate.png", "05/compare.png", "05-t1/compare.png"} <= set(written)
+    assert "05/sweep-noise-odometry-first6/sweep.png" in written
+    pngs = {(runs_dir / p).read_bytes() for p in written}
     if CHROMIUM is None:
         pytest.skip("chromium is not installed (scripts/test.sh installs Debian's chromium)")
     browser = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"]
