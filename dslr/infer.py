@@ -169,17 +169,37 @@ class WindowImage:
     points: np.ndarray  # (N, 3) float32 metres, the projected scan
     config: RangeImageConfig
 
-    @functools.cached_property
-    def rays(self) -> np.ndarray:
-        """(3, R, C) float32 unit direction of each cell: its points' mean, else its centre ray (computed only
-        when a reconstruction is put on rays; segmentation alone does not need it)."""
-        directions = self.points / np.maximum(np.linalg.norm(self.points, axis=1), 1e-9)[:, None]
-        return _cell_rays(directions, self.cell, self.config)
+    def rays(self, cells: np.ndarray) -> np.ndarray:
+        """(3, K) float32 unit direction of each of `cells` (K,) flat window indices: the mean direction of
+        its points, else its centre ray. Only the points in those cells are read: a DSLR-Seg output needs
+        the rays of its dynamic cells alone."""
+        size = self.valid.size
+        wanted = np.zeros(size + 1, dtype=bool)  # the last entry stands for cell -1, never wanted
+        wanted[cells] = True
+        picked = wanted[self.cell]
+        points, cell = self.points[picked], self.cell[picked]
+        directions = points / np.maximum(np.linalg.norm(points, axis=1), 1e-9)[:, None]
+        total = np.stack(
+            [np.bincount(cell, weights=directions[:, k], minlength=size)[cells] for k in range(3)], 1
+        )
+        length = np.linalg.norm(total, axis=1, keepdims=True)
+        centre = _centre_rays(
+            self.config.elevations_deg().tobytes(), self.config.window_start, *self.valid.shape
+        )
+        rays = np.where(length > 0, total / np.maximum(length, 1e-12), centre[cells])
+        return np.ascontiguousarray(rays.T, dtype=np.float32)
 
-    def on_rays(self, output: torch.Tensor) -> torch.Tensor:
-        """Network output (1, 3, R, C) with each cell's point moved onto the cell's ray at the same range:
-        a return in a cell lies on the rays of that cell's beams, whatever the decoder's blur."""
-        return torch.from_numpy(self.rays).unsqueeze(0) * output.norm(dim=1, keepdim=True)
+    def on_rays(self, output: torch.Tensor, cells: np.ndarray) -> torch.Tensor:
+        """Network output (1, 3, R, C) with the point of each of `cells` (flat window indices) moved onto the
+        cell's ray at the same range: a return in a cell lies on the rays of that cell's beams, whatever the
+        decoder's blur. The other cells keep the network's x, y, z."""
+        moved = output.numpy().copy()
+        flat = moved.reshape(3, -1)
+        picked = flat[:, cells]
+        flat[:, cells] = self.rays(cells) * np.sqrt(
+            picked[0] * picked[0] + picked[1] * picked[1] + picked[2] * picked[2]
+        )
+        return torch.from_numpy(moved)
 
     def point_mask(self, cells: np.ndarray) -> np.ndarray:
         """(N,) bool per point from a (R * C,) bool per window cell (points outside the window: False)."""
@@ -200,12 +220,11 @@ def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImag
     grid, mask = to_range_image(points, rings, config)
     grid, mask = network_window(grid, mask, config)
     image = torch.from_numpy(normalise(fill_holes(grid, mask), config)).unsqueeze(0)
-    distance = np.linalg.norm(points, axis=1)
+    x, y, z = points.T
+    distance = np.sqrt(x * x + y * y + z * z)
     row = rings.astype(np.int64) - config.window_start
-    col = np.floor((np.arctan2(points[:, 1], points[:, 0]) + np.pi) * (config.cols / (2 * np.pi))).astype(
-        np.int64
-    )
-    col = np.clip(col, 0, config.cols - 1)
+    col = np.floor((np.arctan2(y, x) + np.pi) * (config.cols / (2 * np.pi))).astype(np.int64)
+    np.clip(col, 0, config.cols - 1, out=col)
     inside = (
         (row >= 0)
         & (row < config.window_rows)
@@ -216,22 +235,14 @@ def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImag
     return WindowImage(image, mask, cell, points, config)
 
 
-def _cell_rays(directions: np.ndarray, cell: np.ndarray, config: RangeImageConfig) -> np.ndarray:
-    """(3, R, C) unit vectors: the mean direction of the points (unit `directions` (N, 3)) in each window cell
-    (`cell` (N,), -1 outside), the cell's centre ray (beam elevation, mid-column azimuth) if it has none."""
-    rows, cols = config.window_rows, config.cols
-    elevation = np.deg2rad(config.elevations_deg()[config.window_start : config.window_start + rows])
+@functools.lru_cache(maxsize=4)
+def _centre_rays(elevations_deg: bytes, window_start: int, rows: int, cols: int) -> np.ndarray:
+    """(rows * cols, 3) float64 unit centre ray of each window cell: its beam's elevation (`elevations_deg`,
+    float64 bytes of all beams, top first), its column's middle azimuth."""
+    elevation = np.deg2rad(np.frombuffer(elevations_deg)[window_start : window_start + rows])
     azimuth = (np.arange(cols) + 0.5) * (2 * np.pi / cols) - np.pi
     el, az = np.meshgrid(elevation, azimuth, indexing="ij")
-    rays = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1).reshape(-1, 3)
-    inside = cell >= 0
-    total = np.stack(
-        [np.bincount(cell[inside], weights=directions[inside, k], minlength=rows * cols) for k in range(3)],
-        axis=1,
-    )
-    length = np.linalg.norm(total, axis=1, keepdims=True)
-    rays = np.where(length > 0, total / np.maximum(length, 1e-12), rays)
-    return np.ascontiguousarray(rays.T.reshape(3, rows, cols), dtype=np.float32)
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1).reshape(-1, 3)
 
 
 def _check_fits(model: nn.Module, image: torch.Tensor) -> None:
@@ -246,19 +257,20 @@ def _check_fits(model: nn.Module, image: torch.Tensor) -> None:
 def reconstruct_image(model: nn.Module, image: torch.Tensor) -> torch.Tensor:
     """An autoencoder's output for images (B, 3, R, C) in network units, without gradients."""
     _check_fits(model, image)
-    with torch.no_grad():
+    with torch.inference_mode():
         return model(image)
 
 
-def _reconstruction(model: nn.Module, win: WindowImage, on_rays: bool) -> torch.Tensor:
-    """The autoencoder's output for one window image; with `on_rays`, each cell's point on the cell's ray."""
+def _reconstruction(model: nn.Module, win: WindowImage, on_rays: np.ndarray | None) -> torch.Tensor:
+    """The autoencoder's output for one window image, with the point of each cell in `on_rays` (flat window
+    indices: the cells the caller outputs) on the cell's ray; None: the network's x, y, z everywhere."""
     output = reconstruct_image(model, win.image)
-    return win.on_rays(output) if on_rays else output
+    return output if on_rays is None else win.on_rays(output, on_rays)
 
 
 def segment_image(unet: nn.Module, image: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
     """(B, R, C) bool dynamic cells of images (B, 3, R, C): U-Net probability above `threshold`."""
-    with torch.no_grad():
+    with torch.inference_mode():
         return torch.sigmoid(unet(image)) > threshold
 
 
@@ -291,7 +303,8 @@ def reconstruct(
     `model` picks the autoencoder (dslr, dslr++, dslr-uda, chcp-ae); the module docstring: which points."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
-    output = _reconstruction(load_model(model, weights, sensor), win, on_rays)
+    cells = np.flatnonzero(win.valid) if on_rays else None
+    output = _reconstruction(load_model(model, weights, sensor), win, cells)
     return _points_out(output, win, points, config, outer_rows)
 
 
@@ -322,10 +335,10 @@ def reconstruct_seg(
 ) -> np.ndarray:
     """DSLR-Seg (M, 3) float32 metres: the reconstruction in the dynamic cells, the input elsewhere. The cells
     come from `dynamic` (N,) bool per point (from labels: GT-Seg) or, when None, the U-Net (Model-Seg)."""
-    config, win, dynamic, recon = _seg_and_reconstruction(
+    config, win, _, cells, recon = _seg_and_reconstruction(
         points, rings, sensor, dynamic, weights, seg_weights, on_rays
     )
-    mask = torch.from_numpy(win.cell_mask(dynamic).reshape(1, config.window_rows, config.cols))
+    mask = torch.from_numpy(cells.reshape(1, config.window_rows, config.cols))
     return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
 
 
@@ -345,11 +358,11 @@ def inpaint_dynamic(
     point. The caller keeps every static input point as it is and adds `added`: no resolution is lost outside
     the dynamic regions, and rows outside the network window keep their points. One range-image projection.
     """
-    config, win, dynamic, recon = _seg_and_reconstruction(
+    config, _, dynamic, cells, recon = _seg_and_reconstruction(
         points, rings, sensor, dynamic, weights, seg_weights, on_rays
     )
     grid = denormalise(recon[0].numpy(), config).reshape(-1, 3)
-    return dynamic, grid[win.cell_mask(dynamic)].astype(np.float32)
+    return dynamic, grid[cells].astype(np.float32)
 
 
 def _seg_and_reconstruction(
@@ -360,13 +373,19 @@ def _seg_and_reconstruction(
     weights: Path | None,
     seg_weights: Path | None,
     on_rays: bool,
-) -> tuple[RangeImageConfig, WindowImage, np.ndarray, torch.Tensor]:
+) -> tuple[RangeImageConfig, WindowImage, np.ndarray, np.ndarray, torch.Tensor]:
     """What both DSLR-Seg compositions need from one projection: the window, the dynamic mask (N,) bool per
-    point (`dynamic` as given, or the U-Net's; points outside the window: static) and the reconstruction."""
+    point (`dynamic` as given, or the U-Net's; points outside the window: static), the dynamic cells
+    (R * C,) bool (those holding a dynamic point) and the reconstruction, on rays in those cells alone (the
+    only ones either composition takes from it)."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
     if dynamic is None:
         cells = segment_image(load_model("seg", seg_weights, sensor), win.image)[0].numpy().ravel()
         dynamic = win.point_mask(cells)
-    recon = _reconstruction(load_model("dslr", weights, sensor), win, on_rays)
-    return config, win, np.asarray(dynamic, dtype=bool), recon
+    dynamic = np.asarray(dynamic, dtype=bool)
+    cells = win.cell_mask(dynamic)
+    recon = _reconstruction(
+        load_model("dslr", weights, sensor), win, np.flatnonzero(cells) if on_rays else None
+    )
+    return config, win, dynamic, cells, recon

@@ -173,9 +173,23 @@ def _order_is_plausible(points: np.ndarray, rings: np.ndarray, rows: int) -> boo
     if len(rings) == 0 or rings[-1] + 1 != rows:
         return False
     elevation = np.arctan2(points[:, 2], np.hypot(points[:, 0], points[:, 1]))
+    if not np.isfinite(elevation).all():  # a NaN median never falls: the check fails, as np.median's would
+        return False
     bounds = np.searchsorted(rings, np.arange(rows + 1))  # order rings never decrease along the scan
-    medians = np.array([np.median(elevation[a:b]) for a, b in pairwise(bounds)])
-    return bool(np.all(np.diff(medians) < np.radians(0.3)))
+    return bool(np.all(np.diff(_segment_medians(elevation, bounds)) < np.radians(0.3)))
+
+
+def _segment_medians(values: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """np.median of each non-empty segment values[bounds[i]:bounds[i + 1]] (the mean of the middle pair for
+    even lengths), each partitioned in place: np.median's own overhead per call is most of its time on the
+    64 rings of a scan (0.5 ms here against 1.2 ms)."""
+    medians = np.empty(len(bounds) - 1, dtype=values.dtype)
+    for i, (start, stop) in enumerate(pairwise(bounds.tolist())):
+        segment = values[start:stop].copy()
+        low, high = (len(segment) - 1) // 2, len(segment) // 2
+        segment.partition([low, high])
+        medians[i] = (segment[low] + segment[high]) / 2
+    return medians
 
 
 def infer_rings(points: np.ndarray, config: RangeImageConfig) -> np.ndarray:
@@ -214,30 +228,31 @@ def to_range_image(
     Raises RangeImageError when the arrays disagree, a ring is out of range, or fewer than
     `config.min_points` points are within range.
     """
-    pts = _check_points(points).astype(np.float64)
+    pts = _check_points(points)
     rings = np.asarray(rings)
     if rings.shape != (len(pts),):
         raise RangeImageError(f"rings must be ({len(pts)},) for {len(pts)} points, got shape {rings.shape}")
     if len(rings) and (rings.min() < 0 or rings.max() >= config.rows):
         raise RangeImageError(f"rings span {rings.min()}..{rings.max()}, outside 0..{config.rows - 1}")
-    distance = np.linalg.norm(pts, axis=1)
+    x, y, z = pts.T.astype(np.float64)  # one contiguous row per coordinate
+    distance = np.sqrt(x * x + y * y + z * z)
     keep = (distance >= config.min_range) & (distance <= config.max_range)
     if int(keep.sum()) < config.min_points:
         raise RangeImageError(
             f"scan has {int(keep.sum())} points within {config.min_range}-{config.max_range} m; "
             f"a range image needs at least {config.min_points}"
         )
-    pts, rings = pts[keep], rings[keep].astype(np.int64)
-    azimuth = np.arctan2(pts[:, 1], pts[:, 0])
-    cols = np.floor((azimuth + np.pi) * (config.cols / (2.0 * np.pi))).astype(np.int64)
-    cols = np.clip(cols, 0, config.cols - 1)
-    cell = rings * config.cols + cols
+    cols = np.floor((np.arctan2(y, x) + np.pi) * (config.cols / (2.0 * np.pi))).astype(np.int64)
+    np.clip(cols, 0, config.cols - 1, out=cols)
     size = config.rows * config.cols
-    counts = np.bincount(cell, minlength=size)
-    sums = np.stack([np.bincount(cell, weights=pts[:, k], minlength=size) for k in range(3)], axis=1)
+    cell = rings.astype(np.int64) * config.cols + cols
+    # points out of range go to one extra bin, dropped after counting: no copy of the kept points, and each
+    # cell's sum adds the same values in the same order
+    cell[~keep] = size
+    counts = np.bincount(cell, minlength=size + 1)[:size]
+    sums = np.stack([np.bincount(cell, weights=c, minlength=size + 1)[:size] for c in (x, y, z)], axis=1)
     mask = counts > 0
-    grid = np.zeros((size, 3), dtype=np.float32)
-    grid[mask] = sums[mask] / counts[mask, None]
+    grid = np.divide(sums, counts[:, None], out=np.zeros_like(sums), where=mask[:, None]).astype(np.float32)
     return grid.reshape(config.rows, config.cols, 3), mask.reshape(config.rows, config.cols)
 
 
