@@ -393,3 +393,16 @@ def test_a_scan_out_of_the_range_image_names_its_file_and_frame(
     code, err = cli(monkeypatch, capsys, *args)
     line = one_error_line(err)
     assert code == 2 and "velodyne/000002.bin (frame 2): scan has 0 points within 1.0-120.0 m" in line
+
+
+def test_a_poses_file_left_by_a_deleted_sequence_is_named_with_the_fix(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A deleted generated sequence leaves its poses file: the error says to delete it."""
+    code, _ = cli(monkeypatch, capsys, "simulate", "--data", str(tmp_path), "--seq", "05", "--frames", "2")
+    assert code == 0
+    shutil.copy(tmp_path / "poses/05.txt", tmp_path / "poses/05-t1.txt")
+    code, err = cli(monkeypatch, capsys, "simulate", "--data", str(tmp_path), "--seq", "07", "--frames", "2")
+    line = one_error_line(err)
+    assert code == 2 and "poses/05-t1.txt, which SimTown did not write" in line
+    assert "delete this poses file too" in line

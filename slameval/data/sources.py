@@ -83,9 +83,21 @@ def check_generation_root(root: Path) -> None:
         raise InputError(f"{root}: not a folder (the data root holds sequences/ and poses/)")
     foreign = foreign_entries(root)
     if foreign:
+        first = foreign[0]
+        # a poses file left behind by a deleted sequence, in a root that SimTown's sequences show is its own
+        orphan = (
+            first.parent == root / "poses"
+            and not (root / "sequences" / first.stem).exists()
+            and any(_generator_of(d)[0] == GENERATOR for d in (root / "sequences").glob("*/"))
+        )
+        hint = (
+            f" (if you deleted the folder sequences/{first.stem} SimTown wrote, delete this poses file too)"
+            if orphan
+            else ""
+        )
         raise InputError(
-            f"{root} holds {foreign[0]}, which SimTown did not write, so SimTown does not write there; "
-            "give another --data folder"
+            f"{root} holds {first}, which SimTown did not write, so SimTown does not write there; "
+            f"give another --data folder{hint}"
         )
 
 
