@@ -12,12 +12,13 @@ difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio in
 Outputs (each written atomically): OUT/compare.md (the table and a note with N, the method and the verdict
 rule), OUT/compare.csv (one row per cell, full precision, the method in a column), OUT/compare-runs.csv
 (one row per trial), OUT/SEQ/compare-ate.png (ATE per preprocessor over the seeds: box and dots) and
-OUT/RUNSEQ/compare.png (the trajectories of each trial sequence over its ground truth).
+OUT/RUNSEQ/compare.png (the trajectories of each trial sequence over its ground truth, aligned as scored) and
+OUT/RUNSEQ/compare-ape.png (their APE along the distance travelled).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +32,10 @@ from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.simtown import traffic_variant
 from slameval.evaluate import RunConfig, RunMetrics, evaluate, open_run_sequence
+from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
-from slameval.plots import compare_figure, save_figure, spread_figure
+from slameval.plots import anchored, ape_distance_figure, compare_figure, save_figure, spread_figure
 from slameval.preprocess import (
     ALL,
     PreprocessConfig,
@@ -138,6 +140,8 @@ COMPARISON_COLUMNS = (
     "ate_diff_ci_high_m",
     "wilcoxon_p",
 )
+# Columns of compare.csv files written before their rename, by their present name.
+RENAMED_COLUMNS = {"preprocessor": "run"}
 CELL_COLUMNS = (
     "sequence",
     "run",
@@ -200,6 +204,49 @@ class CompareCell(BaseModel):
             None if paired is None else paired.wilcoxon_p,
         )
         return row | dict(zip(COMPARISON_COLUMNS, comparison, strict=True))
+
+    @classmethod
+    def from_csv_row(cls, row: Mapping[str, str]) -> CompareCell:
+        """The cell a compare.csv row (csv_row's, as csv.DictReader reads it) holds; an AVERAGED field
+        missing from an older file is None. KeyError / ValueError for a row that is not one."""
+        row = {RENAMED_COLUMNS.get(column, column): value for column, value in row.items()}
+
+        def number(column: str) -> float | None:
+            return float(row[column]) if row.get(column) else None
+
+        def interval(low: str, high: str) -> tuple[float, float] | None:
+            bounds = number(low), number(high)
+            return None if None in bounds else bounds  # type: ignore[return-value]
+
+        n = int(row["n"])
+        values = {}
+        for field in AVERAGED:
+            mean = number(field)
+            values[field] = None if mean is None else Spread(n=n, mean=mean, sd=number(f"{field}_sd"))
+        ratio, difference, p = number("ate_ratio"), number("ate_diff_m"), number("wilcoxon_p")
+        paired = None
+        if ratio is not None and difference is not None and p is not None:
+            paired = PairedComparison(
+                n=n,
+                ratio=ratio,
+                ratio_ci=interval("ate_ratio_ci_low", "ate_ratio_ci_high"),
+                difference=difference,
+                difference_ci=interval("ate_diff_ci_low_m", "ate_diff_ci_high_m"),
+                wilcoxon_p=p,
+                verdict=row["verdict"],
+            )
+        seeds = [int(k) for k in row["traffic_seeds"].split()] if row.get("traffic_seeds") else None
+        return cls(
+            sequence=row["sequence"],
+            run=row["run"],
+            label=row["label"],
+            traffic_seeds=seeds,
+            frames=int(row["frames"]),
+            values=values,
+            wrong_closures=int(row["wrong_closures"]) if row.get("wrong_closures") else None,
+            versus_reference=paired,
+            verdict=row["verdict"],
+        )
 
 
 def compare_row(
@@ -279,7 +326,8 @@ def summarise(
     )
 
 
-def _mean_sd(value: Spread | None, digits: int) -> str:
+def mean_sd_text(value: Spread | None, digits: int) -> str:
+    """'mean ± sd' with `digits` decimals ('mean' for one trial, '-' for no value)."""
     if value is None:
         return "-"
     if value.sd is None:
@@ -287,7 +335,8 @@ def _mean_sd(value: Spread | None, digits: int) -> str:
     return f"{value.mean:.{digits}f} ± {value.sd:.{digits}f}"
 
 
-def _interval(estimate: float, interval: tuple[float, float] | None, fmt: str) -> str:
+def interval_text(estimate: float, interval: tuple[float, float] | None, fmt: str) -> str:
+    """'estimate [low, high]' in format `fmt` (the estimate alone without an interval)."""
     text = format(estimate, fmt)
     return text if interval is None else f"{text} [{format(interval[0], fmt)}, {format(interval[1], fmt)}]"
 
@@ -320,12 +369,12 @@ def markdown_table(cells: Sequence[CompareCell]) -> str:
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(aligns) + "|"]
     for cell in cells:
         paired = cell.versus_reference
-        values = [_mean_sd(cell.values[field], digits) for field, (_, digits) in AVERAGED.items()]
+        values = [mean_sd_text(cell.values[field], digits) for field, (_, digits) in AVERAGED.items()]
         compared = ["-", "-", "-"]
         if paired is not None:
             compared = [
-                _interval(paired.ratio, paired.ratio_ci, ".3f"),
-                _interval(paired.difference, paired.difference_ci, "+.3f"),
+                interval_text(paired.ratio, paired.ratio_ci, ".3f"),
+                interval_text(paired.difference, paired.difference_ci, "+.3f"),
                 f"{paired.wilcoxon_p:.3g}",
             ]
         wrong = "-" if cell.wrong_closures is None else str(cell.wrong_closures)
@@ -381,7 +430,7 @@ def _spread_note(cell: CompareCell) -> str:
     paired = cell.versus_reference
     if paired is None:
         return cell.verdict
-    return f"×{_interval(paired.ratio, paired.ratio_ci, '.2f')}\n{cell.verdict}"
+    return f"×{interval_text(paired.ratio, paired.ratio_ci, '.2f')}\n{cell.verdict}"
 
 
 class SequenceTrials(BaseModel):
@@ -431,16 +480,31 @@ def sequence_cells(
 
 
 def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
-    """OUT/RUNSEQ/compare.png for each trial sequence among `rows`: its runs' SLAM trajectories over the
-    ground truth."""
+    """For each trial sequence among `rows`: OUT/RUNSEQ/compare.png, its runs' SLAM trajectories over the
+    ground truth, each SE(3)-aligned onto it as ATE scores it (from the first pose without ground truth), and
+    with ground truth OUT/RUNSEQ/compare-ape.png, each run's APE along the distance travelled. Runs are
+    named by their labels ('DSLR-Seg (GT-Seg)')."""
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
         trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
-        figure = rundir.run_dir_path(out, sid, "compare.png")
         gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
-        save_figure(compare_figure(f"sequence {sid}: SLAM per preprocessor", trajectories, gt), figure)
+        if gt is None:
+            drawn = {label: anchored(poses) for label, poses in trajectories.items()}
+            title = f"sequence {sid}: SLAM per preprocessor, from the first pose (no ground truth)"
+        else:
+            scored = {label: aligned_trajectory(gt, poses) for label, poses in trajectories.items()}
+            drawn = {label: s.poses for label, s in scored.items()}
+            title = f"sequence {sid}: SLAM per preprocessor, SE(3)-aligned as ATE scores it"
+        figure = rundir.run_dir_path(out, sid, "compare.png")
+        save_figure(compare_figure(title, drawn, gt), figure)
         figures.append(figure)
+        if gt is not None:
+            distance = distance_travelled(gt)
+            curves = {f"{label} (ATE {s.ate_m:.3f} m)": (distance, s.ape_m) for label, s in scored.items()}
+            figure = rundir.run_dir_path(out, sid, "compare-ape.png")
+            save_figure(ape_distance_figure(f"sequence {sid}: SLAM APE along the drive", curves), figure)
+            figures.append(figure)
     return figures
 
 
