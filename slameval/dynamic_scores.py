@@ -16,13 +16,14 @@ evaluate_all.py then scores, in percent:
 
 Here a point is matched by voxel instead of by radius: a labelled input point counts as kept when the cleaned
 map (the preprocessed scans, placed with the same poses) has a point in its voxel of the map grid
-(slameval.cleaned_map, `voxel_size_m`), removed otherwise. That is the benchmark's test with the cell of its
-voxel methods' grid instead of a sphere of half its size, and it lets both maps be counted scan by scan in
-memory that grows with the map, not with the scans (a KD-tree over every input point of a drive does not fit).
-Both maps are placed with the ground-truth poses, as in the benchmark: every preprocessor is then scored
-against the same labelled map and a SLAM error cannot move a kept point out of its voxel (estimated poses
-would mix the trajectory's error into the removal score). "Dynamic" follows the run's `dynamic_classes`; the
-benchmark's labels are the moving classes 252-259 (`--dynamic-classes moving`).
+(slameval.cleaned_map, `voxel_size_m`, 0.2 m by default), removed otherwise. That is the benchmark's test
+with a grid cell instead of its 0.05 m sphere (half its voxel methods' 0.1 m cell), and it lets both maps be
+counted scan by scan in memory that grows with the map, not with the scans (a KD-tree would hold every point
+of the drive: 39 million within 50 m on SimTown 05). Both maps are placed with the ground-truth poses, as in
+the benchmark: every preprocessor is then scored against the same labelled map, and a SLAM error cannot move
+a kept point out of its voxel (estimated poses would mix the trajectory's error into the removal score).
+"Dynamic" follows the run's `dynamic_classes`; the benchmark's labels are the moving classes 252-259
+(`--dynamic-classes moving`).
 
 Point level (Chen et al., LiDAR-MOS, RA-L 2021; Mersch et al., 4DMOS, RA-L 2022): the segmentation's dynamic
 points against the labels' over all points of all scored scans, IoU = TP / (TP + FP + FN).
