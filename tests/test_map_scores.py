@@ -20,6 +20,8 @@ from scanio.scan import dynamic_mask
 from slameval import dynamic_scores
 from slameval.cleaned_map import ChunkedMap, MapConfig, transform, voxel_centroids, write_ply
 from slameval.dynamic_scores import RemovalTally, SegmentationTally, removal_scores
+from slameval.evaluate import RunConfig, evaluate
+from slameval.preprocess import PreprocessConfig
 from slameval.rundir import APE_RESULT_FILE, MAP_FILE, METRICS_FILE, RPE_RESULT_FILE
 
 VOXEL = 0.1
@@ -129,22 +131,19 @@ def test_chunked_map_is_placed_by_the_slam_poses_and_opens_in_open3d(tmp_path) -
 # --- through `slameval run` ------------------------------------------------------------------------------
 
 
-def run(root: Path, out: Path, *args: str) -> Path:
-    """`slameval run` on sequence 00 of `root` in a subprocess; the run directory."""
-    command = [sys.executable, "-m", "slameval", "run", "--data", str(root), "--seq", "00", "--out", str(out)]
-    done = subprocess.run([*command, *args], capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
-    (path,) = (p.parent for p in (out / "00").glob(f"*/{METRICS_FILE}"))
-    return path
+def run(root: Path, out: Path, name: str, seg: str = "gt") -> Path:
+    """One run on sequence 00 of `root` (slameval.evaluate, in this process); its run directory."""
+    config = RunConfig(seq="00", data=root, out=out, preprocess=PreprocessConfig(name=name, seg=seg))
+    return evaluate(config).path
 
 
 @pytest.fixture(scope="module")
 def two_runs(labelled_kitti_head: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Pure-Dynamic and Detect & Delete (GT-Seg) on the real frames whose points 4-9 m ahead are a 'car'."""
     out = tmp_path_factory.mktemp("map-runs")
-    runs = {}
+    runs: dict[str, Path] = {}
     for name in ("pure-dynamic", "detect-delete"):
-        runs[name] = run(labelled_kitti_head, out / name, "--preproc", name)
+        runs[name] = run(labelled_kitti_head, out, name)
     return runs
 
 
@@ -208,7 +207,7 @@ def test_evo_res_compares_two_runs_with_the_values_of_metrics_json(two_runs, tmp
 def test_model_seg_run_records_the_unets_point_iou(labelled_kitti_head, tmp_path) -> None:
     from dslr.infer import segment
 
-    path = run(labelled_kitti_head, tmp_path, "--preproc", "detect-delete", "--seg", "model")
+    path = run(labelled_kitti_head, tmp_path, "detect-delete", seg="model")
     iou = json.loads((path / METRICS_FILE).read_text())["segmentation_iou"]
     sequence = KittiSequence(labelled_kitti_head, "00")
     tally = SegmentationTally()
