@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Create or update the project's virtual env in .venv/ from nothing; idempotent (a second call is fast).
-# Installs the Debian package Open3D needs, pins the CPU build of torch, installs the project + test extras.
+# Installs the Debian package Open3D needs, pins the CPU build of torch, installs the project + the test and ray extras.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,7 +28,8 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     pipi --upgrade pip
     # The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
     pipi torch==2.13.0
-    pipi -e '.[test]'
+    # ray: the tests run a grid through a local Ray instance
+    pipi -e '.[test,ray]'
     .venv/bin/python -c "import slameval, dslr, open3d, kiss_icp, gtsam, evo, torch" \
         || { echo "setup: the install did not complete (pip log: .venv/setup.log)" >&2; exit 1; }
     echo "$want" > "$stamp"

@@ -6,11 +6,14 @@ variants, slameval.data.simtown.variant_id). Per cell: N, and the mean and sampl
 ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m) and rotation (deg), loop closures, the
 Chamfer distance to the static scene (m²) and the sequence's S% / SD% / MD%; wrong closures are summed.
 Every preprocessor is compared with Pure-Dynamic on the same seeds (slameval.paired_stats): ATE ratio and
-difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio interval.
+difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio interval. The trials run on
+an executor (slameval.executors: local processes or Ray); a trial that fails is a row with its error, its
+cell "failed", and the others go on.
 
 Outputs (each written atomically): OUT/compare.md (the table and a note with N, the method and the verdict
-rule), OUT/compare.csv (one row per cell, full precision, the method in a column), OUT/compare-runs.csv
-(one row per trial), OUT/SEQ/compare-ate.png (ATE per preprocessor over the seeds: box and dots) and
+rule, then the failed runs with their errors), OUT/compare.csv (one row per cell, full precision, the
+method in a column), OUT/compare-runs.csv (one row per trial, its error for a failed one),
+OUT/SEQ/compare-ate.png (ATE per preprocessor over the seeds: box and dots) and
 OUT/RUNSEQ/compare.png (the trajectories of each trial sequence over its ground truth).
 """
 
@@ -29,7 +32,8 @@ from scanio.progress import Progress
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.simtown import traffic_variant
-from slameval.evaluate import RunConfig, RunMetrics, evaluate, open_run_sequence
+from slameval.evaluate import RunConfig, RunMetrics, RunOutcome, absolute_paths, evaluate, open_run_sequence
+from slameval.executors import CellFailure, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
 from slameval.plots import compare_figure, save_figure, spread_figure
@@ -69,6 +73,7 @@ class CompareConfig(BaseModel):
         "<id>[-<scenario>][-<density>]-t<K> (the same drive through other moving traffic; 0 is the sequence "
         "itself), generated on first use. null: each sequence once, as given.",
     )
+    executor: ExecutorConfig = Field(default_factory=ExecutorConfig, description="Where the runs run.")
     run: RunConfig = Field(
         default_factory=RunConfig,
         description="The settings every run shares; its seq and its preprocess name and seg are each "
@@ -81,27 +86,41 @@ class CompareConfig(BaseModel):
 
 
 class CompareRow(BaseModel):
-    """One trial: one sequence through one preprocessor (None where there is no ground truth)."""
+    """One trial: one sequence through one preprocessor (None where there is no ground truth, and for every
+    score of a run that failed)."""
 
     sequence: str = Field(description="the trial's sequence id (a traffic variant: 05-t3)")
     traffic_seed: int | None = Field(description="the trial's traffic seed; None: compare without seeds")
-    run: str = Field(description="run name: preprocessor and options")
+    run: str = Field(description="run name: preprocessor and options ('' for a run that failed)")
     label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
-    frames: int
+    frames: int | None
     ate_m: float | None
     odometry_ate_m: float | None
     drift_m: float | None
     rpe_trans_m: float | None
     rpe_rot_deg: float | None
-    loop_closures: int
+    loop_closures: int | None
     wrong_closures: int | None
     chamfer_m2: float | None = Field(description="Chamfer distance of the output to the static ground truth")
     static_pct: float | None
     stationary_dynamic_pct: float | None
     moving_dynamic_pct: float | None
+    error: str | None = Field(None, description="why the run failed (one line); None: it ran")
 
 
 ROW_COLUMNS = tuple(CompareRow.model_fields)
+# What a run that failed has none of.
+ROW_SCORES = (
+    "frames",
+    "ate_m",
+    "odometry_ate_m",
+    "drift_m",
+    "rpe_trans_m",
+    "rpe_rot_deg",
+    "loop_closures",
+    "wrong_closures",
+    "chamfer_m2",
+)
 # Averaged over a cell's trials (mean and sd), in table order, with their Markdown headers and digits.
 AVERAGED = {
     "ate_m": ("ATE (m)", 3),
@@ -148,7 +167,7 @@ class CompareCell(BaseModel):
     run: str = Field(description="run name: preprocessor and options")
     label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
     traffic_seeds: list[int] | None = Field(description="the trials' traffic seeds; None: one run, no seeds")
-    frames: int
+    frames: int | None
     values: dict[str, Spread | None] = Field(description="AVERAGED field -> spread over trials (None: none)")
     wrong_closures: int | None = Field(description="wrong closures summed over the trials")
     versus_reference: PairedComparison | None = Field(
@@ -190,12 +209,15 @@ class CompareCell(BaseModel):
         return row | dict(zip(COMPARISON_COLUMNS, comparison, strict=True))
 
 
+def _shares(dynamism: Dynamism | None) -> dict[str, float | None]:
+    return dynamism.model_dump() if dynamism is not None else dict.fromkeys(Dynamism.model_fields)
+
+
 def compare_row(
     metrics: RunMetrics, dynamism: Dynamism | None, traffic_seed: int | None, label: str
 ) -> CompareRow:
     """The trial row of one run (`label`: its preprocessor_label)."""
     slam, odometry = metrics.slam, metrics.odometry
-    shares = dynamism.model_dump() if dynamism is not None else dict.fromkeys(Dynamism.model_fields)
     return CompareRow(
         sequence=metrics.sequence,
         traffic_seed=traffic_seed,
@@ -210,7 +232,23 @@ def compare_row(
         loop_closures=metrics.closures_accepted,
         wrong_closures=metrics.closures_wrong,
         chamfer_m2=metrics.chamfer_m2,
-        **shares,
+        **_shares(dynamism),
+    )
+
+
+def failed_row(
+    sequence: str, dynamism: Dynamism | None, traffic_seed: int | None, label: str, error: str
+) -> CompareRow:
+    """The trial row of a run that failed: no scores, its error."""
+    scores = {field: None for field in ROW_SCORES}
+    return CompareRow(
+        sequence=sequence,
+        traffic_seed=traffic_seed,
+        run="",
+        label=label,
+        **scores,
+        **_shares(dynamism),
+        error=error,
     )
 
 
@@ -238,26 +276,34 @@ def summarise(
     reference: Sequence[CompareRow] | None,
 ) -> CompareCell:
     """A cell from its trials (in seed order) and the reference's trials on the same seeds (None: this is
-    the reference)."""
+    the reference). A cell with a failed trial has no scores (its sequence's S% / SD% / MD% stay) and the
+    verdict "failed (K of N runs)"; one whose reference failed is not compared."""
+    failed = sum(t.error is not None for t in trials)
     wrong = [t.wrong_closures for t in trials]
     ate = [t.ate_m for t in trials]
     paired = None
-    if reference is not None:
+    reference_failed = reference is not None and any(r.error is not None for r in reference)
+    if reference is not None and not failed and not reference_failed:
         reference_ate = [r.ate_m for r in reference]
         if None not in ate and None not in reference_ate:
             paired = paired_comparison(ate, reference_ate)  # type: ignore[arg-type]
-    if reference is None:
+    if failed:
+        decided = f"failed ({failed} of {len(trials)} runs)"
+    elif reference is None:
         decided = REFERENCE_VERDICT
+    elif reference_failed:
+        decided = f"no decision ({_REFERENCE_LABEL} failed)"
     elif paired is None:
         decided = "no decision (no ground truth)"
     else:
         decided = paired.verdict
+    ran = [t for t in trials if t.run]
     return CompareCell(
         sequence=sequence,
-        run=trials[0].run,
+        run=ran[0].run if ran else "",
         label=trials[0].label,
         traffic_seeds=None if seeds is None else list(seeds),
-        frames=trials[0].frames,
+        frames=ran[0].frames if ran else None,
         values={field: _values_spread([getattr(t, field) for t in trials]) for field in AVERAGED},
         wrong_closures=None if None in wrong else sum(wrong),  # type: ignore[arg-type]
         versus_reference=paired,
@@ -290,9 +336,14 @@ def table_note(cells: Sequence[CompareCell]) -> str:
     return f"{trials}; {spread_text}. Against {_REFERENCE_LABEL}: {method_text()}."
 
 
-def markdown_table(cells: Sequence[CompareCell]) -> str:
-    """The cells as a GitHub-flavoured Markdown table (numbers right-aligned, '-' for no value) and the
-    note below it (table_note)."""
+def failure_text(row: CompareRow) -> str:
+    """A failed trial in one line: its sequence, preprocessor and error."""
+    return f"{row.sequence} {row.label}: {row.error}"
+
+
+def markdown_table(cells: Sequence[CompareCell], rows: Sequence[CompareRow] = ()) -> str:
+    """The cells as a GitHub-flavoured Markdown table (numbers right-aligned, '-' for no value), the note
+    below it (table_note) and, when trials among `rows` failed, the list of them with their errors."""
     averaged = [h for h, _ in AVERAGED.values()]
     headers = ["seq", "preprocessor", "N", *averaged[:_WRONG_AFTER], "wrong", *averaged[_WRONG_AFTER:]]
     headers += [
@@ -318,7 +369,12 @@ def markdown_table(cells: Sequence[CompareCell]) -> str:
         row = [cell.sequence, cell.label, str(cell.n), *values[:_WRONG_AFTER], wrong, *values[_WRONG_AFTER:]]
         row += [*compared, cell.verdict]
         lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n\n" + table_note(cells) + "\n"
+    text = "\n".join(lines) + "\n\n" + table_note(cells) + "\n"
+    failed = [f"- {failure_text(row)}\n" for row in rows if row.error is not None]
+    if failed:
+        text += f"\n**{len(failed)} of {len(rows)} runs failed** (a rerun recomputes them):\n\n"
+        text += "".join(failed)
+    return text
 
 
 def write_comparison(
@@ -331,7 +387,7 @@ def write_comparison(
     """Write the table as Markdown, the cells and the trials as CSV (full precision, empty cells for no
     value), each atomically."""
     with atomic_file(markdown_path) as tmp:
-        tmp.write_text(markdown_table(cells))
+        tmp.write_text(markdown_table(cells, rows))
     method = method_text()
     with atomic_file(csv_path) as tmp:
         rundir.write_csv(tmp, [cell.csv_row(method) for cell in cells], CELL_COLUMNS)
@@ -349,6 +405,11 @@ class Comparison(BaseModel):
     runs_csv: Path
     figures: list[Path]
     skipped: list[str] = Field(description="'SEQ PREPROCESSOR: why' for runs left out of `all`")
+
+    @property
+    def failures(self) -> list[str]:
+        """'SEQ PREPROCESSOR: error' of each run that failed."""
+        return [failure_text(row) for row in self.rows if row.error is not None]
 
 
 def _trajectory(path: Path) -> np.ndarray | None:
@@ -378,42 +439,100 @@ class SequenceTrials(BaseModel):
     skipped: list[str] = Field(description="'SEQ PREPROCESSOR: why' for runs left out")
 
 
-def sequence_cells(
+class Trial(BaseModel):
+    """One run of a comparison grid as planned: its config (absolute paths), its sequence and preprocessor,
+    and the sequence's dynamism."""
+
+    config: RunConfig
+    sequence: str = Field(description="the id of the sequence opened (a traffic variant: 05-t3)")
+    traffic_seed: int | None
+    preprocessor: int = Field(description="the index of its preprocessor, the reference 0")
+    label: str
+    dynamism: Dynamism | None
+
+
+def plan_trials(
     seq: str,
     preprocessors: Sequence[PreprocessConfig],
     base: RunConfig,
     seeds: Sequence[int] | None = None,
     progress: Progress | None = None,
     skip_unlabelled: bool = False,
-) -> SequenceTrials:
-    """Run (or reuse) every trial of `seq` (trial_sequences) through the reference and `preprocessors`, and
-    summarise each preprocessor's trials in a cell, compared with the reference's on the same seeds.
+) -> tuple[list[Trial], list[str]]:
+    """Every trial of `seq` (trial_sequences) through the reference and `preprocessors`, and the notes
+    'SEQ PREPROCESSOR: why' of those left out. Opens each trial's sequence (generating a missing built-in
+    one, reported to `progress`): the runs then only read it.
 
     `base` gives everything but the sequence and the preprocessor config. With `skip_unlabelled`,
-    preprocessors that need labels are left out (and listed) for sequences without labels instead of failing.
-    `progress` hears of each run's frames and of SimTown sequences generated on first use.
-    """
-    rows: list[CompareRow] = []
+    preprocessors that need labels are left out for sequences without labels instead of failing."""
+    trials: list[Trial] = []
     skipped: list[str] = []
-    by_run: dict[str, list[CompareRow]] = {}
     for seed, sid in trial_sequences(seq, seeds):
         sequence = open_run_sequence(base.model_copy(update={"seq": sid}), progress)
         shares = sequence_dynamism(sequence)
-        for preprocess in with_reference(preprocessors):
+        for index, preprocess in enumerate(with_reference(preprocessors)):
             if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
                 skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
                 continue
-            outcome = evaluate(base.model_copy(update={"seq": sid, "preprocess": preprocess}), progress)
-            row = compare_row(outcome.metrics, shares, seed, preprocessor_label(preprocess))
-            rows.append(row)
-            by_run.setdefault(row.run, []).append(row)
-    reference = next(iter(by_run.values()))  # the reference runs first
+            config = absolute_paths(base.model_copy(update={"seq": sid, "preprocess": preprocess}))
+            trials.append(
+                Trial(
+                    config=config,
+                    sequence=sequence.seq,
+                    traffic_seed=seed,
+                    preprocessor=index,
+                    label=preprocessor_label(preprocess),
+                    dynamism=shares,
+                )
+            )
+    return trials, skipped
+
+
+def trial_row(trial: Trial, outcome: RunOutcome | CellFailure) -> CompareRow:
+    """The row of a trial that ran, or failed."""
+    if isinstance(outcome, CellFailure):
+        return failed_row(trial.sequence, trial.dynamism, trial.traffic_seed, trial.label, outcome.error)
+    return compare_row(outcome.metrics, trial.dynamism, trial.traffic_seed, trial.label)
+
+
+def sequence_trials(
+    seq: str, seeds: Sequence[int] | None, rows: Sequence[tuple[Trial, CompareRow]], skipped: Sequence[str]
+) -> SequenceTrials:
+    """The cells of one sequence from its trials' rows: each preprocessor's trials, compared with the
+    reference's on the same seeds."""
+    by_preprocessor: dict[int, list[CompareRow]] = {}
+    for trial, row in rows:
+        by_preprocessor.setdefault(trial.preprocessor, []).append(row)
+    reference = by_preprocessor[0]
     table_seq = table_sequence(seq, seeds)
     cells = [
-        summarise(table_seq, seeds, runs, None if runs is reference else reference)
-        for runs in by_run.values()
+        summarise(table_seq, seeds, runs, None if index == 0 else reference)
+        for index, runs in by_preprocessor.items()
     ]
-    return SequenceTrials(cells=cells, rows=rows, skipped=skipped)
+    return SequenceTrials(cells=cells, rows=[row for _, row in rows], skipped=list(skipped))
+
+
+def grid_trials(
+    seqs: Sequence[str],
+    preprocessors: Sequence[PreprocessConfig],
+    base: RunConfig,
+    seeds: Sequence[int] | None = None,
+    executor: ExecutorConfig | None = None,
+    progress: Progress | None = None,
+    skip_unlabelled: bool = False,
+) -> list[SequenceTrials]:
+    """Run (or reuse) every trial of every sequence of `seqs` (plan_trials: every sequence opened first) on
+    `executor` (None: the local default), and summarise each sequence's trials in its cells. A failed run is
+    a row with its error and fails its cell; the others go on. `progress` hears of sequences generated and
+    of the runs done."""
+    plans = [plan_trials(seq, preprocessors, base, seeds, progress, skip_unlabelled) for seq in seqs]
+    trials = [trial for planned, _ in plans for trial in planned]
+    cells = [(trial.config,) for trial in trials]
+    outcomes = iter(run_cells(evaluate, cells, executor or ExecutorConfig(), progress=progress))
+    return [
+        sequence_trials(seq, seeds, [(t, trial_row(t, next(outcomes))) for t in planned], skipped)
+        for seq, (planned, skipped) in zip(seqs, plans, strict=True)
+    ]
 
 
 def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
@@ -432,7 +551,7 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
 
 def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     """OUT/SEQ/compare-ate.png: each preprocessor's ATE over the seeds, its ratio to the reference and its
-    verdict; None (nothing drawn) without ground truth."""
+    verdict; None (nothing drawn) without ground truth or with a failed run."""
     if any(row.ate_m is None for row in trials.rows):
         return None
     cells = trials.cells
@@ -456,27 +575,27 @@ def compare_runs(
     progress: Progress | None = None,
     skip_unlabelled: bool = False,
     seeds: Sequence[int] | None = None,
+    executor: ExecutorConfig | None = None,
 ) -> Comparison:
-    """Run (or reuse) every sequence x traffic seed x preprocessor (sequence_cells), then write the tables
-    and figures (see the module docstring).
+    """Run (or reuse) every sequence x traffic seed x preprocessor on `executor` (grid_trials), then write
+    the tables and figures (see the module docstring).
 
     `seeds`: the traffic seeds of every sequence's trials (None: one run of each sequence as given). The
-    reference, Pure-Dynamic, is run too when `preprocessors` lacks it (first row of each sequence).
+    reference, Pure-Dynamic, is run too when `preprocessors` lacks it (first row of each sequence). Runs
+    that failed are rows with their error (`Comparison.failures`), their cells "failed"; the tables list
+    them.
     """
     require_writable_folder(base.out, "--out")
-    for seq in seqs:  # every input checked before the work
-        for _, sid in trial_sequences(seq, seeds):
-            open_run_sequence(base.model_copy(update={"seq": sid}), progress)
+    grid = grid_trials(seqs, preprocessors, base, seeds, executor, progress, skip_unlabelled)
     cells: list[CompareCell] = []
     rows: list[CompareRow] = []
     figures: list[Path] = []
     skipped: list[str] = []
-    for seq in seqs:
-        trials = sequence_cells(seq, preprocessors, base, seeds, progress, skip_unlabelled)
+    for trials in grid:
         cells += trials.cells
         rows += trials.rows
         skipped += trials.skipped
-        figures += trajectory_figures(base.out, trials.rows)
+        figures += trajectory_figures(base.out, [row for row in trials.rows if row.error is None])
         spread = ate_spread_figure(base.out, trials)
         figures += [] if spread is None else [spread]
     out = Path(base.out)
@@ -495,7 +614,7 @@ def compare_runs(
 
 def run_comparison(config: CompareConfig, progress: Progress | None = None) -> Comparison:
     """The comparison `config` describes (what `slameval compare` and `slameval.compare` run): its sequences
-    and traffic seeds once each, its rows, unlabelled sequences skipped for `all`."""
+    and traffic seeds once each, its rows, unlabelled sequences skipped for `all`, on its executor."""
     return compare_runs(
         list(dict.fromkeys(config.seqs)),
         config.variants(),
@@ -503,4 +622,5 @@ def run_comparison(config: CompareConfig, progress: Progress | None = None) -> C
         progress=progress,
         skip_unlabelled=ALL in config.preprocessors,
         seeds=list(dict.fromkeys(config.traffic_seeds)) if config.traffic_seeds else None,
+        executor=config.executor,
     )

@@ -3,10 +3,12 @@
 The same SimTown drive (its town, route, parked cars and scenario) at increasing moving-traffic densities
 (simtown.TRAFFIC_DENSITIES names or numbers of movers per 100 m of road; "none", nothing moving, always
 included as the reference), each density over several traffic seeds, every chosen preprocessor (and
-Pure-Dynamic). Each density is an ordinary seeded comparison (slameval.comparison.sequence_cells), so runs are
-reused and an interrupted sweep resumes. The x of a density is its sequences' moving-point share MD% (mean
-over the seeds; the percent of a scan's points on moving objects, from the labels, as in metadata.json's
-"dynamism"), the y each preprocessor's mean ATE (m) with its sample sd.
+Pure-Dynamic). Each density is an ordinary seeded comparison (slameval.comparison.grid_trials; the runs of
+every density are dispatched together on the executor), so runs are reused and an interrupted sweep
+resumes; a sweep with a failed run writes no sweep folder and raises executors.CellsFailed once the others
+finished. The x of a density is its sequences' moving-point share MD% (mean over the seeds; the percent of
+a scan's points on moving objects, from the labels, as in metadata.json's "dynamism"), the y each
+preprocessor's mean ATE (m) with its sample sd.
 
 Per preprocessor the crossing: the MD% at which its mean ATE first exceeds k x its mean ATE at density
 "none", linearly interpolated between the two densities around it (sweeps.first_crossing).
@@ -34,12 +36,14 @@ from slameval.comparison import (
     ROW_COLUMNS,
     CompareCell,
     CompareRow,
-    sequence_cells,
+    failure_text,
+    grid_trials,
     trial_sequences,
     with_reference,
 )
 from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_density, variant_id
 from slameval.evaluate import RunConfig, open_run_sequence
+from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
 from slameval.plots import dynamism_figure, save_figure
@@ -86,6 +90,7 @@ class DynamismSweepConfig(BaseModel):
         description="Segmentation sources for the preprocessors that segment (gt, model or both); one row "
         "per source.",
     )
+    executor: ExecutorConfig = Field(default_factory=ExecutorConfig, description="Where the runs run.")
     run: RunConfig = Field(
         default_factory=RunConfig,
         description="The runs' settings; seq: a built-in SimTown drive (00-10, or a scenario such as "
@@ -286,7 +291,8 @@ def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = 
     """Run (or reuse) every density x traffic seed x preprocessor, find each preprocessor's crossing and
     write the sweep folder (see the module docstring). Every sequence is opened (generated when missing,
     without --data) before the first run; InputError for a bad density, a sequence that is not a built-in
-    SimTown id, or one without ground truth or labels. `progress` hears of generation and of each run."""
+    SimTown id, or one without ground truth or labels; CellsFailed when runs failed (the others finished).
+    `progress` hears of generation and of the runs done."""
     run = config.run
     require_writable_folder(run.out, "--out")
     densities = sweep_densities(config.densities)
@@ -298,19 +304,22 @@ def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = 
     preprocessors = with_reference(
         preprocess_variants(config.preprocessors, config.segs, config.run.preprocess)
     )
-    levels = []
-    for density in densities:
-        seq = density_sequence(config.run.seq, density)
-        trials = sequence_cells(seq, preprocessors, run, config.traffic_seeds, progress)
-        levels.append(
-            DensityLevel(
-                density=density,
-                movers_per_100m=traffic_density(density),
-                sequence=seq,
-                cells=trials.cells,
-                rows=trials.rows,
-            )
+    seqs = [density_sequence(config.run.seq, density) for density in densities]
+    grid = grid_trials(seqs, preprocessors, run, config.traffic_seeds, config.executor, progress)
+    rows = [row for trials in grid for row in trials.rows]
+    failed = [failure_text(row) for row in rows if row.error is not None]
+    if failed:
+        raise CellsFailed(failed, len(rows))
+    levels = [
+        DensityLevel(
+            density=density,
+            movers_per_100m=traffic_density(density),
+            sequence=seq,
+            cells=trials.cells,
+            rows=trials.rows,
         )
+        for density, seq, trials in zip(densities, seqs, grid, strict=True)
+    ]
     crossings = [crossing(levels, i, config.k) for i in range(len(levels[0].cells))]
     folder = sweep_folder(config)
     result = DynamismSweepResult(

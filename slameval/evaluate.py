@@ -191,6 +191,16 @@ def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> Sc
     )
 
 
+def absolute_paths(config: RunConfig) -> RunConfig:
+    """`config` with its data root, poses file and output folder as absolute paths: a run handed to another
+    process or node (slameval.executors) reads and writes the same folders whatever its working directory
+    and $SLAMEVAL_DATA."""
+    poses = None if config.poses is None else config.poses.resolve()
+    return config.model_copy(
+        update={"data": data_root(config.data).resolve(), "poses": poses, "out": config.out.resolve()}
+    )
+
+
 def preprocessed_scans(sequence: ScanSequence, preprocessor: Preprocessor, n: int) -> Iterator[Scan]:
     """The first n scans through the preprocessor, one at a time. InputError naming the scan's location and
     frame when the preprocessor fails on it or leaves fewer than MIN_SCAN_POINTS points (an empty scan would

@@ -25,15 +25,7 @@ threshold marked).
 
 from __future__ import annotations
 
-import ctypes
-import os
-import signal
-import sys
-import threading
-import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any, Literal
 
@@ -48,7 +40,8 @@ from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval import rundir
 from slameval.data.simtown import traffic_variant
-from slameval.evaluate import RunConfig, evaluate, open_run_sequence
+from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence
+from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
 from slameval.plots import save_figure, sweep_figure
@@ -96,11 +89,6 @@ def marks_from_dslr_report(report: Any, source: str) -> dict[str, float]:
         raise InputError(f"{source}: not a `dslr eval --json` report (no table of chamfer_m2)") from None
 
 
-def default_jobs() -> int:
-    """The number of CPU cores (at least 1)."""
-    return os.cpu_count() or 1
-
-
 class SweepConfig(BaseModel):
     """One sweep: the tree `slameval srt-sweep --config` reads."""
 
@@ -115,11 +103,6 @@ class SweepConfig(BaseModel):
         f"{' '.join(f'{v:g}' for v in DEFAULT_LEVELS['noise'])}) or fractions of static points kept "
         f"(null: {' '.join(f'{v:g}' for v in DEFAULT_LEVELS['static-fraction'])}). The clean level "
         "(0 m / 1.0) is always run as the reference.",
-    )
-    jobs: int = Field(
-        default_factory=default_jobs,
-        ge=1,
-        description="Sweep trials (level x traffic seed) run in parallel (processes). Default: CPU count.",
     )
     k: float = Field(2.0, gt=1.0, description="Threshold rule: ATE first exceeds K (> 1) x the clean ATE.")
     chamfer_frames: int = Field(20, ge=1, description="Noise mode: frames sampled (seeded) for the Chamfer.")
@@ -142,6 +125,9 @@ class SweepConfig(BaseModel):
         default_factory=dict,
         description="Noise mode: name -> a preprocessor's measured Chamfer distance (same convention, m²), "
         "drawn as a vertical line on the figure.",
+    )
+    executor: ExecutorConfig = Field(
+        default_factory=ExecutorConfig, description="Where the trials (level x traffic seed) run."
     )
     run: RunConfig = Field(
         default_factory=RunConfig,
@@ -319,6 +305,12 @@ def run_trial(config: SweepConfig, level: float, traffic_seed: int | None) -> Sw
     )
 
 
+def trial_text(config: SweepConfig, level: float, traffic_seed: int | None) -> str:
+    """A trial in words: 'sigma_m 0.3, traffic seed 1'."""
+    seed = "" if traffic_seed is None else f", traffic seed {traffic_seed}"
+    return f"{LEVEL_COLUMN[config.mode]} {level:g}{seed}"
+
+
 def first_crossing(x: Sequence[float], y: Sequence[float], threshold: float) -> float | None:
     """The x at which y first exceeds `threshold`, walking the points in the order given.
 
@@ -446,51 +438,16 @@ def _write_outputs(folder: Path, result: SweepResult) -> None:
     save_figure(fig, folder / PLOT_FILE)
 
 
-PR_SET_PDEATHSIG = 1  # linux/prctl.h
-
-
-def die_with_parent(parent: int) -> None:
-    """Worker initializer: the worker ends when `parent`, the pid of the process that started it, ends.
-
-    Linux: the kernel kills the worker at the parent's death (prctl PR_SET_PDEATHSIG, SIGKILL), even while it
-    computes in C++; strictly at the death of the parent's thread that started it (run_sweep's, alive until
-    the pool is done). The check after it catches a parent that died before this ran. Elsewhere a thread
-    polls the parent pid every second. Ctrl-C is ignored here: the parent receives it and ends its workers.
-    """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if sys.platform == "linux":
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    else:
-        threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
-    if os.getppid() != parent:
-        os._exit(1)
-
-
-def _exit_when_orphaned(parent: int) -> None:
-    while os.getppid() == parent:
-        time.sleep(1.0)
-    os._exit(1)
-
-
-def _stop_workers(pool: ProcessPoolExecutor) -> None:
-    """Cancel the levels not started and end the running ones now (shutdown alone waits for them)."""
-    workers = list((pool._processes or {}).values())  # no public handle before Python 3.14
-    pool.shutdown(wait=False, cancel_futures=True)
-    for worker in workers:
-        worker.terminate()
-    for worker in workers:
-        worker.join()
-
-
 def run_sweep(
     config: SweepConfig, report: Callable[[SweepPoint], None] | None = None, progress: Progress | None = None
 ) -> SweepResult:
-    """Run every trial of every level of the sweep (in parallel over `config.jobs` processes), estimate the
-    threshold and write the sweep folder. `report(point)` is called as each trial finishes (in completion
-    order); `progress` hears of SimTown sequences generated on first use.
+    """Run every trial of every level of the sweep on `config.executor`, estimate the threshold and write
+    the sweep folder. `report(point)` is called as each trial finishes (in completion order); `progress`
+    hears of SimTown sequences generated on first use and of the trials done.
 
-    The worker processes die with this one (kill -9 included); an exception here, Ctrl-C or a failed trial,
-    ends them at once. Trials already finished stay published as runs, and a rerun reuses them.
+    The workers end with this process (slameval.executors); trials already finished stay published as runs,
+    and a rerun reuses them. A trial that fails (its run raised, or has no scores) does not stop the others:
+    once they finished, CellsFailed names the failed ones, and no sweep folder is written.
 
     InputError for a bad level, an unknown sequence, a sequence without ground-truth poses, or (in
     static-fraction mode) one without labels. A built-in SimTown sequence (and each traffic variant) is
@@ -511,34 +468,22 @@ def run_sweep(
                 "sweep needs to tell static points from dynamic ones"
             )
     trials = [(level, seed) for level in levels for seed in trial_seeds(config)]
-    done: dict[tuple[float, int | None], SweepPoint] = {}
-    jobs = min(config.jobs, len(trials))
-    if jobs == 1:
-        for trial in trials:
-            done[trial] = run_trial(config, *trial)
-            if report is not None:
-                report(done[trial])
-    else:
-        # spawn, not fork: the parent may already run KISS-ICP's / Open3D's thread pools.
-        pool = ProcessPoolExecutor(
-            max_workers=jobs,
-            mp_context=get_context("spawn"),
-            initializer=die_with_parent,
-            initargs=(os.getpid(),),
-        )
-        try:
-            futures: dict[Future[SweepPoint], tuple[float, int | None]] = {
-                pool.submit(run_trial, config, *trial): trial for trial in trials
-            }
-            for future in as_completed(futures):
-                done[futures[future]] = future.result()
-                if report is not None:
-                    report(done[futures[future]])
-        except BaseException:
-            _stop_workers(pool)
-            raise
-        pool.shutdown()
-    points = [done[trial] for trial in trials]
+    portable = config.model_copy(update={"run": absolute_paths(config.run)})
+
+    def finished(index: int, outcome: SweepPoint | CellFailure) -> None:
+        if report is not None and isinstance(outcome, SweepPoint):
+            report(outcome)
+
+    cells = [(portable, *trial) for trial in trials]
+    outcomes = run_cells(run_trial, cells, config.executor, finished, progress)
+    failed = [
+        f"{trial_text(config, *trial)}: {outcome.error}"
+        for trial, outcome in zip(trials, outcomes, strict=True)
+        if isinstance(outcome, CellFailure)
+    ]
+    if failed:
+        raise CellsFailed(failed, len(trials))
+    points: list[SweepPoint] = outcomes
     summaries = [summarise_level([p for p in points if p.level == level]) for level in levels]
     threshold = estimate_threshold(summaries, config.mode, config.k)
     folder = sweep_folder(config)

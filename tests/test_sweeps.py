@@ -197,7 +197,7 @@ def test_noise_sweep_writes_csv_and_figure_and_resumes(kitti_head, tmp_path, mon
         SweepConfig(
             run=RunConfig(seq="00", data=kitti_head, out=out, frames=4),
             levels=[0.3],
-            jobs=1,
+            executor={"jobs": 1},
             chamfer_frames=2,
         )
     )
@@ -212,7 +212,7 @@ def test_static_fraction_sweep_end_to_end(labelled_kitti_head, tmp_path) -> None
         mode="static-fraction",
         run=RunConfig(seq="00", data=labelled_kitti_head, out=tmp_path, frames=4),
         levels=[0.5],
-        jobs=1,
+        executor={"jobs": 1},
     )
     result = run_sweep(config)
     rows = read_csv(result.csv)
@@ -245,7 +245,7 @@ def test_sweep_bad_input_exits_2(kitti_head, tmp_path, monkeypatch, capsys) -> N
 def test_a_seeded_sweep_runs_each_level_per_traffic_seed(simtown_root, tmp_path) -> None:
     run = RunConfig(seq="05", data=simtown_root, out=tmp_path, frames=8, slam={"loops": {"enabled": False}})
     config = SweepConfig(
-        run=run, levels=[0.3], jobs=1, chamfer_frames=2, traffic_seeds=[0, 1], seed=5,
+        run=run, levels=[0.3], executor={"jobs": 1}, chamfer_frames=2, traffic_seeds=[0, 1], seed=5,
     )  # fmt: skip
     result = run_sweep(config)
     assert result.folder == tmp_path / "05" / "sweep-noise-odometry-first8-seeds-0-1"

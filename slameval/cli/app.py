@@ -1,5 +1,5 @@
 """The typer app and the entry point that turns InputError, ConfigError (and OSError) into one line on stderr,
-exit 2."""
+exit 2, and failed runs of a grid (CellsFailed) into their list, exit 1."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import typer
 
 from configtree import ConfigError
 from scanio.errors import InputError
+from slameval.executors import CellsFailed
 
 app = typer.Typer(
     name="slameval",
@@ -51,6 +52,9 @@ def main() -> None:
     except (InputError, ConfigError) as err:
         print(f"slameval: error: {err}", file=sys.stderr)
         sys.exit(InputError.exit_code)
+    except CellsFailed as err:
+        print("slameval: error: " + "\n".join(err.lines()), file=sys.stderr)
+        sys.exit(CellsFailed.exit_code)
     except OSError as err:  # the machine, not the code: a full disk, a folder removed under a running job
         where = f"{err.filename}: " if err.filename else ""
         print(f"slameval: error: {where}{err.strerror or err}", file=sys.stderr)

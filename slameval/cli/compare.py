@@ -7,14 +7,22 @@ from rich.console import Console
 from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS, SEED_FLAGS, SlamevalCommand
+from slameval.cli.options import (
+    EXECUTOR_FLAGS,
+    RECONSTRUCTION_FLAGS,
+    RUN_FLAGS,
+    SEED_FLAGS,
+    SlamevalCommand,
+)
 from slameval.comparison import CompareConfig, markdown_table, run_comparison
+from slameval.executors import CellsFailed
 
 COMPARE_FLAGS = (
     FieldFlag("--seq", "seqs"),
     FieldFlag("--preproc", "preprocessors"),
     FieldFlag("--seg", "segs"),
     *SEED_FLAGS,
+    *EXECUTOR_FLAGS,
     *prefixed("run", (*RUN_FLAGS, *RECONSTRUCTION_FLAGS)),
 )
 
@@ -35,15 +43,18 @@ def compare(config: CompareConfig) -> None:
     / worse when the whole ratio interval lies below / above 1, else no decision (always with fewer than 4
     seeds; without seeds "no decision (1 trial)"). Writes OUT/compare.md, OUT/compare.csv (one row per
     cell), OUT/compare-runs.csv (one row per run), OUT/SEQ/compare-ate.png (ATE spread per preprocessor)
-    and OUT/RUNSEQ/compare.png (trajectories). A rerun after an interruption resumes; --force recomputes.
-    Bad input exits with code 2.
+    and OUT/RUNSEQ/compare.png (trajectories). The runs go to --executor: local (--jobs processes) or ray
+    (--address). A run that fails does not stop the others: the table lists it and the command exits 1. A
+    rerun after an interruption resumes; --force recomputes. Bad input exits with code 2.
     """
     stderr = Console(stderr=True)
     with ProgressBars(stderr) as progress:
         comparison = run_comparison(config, progress)
     for note in comparison.skipped:
         stderr.print(f"skipped {note}")
-    print(markdown_table(comparison.cells), end="")
+    print(markdown_table(comparison.cells, comparison.rows), end="")
     stderr.print(f"table: {comparison.markdown}, {comparison.csv}, {comparison.runs_csv}")
     for figure in comparison.figures:
         stderr.print(f"figure: {figure}")
+    if comparison.failures:
+        raise CellsFailed(comparison.failures, len(comparison.rows))

@@ -7,7 +7,7 @@ from rich.console import Console
 from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import RUN_FLAGS, SEED_FLAGS, SlamevalCommand
+from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS, SlamevalCommand
 from slameval.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
 
 DYNAMISM_FLAGS = (
@@ -17,6 +17,7 @@ DYNAMISM_FLAGS = (
     FieldFlag("--seg", "segs"),
     *SEED_FLAGS,
     FieldFlag("--k", "k"),
+    *EXECUTOR_FLAGS,
     *prefixed("run", RUN_FLAGS),
 )
 
@@ -36,7 +37,9 @@ def dynamism_sweep(config: DynamismSweepConfig) -> None:
     with no moving traffic (linearly interpolated between densities), or that it never does. Writes
     OUT/SEQ/dynamism[-odometry][-firstN]-seeds-K-.../ (dynamism.md, dynamism.csv, dynamism-trials.csv,
     dynamism.json, dynamism.png: one curve per preprocessor, error bars ± sd, dashed lines at K x each
-    curve's first value) atomically. Bad input exits 2.
+    curve's first value) atomically. The runs go to --executor: local (--jobs processes) or ray
+    (--address); when one fails the others finish, no sweep folder is written and the command exits 1. Bad
+    input exits 2.
     """
     stderr = Console(stderr=True)
     with ProgressBars(stderr) as progress:

@@ -1,5 +1,5 @@
 """What several commands share: the flags that set fields of a run's config tree, the options of `info`
-and `simulate`, traffic seeds, and several values after one flag."""
+and `simulate`, the executor, traffic seeds, and several values after one flag."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from configtree import ConfigError, FieldFlag, MultiValueCommand
+from configtree import ConfigError, FieldFlag, MultiValueCommand, prefixed
 from slameval.evaluate import RunConfig
 
 # The flags of a RunConfig's fields (relative paths; configtree.prefixed places them in a bigger tree). Type,
@@ -69,6 +69,14 @@ def _seed_range(n: int) -> list[int]:
         raise ConfigError(f"--seeds {n}: give at least 1")
     return list(range(n))
 
+
+# Where the runs of compare and the sweeps run (slameval.executors.ExecutorConfig, the tree's `executor`).
+EXECUTOR_FLAGS: tuple[FieldFlag, ...] = tuple(
+    prefixed(
+        "executor",
+        (FieldFlag("--executor", "kind"), FieldFlag("--jobs", "jobs"), FieldFlag("--address", "address")),
+    )
+)
 
 # The traffic seeds of compare and the sweeps, as a list or as a count.
 SEED_FLAGS: tuple[FieldFlag, ...] = (

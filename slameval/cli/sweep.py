@@ -15,9 +15,8 @@ from scanio.errors import InputError
 from scanio.progress import ProgressBars
 from slameval import rundir
 from slameval.cli.app import app
-from slameval.cli.options import RUN_FLAGS, SEED_FLAGS
+from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS
 from slameval.sweeps import (
-    LEVEL_COLUMN,
     SweepConfig,
     SweepLevel,
     SweepPoint,
@@ -25,18 +24,19 @@ from slameval.sweeps import (
     chamfer_column,
     marks_from_dslr_report,
     run_sweep,
+    trial_text,
 )
 
 SWEEP_FLAGS = (
     FieldFlag("--seq", "run.seq"),
     FieldFlag("--mode", "mode"),
     FieldFlag("--levels", "levels"),
-    FieldFlag("--jobs", "jobs"),
     FieldFlag("--k", "k"),
     FieldFlag("--chamfer", "chamfer_reduction"),
     FieldFlag("--chamfer-frames", "chamfer_frames"),
     FieldFlag("--seed", "seed"),
     *SEED_FLAGS,
+    *EXECUTOR_FLAGS,
     *prefixed("run", RUN_FLAGS),
 )
 
@@ -148,9 +148,10 @@ def srt_sweep(
     (sweep.csv, sweep.json, sweep.png) atomically; finished runs are reused (--force recomputes). With
     --traffic-seeds or --seeds every level runs once per traffic seed K (the drive through other moving
     traffic, corruption seed --seed + K): the table, sweep.csv and the curve give the mean ± sd over the
-    seeds (error bars), the threshold rule reads the means, sweep-trials.csv holds every trial. The --jobs
-    worker processes end with the sweep (Ctrl-C, kill, kill -9); a rerun resumes from the finished levels.
-    Bad input exits 2.
+    seeds (error bars), the threshold rule reads the means, sweep-trials.csv holds every trial. The trials go
+    to --executor: local (--jobs processes) or ray (--address); its workers end with the sweep (Ctrl-C,
+    kill, kill -9), and a rerun resumes from the finished trials. A trial that fails does not stop the
+    others; then no sweep folder is written and the command exits 1. Bad input exits 2.
     """
     marks = config.marks | _marks(marks_from, config.chamfer_reduction) | parse_marks(mark or [])
     config = config.model_copy(update={"marks": marks})
@@ -158,10 +159,8 @@ def srt_sweep(
 
     def report(point: SweepPoint) -> None:
         how = "reused" if point.reused else "ran"
-        trial = "" if point.traffic_seed is None else f", traffic seed {point.traffic_seed}"
-        stderr.print(
-            f"{LEVEL_COLUMN[config.mode]} {point.level:g}{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})"
-        )
+        trial = trial_text(config, point.level, point.traffic_seed)
+        stderr.print(f"{trial}: ATE {point.ate_m:.3f} m ({how} {point.run})")
 
     with ProgressBars(stderr) as progress:
         result = run_sweep(config, report, progress)

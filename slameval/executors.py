@@ -1,0 +1,287 @@
+"""Where the cells of a grid run: here one after another, in a pool of local processes, or as Ray tasks.
+
+A grid (compare, srt-sweep, dynamism-sweep) is a list of cells, each one call of a module-level function on
+picklable arguments: one run, its RunConfig -> its outcome. A cell reads its sequence from a path and
+writes its run directory there, so the driver checks (and generates) every sequence before it dispatches
+the cells, and hands them absolute paths (evaluate.absolute_paths) that every node resolves alike.
+`run_cells` returns each cell's result or its CellFailure, in the cells' order, whichever executor ran them:
+
+- local: `jobs` spawned worker processes (spawn, not fork: the driver may already run KISS-ICP's and Open3D's
+  thread pools), each running one cell at a time; with one job, the cells run in this process. The workers
+  die with the driver, kill -9 included (die_with_parent).
+- ray: each cell a Ray task of one CPU, on the cluster at `address`, or on a Ray instance started on this
+  machine for the grid and ended with it (its processes die with the driver, kill -9 included). Ray is the
+  optional extra `pip install 'slameval[ray]'`, imported only here.
+
+Every cell runs on one thread (torch, Open3D, BLAS; KISS-ICP and the verification ICP already do), whichever
+executor: N workers fill N cores without oversubscribing them, and a cell's numbers do not depend on the
+executor or on `jobs` (torch's sums differ at 1e-9 m in ATE between 1 and 2 threads).
+
+A cell that raises is a CellFailure with the error in one line; a worker process that dies (a crash in
+native code, a kill) fails the cells it and the pool's other workers were running. The other cells go on.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from multiprocessing import get_context
+from typing import Any, Literal
+
+import open3d as o3d
+import torch
+from pydantic import BaseModel, Field
+from threadpoolctl import threadpool_limits
+
+from scanio.errors import InputError
+from scanio.progress import Progress
+
+ExecutorKind = Literal["local", "ray"]
+RAY_INSTALL = "pip install 'slameval[ray]'"
+PROGRESS_TASK = "runs"
+
+
+def default_jobs() -> int:
+    """The number of CPU cores (at least 1)."""
+    return os.cpu_count() or 1
+
+
+class ExecutorConfig(BaseModel):
+    """Where a grid's cells run: the `executor` subtree of compare, srt-sweep and dynamism-sweep."""
+
+    kind: ExecutorKind = Field(
+        "local",
+        description="local = a pool of `jobs` processes on this machine; ray = one Ray task per run, on the "
+        f"cluster at `address` or on a Ray instance started for the grid ({RAY_INSTALL}).",
+    )
+    jobs: int = Field(
+        default_factory=default_jobs,
+        ge=1,
+        description="local: runs at once, one process each (1: one after another in this process). "
+        "Default: CPU count.",
+    )
+    address: str | None = Field(
+        None,
+        description="ray: the address of a running cluster (`ray start --head` prints it, e.g. "
+        "10.0.0.1:6379; auto: the one on this machine). null: $RAY_ADDRESS, else a new Ray instance on "
+        "this machine, ended with the grid.",
+    )
+
+
+class CellFailure(BaseModel):
+    """A cell that raised, or whose worker died: the error in one line."""
+
+    error: str
+
+
+class CellsFailed(Exception):
+    """Some cells of a grid failed (the others finished and are reused by a rerun); exit code 1."""
+
+    exit_code = 1
+
+    def __init__(self, failures: Sequence[str], total: int) -> None:
+        self.failures = list(failures)
+        self.total = total
+        super().__init__(f"{len(self.failures)} of {total} runs failed: " + "; ".join(self.failures))
+
+    def lines(self) -> list[str]:
+        """What failed, one line per cell, under a line that says how many."""
+        head = f"{len(self.failures)} of {self.total} runs failed (the others finished; a rerun reuses them)"
+        return [head, *(f"  {failure}" for failure in self.failures)]
+
+
+def failure(err: BaseException) -> CellFailure:
+    """A cell's exception as a CellFailure: an InputError's message (it names the file), else the type too."""
+    if isinstance(err, InputError):
+        return CellFailure(error=str(err))
+    text = " ".join(str(err).split())
+    return CellFailure(error=f"{type(err).__name__}: {text}" if text else type(err).__name__)
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """Within the block torch, Open3D and BLAS (OpenBLAS in NumPy and SciPy) use one thread in this process;
+    then as many as before (KISS-ICP's come from its config)."""
+    torch_threads, open3d_threads = torch.get_num_threads(), o3d.utility.get_max_threads()
+    torch.set_num_threads(1)
+    o3d.utility.set_max_threads(1)
+    try:
+        with threadpool_limits(1):
+            yield
+    finally:
+        torch.set_num_threads(torch_threads)
+        o3d.utility.set_max_threads(open3d_threads)
+
+
+def run_cell(function: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """function(*args) on one thread, or its CellFailure when it raises."""
+    with one_thread():
+        try:
+            return function(*args)
+        except Exception as err:
+            return failure(err)
+
+
+Report = Callable[[int, Any], None]
+
+
+def run_cells(
+    function: Callable[..., Any],
+    cells: Sequence[tuple[Any, ...]],
+    config: ExecutorConfig,
+    report: Report | None = None,
+    progress: Progress | None = None,
+) -> list[Any]:
+    """function(*cell) for every cell, on the executor `config` names: the results (or CellFailure) in the
+    cells' order. `report(index, result)` is called in this process as each cell finishes, `progress` hears
+    of the cells done (task "runs").
+
+    InputError (exit 2) for `--executor ray` without Ray installed. An exception here or Ctrl-C ends the
+    workers (local) or cancels the tasks (ray) at once; cells already finished stay published as runs."""
+    results: dict[int, Any] = {}
+
+    def finished(index: int, result: Any) -> None:
+        results[index] = result
+        if report is not None:
+            report(index, result)
+        if progress is not None:
+            progress(PROGRESS_TASK, len(results), len(cells))
+
+    if progress is not None and cells:
+        progress(PROGRESS_TASK, 0, len(cells))
+    if config.kind == "ray":
+        _ray_cells(function, cells, config.address, finished)
+    elif min(config.jobs, len(cells)) <= 1:
+        for index, cell in enumerate(cells):
+            finished(index, run_cell(function, cell))
+    else:
+        _local_cells(function, cells, min(config.jobs, len(cells)), finished)
+    return [results[index] for index in range(len(cells))]
+
+
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def die_with_parent(parent: int) -> None:
+    """Worker initializer: the worker ends when `parent`, the pid of the process that started it, ends.
+
+    Linux: the kernel kills the worker at the parent's death (prctl PR_SET_PDEATHSIG, SIGKILL), even while it
+    computes in C++; strictly at the death of the parent's thread that started it (the one running
+    run_cells, alive until the pool is done). The check after it catches a parent that died before this ran.
+    Elsewhere a thread polls the parent pid every second. Ctrl-C is ignored here: the parent receives it and
+    ends its workers.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform == "linux":
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    else:
+        threading.Thread(target=_exit_when_orphaned, args=(parent,), daemon=True).start()
+    if os.getppid() != parent:
+        os._exit(1)
+
+
+def _exit_when_orphaned(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(1.0)
+    os._exit(1)
+
+
+def _start_pool(jobs: int) -> ProcessPoolExecutor:
+    context = get_context("spawn")
+    return ProcessPoolExecutor(jobs, context, initializer=die_with_parent, initargs=(os.getpid(),))
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel the cells not started and end the running ones now (shutdown alone waits for them)."""
+    workers = list((pool._processes or {}).values())  # no public handle before Python 3.14
+    pool.shutdown(wait=False, cancel_futures=True)
+    for worker in workers:
+        worker.terminate()
+    for worker in workers:
+        worker.join()
+
+
+def _local_cells(
+    function: Callable[..., Any], cells: Sequence[tuple[Any, ...]], jobs: int, finished: Report
+) -> None:
+    """The cells on `jobs` worker processes. At most `jobs` cells are submitted at a time, so the cells in
+    flight are the ones running: those a dead worker took down with the pool, failed; a new pool goes on."""
+    waiting = deque(range(len(cells)))
+    pool = _start_pool(jobs)
+    try:
+        running: dict[Future[Any], int] = {}
+        while waiting or running:
+            while waiting and len(running) < jobs:
+                index = waiting.popleft()
+                running[pool.submit(run_cell, function, cells[index])] = index
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            if any(isinstance(future.exception(), BrokenProcessPool) for future in done):
+                wait(running)  # the pool is broken: every cell in flight ends with it
+                lost = sorted(running.values())
+                for future, index in running.items():
+                    error = future.exception()
+                    if isinstance(error, BrokenProcessPool):
+                        error = RuntimeError(
+                            f"a worker process died (a crash in native code, or killed) while this run or "
+                            f"one of the {len(lost) - 1} beside it ran; a rerun recomputes it"
+                        )
+                    finished(index, future.result() if error is None else failure(error))
+                running.clear()
+                pool.shutdown()
+                pool = _start_pool(jobs)
+                continue
+            for future in done:
+                index = running.pop(future)
+                error = future.exception()  # a result that does not pickle, say
+                finished(index, future.result() if error is None else failure(error))
+    except BaseException:
+        _stop_workers(pool)
+        raise
+    pool.shutdown()
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise InputError(f"--executor ray: Ray is not installed; install it with {RAY_INSTALL}") from None
+    return ray
+
+
+def _ray_cells(
+    function: Callable[..., Any], cells: Sequence[tuple[Any, ...]], address: str | None, finished: Report
+) -> None:
+    """The cells as Ray tasks of one CPU each (no retry: a failed cell is reported, not rerun)."""
+    ray = _import_ray()
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=address, include_dashboard=False, configure_logging=False)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(run_cell)
+        tasks = {task.remote(function, cell): index for index, cell in enumerate(cells)}
+        pending = list(tasks)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for ref in done:
+                    try:
+                        result = ray.get(ref)
+                    except ray.exceptions.RayError as err:  # the worker died, or Ray lost the task
+                        result = failure(err)
+                    finished(tasks[ref], result)
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        if started:
+            ray.shutdown()
