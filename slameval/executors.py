@@ -147,6 +147,7 @@ def run_cells(
 
     InputError (exit 2) for `--executor ray` without Ray installed. An exception here or Ctrl-C ends the
     workers (local) or cancels the tasks (ray) at once; cells already finished stay published as runs."""
+    ray = _import_ray() if config.kind == "ray" else None
     results: dict[int, Any] = {}
 
     def finished(index: int, result: Any) -> None:
@@ -158,8 +159,8 @@ def run_cells(
 
     if progress is not None and cells:
         progress(PROGRESS_TASK, 0, len(cells))
-    if config.kind == "ray":
-        _ray_cells(function, cells, config.address, finished)
+    if ray is not None:
+        _ray_cells(ray, function, cells, config.address, finished)
     elif min(config.jobs, len(cells)) <= 1:
         for index, cell in enumerate(cells):
             finished(index, run_cell(function, cell))
@@ -258,10 +259,14 @@ def _import_ray() -> Any:
 
 
 def _ray_cells(
-    function: Callable[..., Any], cells: Sequence[tuple[Any, ...]], address: str | None, finished: Report
+    ray: Any,
+    function: Callable[..., Any],
+    cells: Sequence[tuple[Any, ...]],
+    address: str | None,
+    finished: Report,
 ) -> None:
-    """The cells as Ray tasks of one CPU each (no retry: a failed cell is reported, not rerun)."""
-    ray = _import_ray()
+    """The cells as tasks of one CPU each on `ray` (the module; no retry: a failed cell is reported, not
+    rerun)."""
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, include_dashboard=False, configure_logging=False)
