@@ -161,6 +161,61 @@ def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(kitti_head, tmp_pat
             driver.kill()
 
 
+def descendants(pid: int) -> list[psutil.Process]:
+    """The process's children, theirs, and so on (what is alive now)."""
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
+@pytest.mark.parametrize(
+    ("executor", "deadline_s"),
+    # Ray's task workers end with its raylet at once; its dashboard and runtime-env agents notice the raylet's
+    # death at once too, then wait 60 s (Ray's timeout) trying to report it to the dead GCS before they exit.
+    [(["--jobs", "2"], 30), (["--executor", "ray"], 90)],
+    ids=["local", "ray"],
+)
+def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_is_missing(
+    simtown_root, tmp_path, cli, executor, deadline_s
+) -> None:
+    out = tmp_path / "runs"
+    args = ["compare", "--seq", "05", "05-t1", "--preproc", "detect-delete", "--no-loop-closure"]
+    args += ["--data", str(simtown_root), "--out", str(out)]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    command = [sys.executable, "-m", "slameval", *args, *executor]
+    driver = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    seen: dict[int, psutil.Process] = {}
+    try:
+        deadline = time.monotonic() + 180
+        while not list(out.glob(f"*/*/{rundir.METRICS_FILE}")):
+            assert time.monotonic() < deadline and driver.poll() is None, "no run finished"
+            seen |= {p.pid: p for p in descendants(driver.pid)}
+            time.sleep(0.05)
+        seen |= {p.pid: p for p in descendants(driver.pid)}
+        driver.kill()
+        driver.wait()
+        finished = {p: p.stat().st_mtime_ns for p in out.glob(f"*/*/{rundir.METRICS_FILE}")}
+        assert 1 <= len(finished) < 4
+        assert any("ray::" in command_line(p) or "spawn_main" in command_line(p) for p in seen.values())
+        deadline = time.monotonic() + deadline_s
+        while alive(list(seen.values())) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = [command_line(p) for p in alive(list(seen.values()))]
+        assert left == [], "processes outlived the killed driver"
+    finally:
+        for process in alive(list(seen.values())):
+            process.kill()
+        if driver.poll() is None:
+            driver.kill()
+
+    code, _, err = cli(*args, "--jobs", "2")
+    assert code == 0, err
+    done = list(out.glob(f"*/*/{rundir.METRICS_FILE}"))
+    assert len(done) == 4 and {p: p.stat().st_mtime_ns for p in finished} == finished
+
+
 def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> None:
     runs = [evaluate(RunConfig(seq="00", data=kitti_head, out=tmp_path / name)).path for name in "ab"]
     files = (*rundir.trajectory_files("poses"), *rundir.trajectory_files("odometry"), rundir.CLOSURES_FILE)
