@@ -102,3 +102,20 @@ def test_the_metrics_are_the_same_on_every_executor(simtown_root, tmp_path) -> N
         rows[name] = [row.model_dump() for row in comparison.rows]
     assert len(rows["here"]) == 3
     assert rows["local"] == rows["here"] and rows["ray"] == rows["here"]
+
+
+def test_a_sweep_with_a_failed_trial_finishes_the_others_writes_no_sweep_and_exits_1(
+    simtown_root, tmp_path, cli
+) -> None:
+    data = tmp_path / "data"
+    shutil.copytree(simtown_root, data)
+    (data / "sequences" / "05-t1" / "velodyne" / "000001.bin").write_bytes(b"\0" * 6)
+    out = tmp_path / "runs"
+    args = ["srt-sweep", "--seq", "05", "--traffic-seeds", "0", "1", "--levels", "0.3", "--frames", "4"]
+    args += ["--chamfer-frames", "2", "--no-loop-closure", "--data", str(data), "--out", str(out)]
+    code, _, err = cli(*args, "--jobs", "2")
+    assert code == 1 and "Traceback" not in err
+    assert "2 of 4 runs failed" in err and "sigma_m 0, traffic seed 1: " in err and "000001.bin" in err
+    assert "sigma_m 0.3, traffic seed 1: " in err
+    assert not list(out.glob("05/sweep-*"))
+    assert len(list(out.glob(f"05/*/{METRICS_FILE}"))) == 2  # the traffic seed 0 trials, reused by a rerun

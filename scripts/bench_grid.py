@@ -1,0 +1,114 @@
+"""Benchmark one comparison grid on each executor: wall time, speed-up, and whether the metrics agree.
+
+The grid: sequences x preprocessors (default SimTown 05 and 00, their first 100 frames, x pure-dynamic,
+detect-delete, dslr and dslr-seg with GT-Seg: 8 runs, loop closure on), run by
+`slameval.comparison.run_comparison` into a fresh output folder per executor, so that every run is
+computed: local with 1 job (the runs one after another in this process), local with --jobs worker
+processes, and Ray on a local instance (started and ended by the grid: its start-up counts). Each run is on
+one thread whichever executor (slameval.executors). Prints one row per executor: wall seconds, the speed-up
+against local 1 job, and whether every run's metrics (ATE, odometry ATE, drift, RPE, closures, Chamfer,
+S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Writes the numbers as
+JSON with --json.
+
+The sequences are generated once (only their first --frames frames) under --data, by default a folder in
+the system's temp folder.
+
+    .venv/bin/python scripts/bench_grid.py [--seq 05 00] [--frames 100] [--preproc ...] [--jobs 2]
+        [--executors local-1 local-N ray] [--data ROOT] [--json grid.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+
+from slameval.comparison import CompareConfig, run_comparison
+from slameval.data.simtown import builtin_config, generate_sequence
+from slameval.data.sources import written_from
+
+PREPROCESSORS = ("pure-dynamic", "detect-delete", "dslr", "dslr-seg")
+TARGET_SPEEDUP = 1.8
+
+
+def generate(root: Path, seqs: list[str], frames: int) -> None:
+    """The first `frames` frames of each built-in SimTown sequence under root, unless already there."""
+    for seq in seqs:
+        config = builtin_config(seq, frames=frames)
+        if not written_from(root, config.seq, config):
+            generate_sequence(config, root)
+
+
+def executor_config(name: str, jobs: int) -> dict[str, object]:
+    """The executor subtree of one benchmarked executor."""
+    if name == "ray":
+        return {"kind": "ray"}
+    return {"kind": "local", "jobs": 1 if name == "local-1" else jobs}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seq", nargs="+", default=["05", "00"], help="built-in SimTown ids")
+    parser.add_argument("--frames", type=int, default=100, help="frames of each sequence")
+    parser.add_argument("--preproc", nargs="+", default=list(PREPROCESSORS))
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="workers of local-N")
+    parser.add_argument("--executors", nargs="+", default=["local-1", "local-N", "ray"])
+    parser.add_argument("--data", type=Path, default=None, help="data root (default: a temp folder)")
+    parser.add_argument("--json", type=Path, default=None, help="write the numbers here")
+    args = parser.parse_args()
+
+    data = args.data or Path(tempfile.gettempdir()) / f"slameval-bench-grid-{args.frames}"
+    generate(data, args.seq, args.frames)
+    rows: list[dict[str, object]] = []
+    reference = None
+    with tempfile.TemporaryDirectory() as scratch:
+        for name in args.executors:
+            config = CompareConfig(
+                seqs=args.seq,
+                preprocessors=args.preproc,
+                executor=executor_config(name, args.jobs),
+                run={"data": data, "frames": args.frames, "out": Path(scratch) / name},
+            )
+            start = time.perf_counter()
+            comparison = run_comparison(config)
+            wall = time.perf_counter() - start
+            metrics = [row.model_dump() for row in comparison.rows]
+            reference = metrics if reference is None else reference
+            rows.append(
+                {
+                    "executor": name.replace("-N", f"-{args.jobs}"),
+                    "runs": len(metrics),
+                    "failed": len(comparison.failures),
+                    "wall_s": wall,
+                    "same_metrics": metrics == reference,
+                }
+            )
+    base = rows[0]["wall_s"]
+    print(
+        f"grid: {' '.join(args.seq)} x {' '.join(args.preproc)}, first {args.frames} frames; "
+        f"{os.cpu_count()} cores ({platform.processor() or platform.machine()}), "
+        f"load average {' '.join(f'{v:.1f}' for v in os.getloadavg())} at the end"
+    )
+    header = f"{'executor':<10} {'runs':>4} {'failed':>6} {'wall (s)':>9} {'speed-up':>9}"
+    print(f"{header}  metrics as {rows[0]['executor']}")
+    for row in rows:
+        row["speedup"] = base / row["wall_s"]  # type: ignore[operator]
+        print(
+            f"{row['executor']:<10} {row['runs']:>4} {row['failed']:>6} {row['wall_s']:>9.1f} "
+            f"{row['speedup']:>8.2f}x  {'same' if row['same_metrics'] else 'DIFFERENT'}"
+        )
+    print(f"goal: >= {TARGET_SPEEDUP}x with 2 workers on 2 cores")
+    if args.json is not None:
+        args.json.write_text(
+            json.dumps({"frames": args.frames, "seqs": args.seq, "rows": rows}, indent=2) + "\n"
+        )
+
+
+if __name__ == "__main__":
+    main()
