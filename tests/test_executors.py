@@ -57,6 +57,11 @@ def test_executor_ray_without_ray_exits_2_saying_how_to_install(simtown_root, tm
     assert "Ray is not installed; install it with pip install 'slameval[ray]'" in err
 
 
+def poison(scan: Path) -> None:
+    """Make a .bin scan all NaN, its size kept: the sequence opens, and a run reading the scan fails."""
+    scan.write_bytes(b"\xff" * scan.stat().st_size)
+
+
 def read_csv(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
@@ -65,7 +70,7 @@ def read_csv(path: Path) -> list[dict[str, str]]:
 def test_a_run_on_a_bad_scan_fails_alone_and_compare_exits_1(simtown_root, tmp_path, cli) -> None:
     data = tmp_path / "data"
     shutil.copytree(simtown_root, data)
-    (data / "sequences" / "05-t1" / "velodyne" / "000003.bin").write_bytes(b"\0" * 6)  # not whole points
+    poison(data / "sequences" / "05-t1" / "velodyne" / "000003.bin")
     out = tmp_path / "runs"
     args = ["compare", "--seq", "05", "05-t1", "--preproc", "detect-delete", "--frames", "6"]
     code, stdout, err = cli(*args, "--data", str(data), "--out", str(out), "--no-loop-closure", "--jobs", "2")
@@ -73,7 +78,7 @@ def test_a_run_on_a_bad_scan_fails_alone_and_compare_exits_1(simtown_root, tmp_p
     assert "2 of 4 runs failed" in err and "Traceback" not in err
     assert (out / "compare.md").read_text() == stdout
     assert "**2 of 4 runs failed**" in stdout and "- 05-t1 Pure-Dynamic: " in stdout
-    assert "000003.bin" in stdout
+    assert "000003.bin: NaN/inf coordinates" in stdout
     cells = read_csv(out / "compare.csv")
     assert [(c["sequence"], c["verdict"]) for c in cells] == [
         ("05", "reference"),
@@ -109,7 +114,7 @@ def test_a_sweep_with_a_failed_trial_finishes_the_others_writes_no_sweep_and_exi
 ) -> None:
     data = tmp_path / "data"
     shutil.copytree(simtown_root, data)
-    (data / "sequences" / "05-t1" / "velodyne" / "000001.bin").write_bytes(b"\0" * 6)
+    poison(data / "sequences" / "05-t1" / "velodyne" / "000001.bin")
     out = tmp_path / "runs"
     args = ["srt-sweep", "--seq", "05", "--traffic-seeds", "0", "1", "--levels", "0.3", "--frames", "4"]
     args += ["--chamfer-frames", "2", "--no-loop-closure", "--data", str(data), "--out", str(out)]
