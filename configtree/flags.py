@@ -14,6 +14,7 @@ import click
 import typer
 from pydantic import BaseModel
 from pydantic.fields import FieldInfo
+from rich.markup import escape
 from typer.core import TyperCommand
 
 from configtree.tree import ConfigError, TreeSources, build_tree, field_at, union_members
@@ -31,7 +32,7 @@ class FieldFlag:
     ("slam.loops.enabled"). switch_value: for a flag without a value (--no-loop-closure), what it sets the
     field to; TAKES_VALUE: the flag takes the field's value. A flag whose value is not the field's own
     (--seeds N for the seeds 0 .. N-1) names its value_type, the convert from it to the field's value, and
-    its help."""
+    its help. aliases: more click names of a flag that takes a value (a short option: "-o")."""
 
     names: str
     path: str
@@ -39,6 +40,7 @@ class FieldFlag:
     value_type: Any = None
     convert: Callable[[Any], Any] | None = None
     help: str | None = None
+    aliases: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -82,13 +84,15 @@ def _flag_parameter(model: type[BaseModel], flag: FieldFlag) -> inspect.Paramete
         )
     if flag.switch_value is not TAKES_VALUE:
         help_text = f"Sets {flag.path} to {flow_scalar(flag.switch_value)}: {info.description or ''}".strip()
-        annotation: Any = Annotated[bool, typer.Option(flag.names, help=help_text)]
+        annotation: Any = Annotated[bool, typer.Option(flag.names, help=escape(help_text))]
         return inspect.Parameter(
             flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=False, annotation=annotation
         )
     value_type = flag.value_type or _value_type(info, flag.path)
-    help_text = flag.help or field_help(info, flag.path, default)
-    annotation = Annotated[value_type | None, typer.Option(flag.names, help=help_text, show_default=False)]
+    # typer renders help as rich markup, which would take "[all]" or "[none, light]" for tags and drop them
+    help_text = escape(flag.help or field_help(info, flag.path, default))
+    option = typer.Option(flag.names, *flag.aliases, help=help_text, show_default=False)
+    annotation = Annotated[value_type | None, option]
     return inspect.Parameter(
         flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=annotation
     )

@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "slameval.cli.simulate",
     "slameval.cli.sweep",
     "slameval.cli.dynamism_sweep",
+    "slameval.cli.report",
     "slameval.cli.config",
 )
 
