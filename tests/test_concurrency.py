@@ -161,6 +161,11 @@ def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(kitti_head, tmp_pat
             driver.kill()
 
 
+def finished_runs(out: Path) -> list[Path]:
+    """The metrics.json of each published run under OUT/SEQ/ (not of a .NAME.partial-* being written)."""
+    return [p for p in out.glob(f"*/*/{rundir.METRICS_FILE}") if not p.parent.name.startswith(".")]
+
+
 def descendants(pid: int) -> list[psutil.Process]:
     """The process's children, theirs, and so on (what is alive now)."""
     try:
@@ -187,18 +192,21 @@ def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_
     command = [sys.executable, "-m", "slameval", *args, *executor]
     driver = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     seen: dict[int, psutil.Process] = {}
+    names: set[str] = set()  # the command lines seen, read while the processes live
     try:
         deadline = time.monotonic() + 180
-        while not list(out.glob(f"*/*/{rundir.METRICS_FILE}")):
+        while not finished_runs(out):
             assert time.monotonic() < deadline and driver.poll() is None, "no run finished"
             seen |= {p.pid: p for p in descendants(driver.pid)}
+            names |= {command_line(p) for p in seen.values()}
             time.sleep(0.05)
         seen |= {p.pid: p for p in descendants(driver.pid)}
+        names |= {command_line(p) for p in seen.values()}
         driver.kill()
         driver.wait()
-        finished = {p: p.stat().st_mtime_ns for p in out.glob(f"*/*/{rundir.METRICS_FILE}")}
+        finished = {p: p.stat().st_mtime_ns for p in finished_runs(out)}
         assert 1 <= len(finished) < 4
-        assert any("ray::" in command_line(p) or "spawn_main" in command_line(p) for p in seen.values())
+        assert any("ray::" in name or "spawn_main" in name for name in names)
         deadline = time.monotonic() + deadline_s
         while alive(list(seen.values())) and time.monotonic() < deadline:
             time.sleep(0.1)
@@ -212,7 +220,7 @@ def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_
 
     code, _, err = cli(*args, "--jobs", "2")
     assert code == 0, err
-    done = list(out.glob(f"*/*/{rundir.METRICS_FILE}"))
+    done = finished_runs(out)
     assert len(done) == 4 and {p: p.stat().st_mtime_ns for p in finished} == finished
 
 
