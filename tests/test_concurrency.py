@@ -161,6 +161,69 @@ def test_a_sweep_killed_with_sigkill_leaves_no_worker_behind(kitti_head, tmp_pat
             driver.kill()
 
 
+def finished_runs(out: Path) -> list[Path]:
+    """The metrics.json of each published run under OUT/SEQ/ (not of a .NAME.partial-* being written)."""
+    return [p for p in out.glob(f"*/*/{rundir.METRICS_FILE}") if not p.parent.name.startswith(".")]
+
+
+def descendants(pid: int) -> list[psutil.Process]:
+    """The process's children, theirs, and so on (what is alive now)."""
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
+@pytest.mark.parametrize(
+    ("executor", "deadline_s"),
+    # Ray's task workers end with its raylet at once; its dashboard and runtime-env agents notice the raylet's
+    # death at once too, then wait 60 s (Ray's timeout) trying to report it to the dead GCS before they exit.
+    [(["--jobs", "2"], 30), (["--executor", "ray"], 90)],
+    ids=["local", "ray"],
+)
+def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_is_missing(
+    simtown_root, tmp_path, cli, executor, deadline_s
+) -> None:
+    out = tmp_path / "runs"
+    args = ["compare", "--seq", "05", "05-t1", "--preproc", "detect-delete", "--no-loop-closure"]
+    args += ["--data", str(simtown_root), "--out", str(out)]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    command = [sys.executable, "-m", "slameval", *args, *executor]
+    driver = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    seen: dict[int, psutil.Process] = {}
+    names: set[str] = set()  # the command lines seen, read while the processes live
+    try:
+        deadline = time.monotonic() + 180
+        while not finished_runs(out):
+            assert time.monotonic() < deadline and driver.poll() is None, "no run finished"
+            seen |= {p.pid: p for p in descendants(driver.pid)}
+            names |= {command_line(p) for p in seen.values()}
+            time.sleep(0.05)
+        seen |= {p.pid: p for p in descendants(driver.pid)}
+        names |= {command_line(p) for p in seen.values()}
+        driver.kill()
+        driver.wait()
+        finished = {p: p.stat().st_mtime_ns for p in finished_runs(out)}
+        assert 1 <= len(finished) < 4
+        assert any("ray::" in name or "spawn_main" in name for name in names)
+        deadline = time.monotonic() + deadline_s
+        while alive(list(seen.values())) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        left = [command_line(p) for p in alive(list(seen.values()))]
+        assert left == [], "processes outlived the killed driver"
+    finally:
+        for process in alive(list(seen.values())):
+            process.kill()
+        if driver.poll() is None:
+            driver.kill()
+
+    code, _, err = cli(*args, "--jobs", "2")
+    assert code == 0, err
+    done = finished_runs(out)
+    assert len(done) == 4 and {p: p.stat().st_mtime_ns for p in finished} == finished
+
+
 def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> None:
     runs = [evaluate(RunConfig(seq="00", data=kitti_head, out=tmp_path / name)).path for name in "ab"]
     files = (*rundir.trajectory_files("poses"), *rundir.trajectory_files("odometry"), rundir.CLOSURES_FILE)
