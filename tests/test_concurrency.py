@@ -179,7 +179,8 @@ def descendants(pid: int) -> list[psutil.Process]:
     ("executor", "deadline_s"),
     # Ray's task workers end with its raylet at once; its dashboard and runtime-env agents notice the raylet's
     # death at once too, then wait 60 s (Ray's timeout) trying to report it to the dead GCS before they exit.
-    [(["--jobs", "2"], 30), (["--executor", "ray"], 90)],
+    # Both deadlines are generous: on a loaded 2-core machine importing and starting Ray took minutes.
+    [(["--jobs", "2"], 60), (["--executor", "ray"], 180)],
     ids=["local", "ray"],
 )
 def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_is_missing(
@@ -194,7 +195,7 @@ def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_
     seen: dict[int, psutil.Process] = {}
     names: set[str] = set()  # the command lines seen, read while the processes live
     try:
-        deadline = time.monotonic() + 180
+        deadline = time.monotonic() + 900
         while not finished_runs(out):
             assert time.monotonic() < deadline and driver.poll() is None, "no run finished"
             seen |= {p.pid: p for p in descendants(driver.pid)}
