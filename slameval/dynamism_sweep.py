@@ -273,8 +273,9 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
         for i, c in enumerate(result.crossings)
     }
     n = len(config.traffic_seeds)
+    system = "SLAM" if config.run.slam.loops.enabled else "odometry (no loop closure)"
     fig = dynamism_figure(
-        title=f"SimTown {density_sequence(config.run.seq, None)}: SLAM error as moving traffic grows "
+        title=f"SimTown {density_sequence(config.run.seq, None)}: {system} error as moving traffic grows "
         f"(mean ± sd over {n} traffic seeds per density)\ndashed: {config.k:g} x each preprocessor's ATE "
         f"with no moving traffic; x: where its mean ATE first exceeds that",
         md_pct=[lv.md_pct for lv in levels],
