@@ -38,9 +38,11 @@ from dslr.infer import (
 )
 from dslr.lqi import LQIError
 from dslr.range_image import RangeImageConfig, RangeImageError
+from dslr.seg_eval import SegScores, SequenceSegScores, pooled, score_sequence
 from dslr.train import STAGES, RunContext, TrainConfig, check_run_dir, run_stage
 from scanio.atomic_files import atomic_file, unwritable_reason
 from scanio.errors import InputError
+from scanio.kitti import KittiSequence
 from scanio.progress import ProgressBars
 
 app = typer.Typer(
@@ -323,6 +325,111 @@ def eval_command(
     report["sequences"] = {"eval": seq, "target": uda_seq, "frames": frames, "stride": stride}
     _print_report(report, Console())
     if json_out is not None:
+        _write_text(json_out, json.dumps(report, indent=2) + "\n")
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}"
+
+
+def _seg_row(name: str, scores: SegScores) -> list[str]:
+    movable = scores.movable_pct
+    return [
+        name,
+        str(scores.points),
+        f"{scores.marked_pct:.2f}",
+        "-" if movable is None else f"{movable:.2f}",
+        _pct(scores.iou),
+        _pct(scores.precision),
+        _pct(scores.recall),
+        "-" if scores.moving is None else f"{_pct(scores.moving_recall)} ({scores.moving})",
+    ]
+
+
+def _print_seg_report(results: list[SequenceSegScores], console: Console) -> None:
+    table = Table(title="U-Net segmentation against the labels (movable classes, every point of each scan)")
+    for col in ("frame", "points", "marked %", "movable %", "IoU", "precision", "recall", "moving marked"):
+        table.add_column(col, justify="right")
+    for result in results:
+        for frame, scores in zip(result.frames, result.scores, strict=True):
+            table.add_row(*_seg_row(f"{result.seq}/{frame:06d}", scores))
+        table.add_row(*_seg_row(f"{result.seq} (pooled)", result.total), end_section=True)
+    if len(results) > 1:
+        table.add_row(*_seg_row("all (pooled)", pooled([s for r in results for s in r.scores])))
+    console.print(table)
+
+
+@app.command(name="eval-seg", cls=DslrCommand)
+def eval_seg_command(
+    data: Annotated[
+        Path | None,
+        typer.Option(
+            "--data",
+            help="KITTI-layout root (sequences/NN/velodyne, labels/ when labelled): a SemanticKITTI "
+            "download, ../shared/data/semantickitti-frames, or SimTown. Default: $SLAMEVAL_DATA, else the "
+            "per-user cache where `slameval simulate` writes SimTown.",
+            show_default=False,
+        ),
+    ] = None,
+    seq: Annotated[list[str], typer.Option("--seq", help="Sequences, space-separated.")] = ["00"],  # noqa: B006
+    weights: Annotated[
+        Path | None,
+        typer.Option(
+            "--weights",
+            help="U-Net weights file (the shipped seg.pt, or a run dir's seg.pt). Default: the shipped one "
+            "for the sequence's sensor.",
+            show_default=False,
+        ),
+    ] = None,
+    frames: FramesOpt = None,
+    stride: StrideOpt = 1,
+    threshold: Annotated[
+        float,
+        typer.Option(
+            "--threshold", min=0.0, max=1.0, help="U-Net probability above which a cell is dynamic."
+        ),
+    ] = 0.5,
+    json_out: Annotated[
+        Path | None,
+        typer.Option(
+            "--json", help="Also write the per-frame and pooled scores as JSON here.", show_default=False
+        ),
+    ] = None,
+    progress: Annotated[bool, typer.Option(help="Draw a progress bar over the frames.")] = True,
+) -> None:
+    """The U-Net's point-wise segmentation on any KITTI-layout sequence: per frame and pooled, the IoU,
+    precision and recall of the movable classes (what it is trained to mark), the share of the moving
+    classes' points it marks, and the share of all points it marks (alone, for unlabelled scans)."""
+    if json_out is not None:
+        _check_output_file(json_out, "--json")
+    root = _data_root(data)
+    sequences = [KittiSequence(root, s) for s in dict.fromkeys(seq)]
+    picked = [list(range(0, len(s), stride))[:frames] for s in sequences]
+    results, total, done = [], sum(map(len, picked)), 0
+    with ProgressBars() if progress else nullcontext() as bars:
+
+        def frame_done() -> None:
+            nonlocal done
+            done += 1
+            if bars is not None:
+                bars("segmenting", done, total)
+
+        for sequence, indices in zip(sequences, picked, strict=True):
+            results.append(score_sequence(sequence, indices, weights, threshold, frame_done))
+    _print_seg_report(results, Console())
+    if json_out is not None:
+        report = {
+            "weights": str(weights or "shipped"),
+            "threshold": threshold,
+            "sequences": {
+                r.seq: {
+                    "frames": {f"{i:06d}": s.summary() for i, s in zip(r.frames, r.scores, strict=True)},
+                    "pooled": r.total.summary(),
+                }
+                for r in results
+            },
+            "pooled": pooled([s for r in results for s in r.scores]).summary(),
+        }
         _write_text(json_out, json.dumps(report, indent=2) + "\n")
 
 

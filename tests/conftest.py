@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 KITTI_HEAD = Path(__file__).resolve().parents[2] / "shared/data/kitti-00-head"
+SEMANTICKITTI_FRAMES = Path(__file__).resolve().parents[2] / "shared/data/semantickitti-frames"
 
 
 @pytest.fixture(scope="session")
@@ -15,6 +16,14 @@ def kitti_head() -> Path:
     if not (KITTI_HEAD / "sequences/00/velodyne").is_dir():
         pytest.skip(f"real KITTI scans not found at {KITTI_HEAD}")
     return KITTI_HEAD
+
+
+@pytest.fixture(scope="session")
+def semantickitti_frames() -> Path:
+    """KITTI root with five real HDL-64 scans and their SemanticKITTI labels (sequences 00 and 08)."""
+    if not (SEMANTICKITTI_FRAMES / "sequences/08/labels").is_dir():
+        pytest.skip(f"real SemanticKITTI frames not found at {SEMANTICKITTI_FRAMES}")
+    return SEMANTICKITTI_FRAMES
 
 
 @pytest.fixture
