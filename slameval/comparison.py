@@ -43,9 +43,8 @@ from slameval.plots import anchored, ape_distance_figure, compare_figure, save_f
 from slameval.preprocess import (
     ALL,
     PreprocessConfig,
-    SegSource,
+    PreprocessorRows,
     make_preprocessor,
-    preprocess_variants,
     preprocessor_label,
 )
 from slameval.trajectory_files import read_tum_trajectory
@@ -54,21 +53,11 @@ REFERENCE = "pure-dynamic"  # every preprocessor is compared with this one
 REFERENCE_VERDICT = "reference"
 
 
-class CompareConfig(BaseModel):
+class CompareConfig(PreprocessorRows):
     """One comparison: the tree `slameval compare --config` reads."""
 
     seqs: list[str] = Field(
         default_factory=lambda: ["05"], description="Sequence ids, one or several (KITTI or SimTown ids)."
-    )
-    preprocessors: list[str] = Field(
-        default_factory=lambda: [ALL],
-        description=f"Preprocessor names, or [{ALL}] (every registered one; those needing labels are skipped "
-        "for unlabelled sequences). pure-dynamic, the reference, is always run.",
-    )
-    segs: list[SegSource] = Field(
-        default_factory=lambda: ["gt"],
-        description="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one "
-        "or both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
     )
     traffic_seeds: list[int] | None = Field(
         None,
@@ -82,10 +71,6 @@ class CompareConfig(BaseModel):
         description="The settings every run shares; its seq and its preprocess name and seg are each "
         "run's own.",
     )
-
-    def variants(self) -> list[PreprocessConfig]:
-        """The preprocessor configs of the table's rows (run.preprocess with each name and source)."""
-        return preprocess_variants(self.preprocessors, self.segs, self.run.preprocess)
 
 
 class CompareRow(BaseModel):
@@ -699,7 +684,7 @@ def run_comparison(config: CompareConfig, progress: Progress | None = None) -> C
     and traffic seeds once each, its rows, unlabelled sequences skipped for `all`, on its executor."""
     return compare_runs(
         list(dict.fromkeys(config.seqs)),
-        config.variants(),
+        config.variants(config.run.preprocess),
         config.run,
         progress=progress,
         skip_unlabelled=ALL in config.preprocessors,

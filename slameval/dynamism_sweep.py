@@ -47,7 +47,7 @@ from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
 from slameval.plots import dynamism_figure, save_figure
-from slameval.preprocess import ALL, SegSource, preprocess_variants
+from slameval.preprocess import PreprocessorRows
 from slameval.sweeps import first_crossing
 
 REFERENCE_DENSITY = "none"
@@ -60,7 +60,7 @@ JSON_FILE = "dynamism.json"
 PLOT_FILE = "dynamism.png"
 
 
-class DynamismSweepConfig(BaseModel):
+class DynamismSweepConfig(PreprocessorRows):
     """One dynamism sweep: the tree `slameval dynamism-sweep --config` reads."""
 
     densities: list[str] = Field(
@@ -79,16 +79,6 @@ class DynamismSweepConfig(BaseModel):
         2.0,
         gt=1.0,
         description="Crossing rule: a preprocessor's mean ATE first exceeds K (> 1) x its ATE at none.",
-    )
-    preprocessors: list[str] = Field(
-        default_factory=lambda: [ALL],
-        description=f"Preprocessor names, or [{ALL}] (every registered one); pure-dynamic, the reference, "
-        "is always run.",
-    )
-    segs: list[SegSource] = Field(
-        default_factory=lambda: ["gt"],
-        description="Segmentation sources for the preprocessors that segment (gt, model or both); one row "
-        "per source.",
     )
     executor: ExecutorConfig = Field(default_factory=ExecutorConfig, description="Where the runs run.")
     run: RunConfig = Field(
@@ -302,9 +292,7 @@ def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = 
             sequence = open_run_sequence(run.model_copy(update={"seq": sid}), progress)
             if sequence.poses is None or not sequence.has_labels:
                 raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
-    preprocessors = with_reference(
-        preprocess_variants(config.preprocessors, config.segs, config.run.preprocess)
-    )
+    preprocessors = with_reference(config.variants(config.run.preprocess))
     seqs = [density_sequence(config.run.seq, density) for density in densities]
     grid = grid_trials(seqs, preprocessors, run, config.traffic_seeds, config.executor, progress)
     rows = [row for trials in grid for row in trials.rows]

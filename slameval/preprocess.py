@@ -455,3 +455,22 @@ def preprocess_variants(
         for seg in dict.fromkeys(segs) if segmenting else [base.seg]:
             variants.append(base.model_copy(update={"name": name, "seg": seg}))
     return variants
+
+
+class PreprocessorRows(BaseModel):
+    """The rows of a table of runs: preprocessors x segmentation sources (compare and the dynamism sweep)."""
+
+    preprocessors: list[str] = Field(
+        default_factory=lambda: [ALL],
+        description=f"Preprocessor names, or [{ALL}] (every registered one; those needing labels are skipped "
+        "for unlabelled sequences). pure-dynamic, the reference, is always run.",
+    )
+    segs: list[SegSource] = Field(
+        default_factory=lambda: ["gt"],
+        description="Segmentation sources for the preprocessors that segment (detect-delete, dslr-seg), one "
+        "or both: gt = the labels (GT-Seg), model = the U-Net (Model-Seg); one row per source.",
+    )
+
+    def variants(self, base: PreprocessConfig) -> list[PreprocessConfig]:
+        """The preprocessor configs of the rows: `base` with each name and source (preprocess_variants)."""
+        return preprocess_variants(self.preprocessors, self.segs, base)

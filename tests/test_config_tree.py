@@ -161,5 +161,5 @@ def test_flag_help_keeps_bracketed_defaults_that_rich_markup_would_drop() -> Non
 
     result = CliRunner().invoke(app, ["dynamism-sweep", "--help"], env={"COLUMNS": "400"})
     assert result.exit_code == 0, result.output
-    assert "or [all] (every registered one)" in result.output
+    assert "or [all] (every registered one;" in result.output
     assert "[densities, default [none, light, normal, dense, jam]]" in result.output
