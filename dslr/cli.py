@@ -211,7 +211,11 @@ def train(
     config = config.model_copy(
         update={"autoencoder": config.autoencoder.model_copy(update={"rows": rows, "cols": cols})}
     )
-    training = TrainingSet.from_sequences(train_images, target)
+    seg_images = None
+    if stage in ("seg", "all") and config.unet.rows == "all":
+        seg_config = data_config.model_copy(update={"rows": "all"})
+        seg_images = _load(root, list(dict.fromkeys(seq)), seg_config, cache)
+    training = TrainingSet.from_sequences(train_images, target, seg_images)
     Console(stderr=True).print(f"training {stage} on {training.describe()}")
     with ProgressBars() if progress else nullcontext() as bars:
         run_stage(stage, training, config, RunContext(run_dir, bars))

@@ -66,6 +66,11 @@ class DataConfig(BaseModel):
         "dynamic frames without a partner are dropped)",
     )
     thresholds: PairingConfig = PairingConfig()
+    rows: Literal["window", "all"] = Field(
+        "window",
+        description="which range-image rows become images: window = the autoencoder's network window; all = "
+        "every beam (for a U-Net that sees all of them, dslr.models.UNetConfig.rows)",
+    )
 
 
 def read_json_object(path: Path, error: type[Exception] = InputError, name: str | None = None) -> dict:
@@ -141,8 +146,10 @@ def _frame_list(seq_dir: Path, config: DataConfig) -> list[str]:
     return scans[: config.max_frames] if config.max_frames else scans
 
 
-def _cache_key(seq_dir: Path, metadata: dict, frames: list[str], sensor: str, config: DataConfig) -> str:
-    key = [CACHE_VERSION, str(seq_dir.resolve()), metadata, frames, range_config_for(sensor).model_dump()]
+def _cache_key(
+    seq_dir: Path, metadata: dict, frames: list[str], ri: RangeImageConfig, config: DataConfig
+) -> str:
+    key = [CACHE_VERSION, str(seq_dir.resolve()), metadata, frames, ri.model_dump()]
     if config.pairing != "same-pose":
         key += [config.pairing, config.thresholds.model_dump()]
     text = json.dumps(key, sort_keys=True, default=str)
@@ -180,13 +187,15 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     sensor = config.sensor or sensor_preset(metadata, seq_dir / METADATA_FILE)
     version = f"{metadata.get('generator', '?')} {metadata.get('generator_version', '?')}"
     frames = _frame_list(seq_dir, config)
+    ri = range_config_for(sensor)
+    if config.rows == "all":
+        ri = ri.all_rows()
     cache = None
     if cache_dir is not None:
-        cache = Path(cache_dir) / f"{seq}-{_cache_key(seq_dir, metadata, frames, sensor, config)}.npz"
+        cache = Path(cache_dir) / f"{seq}-{_cache_key(seq_dir, metadata, frames, ri, config)}.npz"
         cached = _read_cache(cache, seq, sensor, version) if cache.exists() else None
         if cached is not None:
             return cached
-    ri = range_config_for(sensor)
     partners = _static_partners(Path(root), seq, frames, config)
     frames = [f for f in frames if f in partners]
     out: dict[str, list[np.ndarray]] = {k: [] for k in ("dynamic", "static", "dv", "sv", "dm")}
@@ -268,19 +277,27 @@ def _save_cache(path: Path, images: SequenceImages) -> None:
 class TrainingSet:
     """Paired training tensors: dynamic[k] and static[k] (N, 3, R, C) network units are one pair,
     dynamic_mask[k] (N, R, C) float its dynamic cells; target_dynamic (M, 3, R, C) unpaired target-domain
-    dynamic scans for DSLR-UDA (or None); sources names the sequences."""
+    dynamic scans for DSLR-UDA (or None); sources names the sequences; seg_dynamic (N, 3, R', C) and
+    seg_mask (N, R', C) the U-Net's images and masks of the same frames when it sees other rows (or None:
+    dynamic and dynamic_mask)."""
 
     dynamic: torch.Tensor
     static: torch.Tensor
     dynamic_mask: torch.Tensor
     target_dynamic: torch.Tensor | None = None
     sources: dict[str, list[str]] = field(default_factory=dict)
+    seg_dynamic: torch.Tensor | None = None
+    seg_mask: torch.Tensor | None = None
 
     @classmethod
     def from_sequences(
-        cls, train: list[SequenceImages], target: list[SequenceImages] | None = None
+        cls,
+        train: list[SequenceImages],
+        target: list[SequenceImages] | None = None,
+        seg: list[SequenceImages] | None = None,
     ) -> TrainingSet:
-        """Concatenate sequences' frames into one set (all must share the window size)."""
+        """Concatenate sequences' frames into one set (all must share the window size). `seg`: the U-Net's
+        images of the same frames where it sees other rows than the autoencoder (DataConfig.rows)."""
         if not train:
             raise InputError("no training sequences given")
         target_images = torch.from_numpy(np.concatenate([t.dynamic for t in target])) if target else None
@@ -289,17 +306,27 @@ class TrainingSet:
             static=torch.from_numpy(np.concatenate([s.static for s in train])),
             dynamic_mask=torch.from_numpy(np.concatenate([s.dynamic_mask for s in train])).float(),
             target_dynamic=target_images,
+            seg_dynamic=torch.from_numpy(np.concatenate([s.dynamic for s in seg])) if seg else None,
+            seg_mask=torch.from_numpy(np.concatenate([s.dynamic_mask for s in seg])).float() if seg else None,
             sources={
                 "train": [f"{s.seq} ({len(s)} frames, {s.version})" for s in train],
                 "target": [f"{t.seq} ({len(t)} frames, {t.version})" for t in target or []],
             },
         )
 
+    def segmentation(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The U-Net's training images (N, 3, R, C) and dynamic-cell masks (N, R, C) float."""
+        if self.seg_dynamic is not None and self.seg_mask is not None:
+            return self.seg_dynamic, self.seg_mask
+        return self.dynamic, self.dynamic_mask
+
     def describe(self) -> dict:
         """Sizes and sources, for logs and model cards."""
+        seg_shape = {} if self.seg_dynamic is None else {"seg_image_shape": list(self.seg_dynamic.shape[1:])}
         return {
             "pairs": len(self.dynamic),
             "image_shape": list(self.dynamic.shape[1:]),
+            **seg_shape,
             "dynamic_cell_fraction": round(float(self.dynamic_mask.mean()), 4),
             "target_scans": 0 if self.target_dynamic is None else len(self.target_dynamic),
             **self.sources,

@@ -10,7 +10,8 @@ float32 metres in the sensor frame; outputs too.
   reconstructed by the autoencoder; the output holds one point per window cell the input occupied (the
   reconstruction's x, y, z there), plus, with `outer_rows`, the input's own points of the rows outside the
   window.
-- `segment(points)`: the U-Net's dynamic mask per input point (points outside the window rows: False).
+- `segment(points)`: the U-Net's dynamic mask per input point (points outside the rows it sees, the network
+  window or every beam, its config's `rows`: False).
 - `reconstruct_seg(points)`: DSLR-Seg, the paper's composition in the range image:
   mask * reconstruction + (1 - mask) * input, mask = the U-Net's (or a given per-point mask's) cells.
 
@@ -315,12 +316,28 @@ def segment(
     weights: Path | None = None,
     threshold: float = 0.5,
 ) -> np.ndarray:
-    """(N,) bool: True for points the U-Net calls dynamic (outside the window rows: False)."""
+    """(N,) bool: True for points the U-Net calls dynamic (outside the rows it sees, its config's `rows`:
+    False)."""
+    unet = load_model("seg", weights, sensor)
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
-    win = window_image(points, rings, config)
-    return win.point_mask(
-        segment_image(load_model("seg", weights, sensor), win.image, threshold)[0].numpy().ravel()
-    )
+    return _segmented_points(unet, points, rings, config, None, threshold)
+
+
+def _segmented_points(
+    unet: nn.Module,
+    points: np.ndarray,
+    rings: np.ndarray | None,
+    config: RangeImageConfig,
+    win: WindowImage | None,
+    threshold: float = 0.5,
+) -> np.ndarray:
+    """The U-Net's (N,) bool mask per point, on `win` (the scan in `config`'s network window) when the U-Net
+    sees those rows, else on a projection of the rows it sees."""
+    if unet.config.rows == "all" and config.window_rows != config.rows:
+        config, win = config.all_rows(), None
+    if win is None:
+        win = window_image(points, rings, config)
+    return win.point_mask(segment_image(unet, win.image, threshold)[0].numpy().ravel())
 
 
 def reconstruct_seg(
@@ -354,9 +371,10 @@ def inpaint_dynamic(
     """Full-resolution DSLR-Seg, the parts: (dynamic (N,) bool per input point, added (M, 3) float32 metres).
 
     `dynamic` is the given per-point mask (GT-Seg) or, when None, the U-Net's (Model-Seg; points outside the
-    window rows count as static). `added` is the DSLR reconstruction at the window cells that hold a dynamic
+    rows it sees count as static). `added` is the DSLR reconstruction at the window cells that hold a dynamic
     point. The caller keeps every static input point as it is and adds `added`: no resolution is lost outside
-    the dynamic regions, and rows outside the network window keep their points. One range-image projection.
+    the dynamic regions; a dynamic point outside the network window is dropped (nothing reconstructs it).
+    One range-image projection (two with a U-Net that sees every row).
     """
     config, _, dynamic, cells, recon = _seg_and_reconstruction(
         points, rings, sensor, dynamic, weights, seg_weights, on_rays
@@ -375,14 +393,13 @@ def _seg_and_reconstruction(
     on_rays: bool,
 ) -> tuple[RangeImageConfig, WindowImage, np.ndarray, np.ndarray, torch.Tensor]:
     """What both DSLR-Seg compositions need from one projection: the window, the dynamic mask (N,) bool per
-    point (`dynamic` as given, or the U-Net's; points outside the window: static), the dynamic cells
+    point (`dynamic` as given, or the U-Net's; points outside the rows it sees: static), the dynamic cells
     (R * C,) bool (those holding a dynamic point) and the reconstruction, on rays in those cells alone (the
     only ones either composition takes from it)."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
     win = window_image(points, rings, config)
     if dynamic is None:
-        cells = segment_image(load_model("seg", seg_weights, sensor), win.image)[0].numpy().ravel()
-        dynamic = win.point_mask(cells)
+        dynamic = _segmented_points(load_model("seg", seg_weights, sensor), points, rings, config, win)
     dynamic = np.asarray(dynamic, dtype=bool)
     cells = win.cell_mask(dynamic)
     recon = _reconstruction(

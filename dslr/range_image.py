@@ -123,6 +123,10 @@ class RangeImageConfig(BaseModel):
             raise ValueError(f"unknown sensor {sensor!r}; choose one of {sorted(presets)}")
         return cls(**{**presets[sensor], **overrides})
 
+    def all_rows(self) -> RangeImageConfig:
+        """The same geometry with the network window spanning every beam (rows 0..rows-1)."""
+        return self.model_copy(update={"window_start": 0, "window_rows": self.rows})
+
     def elevations_deg(self) -> np.ndarray:
         """(rows,) float64 beam elevations in degrees, top beam first."""
         if self.beam_elevations_deg is not None:

@@ -37,6 +37,7 @@ import torch.nn.functional as F
 from pydantic import BaseModel, Field
 from torch import nn
 
+from dslr.augment import SegAugmentConfig, augment
 from dslr.data import TrainingSet
 from dslr.infer import WeightsError, network_from_weights, read_weights
 from dslr.lqi import LQIConfig, lqi_state, train_lqi
@@ -97,12 +98,27 @@ class StageSteps(BaseModel):
     lqi: int = Field(500, ge=0, description="Steps of the lqi stage.")
 
 
+class SegStageConfig(BaseModel):
+    """How the seg stage trains the U-Net, besides its architecture (`unet`) and step count."""
+
+    pos_weight_max: float = Field(
+        20.0,
+        gt=0,
+        description="Weight of the dynamic cells in the BCE: the training set's static/dynamic cell ratio, "
+        "at most this (1: unweighted). A larger weight marks more cells: higher recall, lower precision.",
+    )
+    augment: SegAugmentConfig = Field(
+        default_factory=SegAugmentConfig, description="Random changes to each batch (dslr.augment)."
+    )
+
+
 class TrainConfig(BaseModel):
     """Everything a training run needs besides the data."""
 
     autoencoder: AutoencoderConfig = AutoencoderConfig()
     discriminator: DiscriminatorConfig = DiscriminatorConfig()
     unet: UNetConfig = UNetConfig()
+    seg: SegStageConfig = SegStageConfig()
     lqi: LQIConfig = LQIConfig(threads=1)
     optimizer: OptimizerConfig = OptimizerConfig()
     steps: StageSteps = StageSteps()
@@ -394,19 +410,21 @@ def train_segmenter(
     dynamic: torch.Tensor, dynamic_mask: torch.Tensor, config: TrainConfig, ctx: RunContext
 ) -> UNet:
     """The seg stage: a U-Net (N, 3, R, C) -> (N, R, C) logits, BCE against `dynamic_mask` (1 = dynamic cell),
-    positives weighted by the negative/positive ratio of the training set (at most 20)."""
+    positives weighted by the negative/positive ratio of the training set (at most `seg.pos_weight_max`),
+    each batch changed by `seg.augment`."""
     _seeded(config, 4)
     unet = UNet(config.unet).train()
     target = dynamic_mask.float()
     positive = float(target.mean())
-    pos_weight = torch.tensor(min(20.0, (1 - positive) / max(positive, 1e-6)))
+    pos_weight = torch.tensor(min(config.seg.pos_weight_max, (1 - positive) / max(positive, 1e-6)))
 
     def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
         idx = _batch(len(dynamic), config.batch_size, gen)
-        logits = unet(dynamic[idx])
-        loss = F.binary_cross_entropy_with_logits(logits, target[idx], pos_weight=pos_weight)
-        pred, truth = logits > 0, target[idx] > 0.5
-        iou = (pred & truth).sum() / (pred | truth).sum().clamp_min(1)
+        images, masks = augment(dynamic[idx], target[idx] > 0.5, config.seg.augment, gen)
+        logits = unet(images)
+        loss = F.binary_cross_entropy_with_logits(logits, masks.float(), pos_weight=pos_weight)
+        pred = logits > 0
+        iou = (pred & masks).sum() / (pred | masks).sum().clamp_min(1)
         return loss, {"bce": loss.item(), "iou": iou.item()}
 
     _optimise("seg", {"unet": unet}, list(unet.parameters()), step, config.steps.seg, config, ctx)
@@ -465,7 +483,7 @@ def run_stage(stage: str, data: TrainingSet, config: TrainConfig, ctx: RunContex
         )
         nets = {"autoencoder": (g2, "autoencoder")}
     elif stage == "seg":
-        nets = {"unet": (train_segmenter(data.dynamic, data.dynamic_mask, config, ctx), "unet")}
+        nets = {"unet": (train_segmenter(*data.segmentation(), config, ctx), "unet")}
     else:
         model = _train_lqi(data.static, config, ctx)
         if ctx.run_dir is not None:

@@ -1,0 +1,109 @@
+"""The seg stage's augmentations (dslr.augment) keep the images real scans, and a U-Net that sees every beam
+(UNetConfig.rows = "all") marks points outside the network window too."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from dslr.augment import SegAugmentConfig, augment
+from dslr.infer import segment
+from dslr.models import UNet, UNetConfig, model_state
+from dslr.range_image import RangeImageConfig
+from scanio.kitti import KittiSequence
+
+pytestmark = pytest.mark.torch
+
+ROWS, COLS = 8, 64
+
+
+def _scan_image(seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """(1, 3, ROWS, COLS) network units: each column at its own azimuth (the column's centre), ranges
+    5-40 m; a mask of a few cells."""
+    rng = np.random.default_rng(seed)
+    azimuth = (np.arange(COLS) + 0.5) * 2 * np.pi / COLS - np.pi
+    elevation = np.radians(np.linspace(2, -20, ROWS))[:, None]
+    distance = rng.uniform(5, 40, (ROWS, COLS))
+    xyz = np.stack(
+        [distance * np.cos(elevation) * np.cos(azimuth), distance * np.cos(elevation) * np.sin(azimuth),
+         distance * np.sin(elevation) * np.ones_like(azimuth)]
+    )  # fmt: skip
+    mask = np.zeros((ROWS, COLS), bool)
+    mask[3:6, 10:14] = True
+    return torch.tensor(xyz[None] / 120.0, dtype=torch.float32), torch.tensor(mask[None])
+
+
+def _column_azimuth(image: torch.Tensor) -> np.ndarray:
+    return np.arctan2(image[0, 1].numpy(), image[0, 0].numpy())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_mirror_and_rotate_keep_every_point_in_its_column(seed: int) -> None:
+    image, mask = _scan_image()
+    config = SegAugmentConfig(mirror=True, rotate=True)
+    out, out_mask = augment(image, mask, config, torch.Generator().manual_seed(seed))
+    centre = (np.arange(COLS) + 0.5) * 2 * np.pi / COLS - np.pi
+    error = np.angle(np.exp(1j * (_column_azimuth(out) - centre[None, :])))
+    assert np.abs(error).max() < 1e-4  # each point lies on its column's azimuth
+    np.testing.assert_allclose(
+        np.sort(out.norm(dim=1).ravel()), np.sort(image.norm(dim=1).ravel()), rtol=1e-5
+    )
+    assert int(out_mask.sum()) == int(mask.sum())
+    # the masked cells moved with their points: their ranges are the masked input cells' ranges
+    np.testing.assert_allclose(
+        np.sort(out.norm(dim=1)[out_mask].numpy()), np.sort(image.norm(dim=1)[mask].numpy()), rtol=1e-5
+    )
+    assert torch.equal(image, _scan_image()[0]) and torch.equal(mask, _scan_image()[1])  # inputs untouched
+
+
+def test_range_noise_moves_points_along_their_rays_by_about_its_sd() -> None:
+    image, mask = _scan_image()
+    batch = image.repeat(64, 1, 1, 1)
+    out, _ = augment(batch, mask.repeat(64, 1, 1), SegAugmentConfig(range_noise_m=0.05), torch.Generator())
+    moved = (out.norm(dim=1) - batch.norm(dim=1)) * 120.0
+    assert 0.045 < float(moved.std()) < 0.055 and abs(float(moved.mean())) < 0.005
+    cosine = (out * batch).sum(dim=1) / (out.norm(dim=1) * batch.norm(dim=1))
+    assert float(cosine.min()) > 1 - 1e-6
+
+
+def test_clutter_only_brings_cells_nearer_and_hides_the_cars_behind_it() -> None:
+    image, mask = _scan_image()
+    batch, masks = image.repeat(32, 1, 1, 1), mask.repeat(32, 1, 1)
+    config = SegAugmentConfig(clutter_max=4, clutter_depth_m=(3.0, 6.0))
+    out, out_mask = augment(batch, masks, config, torch.Generator().manual_seed(0))
+    before, after = batch.norm(dim=1), out.norm(dim=1)
+    assert bool((after <= before + 1e-7).all())
+    nearer = after < before - 0.2 / 120
+    assert 0.01 < float(nearer.float().mean()) < 0.5  # blobs cover some cells, never the whole image
+    assert not bool((out_mask & ~masks).any())  # no cell becomes dynamic
+    assert not bool((out_mask & nearer).any())  # a blob in front of a car hides it
+
+
+def _constant_unet(rows: str, path: Path) -> Path:
+    """A U-Net that marks every cell (its head's bias +50), saved as a seg weights file."""
+    unet = UNet(UNetConfig(base_channels=2, levels=3, rows=rows))
+    with torch.no_grad():
+        for p in unet.parameters():
+            p.zero_()
+        unet.head.bias.fill_(50.0)
+    torch.save({"models": {"unet": model_state(unet, "unet")}}, path)
+    return path
+
+
+def test_a_unet_of_every_row_marks_points_outside_the_window(kitti_head: Path, tmp_path: Path) -> None:
+    points = KittiSequence(kitti_head, "00")[0].points
+    distance = np.linalg.norm(points, axis=1)
+    in_range = (distance >= 1.0) & (distance <= 120.0)
+    window = segment(points, weights=_constant_unet("window", tmp_path / "window.pt"))
+    every_row = segment(points, weights=_constant_unet("all", tmp_path / "all.pt"))
+    config = RangeImageConfig.for_sensor("hdl64")
+    share = config.window_rows / config.rows
+    # the window's 40 of 64 beams hold well under all of a scan's points, the 64 beams all in range
+    assert 0.3 < window.mean() < share + 0.1
+    assert bool(every_row[in_range].all()) and not bool(every_row[~in_range].any())
+    assert bool((window <= every_row).all())
+    assert math.isclose(every_row.mean(), in_range.mean())
