@@ -108,7 +108,7 @@ def _data_root(data: Path | None) -> Path:
 class DslrCommand(MultiValueCommand):
     """A command whose --seq, --uda-seq and --set take several space-separated values (as slameval's)."""
 
-    multi_value_options = ("--seq", "--uda-seq", "--set")
+    multi_value_options = ("--seq", "--uda-seq", "--set", "--stages")
 
 
 def _check_output_file(path: Path, option: str) -> None:
@@ -454,7 +454,7 @@ def _stage_meta(run_dir: Path, stage: str) -> dict:
     return meta
 
 
-@app.command()
+@app.command(cls=DslrCommand)
 def export(
     run_dir: Annotated[Path, typer.Option("--run-dir", help="The training run to export.")] = Path(
         "runs/dslr"
@@ -466,16 +466,24 @@ def export(
     command: Annotated[
         str, typer.Option("--command", help="The command that trained the run, for the model cards.")
     ] = "bash scripts/train_weights.sh",
+    stages: Annotated[
+        list[str],
+        typer.Option("--stages", help=f"The stages to export, space-separated: {', '.join(STAGE_FILES)}."),
+    ] = list(STAGE_FILES),  # noqa: B006 (typer needs a list default; it is not mutated)
 ) -> None:
-    """Copy a run's final weights (adv -> dslr.pt, dslr++, uda, chcp-ae, disc, seg, lqi) into OUT and write a
-    model card (<name>.md) beside each: training command, data ids, config, metrics."""
+    """Copy a run's final weights (adv -> dslr.pt, dslr++, uda, chcp-ae, disc, seg, lqi; or --stages) into OUT
+    and write a model card (<name>.md) beside each: training command, data ids, config, metrics."""
+    unknown = [s for s in stages if s not in STAGE_FILES]
+    if unknown:
+        known = ", ".join(STAGE_FILES)
+        raise OptionError(f"--stages {' '.join(unknown)}: not a stage with weights ({known})")
     # every input is read and the destination checked before anything is copied: no half-done export
     metrics = read_json_object(report, OptionError, f"--report {report}") if report is not None else {}
-    metas = {stage: _stage_meta(run_dir, stage) for stage in STAGE_FILES}
+    metas = {stage: _stage_meta(run_dir, stage) for stage in dict.fromkeys(stages)}
     _check_output_folder(out, "--out")
     out.mkdir(parents=True, exist_ok=True)
-    for stage, file in STAGE_FILES.items():
-        meta = metas[stage]
+    for stage, meta in metas.items():
+        file = STAGE_FILES[stage]
         with atomic_file(out / file) as tmp:
             shutil.copyfile(run_dir / f"{stage}.pt", tmp)
         card = [
@@ -494,7 +502,7 @@ def export(
             card.append(json.dumps({k: v for k, v in metrics.items() if k != "sequences"}, indent=2))
             card.append("```")
         _write_text(out / file.replace(".pt", ".md"), "\n".join(card) + "\n")
-    Console().print(f"exported {len(STAGE_FILES)} weights files and model cards to {out}")
+    Console().print(f"exported {len(metas)} weights files and model cards to {out}")
 
 
 def main() -> None:

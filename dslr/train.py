@@ -110,6 +110,13 @@ class SegStageConfig(BaseModel):
     augment: SegAugmentConfig = Field(
         default_factory=SegAugmentConfig, description="Random changes to each batch (dslr.augment)."
     )
+    crop_cols: int | None = Field(
+        None,
+        ge=8,
+        description="Train on a random window of this many azimuth columns of each batch (the U-Net is "
+        "convolutional: it still segments whole scans), a quarter of the time per step at 128 of 512; "
+        "None: whole images.",
+    )
 
 
 class TrainConfig(BaseModel):
@@ -421,6 +428,10 @@ def train_segmenter(
     def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
         idx = _batch(len(dynamic), config.batch_size, gen)
         images, masks = augment(dynamic[idx], target[idx] > 0.5, config.seg.augment, gen)
+        crop = config.seg.crop_cols
+        if crop is not None and crop < images.shape[-1]:
+            left = int(torch.randint(0, images.shape[-1] - crop + 1, (1,), generator=gen))
+            images, masks = images[..., left : left + crop], masks[..., left : left + crop]
         logits = unet(images)
         loss = F.binary_cross_entropy_with_logits(logits, masks.float(), pos_weight=pos_weight)
         pred = logits > 0

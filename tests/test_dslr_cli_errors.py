@@ -462,6 +462,24 @@ def test_export_stage_file_without_training_record(
     assert_one_error(code, err, f"{run_dir / 'adv.pt'}: no training record")
 
 
+def test_export_of_one_stage_copies_only_it_and_needs_only_its_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = tmp_path / "seg-run"
+    run.mkdir()
+    _stage_file(run / "seg.pt")  # a run of the seg stage alone
+    out = tmp_path / "w"
+    code, stdout, _ = run_dslr(
+        capsys, monkeypatch, "export", "--run-dir", str(run), "--out", str(out), "--stages", "seg"
+    )
+    assert code in (0, None), stdout
+    assert sorted(p.name for p in out.iterdir()) == ["seg.md", "seg.pt"]
+    code, _, err = run_dslr(
+        capsys, monkeypatch, "export", "--run-dir", str(run), "--out", str(out), "--stages", "segg"
+    )
+    assert_one_error(code, err, "--stages segg: not a stage with weights")
+
+
 @pytest.mark.parametrize(
     ("option", "problem"),
     [("--out", "cannot write there"), ("--report", "not valid JSON"), ("--report-missing", "cannot read it")],

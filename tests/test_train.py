@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from dslr.augment import SegAugmentConfig
 from dslr.data import SequenceImages, TrainingSet
 from dslr.evaluate import EvalConfig, evaluate
 from dslr.models import Autoencoder, AutoencoderConfig, PairDiscriminator, UNetConfig
@@ -14,6 +15,7 @@ from dslr.range_image import RangeImageConfig
 from dslr.train import (
     OptimizerConfig,
     RunContext,
+    SegStageConfig,
     StageSteps,
     TrainConfig,
     mmd2,
@@ -217,6 +219,29 @@ def test_segmenter_finds_the_cars(pairs) -> None:
     iou = float((pred & truth).sum() / (pred | truth).sum())
     # marking every cell scores 0.04; measured 0.58-0.68 over seeds 0-2, scalar and AVX2 kernels
     assert iou > 0.4
+
+
+def test_segmenter_learns_from_cropped_augmented_batches_and_segments_whole_images(pairs) -> None:
+    config = _tiny_config(seg=150)
+    seg = SegStageConfig(crop_cols=32, augment=SegAugmentConfig(mirror=True, rotate=True, range_noise_m=0.02))
+    unet = run_stage("seg", pairs, config.model_copy(update={"seg": seg}), RunContext(None))["unet"]
+    with torch.no_grad():
+        pred = unet(pairs.dynamic) > 0  # the whole 16 x 64 images
+    truth = pairs.dynamic_mask > 0.5
+    iou = float((pred & truth).sum() / (pred | truth).sum())
+    # marking every cell scores 0.04; a U-Net that learnt nothing from the 32-column crops scores about that
+    assert iou > 0.3
+
+
+def test_the_seg_stage_trains_on_its_own_images_when_given() -> None:
+    pairs = _scene_pairs(8, seed=5)
+    taller = _scene_pairs(8, seed=6)  # stands for the same frames' images of every beam
+    data = TrainingSet(pairs.dynamic, pairs.static, pairs.dynamic_mask, seg_dynamic=taller.dynamic[:, :, :8],
+                       seg_mask=taller.dynamic_mask[:, :8])  # fmt: skip
+    images, masks = data.segmentation()
+    assert images.shape[2] == 8 and torch.equal(masks, taller.dynamic_mask[:, :8])
+    assert data.describe()["seg_image_shape"] == [3, 8, COLS]
+    assert TrainingSet(pairs.dynamic, pairs.static, pairs.dynamic_mask).segmentation()[0] is pairs.dynamic
 
 
 def test_refined_pairs_take_only_the_dynamic_cells_from_the_static_scan() -> None:
