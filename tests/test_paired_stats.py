@@ -109,3 +109,25 @@ def test_bad_samples_are_refused() -> None:
         paired_comparison([0.1, 0.2], [0.1])
     with pytest.raises(ValueError, match="positive"):
         paired_comparison([0.1, 0.0], [0.1, 0.1])
+
+
+def test_paired_rows_script_pairs_two_rows_by_sequence_and_seed(tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = tmp_path / "compare-runs.csv"
+    lines = ["sequence,traffic_seed,label,ate_m"]
+    for seed in range(5):
+        seq = "05" if seed == 0 else f"05-t{seed}"
+        lines += [f"{seq},{seed},A,{0.050 + 0.001 * seed}", f"{seq},{seed},B,{0.040 + 0.001 * seed}"]
+    lines.append("05-t5,5,A,0.09")  # no partner: left out
+    path.write_text("\n".join(lines) + "\n")
+    script = Path(__file__).resolve().parents[1] / "scripts" / "paired_rows.py"
+    out = subprocess.run(
+        [sys.executable, str(script), str(path), "--candidate", "A", "--reference", "B"],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    row = next(line for line in out.splitlines() if line.startswith("| 05 |"))
+    assert "| 5 |" in row and row.rstrip().endswith("| worse |")
+    assert "+0.0100" in row  # A - B = 0.010 m on every seed
