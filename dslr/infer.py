@@ -270,9 +270,16 @@ def _reconstruction(model: nn.Module, win: WindowImage, on_rays: np.ndarray | No
 
 
 def segment_image(unet: nn.Module, image: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
-    """(B, R, C) bool dynamic cells of images (B, 3, R, C): U-Net probability above `threshold`."""
+    """(B, R, C) bool dynamic cells of images (B, 3, R, C): U-Net probability above `threshold`. Images whose
+    rows or columns its down-samplings do not divide are padded at the bottom and right by repeating the
+    last row or column (e.g. the 40-row window for a 4-level U-Net of every beam), and cropped back."""
+    rows, cols = image.shape[-2:]
+    size = 2**unet.config.levels
+    pad_rows, pad_cols = -rows % size, -cols % size
     with torch.inference_mode():
-        return torch.sigmoid(unet(image)) > threshold
+        if pad_rows or pad_cols:
+            image = torch.nn.functional.pad(image, (0, pad_cols, 0, pad_rows), mode="replicate")
+        return torch.sigmoid(unet(image))[..., :rows, :cols] > threshold
 
 
 def compose(reconstruction: torch.Tensor, image: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -107,3 +107,17 @@ def test_a_unet_of_every_row_marks_points_outside_the_window(kitti_head: Path, t
     assert bool(every_row[in_range].all()) and not bool(every_row[~in_range].any())
     assert bool((window <= every_row).all())
     assert math.isclose(every_row.mean(), in_range.mean())
+
+
+def test_segment_image_pads_images_its_levels_do_not_divide() -> None:
+    from dslr.infer import segment_image
+
+    unet = UNet(UNetConfig(base_channels=2, levels=4, rows="all")).eval()
+    image = torch.rand(1, 3, 40, 512)  # the hdl64 window: 40 rows, not a multiple of 16
+    with pytest.raises(ValueError, match="divisible by 16"):
+        unet(image)
+    cells = segment_image(unet, image, 0.5)
+    assert cells.shape == (1, 40, 512)
+    padded = torch.cat([image, image[..., -1:, :].expand(1, 3, 8, 512)], dim=-2)
+    with torch.no_grad():
+        assert torch.equal(cells, (torch.sigmoid(unet(padded)) > 0.5)[..., :40, :])
