@@ -25,12 +25,12 @@ class SegAugmentConfig(BaseModel):
 
     mirror: bool = Field(False, description="mirror half of the images (y -> -y, columns reversed)")
     rotate: bool = Field(False, description="turn each image about z by a random whole number of columns")
-    range_noise_m: float = Field(0.0, ge=0, description="sd of the Gaussian range noise per cell, metres")
+    range_noise_m: float = Field(0.03, ge=0, description="sd of the Gaussian range noise per cell, metres")
     clutter_max: int = Field(
-        0, ge=0, description="at most this many static clutter blobs per image (0: none); uniform 0..max"
+        8, ge=0, description="at most this many static clutter blobs per image (0: none); uniform 0..max"
     )
     clutter_depth_m: tuple[float, float] = Field(
-        (3.0, 30.0), description="range of a blob's front, metres (uniform)"
+        (3.0, 20.0), description="range of a blob's front, metres (uniform)"
     )
     clutter_rough_m: tuple[float, float] = Field(
         (0.05, 0.6), description="sd range of a blob's per-cell depth variation, metres (uniform)"

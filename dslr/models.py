@@ -48,9 +48,14 @@ class UNetConfig(BaseModel):
 
     channels: int = Field(3, ge=1, description="input channels (normalised x, y, z)")
     base_channels: int = Field(8, ge=1, description="channels at full resolution; doubled per level")
-    levels: int = Field(3, ge=1, le=5, description="number of 2x2 down-samplings (rows and cols must divide)")
+    levels: int = Field(
+        4,
+        ge=1,
+        le=5,
+        description="number of 2x2 down-samplings (images are padded to a multiple of 2**levels)",
+    )
     rows: Literal["window", "all"] = Field(
-        "window",
+        "all",
         description="the range-image rows it sees: window = the autoencoder's network window (40 of 64 "
         "beams for hdl64, the paper's); all = every beam, so points above and below the window are marked "
         "too (on real KITTI scans 20-70 % of the movable points lie outside the window rows)",

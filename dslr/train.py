@@ -92,7 +92,7 @@ class StageSteps(BaseModel):
     chcp_ae: int = Field(
         1700, ge=0, description="Steps of the chcp-ae baseline (its budget: ae + adv steps)."
     )
-    seg: int = Field(300, ge=0, description="Steps of the seg stage (U-Net).")
+    seg: int = Field(1500, ge=0, description="Steps of the seg stage (U-Net).")
     dslr_pp: int = Field(500, ge=0, description="Steps of the dslr++ stage.")
     uda: int = Field(300, ge=0, description="Steps of the uda stage.")
     lqi: int = Field(500, ge=0, description="Steps of the lqi stage.")
@@ -102,7 +102,7 @@ class SegStageConfig(BaseModel):
     """How the seg stage trains the U-Net, besides its architecture (`unet`) and step count."""
 
     pos_weight_max: float = Field(
-        20.0,
+        1.0,
         gt=0,
         description="Weight of the dynamic cells in the BCE: the training set's static/dynamic cell ratio, "
         "at most this (1: unweighted). A larger weight marks more cells: higher recall, lower precision.",
@@ -111,7 +111,7 @@ class SegStageConfig(BaseModel):
         default_factory=SegAugmentConfig, description="Random changes to each batch (dslr.augment)."
     )
     crop_cols: int | None = Field(
-        None,
+        128,
         ge=8,
         description="Train on a random window of this many azimuth columns of each batch (the U-Net is "
         "convolutional: it still segments whole scans), a quarter of the time per step at 128 of 512; "

@@ -44,7 +44,7 @@ def _column_azimuth(image: torch.Tensor) -> np.ndarray:
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_mirror_and_rotate_keep_every_point_in_its_column(seed: int) -> None:
     image, mask = _scan_image()
-    config = SegAugmentConfig(mirror=True, rotate=True)
+    config = SegAugmentConfig(mirror=True, rotate=True, range_noise_m=0.0, clutter_max=0)
     out, out_mask = augment(image, mask, config, torch.Generator().manual_seed(seed))
     centre = (np.arange(COLS) + 0.5) * 2 * np.pi / COLS - np.pi
     error = np.angle(np.exp(1j * (_column_azimuth(out) - centre[None, :])))
@@ -63,7 +63,9 @@ def test_mirror_and_rotate_keep_every_point_in_its_column(seed: int) -> None:
 def test_range_noise_moves_points_along_their_rays_by_about_its_sd() -> None:
     image, mask = _scan_image()
     batch = image.repeat(64, 1, 1, 1)
-    out, _ = augment(batch, mask.repeat(64, 1, 1), SegAugmentConfig(range_noise_m=0.05), torch.Generator())
+    out, _ = augment(
+        batch, mask.repeat(64, 1, 1), SegAugmentConfig(range_noise_m=0.05, clutter_max=0), torch.Generator()
+    )
     moved = (out.norm(dim=1) - batch.norm(dim=1)) * 120.0
     assert 0.045 < float(moved.std()) < 0.055 and abs(float(moved.mean())) < 0.005
     cosine = (out * batch).sum(dim=1) / (out.norm(dim=1) * batch.norm(dim=1))
@@ -73,7 +75,7 @@ def test_range_noise_moves_points_along_their_rays_by_about_its_sd() -> None:
 def test_clutter_only_brings_cells_nearer_and_hides_the_cars_behind_it() -> None:
     image, mask = _scan_image()
     batch, masks = image.repeat(32, 1, 1, 1), mask.repeat(32, 1, 1)
-    config = SegAugmentConfig(clutter_max=4, clutter_depth_m=(3.0, 6.0))
+    config = SegAugmentConfig(clutter_max=4, clutter_depth_m=(3.0, 6.0), range_noise_m=0.0)
     out, out_mask = augment(batch, masks, config, torch.Generator().manual_seed(0))
     before, after = batch.norm(dim=1), out.norm(dim=1)
     assert bool((after <= before + 1e-7).all())

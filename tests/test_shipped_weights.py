@@ -70,3 +70,21 @@ def test_run_dslr_seg_model_on_each_sensor(sensor_root, tmp_path, monkeypatch, c
     assert 0.0 < scores["slam"]["ate_m"] < 0.5
     config = json.loads((metrics.parent / "config.json").read_text())
     assert config["run"]["preprocessor"]["seg"] == "model"
+
+
+def test_shipped_unet_on_real_semantickitti_frames(semantickitti_frames: Path) -> None:
+    """The movable points of five real labelled KITTI scans (00 frames 0-2, 08 frames 720 and 1500), never
+    trained on: measured pooled IoU 0.33 with precision 0.88 (docs/results/seg-real-kitti.md); the previous
+    window U-Net scored 0.26 with precision 0.31, marking twice the labels' share."""
+    tp = marked = movable = 0
+    for seq in ("00", "08"):
+        for scan in KittiSequence(semantickitti_frames, seq):
+            truth = dynamic_mask(scan.labels, "movable")
+            found = segment(scan.points)
+            tp, marked, movable = (
+                tp + int((truth & found).sum()),
+                marked + int(found.sum()),
+                movable + int(truth.sum()),
+            )
+    assert tp / (marked + movable - tp) > 0.25
+    assert tp / marked > 0.7

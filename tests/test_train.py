@@ -64,6 +64,10 @@ def _tiny_config(**steps: int) -> TrainConfig:
     return TrainConfig(
         autoencoder=AutoencoderConfig(rows=ROWS, cols=COLS, base_channels=8, depth=3, latent_dim=160),
         unet=UNetConfig(base_channels=4, levels=2),
+        # the tiny scenes have no clutter to learn from: the plain BCE the margins below were measured with
+        seg=SegStageConfig(
+            pos_weight_max=20.0, crop_cols=None, augment=SegAugmentConfig(range_noise_m=0.0, clutter_max=0)
+        ),
         steps=StageSteps(
             **{
                 "ae": 0,
@@ -223,7 +227,8 @@ def test_segmenter_finds_the_cars(pairs) -> None:
 
 def test_segmenter_learns_from_cropped_augmented_batches_and_segments_whole_images(pairs) -> None:
     config = _tiny_config(seg=150)
-    seg = SegStageConfig(crop_cols=32, augment=SegAugmentConfig(mirror=True, rotate=True, range_noise_m=0.02))
+    augmented = SegAugmentConfig(mirror=True, rotate=True, range_noise_m=0.02, clutter_max=0)
+    seg = SegStageConfig(crop_cols=32, pos_weight_max=20.0, augment=augmented)
     unet = run_stage("seg", pairs, config.model_copy(update={"seg": seg}), RunContext(None))["unet"]
     with torch.no_grad():
         pred = unet(pairs.dynamic) > 0  # the whole 16 x 64 images
