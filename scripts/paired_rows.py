@@ -1,7 +1,8 @@
 """Paired comparison of any two rows of `slameval compare` tables (not only against Pure-Dynamic).
 
-    .venv/bin/python scripts/paired_rows.py runs/seeded-slam/compare-runs.csv runs/other/compare-runs.csv \
-        --candidate "DSLR-Seg (GT-Seg), full-resolution" --reference "DSLR-Seg (GT-Seg)"
+    .venv/bin/python scripts/paired_rows.py runs/a/compare-runs.csv runs/b/compare-runs.csv \
+        --candidate "DSLR-Seg (GT-Seg)" --candidate-run full-resolution \
+        --reference "DSLR-Seg (GT-Seg)" --reference-run range-image
 
 Reads the per-run CSVs (compare-runs.csv) named, pairs the candidate's and the reference's runs by
 sequence and traffic seed, and prints per sequence and over all pairs the ATE ratio (geometric mean) and
@@ -19,16 +20,17 @@ from pathlib import Path
 from slameval.paired_stats import method_text, paired_comparison
 
 
-def read_runs(paths: list[Path]) -> dict[tuple[str, str, str], float]:
-    """(label, base sequence, traffic seed) -> ATE (m) of every scored run in the CSVs (later files win)."""
+def read_runs(paths: list[Path], label: str, run: str) -> dict[tuple[str, str], float]:
+    """(base sequence, traffic seed) -> ATE (m) of the scored runs in the CSVs whose label is `label` and
+    whose run name contains `run` (later files win)."""
     runs = {}
     for path in paths:
         with path.open(newline="") as f:
             for row in csv.DictReader(f):
-                if row.get("ate_m"):
+                if row.get("ate_m") and row["label"] == label and run in row["run"]:
                     seed = row["traffic_seed"]
                     seq = row["sequence"].removesuffix(f"-t{seed}") if seed else row["sequence"]
-                    runs[(row["label"], seq, seed)] = float(row["ate_m"])
+                    runs[(seq, seed)] = float(row["ate_m"])
     return runs
 
 
@@ -36,20 +38,23 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("csv", nargs="+", type=Path, help="compare-runs.csv files")
     parser.add_argument("--candidate", required=True, help="row label, as in the table")
+    parser.add_argument("--candidate-run", default="", help="text the candidate's run names contain")
     parser.add_argument("--reference", required=True, help="row label, as in the table")
+    parser.add_argument("--reference-run", default="", help="text the reference's run names contain")
     args = parser.parse_args()
-    runs = read_runs(args.csv)
+    candidate = read_runs(args.csv, args.candidate, args.candidate_run)
+    reference = read_runs(args.csv, args.reference, args.reference_run)
     pairs: dict[str, list[tuple[float, float]]] = {}
-    for (label, seq, seed), ate in sorted(runs.items()):
-        if label == args.candidate and (args.reference, seq, seed) in runs:
-            pairs.setdefault(seq, []).append((ate, runs[(args.reference, seq, seed)]))
+    for (seq, seed), ate in sorted(candidate.items()):
+        if (seq, seed) in reference:
+            pairs.setdefault(seq, []).append((ate, reference[(seq, seed)]))
     if not pairs:
         print(
             f"no runs of both {args.candidate!r} and {args.reference!r} on one sequence and seed",
             file=sys.stderr,
         )
         return 2
-    print(f"{args.candidate} against {args.reference}")
+    print(f"{args.candidate} {args.candidate_run} against {args.reference} {args.reference_run}")
     columns = ["seq", "N", "ATE candidate (m)", "ATE reference (m)", "ratio [95% CI]", "diff. (m) [95% CI]"]
     print("| " + " | ".join([*columns, "Wilcoxon p", "verdict"]) + " |")
     print("|:---|---:|---:|---:|---:|---:|---:|:---|")

@@ -117,15 +117,19 @@ def test_paired_rows_script_pairs_two_rows_by_sequence_and_seed(tmp_path) -> Non
     from pathlib import Path
 
     path = tmp_path / "compare-runs.csv"
-    lines = ["sequence,traffic_seed,label,ate_m"]
+    lines = ["sequence,traffic_seed,run,label,ate_m"]
     for seed in range(5):
         seq = "05" if seed == 0 else f"05-t{seed}"
-        lines += [f"{seq},{seed},A,{0.050 + 0.001 * seed}", f"{seq},{seed},B,{0.040 + 0.001 * seed}"]
-    lines.append("05-t5,5,A,0.09")  # no partner: left out
+        lines += [
+            f"{seq},{seed},x-full,A,{0.050 + 0.001 * seed}",
+            f"{seq},{seed},x-range,A,{0.040 + 0.001 * seed}",
+        ]
+    lines.append("05-t5,5,x-full,A,0.09")  # no partner: left out
     path.write_text("\n".join(lines) + "\n")
     script = Path(__file__).resolve().parents[1] / "scripts" / "paired_rows.py"
     out = subprocess.run(
-        [sys.executable, str(script), str(path), "--candidate", "A", "--reference", "B"],
+        [sys.executable, str(script), str(path), "--candidate", "A", "--candidate-run", "full",
+         "--reference", "A", "--reference-run", "range"],
         capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
     row = next(line for line in out.splitlines() if line.startswith("| 05 |"))
