@@ -48,9 +48,11 @@ def test_discriminator_is_the_papers_mlp() -> None:
     assert di(torch.randn(5, 160), torch.randn(5, 160)).shape == (5,)
 
 
-@pytest.mark.parametrize("rows", [40, 16])
-def test_unet_gives_one_logit_per_cell(rows: int) -> None:
-    unet = UNet(UNetConfig(base_channels=4)).eval()
+@pytest.mark.parametrize(
+    ("rows", "levels"), [(64, 4), (16, 4), (40, 3)]
+)  # every beam: hdl64, vlp16; a window
+def test_unet_gives_one_logit_per_cell(rows: int, levels: int) -> None:
+    unet = UNet(UNetConfig(base_channels=4, levels=levels)).eval()
     with torch.no_grad():
         assert unet(torch.randn(1, 3, rows, 512)).shape == (1, rows, 512)
 
