@@ -24,8 +24,8 @@ from scanio.kitti import KittiSequence
 from scanio.scan import dynamic_mask
 
 
-def _ratio(num: int, den: int) -> float | None:
-    return num / den if den else None
+def _ratio(num: int | None, den: int | None) -> float | None:
+    return None if num is None or not den else num / den
 
 
 class SegScores(BaseModel):
@@ -48,29 +48,20 @@ class SegScores(BaseModel):
 
     @property
     def iou(self) -> float | None:
-        if self.movable is None or self.true_positive is None:
-            return None
-        return _ratio(self.true_positive, self.marked + self.movable - self.true_positive)
+        tp, movable = self.true_positive, self.movable
+        return None if tp is None or movable is None else _ratio(tp, self.marked + movable - tp)
 
     @property
     def precision(self) -> float | None:
-        return None if self.true_positive is None else _ratio(self.true_positive, self.marked)
+        return _ratio(self.true_positive, self.marked)
 
     @property
     def recall(self) -> float | None:
-        return (
-            None
-            if self.true_positive is None or self.movable is None
-            else _ratio(self.true_positive, self.movable)
-        )
+        return _ratio(self.true_positive, self.movable)
 
     @property
     def moving_recall(self) -> float | None:
-        return (
-            None
-            if self.moving is None or self.moving_marked is None
-            else _ratio(self.moving_marked, self.moving)
-        )
+        return _ratio(self.moving_marked, self.moving)
 
     def summary(self) -> dict[str, float | int | None]:
         """The counts and the scores as one flat dict (JSON, tables)."""

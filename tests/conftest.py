@@ -26,21 +26,35 @@ def semantickitti_frames() -> Path:
     return SEMANTICKITTI_FRAMES
 
 
-@pytest.fixture
-def cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
-    """Run `slameval ARGS...` in this process: cli(*args) -> (exit code, stdout, stderr)."""
+def _in_process(prog: str, main, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    """run(*args) -> (exit code, stdout, stderr) of the console script `prog` (entry point `main`), in this
+    process."""
     import sys
 
-    from slameval.cli import main
-
     def run(*args: str) -> tuple[int, str, str]:
-        monkeypatch.setattr(sys, "argv", ["slameval", *args])
+        monkeypatch.setattr(sys, "argv", [prog, *args])
         with pytest.raises(SystemExit) as exit_info:
             main()
         out, err = capsys.readouterr()
         return exit_info.value.code, out, err
 
     return run
+
+
+@pytest.fixture
+def cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    """Run `slameval ARGS...` in this process: cli(*args) -> (exit code, stdout, stderr)."""
+    from slameval.cli import main
+
+    return _in_process("slameval", main, monkeypatch, capsys)
+
+
+@pytest.fixture
+def dslr_cli(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    """Run `dslr ARGS...` in this process: dslr_cli(*args) -> (exit code, stdout, stderr)."""
+    from dslr.cli import main
+
+    return _in_process("dslr", main, monkeypatch, capsys)
 
 
 CAR, ROAD = 10, 40  # SemanticKITTI classes

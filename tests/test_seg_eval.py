@@ -3,30 +3,17 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from dslr.cli import main
 from dslr.infer import segment
 from dslr.seg_eval import frame_scores, pooled
 from scanio.kitti import KittiSequence
 from scanio.scan import dynamic_mask
 
 CAR, MOVING_CAR, ROAD = 10, 252, 40  # SemanticKITTI classes
-
-
-def _dslr(
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], *args: str
-) -> tuple[int, str, str]:
-    monkeypatch.setattr(sys, "argv", ["dslr", *args])
-    monkeypatch.setenv("COLUMNS", "200")  # the table's rows unwrapped
-    with pytest.raises(SystemExit) as exit_info:
-        main()
-    out, err = capsys.readouterr()
-    return exit_info.value.code, out, err
 
 
 def test_frame_scores_count_what_the_formulas_say() -> None:
@@ -51,12 +38,13 @@ def test_frame_scores_count_what_the_formulas_say() -> None:
 def test_eval_seg_on_real_frames_matches_the_segmenter(
     semantickitti_frames: Path,
     tmp_path: Path,
+    dslr_cli,
     monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
 ) -> None:
+    monkeypatch.setenv("COLUMNS", "200")  # the table's rows unwrapped
     out = tmp_path / "seg.json"
-    code, stdout, _ = _dslr(
-        monkeypatch, capsys, "eval-seg", "--data", str(semantickitti_frames), "--seq", "00", "08",
+    code, stdout, _ = dslr_cli(
+        "eval-seg", "--data", str(semantickitti_frames), "--seq", "00", "08",
         "--json", str(out), "--no-progress",
     )  # fmt: skip
     assert code in (0, None)
@@ -75,12 +63,10 @@ def test_eval_seg_on_real_frames_matches_the_segmenter(
 
 
 @pytest.mark.torch
-def test_eval_seg_without_labels_reports_the_marked_share(
-    kitti_head: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
-) -> None:
+def test_eval_seg_without_labels_reports_the_marked_share(kitti_head: Path, dslr_cli, tmp_path: Path) -> None:
     out = tmp_path / "seg.json"
-    code, stdout, _ = _dslr(
-        monkeypatch, capsys, "eval-seg", "--data", str(kitti_head), "--frames", "2", "--json", str(out),
+    code, stdout, _ = dslr_cli(
+        "eval-seg", "--data", str(kitti_head), "--frames", "2", "--json", str(out),
         "--no-progress",
     )  # fmt: skip
     assert code in (0, None)
@@ -88,9 +74,7 @@ def test_eval_seg_without_labels_reports_the_marked_share(
     assert pooled_row["iou"] is None and 0 < pooled_row["marked_pct"] < 100
 
 
-def test_eval_seg_missing_sequence_is_one_line(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
-) -> None:
-    code, _, err = _dslr(monkeypatch, capsys, "eval-seg", "--data", str(tmp_path), "--seq", "03")
+def test_eval_seg_missing_sequence_is_one_line(tmp_path: Path, dslr_cli) -> None:
+    code, _, err = dslr_cli("eval-seg", "--data", str(tmp_path), "--seq", "03")
     assert code == 2
     assert err.strip().count("\n") == 0 and "no sequence 03" in err and "Traceback" not in err
