@@ -39,6 +39,7 @@ from dslr.range_image import (
     infer_rings,
     network_window,
     normalise,
+    project,
     to_range_image,
 )
 from scanio.atomic_files import atomic_file
@@ -100,8 +101,8 @@ def range_config_for(sensor: str) -> RangeImageConfig:
 
 def scan_image(points: np.ndarray, config: RangeImageConfig) -> tuple[np.ndarray, np.ndarray]:
     """A scan (N, 3) metres -> network image (3, R, C) float32 (normalised, holes filled) and mask (R, C)."""
-    grid, mask = to_range_image(points, infer_rings(points, config), config)
-    grid, mask = network_window(grid, mask, config)
+    projection = project(points, None, config)
+    grid, mask = network_window(projection.grid, projection.mask, config)
     return normalise(fill_holes(grid, mask), config), mask
 
 

@@ -40,10 +40,9 @@ from dslr.range_image import (
     RangeImageConfig,
     denormalise,
     fill_holes,
-    infer_rings,
     network_window,
     normalise,
-    to_range_image,
+    project,
 )
 from scanio.scan import SENSOR_PRESETS, unknown_sensor
 
@@ -215,24 +214,15 @@ class WindowImage:
 
 def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImageConfig) -> WindowImage:
     """Project a scan (N, 3) metres (rings (N,) 0 = top beam, or None to infer them) into the network window.
-    Raises dslr.range_image.RangeImageError for a scan with too few points."""
+    Each point's window cell is the cell its x, y, z were averaged into. Raises
+    dslr.range_image.RangeImageError for a scan with too few points."""
     points = np.asarray(points, dtype=np.float32)[:, :3]
-    rings = infer_rings(points, config) if rings is None else np.asarray(rings)
-    grid, mask = to_range_image(points, rings, config)
-    grid, mask = network_window(grid, mask, config)
+    projection = project(points, rings, config)
+    grid, mask = network_window(projection.grid, projection.mask, config)
     image = torch.from_numpy(normalise(fill_holes(grid, mask), config)).unsqueeze(0)
-    x, y, z = points.T
-    distance = np.sqrt(x * x + y * y + z * z)
-    row = rings.astype(np.int64) - config.window_start
-    col = np.floor((np.arctan2(y, x) + np.pi) * (config.cols / (2 * np.pi))).astype(np.int64)
-    np.clip(col, 0, config.cols - 1, out=col)
-    inside = (
-        (row >= 0)
-        & (row < config.window_rows)
-        & (distance >= config.min_range)
-        & (distance <= config.max_range)
-    )
-    cell = np.where(inside, row * config.cols + col, -1)
+    first = config.window_start * config.cols
+    inside = (projection.cell >= first) & (projection.cell < first + config.window_rows * config.cols)
+    cell = np.where(inside, projection.cell - first, -1)
     return WindowImage(image, mask, cell, points, config)
 
 

@@ -39,6 +39,7 @@ tests/test_range_image.py checks these figures.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from itertools import pairwise
 from typing import Literal
 
@@ -150,9 +151,13 @@ def rings_from_order(points: np.ndarray) -> np.ndarray:
     unshuffled scans: `infer_rings` checks the result.
     """
     pts = _check_points(points)
-    azimuth = np.mod(np.arctan2(pts[:, 1], pts[:, 0]), 2.0 * np.pi)
-    starts = np.zeros(len(pts), dtype=np.int64)
-    starts[1:] = np.diff(azimuth) < -np.pi
+    return _rings_from_azimuth(np.arctan2(pts[:, 1], pts[:, 0]))
+
+
+def _rings_from_azimuth(azimuth: np.ndarray) -> np.ndarray:
+    """`rings_from_order` from each point's azimuth atan2(y, x) in radians."""
+    starts = np.zeros(len(azimuth), dtype=np.int64)
+    starts[1:] = np.diff(np.mod(azimuth, 2.0 * np.pi)) < -np.pi
     return np.cumsum(starts)
 
 
@@ -205,9 +210,14 @@ def infer_rings(points: np.ndarray, config: RangeImageConfig) -> np.ndarray:
     otherwise (simulated, filtered or shuffled scans).
     """
     pts = _check_points(points)
+    return _infer_rings(pts, np.arctan2(pts[:, 1], pts[:, 0]), config)
+
+
+def _infer_rings(points: np.ndarray, azimuth: np.ndarray, config: RangeImageConfig) -> np.ndarray:
+    """`infer_rings` of (N, 3) points whose azimuths atan2(y, x) (N,) radians are known."""
     if config.ring_method == "elevation":
-        return rings_from_elevation(pts, config)
-    rings = rings_from_order(pts)
+        return rings_from_elevation(points, config)
+    rings = _rings_from_azimuth(azimuth)
     if config.ring_method == "order":
         if len(rings) and rings[-1] + 1 != config.rows:
             raise RangeImageError(
@@ -215,30 +225,40 @@ def infer_rings(points: np.ndarray, config: RangeImageConfig) -> np.ndarray:
                 "use ring_method 'elevation'"
             )
         return rings
-    if _order_is_plausible(pts, rings, config.rows):
+    if _order_is_plausible(points, rings, config.rows):
         return rings
-    return rings_from_elevation(pts, config)
+    return rings_from_elevation(points, config)
 
 
-def to_range_image(
-    points: np.ndarray, rings: np.ndarray, config: RangeImageConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """Project points into the range image.
+@dataclass(frozen=True)
+class Projection:
+    """A scan in the range image: grid (rows, cols, 3) float32 metres, the mean x, y, z of each cell's points
+    (zeros where empty); mask (rows, cols) bool, True where a cell holds a point; rings (N,) int64 per
+    point (0 = top beam); cell (N,) int64 per point, its flat cell index ring * cols + column, -1 for a
+    point outside [min_range, max_range]. The grid is made from exactly these cells."""
 
-    points: (N, 3) metres, sensor frame. rings: (N,) beam index, 0 = top beam (`Scan.rings` or
-    `infer_rings`). Points outside [min_range, max_range] metres are dropped.
-    Returns grid (rows, cols, 3) float32 metres, the mean x, y, z of the points in each cell (zeros where
-    empty), and mask (rows, cols) bool, True where a cell holds at least one point.
-    Raises RangeImageError when the arrays disagree, a ring is out of range, or fewer than
-    `config.min_points` points are within range.
+    grid: np.ndarray
+    mask: np.ndarray
+    rings: np.ndarray
+    cell: np.ndarray
+
+
+def project(points: np.ndarray, rings: np.ndarray | None, config: RangeImageConfig) -> Projection:
+    """Project points (N, 3) metres, sensor frame, into the range image, with each point's cell.
+
+    rings: (N,) beam index, 0 = top beam (`Scan.rings`), or None to infer them (`infer_rings`). Points
+    outside [min_range, max_range] metres are dropped. Azimuths and distances are computed once, in float64,
+    for the rings, the grid and the cells alike. Raises RangeImageError when the arrays disagree, a ring is
+    out of range, or fewer than `config.min_points` points are within range.
     """
     pts = _check_points(points)
-    rings = np.asarray(rings)
+    x, y, z = pts.T.astype(np.float64)  # one contiguous row per coordinate
+    azimuth = np.arctan2(y, x)
+    rings = _infer_rings(pts, azimuth, config) if rings is None else np.asarray(rings)
     if rings.shape != (len(pts),):
         raise RangeImageError(f"rings must be ({len(pts)},) for {len(pts)} points, got shape {rings.shape}")
     if len(rings) and (rings.min() < 0 or rings.max() >= config.rows):
         raise RangeImageError(f"rings span {rings.min()}..{rings.max()}, outside 0..{config.rows - 1}")
-    x, y, z = pts.T.astype(np.float64)  # one contiguous row per coordinate
     distance = np.sqrt(x * x + y * y + z * z)
     keep = (distance >= config.min_range) & (distance <= config.max_range)
     if int(keep.sum()) < config.min_points:
@@ -246,7 +266,7 @@ def to_range_image(
             f"scan has {int(keep.sum())} points within {config.min_range}-{config.max_range} m; "
             f"a range image needs at least {config.min_points}"
         )
-    cols = np.floor((np.arctan2(y, x) + np.pi) * (config.cols / (2.0 * np.pi))).astype(np.int64)
+    cols = np.floor((azimuth + np.pi) * (config.cols / (2.0 * np.pi))).astype(np.int64)
     np.clip(cols, 0, config.cols - 1, out=cols)
     size = config.rows * config.cols
     cell = rings.astype(np.int64) * config.cols + cols
@@ -257,7 +277,19 @@ def to_range_image(
     sums = np.stack([np.bincount(cell, weights=c, minlength=size + 1)[:size] for c in (x, y, z)], axis=1)
     mask = counts > 0
     grid = (sums / np.maximum(counts, 1)[:, None]).astype(np.float32)  # empty cells: 0 / 1
-    return grid.reshape(config.rows, config.cols, 3), mask.reshape(config.rows, config.cols)
+    cell[~keep] = -1
+    return Projection(
+        grid.reshape(config.rows, config.cols, 3), mask.reshape(config.rows, config.cols), rings, cell
+    )
+
+
+def to_range_image(
+    points: np.ndarray, rings: np.ndarray, config: RangeImageConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """`project`'s grid (rows, cols, 3) float32 metres and mask (rows, cols) bool of points (N, 3) metres
+    with rings (N,) (0 = top beam)."""
+    projection = project(points, rings, config)
+    return projection.grid, projection.mask
 
 
 def to_points(grid: np.ndarray, mask: np.ndarray) -> np.ndarray:

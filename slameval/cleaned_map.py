@@ -29,6 +29,13 @@ _OFFSET = 1 << (_AXIS_BITS - 1)
 class MapConfig(BaseModel):
     """The cleaned map (map.ply) and the map-level dynamic-point scores (slameval.dynamic_scores)."""
 
+    enabled: bool = Field(
+        True,
+        description="Gather the cleaned map, write it as map.ply and score it against the labels (SA / DA / "
+        "AA). Off: neither, for grids whose maps nobody reads (they take a fifth of a run: 38 s with, 31 s "
+        "without, for 200 frames of 05 with detect-delete); a finished run with a map is reused by a run "
+        "without one.",
+    )
     voxel_size_m: float = Field(
         0.2,
         gt=0.0,

@@ -251,8 +251,8 @@ def preprocessed_scans(
 
 class MapRecorder:
     """What a run gathers beside SLAM, scan by scan: the cleaned map (ChunkedMap), its removal scores
-    against the labels (RemovalTally, with the ground-truth poses) and the segmentation's IoU
-    (SegmentationTally, --seg model only); `seconds` is the time spent on them."""
+    against the labels (RemovalTally, with the ground-truth poses), both only while the map is enabled, and
+    the segmentation's IoU (SegmentationTally, --seg model only); `seconds` is the time spent on them."""
 
     def __init__(
         self, config: MapConfig, preprocessor: Preprocessor, gt: np.ndarray | None, labelled: bool
@@ -261,7 +261,8 @@ class MapRecorder:
         self.preprocessor = preprocessor
         self.gt = gt
         self.map = ChunkedMap(config)
-        self.removal = RemovalTally(config.voxel_size_m) if labelled and gt is not None else None
+        scored = config.enabled and labelled and gt is not None
+        self.removal = RemovalTally(config.voxel_size_m) if scored else None
         segments = isinstance(preprocessor, Segmenting) and preprocessor.config.seg == "model"
         self.segmentation = SegmentationTally() if segments and labelled else None
         self.seconds = 0.0
@@ -283,6 +284,8 @@ class MapRecorder:
 
     def registered(self, index: int, pose: np.ndarray, frame: np.ndarray) -> None:
         """Add one registered scan to the map (run_slam's on_frame)."""
+        if not self.config.enabled:
+            return
         start = time.perf_counter()
         self.map.add(index, pose, frame)
         self.seconds += time.perf_counter() - start
@@ -342,7 +345,8 @@ def _write_run(
         results = evo_results(gt, result.poses, stamps, f"{metrics.sequence} {metrics.run}")
         for file, evo_result in zip((rundir.APE_RESULT_FILE, rundir.RPE_RESULT_FILE), results, strict=True):
             file_interface.save_res_file(path / file, evo_result)
-    write_ply(path / rundir.MAP_FILE, cleaned_map.points(result.poses))
+    if config.map.enabled:
+        write_ply(path / rundir.MAP_FILE, cleaned_map.points(result.poses))
     named = {"poses": result.poses, "odometry": result.odometry_poses}
     if gt is not None:
         named["gt"] = gt
@@ -397,7 +401,11 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         # closures to judge): it stays reusable when they change.
         "slam": slam.model_dump(mode="json", exclude=None if slam.loops.enabled else {"loops"}),
         # The map's scores count the labels' dynamic points by dynamic_classes, whatever the preprocessor.
-        "map": {**config.map.model_dump(mode="json"), "dynamic_classes": preprocess.dynamic_classes},
+        **(
+            {"map": {**config.map.model_dump(mode="json"), "dynamic_classes": preprocess.dynamic_classes}}
+            if config.map.enabled
+            else {}
+        ),
         **({"returns": config.returns.model_dump(mode="json")} if slam.loops.enabled else {}),
     }
     # What `--config` reads back to repeat this run: the config with every default the sequence decided
@@ -411,11 +419,11 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         }
     )
     path = rundir.run_dir_path(config.out, sequence.seq, name)
-    files = rundir.run_files(ground_truth=sequence.poses is not None)
+    files = rundir.run_files(ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.
     with destination_lock(path, on_wait=lambda: warn(f"waiting for another run writing {path}")):
         not_reused_because = None
-        recorded = None if config.force else rundir.finished_config(path, run_config, files)
+        recorded = None if config.force else rundir.finished_config(path, run_config, files, extras=("map",))
         if recorded is not None:
             changes = rundir.version_changes(recorded)
             if not changes:

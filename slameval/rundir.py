@@ -108,13 +108,14 @@ def trajectory_files(name: str) -> tuple[str, ...]:
     return tuple(f"{name}_{fmt}.txt" for fmt in TRAJECTORY_FORMATS)
 
 
-def run_files(ground_truth: bool) -> tuple[str, ...]:
+def run_files(ground_truth: bool, cleaned_map: bool = True) -> tuple[str, ...]:
     """Every file a finished run holds; the gt_* files and evo's results only when the sequence has
-    ground-truth poses."""
+    ground-truth poses, map.ply only with `cleaned_map`."""
     names = ("poses", "odometry", *(("gt",) if ground_truth else ()))
     trajectories = tuple(file for name in names for file in trajectory_files(name))
     results = (APE_RESULT_FILE, RPE_RESULT_FILE) if ground_truth else ()
-    return (*trajectories, *results, CLOSURES_FILE, PLOT_FILE, MAP_FILE, METRICS_FILE, CONFIG_FILE)
+    maps = (MAP_FILE,) if cleaned_map else ()
+    return (*trajectories, *results, CLOSURES_FILE, PLOT_FILE, *maps, METRICS_FILE, CONFIG_FILE)
 
 
 def is_complete(path: Path, files: Sequence[str]) -> bool:
@@ -132,16 +133,23 @@ def read_json(path: Path) -> Any:
         raise InputError(f"{path}: not a readable JSON file ({err})") from None
 
 
-def finished_config(path: Path, run_config: dict[str, Any], files: Sequence[str]) -> dict[str, Any] | None:
+def finished_config(
+    path: Path, run_config: dict[str, Any], files: Sequence[str], extras: Sequence[str] = ()
+) -> dict[str, Any] | None:
     """config.json of the run at `path` if it is complete (holds `files`) and was made with exactly
-    `run_config` (config.json's "run" part); else None."""
+    `run_config` (config.json's "run" part), but for the parts named in `extras` that `run_config` lacks
+    (what the finished run computed beyond the request, e.g. its cleaned map); else None."""
     if not is_complete(path, files):
         return None
     try:
         recorded = read_json(path / CONFIG_FILE)
     except InputError:
         return None
-    return recorded if isinstance(recorded, dict) and recorded.get("run") == run_config else None
+    if not isinstance(recorded, dict) or not isinstance(recorded.get("run"), dict):
+        return None
+    ignored = {key for key in extras if key not in run_config}
+    made_with = {key: value for key, value in recorded["run"].items() if key not in ignored}
+    return recorded if made_with == run_config else None
 
 
 def version_changes(recorded: dict[str, Any]) -> list[str]:

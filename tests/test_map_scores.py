@@ -183,6 +183,29 @@ def test_run_writes_its_cleaned_map_as_a_ply_in_the_slam_frame(two_runs) -> None
     assert ahead.sum() < 0.2 * raw_ahead.sum()
 
 
+def test_no_map_skips_the_map_and_its_scores_and_reuses_a_run_that_has_them(
+    two_runs, labelled_kitti_head, cli, tmp_path
+) -> None:
+    with_map = json.loads((two_runs["detect-delete"] / METRICS_FILE).read_text())
+    data = str(labelled_kitti_head)
+    args = ("run", "--seq", "00", "--data", data, "--preproc", "detect-delete", "--seg", "gt")
+    code, out, err = cli(*args, "--out", str(tmp_path), "--no-map")
+    assert code == 0, err
+    path = tmp_path / "00" / two_runs["detect-delete"].name
+    without = json.loads((path / METRICS_FILE).read_text())
+    assert without["map_scores"] is None and not (path / MAP_FILE).exists()
+    assert without["slam"]["ate_m"] == with_map["slam"]["ate_m"]
+    # the finished run with its map answers a request without one; the reverse is recomputed
+    stamp = (two_runs["detect-delete"] / METRICS_FILE).stat().st_mtime_ns
+    code, out, err = cli(*args, "--out", str(two_runs["detect-delete"].parents[1]), "--no-map")
+    assert code == 0, err
+    assert (two_runs["detect-delete"] / METRICS_FILE).stat().st_mtime_ns == stamp
+    code, out, err = cli(*args, "--out", str(tmp_path))
+    assert code == 0, err
+    assert json.loads((path / METRICS_FILE).read_text())["map_scores"] == with_map["map_scores"]
+    assert (path / MAP_FILE).is_file()
+
+
 def test_evo_res_compares_two_runs_with_the_values_of_metrics_json(two_runs, tmp_path) -> None:
     evo_res = Path(sys.executable).parent / "evo_res"
     env = {**os.environ, "HOME": str(tmp_path)}  # evo's settings: its defaults, in a fresh ~/.evo

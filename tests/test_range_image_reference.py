@@ -114,3 +114,20 @@ def test_cell_rays_are_the_mean_direction_of_the_cell_points(scans: list[np.ndar
             inside = points[win.cell == cell].astype(np.float64)
             direction = (inside / np.linalg.norm(inside, axis=1, keepdims=True)).sum(axis=0)
             np.testing.assert_allclose(rays[:, k], direction / np.linalg.norm(direction), atol=1e-6)
+
+
+def test_a_point_window_cell_is_the_cell_its_coordinates_were_averaged_into(scans: list[np.ndarray]) -> None:
+    """SimTown's rays meet column edges, where a float32 and a float64 azimuth fall on different sides: the
+    cell a point is masked by must be the one its x, y, z went into."""
+    config = RangeImageConfig()
+    for points in scans:
+        win = window_image(points, None, config)
+        inside = win.cell >= 0
+        size = win.valid.size
+        counts = np.bincount(win.cell[inside], minlength=size)
+        np.testing.assert_array_equal(counts > 0, win.valid.ravel())
+        want = network_window(*to_range_image(points, infer_rings(points, config), config), config)[0]
+        for k in range(3):
+            coordinate = points[inside, k].astype(np.float64)
+            mean = np.bincount(win.cell[inside], weights=coordinate, minlength=size) / np.maximum(counts, 1)
+            np.testing.assert_array_equal(mean.astype(np.float32), want[..., k].ravel())

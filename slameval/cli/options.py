@@ -24,6 +24,7 @@ RUN_FLAGS: tuple[FieldFlag, ...] = (
     FieldFlag("--dynamic-classes", "preprocess.dynamic_classes"),
     FieldFlag("--no-loop-closure", "slam.loops.enabled", switch_value=False),
     FieldFlag("--map-voxel", "map.voxel_size_m"),
+    FieldFlag("--no-map", "map.enabled", switch_value=False),
 )
 # The flags of the options of the preprocessors that reconstruct (dslr, dslr-seg).
 RECONSTRUCTION_FLAGS: tuple[FieldFlag, ...] = (
