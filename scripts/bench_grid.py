@@ -7,8 +7,9 @@ computed: local with 1 job (the runs one after another in this process), local w
 processes, and Ray on a local instance (started and ended by the grid: its start-up counts). Each run is on
 one thread whichever executor (slameval.executors). Prints one row per executor: wall seconds, the speed-up
 against local 1 job, and whether every run's metrics (ATE, odometry ATE, drift, RPE, closures, Chamfer,
-S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Writes the numbers as
-JSON with --json.
+S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Its peer: the speed-up
+--jobs processes of a pure CPU loop get over one, what the cores can give together (on a VM whose virtual
+CPUs share physical cores it is below the count). Writes the numbers as JSON with --json.
 
 The sequences are generated once (only their first --frames frames) under --data, by default a folder in
 the system's temp folder.
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import platform
 import tempfile
@@ -50,6 +52,61 @@ def executor_config(name: str, jobs: int) -> dict[str, object]:
     return {"kind": "local", "jobs": 1 if name == "local-1" else jobs}
 
 
+def _spin(_: int) -> float:
+    """Seconds of a fixed pure-Python loop (one core's integer work, no memory traffic)."""
+    start = time.perf_counter()
+    total = 0
+    for i in range(5_000_000):
+        total += i * i
+    return time.perf_counter() - start
+
+
+def cpu_ceiling(jobs: int) -> float:
+    """The speed-up `jobs` processes of a pure CPU loop get over one: what the cores deliver together, the
+    ceiling of any grid's speed-up (below `jobs` where virtual CPUs share a physical core)."""
+    with multiprocessing.get_context("spawn").Pool(jobs) as pool:
+        alone = min(pool.map(_spin, [0]) for _ in range(2))[0]
+        together = max(pool.map(_spin, range(jobs)))
+    return jobs * alone / together
+
+
+def grid_rows(
+    seqs: list[str], frames: int, preprocessors: list[str], jobs: int, executors: list[str], data: Path | None
+) -> list[dict[str, object]]:
+    """One row per executor (local-1, local-N, ray): runs, failed, wall_s, speedup against the first
+    executor, same_metrics (every run's metrics equal to the first executor's). Each executor computes
+    every run into a fresh folder; the sequences' first `frames` frames are generated under `data` (default
+    a folder in the system's temp folder) unless there."""
+    data = data or Path(tempfile.gettempdir()) / f"slameval-bench-grid-{frames}"
+    generate(data, seqs, frames)
+    rows: list[dict[str, object]] = []
+    reference = None
+    with tempfile.TemporaryDirectory() as scratch:
+        for name in executors:
+            config = CompareConfig(
+                seqs=seqs,
+                preprocessors=preprocessors,
+                executor=executor_config(name, jobs),
+                run={"data": data, "frames": frames, "out": Path(scratch) / name},
+            )
+            start = time.perf_counter()
+            comparison = run_comparison(config)
+            wall = time.perf_counter() - start
+            metrics = [row.model_dump() for row in comparison.rows]
+            reference = metrics if reference is None else reference
+            rows.append(
+                {
+                    "executor": name.replace("-N", f"-{jobs}"),
+                    "runs": len(metrics),
+                    "failed": len(comparison.failures),
+                    "wall_s": wall,
+                    "speedup": rows[0]["wall_s"] / wall if rows else 1.0,  # type: ignore[operator]
+                    "same_metrics": metrics == reference,
+                }
+            )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -63,33 +120,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None, help="write the numbers here")
     args = parser.parse_args()
 
-    data = args.data or Path(tempfile.gettempdir()) / f"slameval-bench-grid-{args.frames}"
-    generate(data, args.seq, args.frames)
-    rows: list[dict[str, object]] = []
-    reference = None
-    with tempfile.TemporaryDirectory() as scratch:
-        for name in args.executors:
-            config = CompareConfig(
-                seqs=args.seq,
-                preprocessors=args.preproc,
-                executor=executor_config(name, args.jobs),
-                run={"data": data, "frames": args.frames, "out": Path(scratch) / name},
-            )
-            start = time.perf_counter()
-            comparison = run_comparison(config)
-            wall = time.perf_counter() - start
-            metrics = [row.model_dump() for row in comparison.rows]
-            reference = metrics if reference is None else reference
-            rows.append(
-                {
-                    "executor": name.replace("-N", f"-{args.jobs}"),
-                    "runs": len(metrics),
-                    "failed": len(comparison.failures),
-                    "wall_s": wall,
-                    "same_metrics": metrics == reference,
-                }
-            )
-    base = rows[0]["wall_s"]
+    rows = grid_rows(args.seq, args.frames, args.preproc, args.jobs, args.executors, args.data)
     print(
         f"grid: {' '.join(args.seq)} x {' '.join(args.preproc)}, first {args.frames} frames; "
         f"{os.cpu_count()} cores ({platform.processor() or platform.machine()}), "
@@ -98,15 +129,19 @@ def main() -> None:
     header = f"{'executor':<10} {'runs':>4} {'failed':>6} {'wall (s)':>9} {'speed-up':>9}"
     print(f"{header}  metrics as {rows[0]['executor']}")
     for row in rows:
-        row["speedup"] = base / row["wall_s"]  # type: ignore[operator]
         print(
             f"{row['executor']:<10} {row['runs']:>4} {row['failed']:>6} {row['wall_s']:>9.1f} "
             f"{row['speedup']:>8.2f}x  {'same' if row['same_metrics'] else 'DIFFERENT'}"
         )
+    ceiling = cpu_ceiling(args.jobs)
+    print(f"{args.jobs} processes of a pure CPU loop: {ceiling:.2f}x one (this machine's ceiling)")
     print(f"goal: >= {TARGET_SPEEDUP}x with 2 workers on 2 cores")
     if args.json is not None:
         args.json.write_text(
-            json.dumps({"frames": args.frames, "seqs": args.seq, "rows": rows}, indent=2) + "\n"
+            json.dumps(
+                {"frames": args.frames, "seqs": args.seq, "rows": rows, "cpu_ceiling": ceiling}, indent=2
+            )
+            + "\n"
         )
 
 
