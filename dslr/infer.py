@@ -37,6 +37,7 @@ from torch import nn
 from dslr.lqi import LQIError, lqi_from_state
 from dslr.models import model_from_state
 from dslr.range_image import (
+    Projection,
     RangeImageConfig,
     denormalise,
     fill_holes,
@@ -216,8 +217,18 @@ def window_image(points: np.ndarray, rings: np.ndarray | None, config: RangeImag
     """Project a scan (N, 3) metres (rings (N,) 0 = top beam, or None to infer them) into the network window.
     Each point's window cell is the cell its x, y, z were averaged into. Raises
     dslr.range_image.RangeImageError for a scan with too few points."""
-    points = np.asarray(points, dtype=np.float32)[:, :3]
-    projection = project(points, rings, config)
+    points = _scan_points(points)
+    return _window(points, project(points, rings, config), config)
+
+
+def _scan_points(points: np.ndarray) -> np.ndarray:
+    """(N, 3) float32 metres: the x, y, z columns of a scan."""
+    return np.asarray(points, dtype=np.float32)[:, :3]
+
+
+def _window(points: np.ndarray, projection: Projection, config: RangeImageConfig) -> WindowImage:
+    """The network window of `config` cut from a scan's projection (any window of the same sensor: the
+    projection does not depend on it); points (N, 3) float32 metres, the projected scan."""
     grid, mask = network_window(projection.grid, projection.mask, config)
     image = torch.from_numpy(normalise(fill_holes(grid, mask), config)).unsqueeze(0)
     first = config.window_start * config.cols
@@ -317,23 +328,25 @@ def segment(
     False)."""
     unet = load_model("seg", weights, sensor)
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
-    return _segmented_points(unet, points, rings, config, None, threshold)
+    points = _scan_points(points)
+    return _segmented_points(unet, points, project(points, rings, config), config, None, threshold)
 
 
 def _segmented_points(
     unet: nn.Module,
     points: np.ndarray,
-    rings: np.ndarray | None,
+    projection: Projection,
     config: RangeImageConfig,
     win: WindowImage | None,
     threshold: float = 0.5,
 ) -> np.ndarray:
-    """The U-Net's (N,) bool mask per point, on `win` (the scan in `config`'s network window) when the U-Net
-    sees those rows, else on a projection of the rows it sees."""
+    """The U-Net's (N,) bool mask per point of a scan (N, 3) float32 metres and its projection: on `win`
+    (the scan in `config`'s network window, when given) if the U-Net sees those rows, else on the window of
+    the rows it sees."""
     if unet.config.rows == "all" and config.window_rows != config.rows:
         config, win = config.all_rows(), None
     if win is None:
-        win = window_image(points, rings, config)
+        win = _window(points, projection, config)
     return win.point_mask(segment_image(unet, win.image, threshold)[0].numpy().ravel())
 
 
@@ -371,7 +384,7 @@ def inpaint_dynamic(
     rows it sees count as static). `added` is the DSLR reconstruction at the window cells that hold a dynamic
     point. The caller keeps every static input point as it is and adds `added`: no resolution is lost outside
     the dynamic regions; a dynamic point outside the network window is dropped (nothing reconstructs it).
-    One range-image projection (two with a U-Net that sees every row).
+    One range-image projection.
     """
     config, _, dynamic, cells, recon = _seg_and_reconstruction(
         points, rings, sensor, dynamic, weights, seg_weights, on_rays
@@ -394,9 +407,12 @@ def _seg_and_reconstruction(
     (R * C,) bool (those holding a dynamic point) and the reconstruction, on rays in those cells alone (the
     only ones either composition takes from it)."""
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
-    win = window_image(points, rings, config)
+    points = _scan_points(points)
+    projection = project(points, rings, config)
+    win = _window(points, projection, config)
     if dynamic is None:
-        dynamic = _segmented_points(load_model("seg", seg_weights, sensor), points, rings, config, win)
+        unet = load_model("seg", seg_weights, sensor)
+        dynamic = _segmented_points(unet, points, projection, config, win)
     dynamic = np.asarray(dynamic, dtype=bool)
     cells = win.cell_mask(dynamic)
     recon = _reconstruction(

@@ -214,6 +214,7 @@ class Segmenting(Preprocessor):
         super().__init__(config)
         if config.seg == "model":
             _check_weights("seg", config.seg_weights, self.sensor)
+        self._segmented: tuple[Scan, np.ndarray] | None = None  # the last scan the U-Net saw, its mask
 
     @property
     def needs_labels(self) -> bool:  # type: ignore[override]
@@ -234,12 +235,17 @@ class Segmenting(Preprocessor):
         return dynamic_mask(scan.labels, self.config.dynamic_classes)
 
     def dynamic(self, scan: Scan) -> np.ndarray:
-        """(N,) bool: the points the chosen segmentation calls dynamic."""
+        """(N,) bool: the points the chosen segmentation calls dynamic. The U-Net's mask of the last scan is
+        kept: a run asks for it twice per scan (to clean the scan, then to score the segmentation)."""
         if self.config.seg == "gt":
             return self.gt_dynamic(scan)
+        if self._segmented is not None and self._segmented[0] is scan:
+            return self._segmented[1]
         from dslr.infer import segment
 
-        return _dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
+        mask = _dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
+        self._segmented = (scan, mask)
+        return mask
 
 
 # dslr (and torch) are imported where used: runs without a learned model should not pay torch's import.
@@ -352,7 +358,7 @@ class DslrSeg(Segmenting):
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import inpaint_dynamic, reconstruct_seg
 
-        given = self.gt_dynamic(scan) if self.config.seg == "gt" else None
+        given = self.dynamic(scan)
         network = {
             "weights": self.config.weights,
             "seg_weights": self.config.seg_weights,

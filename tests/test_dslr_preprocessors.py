@@ -79,6 +79,29 @@ def test_detect_delete_with_the_model_mask_deletes_what_the_unet_marks(labelled_
     assert len(out) == len(scan) - expected.sum()
 
 
+@pytest.mark.parametrize("name", ["detect-delete", "dslr-seg"])
+def test_a_model_seg_run_segments_each_scan_once(
+    labelled_kitti_head, weights, tmp_path, monkeypatch, name
+) -> None:
+    """The run cleans each scan with the U-Net's mask and scores that same mask (its IoU): one U-Net pass."""
+    import dslr.infer
+    from slameval.evaluate import evaluate
+
+    calls = []
+    segment_image = dslr.infer.segment_image
+    monkeypatch.setattr(
+        dslr.infer, "segment_image", lambda *a, **k: calls.append(1) or segment_image(*a, **k)
+    )
+    preprocess = PreprocessConfig(name=name, seg="model")  # the shipped networks: they leave points to track
+    slam = SlamConfig(loops=LoopClosureConfig(enabled=False))
+    config = RunConfig(
+        seq="00", data=labelled_kitti_head, out=tmp_path, preprocess=preprocess, slam=slam, chamfer_frames=0
+    )
+    outcome = evaluate(config)
+    assert outcome.metrics.segmentation_iou is not None
+    assert len(calls) == outcome.metrics.frames == len(KittiSequence(labelled_kitti_head, "00"))
+
+
 def test_variants_give_one_row_per_segmentation_source() -> None:
     variants = preprocess_variants(
         ["pure-dynamic", "detect-delete", "dslr-seg"], ["gt", "model"], PreprocessConfig()
