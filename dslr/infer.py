@@ -292,10 +292,11 @@ def compose(reconstruction: torch.Tensor, image: torch.Tensor, mask: torch.Tenso
 def _points_out(
     output: torch.Tensor, win: WindowImage, points: np.ndarray, config: RangeImageConfig, outer_rows: bool
 ) -> np.ndarray:
-    grid = denormalise(output[0].numpy(), config)
-    recon = grid[win.valid].astype(np.float32)
+    # the occupied cells of each channel (contiguous rows), then metres: denormalise's product, on fewer cells
+    channels = output[0].numpy().reshape(3, -1)
+    recon = (channels[:, win.valid.ravel()] * np.float32(config.max_range)).T
     if not outer_rows:
-        return recon
+        return np.ascontiguousarray(recon)
     return np.concatenate([recon, np.asarray(points, np.float32)[win.cell < 0, :3]])
 
 
