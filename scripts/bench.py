@@ -21,10 +21,10 @@ torch runs on one thread and KISS-ICP on its default one, so the CPU time is one
 - chamfer:         `dslr.metrics.chamfer_distance` of a scan against its static counterpart;
 - memory:          peak RSS and the tracemalloc peak of `run` on two lengths, each in a fresh process (flat:
                    scans are streamed), and this process's peak RSS;
-- grid speed-up:   bench_grid.py's grid (SimTown 05 and 00, `--grid-frames` frames each, x pure-dynamic and
-                   detect-delete GT-Seg) with 1 and with 2 local workers: wall times, the speed-up, and
-                   whether the metrics agree (goal >= 1.8x on 2 cores), against the speed-up of 2 processes of
-                   a pure CPU loop (the cores' ceiling); `--grid-frames 0` skips the grid.
+- grid speed-up:   bench_grid.py's grid (SimTown 05 and 00, `--grid-frames` frames each, x pure-dynamic,
+                   detect-delete, dslr and dslr-seg: 8 runs) with 1 and with 2 local workers: wall times,
+                   the speed-up, and whether the metrics agree (goal >= 1.8x on 2 cores); `--grid-frames 0`
+                   skips it (bench_grid.py adds Ray).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
-from bench_grid import cpu_ceiling, grid_rows
+from bench_grid import PREPROCESSORS, grid_rows
 from bench_simulate import bench as bench_simulate
 from rich.console import Console
 from rich.table import Table
@@ -197,15 +197,12 @@ def print_table(report: dict, base: str) -> None:
         table.add_row(name, str(r["items"]), f"{r['per_s']:.1f}", f"{r['cpu_ms']:.2f}", ratio)
     for row in results["grid"] or []:
         table.add_row(
-            f"grid: 4 runs, {row['executor']}",
+            f"grid: {row['runs']} runs, {row['executor']}",
             str(row["runs"]),
             f"{row['runs'] / row['wall_s']:.2f}",
             "",
             f"{row['speedup']:.2f}x local-1 (wall), metrics {'same' if row['same_metrics'] else 'DIFFERENT'}",
         )
-    table.add_row(
-        "2 processes of a CPU loop", "", "", "", f"{results['cpu_ceiling_2']:.2f}x one (the cores' ceiling)"
-    )
     for m in results["memory"]:
         table.add_row(
             f"memory: run, {m['frames']} frames",
@@ -238,7 +235,7 @@ def main() -> None:
         "--memory-frames", type=int, nargs="*", default=[50, 200], help="run lengths (default 50 200)"
     )
     parser.add_argument(
-        "--grid-frames", type=int, default=60, help="frames per run of the grid rows (default 60; 0: skip)"
+        "--grid-frames", type=int, default=100, help="frames per run of the grid rows (default 100; 0: skip)"
     )
     parser.add_argument("--json", type=Path, default=None, help="write the results here as JSON")
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
@@ -267,16 +264,12 @@ def main() -> None:
     speed.update(pipeline)
     speed.update(dslr_rows(args.seq, args.data, args.scans))
     grid = None
-    ceiling = cpu_ceiling(2)
     if args.grid_frames > 0:
-        grid = grid_rows(
-            ["05", "00"], args.grid_frames, ["pure-dynamic", "detect-delete"], 2, ["local-1", "local-N"], None
-        )
+        grid = grid_rows(["05", "00"], args.grid_frames, list(PREPROCESSORS), 2, ["local-1", "local-N"], None)
     results = {
         "speed": speed,
         "pipeline": pipeline,
         "grid": grid,
-        "cpu_ceiling_2": ceiling,
         "memory": memory(args.seq, args.data, args.memory_frames),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }

@@ -7,9 +7,8 @@ computed: local with 1 job (the runs one after another in this process), local w
 processes, and Ray on a local instance (started and ended by the grid: its start-up counts). Each run is on
 one thread whichever executor (slameval.executors). Prints one row per executor: wall seconds, the speed-up
 against local 1 job, and whether every run's metrics (ATE, odometry ATE, drift, RPE, closures, Chamfer,
-S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Its peer: the speed-up
---jobs processes of a pure CPU loop get over one, what the cores can give together (on a VM whose virtual
-CPUs share physical cores it is below the count). Writes the numbers as JSON with --json.
+S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Writes the numbers as
+JSON with --json.
 
 The sequences are generated once (only their first --frames frames) under --data, by default a folder in
 the system's temp folder.
@@ -22,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing
 import os
 import platform
 import tempfile
@@ -50,24 +48,6 @@ def executor_config(name: str, jobs: int) -> dict[str, object]:
     if name == "ray":
         return {"kind": "ray"}
     return {"kind": "local", "jobs": 1 if name == "local-1" else jobs}
-
-
-def _spin(_: int) -> float:
-    """Seconds of a fixed pure-Python loop (one core's integer work, no memory traffic)."""
-    start = time.perf_counter()
-    total = 0
-    for i in range(5_000_000):
-        total += i * i
-    return time.perf_counter() - start
-
-
-def cpu_ceiling(jobs: int) -> float:
-    """The speed-up `jobs` processes of a pure CPU loop get over one: what the cores deliver together, the
-    ceiling of any grid's speed-up (below `jobs` where virtual CPUs share a physical core)."""
-    with multiprocessing.get_context("spawn").Pool(jobs) as pool:
-        alone = min(pool.map(_spin, [0]) for _ in range(2))[0]
-        together = max(pool.map(_spin, range(jobs)))
-    return jobs * alone / together
 
 
 def grid_rows(
@@ -133,15 +113,10 @@ def main() -> None:
             f"{row['executor']:<10} {row['runs']:>4} {row['failed']:>6} {row['wall_s']:>9.1f} "
             f"{row['speedup']:>8.2f}x  {'same' if row['same_metrics'] else 'DIFFERENT'}"
         )
-    ceiling = cpu_ceiling(args.jobs)
-    print(f"{args.jobs} processes of a pure CPU loop: {ceiling:.2f}x one (this machine's ceiling)")
     print(f"goal: >= {TARGET_SPEEDUP}x with 2 workers on 2 cores")
     if args.json is not None:
         args.json.write_text(
-            json.dumps(
-                {"frames": args.frames, "seqs": args.seq, "rows": rows, "cpu_ceiling": ceiling}, indent=2
-            )
-            + "\n"
+            json.dumps({"frames": args.frames, "seqs": args.seq, "rows": rows}, indent=2) + "\n"
         )
 
 
