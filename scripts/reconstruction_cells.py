@@ -1,0 +1,156 @@
+"""Where the autoencoders' reconstruction error comes from: per-cell errors by kind of cell, and pictures.
+
+    .venv/bin/python scripts/reconstruction_cells.py [--data ROOT] [--seq 05 00] [--frames 30] [--stride 10]
+        [--weights-dir DIR] [--out docs/results/reconstruction-cells]
+
+On held-out SimTown frames (the dynamic scan's network window and its static counterpart, as `dslr eval`
+reads them), each method's output is compared with the static scan cell by cell: the squared distance (m^2)
+between the output's x, y, z and the static scan's in every window cell both scans occupy, split into the
+dynamic cells (cells holding a movable point: what DSLR is for) and the static cells (everything else: what
+it should leave alone). Methods: the dynamic scan itself (identity), CHCP-AE, DSLR, DSLR++, and, as the
+floor any of them could reach, the disc stage's autoencoder on the *static* scan (static -> static: how well
+the decoder that DSLR keeps frozen can draw a static scene at all). Prints a table (mean and median per cell,
+and each kind's share of the output's total squared error), writes it as Markdown and JSON, and draws one
+frame's range images and error maps (PNG).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from dslr.data import DataConfig, load_sequence
+from dslr.infer import MODELS, load_model, reconstruct_image
+from dslr.range_image import RangeImageConfig, denormalise
+from slameval.data.location import data_root
+
+METHODS = {"CHCP-AE": "chcp-ae", "DSLR": "dslr", "DSLR++": "dslr++"}
+FLOOR = "disc-stage AE, static -> static"
+
+
+def outputs(dynamic: torch.Tensor, static: torch.Tensor, weights_dir: Path | None) -> dict[str, np.ndarray]:
+    """Each method's output (N, R, C, 3) metres on the dynamic images (the floor: on the static ones)."""
+    ri = RangeImageConfig.for_sensor("hdl64")
+    out = {"identity (the dynamic scan)": denormalise(dynamic.numpy(), ri)}
+    for label, name in (*METHODS.items(), (FLOOR, "disc-ae")):
+        model = load_model(name, None if weights_dir is None else weights_dir / MODELS[name][0])
+        source = static if label == FLOOR else dynamic
+        image = torch.cat([reconstruct_image(model, source[k : k + 8]) for k in range(0, len(source), 8)])
+        out[label] = denormalise(image.numpy(), ri)
+    return out
+
+
+def cell_errors(
+    output: np.ndarray, target: np.ndarray, both: np.ndarray, dynamic: np.ndarray
+) -> dict[str, float]:
+    """Squared per-cell distance (m^2) of output to target (N, R, C, 3) over the cells `both` (N, R, C)
+    occupies, by kind: dynamic (`dynamic` cells) and static; each kind's share of the total."""
+    squared = ((output - target) ** 2).sum(-1)
+    kinds = {"dynamic": both & dynamic, "static": both & ~dynamic}
+    total = float(squared[both].sum())
+    row: dict[str, float] = {}
+    for kind, cells in kinds.items():
+        values = squared[cells]
+        row[f"{kind}_mean_m2"] = float(values.mean())
+        row[f"{kind}_median_m2"] = float(np.median(values))
+        row[f"{kind}_share"] = float(values.sum() / total) if total > 0 else 0.0
+    return row
+
+
+def draw(frame: int, dynamic: dict, static: np.ndarray, mask: np.ndarray, path: Path) -> None:
+    """Range (m) of the input, the target and each output on one frame, and the error maps (m)."""
+    names = list(dynamic)
+    fig, axes = plt.subplots(len(names) + 1, 2, figsize=(16, 1.3 * (len(names) + 1)), constrained_layout=True)
+    target_range = np.linalg.norm(static, axis=-1)
+    axes[0, 0].imshow(target_range, cmap="viridis", vmin=0, vmax=50, aspect="auto")
+    axes[0, 0].set_title("static scan (the target): range, m", fontsize=9)
+    axes[0, 1].imshow(mask, cmap="gray_r", aspect="auto")
+    axes[0, 1].set_title("dynamic cells (movable points)", fontsize=9)
+    for row, name in enumerate(names, start=1):
+        image = dynamic[name]
+        axes[row, 0].imshow(np.linalg.norm(image, axis=-1), cmap="viridis", vmin=0, vmax=50, aspect="auto")
+        axes[row, 0].set_title(f"{name}: range, m", fontsize=9)
+        error = np.linalg.norm(image - static, axis=-1)
+        shown = axes[row, 1].imshow(error, cmap="magma", vmin=0, vmax=5, aspect="auto")
+        axes[row, 1].set_title(f"{name}: distance to the static scan, m (0-5)", fontsize=9)
+    for ax in axes.ravel():
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(shown, ax=axes[:, 1], shrink=0.6, label="m")
+    fig.suptitle(f"SimTown frame {frame}: network window 40 x 512 (rows 17-56 of 64)", fontsize=10)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--data", type=Path, default=None, help="KITTI-layout root (default: SimTown's)")
+    parser.add_argument("--seq", nargs="+", default=["05", "00"], help="held-out sequences")
+    parser.add_argument("--frames", type=int, default=30, help="frames per sequence")
+    parser.add_argument("--stride", type=int, default=10, help="every N-th frame")
+    parser.add_argument("--weights-dir", type=Path, default=None, help="weights (default: the shipped ones)")
+    parser.add_argument("--out", type=Path, default=Path("docs/results/reconstruction-cells"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    root = args.data or data_root()
+    config = DataConfig(stride=args.stride, max_frames=args.frames)
+    sequences = [load_sequence(root, seq, config) for seq in args.seq]
+    dynamic = torch.from_numpy(np.concatenate([s.dynamic for s in sequences]))
+    static_images = torch.from_numpy(np.concatenate([s.static for s in sequences]))
+    both = np.concatenate([s.dynamic_valid & s.static_valid for s in sequences])
+    mask = np.concatenate([s.dynamic_mask for s in sequences])
+    ri = RangeImageConfig.for_sensor("hdl64")
+    target = denormalise(static_images.numpy(), ri)
+    results = outputs(dynamic, static_images, args.weights_dir)
+    table = {name: cell_errors(out, target, both, mask) for name, out in results.items()}
+
+    header = (
+        "| method | dynamic cells: mean / median (m²) | static cells: mean / median (m²) "
+        "| dynamic cells' share |"
+    )
+    lines = [header, "|---|---:|---:|---:|"]
+    for name, row in table.items():
+        lines.append(
+            f"| {name} | {row['dynamic_mean_m2']:.3f} / {row['dynamic_median_m2']:.4f} | "
+            f"{row['static_mean_m2']:.3f} / {row['static_median_m2']:.4f} "
+            f"| {100 * row['dynamic_share']:.1f} % |"
+        )
+    cells = int(both.sum())
+    dynamic_cells = int((both & mask).sum())
+    caption = (
+        f"{len(dynamic)} held-out frames ({', '.join(args.seq)}; every {args.stride}th, at most "
+        f"{args.frames} each), {cells} cells both scans occupy, {dynamic_cells} of them dynamic "
+        f"({100 * dynamic_cells / cells:.1f} %)."
+    )
+    print(caption)
+    print("\n".join(lines))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.with_suffix(".md").write_text(caption + "\n\n" + "\n".join(lines) + "\n")
+    args.out.with_suffix(".json").write_text(
+        json.dumps({"sequences": args.seq, "frames": len(dynamic), "cells": cells, "table": table}, indent=2)
+        + "\n"
+    )
+    k = int(np.argmax(mask.reshape(len(mask), -1).mean(1)))  # the frame with the most dynamic cells
+    draw(
+        int(k),
+        {name: out[k] for name, out in results.items()},
+        target[k],
+        mask[k],
+        args.out.with_suffix(".png"),
+    )
+    print(f"wrote {args.out.with_suffix('.md')}, .json, .png")
+
+
+if __name__ == "__main__":
+    main()
