@@ -1,7 +1,7 @@
 """Where the autoencoders' reconstruction error comes from: per-cell errors by kind of cell, and pictures.
 
     .venv/bin/python scripts/reconstruction_cells.py [--data ROOT] [--seq 05 00] [--frames 30] [--stride 10]
-        [--weights-dir DIR] [--out docs/results/reconstruction-cells]
+        [--weights-dir DIR] [--floor AE.pt ...] [--out docs/results/reconstruction-cells]
 
 On held-out SimTown frames (the dynamic scan's network window and its static counterpart, as `dslr eval`
 reads them), each method's output is compared with the static scan cell by cell: the squared distance (m^2)
@@ -9,7 +9,8 @@ between the output's x, y, z and the static scan's in every window cell both sca
 dynamic cells (cells holding a movable point: what DSLR is for) and the static cells (everything else: what
 it should leave alone). Methods: the dynamic scan itself (identity), CHCP-AE, DSLR, DSLR++, and, as the
 floor any of them could reach, the disc stage's autoencoder on the *static* scan (static -> static: how well
-the decoder that DSLR keeps frozen can draw a static scene at all). Prints a table (mean and median per cell,
+the decoder that DSLR keeps frozen can draw a static scene at all), and so any autoencoder file given with
+--floor (e.g. a longer `dslr train ae` run's ae.pt). Prints a table (mean and median per cell,
 and each kind's share of the output's total squared error), writes it as Markdown and JSON, and draws one
 frame's range images and error maps (PNG).
 """
@@ -28,7 +29,7 @@ import numpy as np
 import torch
 
 from dslr.data import DataConfig, load_sequence
-from dslr.infer import MODELS, load_model, reconstruct_image
+from dslr.infer import MODELS, load_model, network_from_weights, read_weights, reconstruct_image
 from dslr.range_image import RangeImageConfig, denormalise
 from slameval.data.location import data_root
 
@@ -36,15 +37,24 @@ METHODS = {"CHCP-AE": "chcp-ae", "DSLR": "dslr", "DSLR++": "dslr++"}
 FLOOR = "disc-stage AE, static -> static"
 
 
-def outputs(dynamic: torch.Tensor, static: torch.Tensor, weights_dir: Path | None) -> dict[str, np.ndarray]:
-    """Each method's output (N, R, C, 3) metres on the dynamic images (the floor: on the static ones)."""
+def outputs(
+    dynamic: torch.Tensor, static: torch.Tensor, weights_dir: Path | None, floors: list[Path]
+) -> dict[str, np.ndarray]:
+    """Each method's output (N, R, C, 3) metres on the dynamic images; the floors (the disc stage's
+    autoencoder, then each autoencoder file of `floors`) on the static ones."""
     ri = RangeImageConfig.for_sensor("hdl64")
+
+    def run(model: torch.nn.Module, source: torch.Tensor) -> np.ndarray:
+        image = torch.cat([reconstruct_image(model, source[k : k + 8]) for k in range(0, len(source), 8)])
+        return denormalise(image.numpy(), ri)
+
     out = {"identity (the dynamic scan)": denormalise(dynamic.numpy(), ri)}
     for label, name in (*METHODS.items(), (FLOOR, "disc-ae")):
         model = load_model(name, None if weights_dir is None else weights_dir / MODELS[name][0])
-        source = static if label == FLOOR else dynamic
-        image = torch.cat([reconstruct_image(model, source[k : k + 8]) for k in range(0, len(source), 8)])
-        out[label] = denormalise(image.numpy(), ri)
+        out[label] = run(model, static if label == FLOOR else dynamic)
+    for path in floors:
+        model = network_from_weights(read_weights(path), "autoencoder", path)
+        out[f"{path}, static -> static"] = run(model, static)
     return out
 
 
@@ -99,6 +109,9 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=30, help="frames per sequence")
     parser.add_argument("--stride", type=int, default=10, help="every N-th frame")
     parser.add_argument("--weights-dir", type=Path, default=None, help="weights (default: the shipped ones)")
+    parser.add_argument(
+        "--floor", type=Path, nargs="*", default=[], help="more autoencoder files to run static -> static"
+    )
     parser.add_argument("--out", type=Path, default=Path("docs/results/reconstruction-cells"))
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -112,7 +125,7 @@ def main() -> None:
     mask = np.concatenate([s.dynamic_mask for s in sequences])
     ri = RangeImageConfig.for_sensor("hdl64")
     target = denormalise(static_images.numpy(), ri)
-    results = outputs(dynamic, static_images, args.weights_dir)
+    results = outputs(dynamic, static_images, args.weights_dir, args.floor)
     table = {name: cell_errors(out, target, both, mask) for name, out in results.items()}
 
     header = (
