@@ -13,7 +13,8 @@ float32 metres in the sensor frame; outputs too.
 - `segment(points)`: the U-Net's dynamic mask per input point (points outside the rows it sees, the network
   window or every beam, its config's `rows`: False).
 - `reconstruct_seg(points)`: DSLR-Seg, the paper's composition in the range image:
-  mask * reconstruction + (1 - mask) * input, mask = the U-Net's (or a given per-point mask's) cells.
+  mask * reconstruction + (1 - mask) * input, mask = the U-Net's (or a given per-point mask's) cells; it
+  returns the per-point mask with the points.
 
 `on_rays` (default True): a reconstructed cell's point is put on the mean ray of the input points in that cell
 (the cell's centre ray where it has none) at the range the network gives, instead of the decoder's own
@@ -360,14 +361,15 @@ def reconstruct_seg(
     seg_weights: Path | None = None,
     outer_rows: bool = False,
     on_rays: bool = True,
-) -> np.ndarray:
-    """DSLR-Seg (M, 3) float32 metres: the reconstruction in the dynamic cells, the input elsewhere. The cells
-    come from `dynamic` (N,) bool per point (from labels: GT-Seg) or, when None, the U-Net (Model-Seg)."""
-    config, win, _, cells, recon = _seg_and_reconstruction(
+) -> tuple[np.ndarray, np.ndarray]:
+    """DSLR-Seg: (dynamic (N,) bool per input point, the output (M, 3) float32 metres: the reconstruction in
+    the dynamic cells, the input elsewhere). The cells come from `dynamic` (N,) bool per point (from labels:
+    GT-Seg) or, when None, the U-Net (Model-Seg; returned as its mask). One range-image projection."""
+    config, win, dynamic, cells, recon = _seg_and_reconstruction(
         points, rings, sensor, dynamic, weights, seg_weights, on_rays
     )
     mask = torch.from_numpy(cells.reshape(1, config.window_rows, config.cols))
-    return _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
+    return dynamic, _points_out(compose(recon, win.image, mask), win, points, config, outer_rows)
 
 
 def inpaint_dynamic(

@@ -237,15 +237,22 @@ class Segmenting(Preprocessor):
     def dynamic(self, scan: Scan) -> np.ndarray:
         """(N,) bool: the points the chosen segmentation calls dynamic. The U-Net's mask of the last scan is
         kept: a run asks for it twice per scan (to clean the scan, then to score the segmentation)."""
+        mask = self._segmentation_of(scan)
+        if mask is None:
+            from dslr.infer import segment
+
+            mask = _dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
+            self._segmented = (scan, mask)
+        return mask
+
+    def _segmentation_of(self, scan: Scan) -> np.ndarray | None:
+        """The mask of `scan` (GT-Seg: its labels'; Model-Seg: the U-Net's if it already saw this scan, else
+        None, for the caller to compute and keep in `_segmented`)."""
         if self.config.seg == "gt":
             return self.gt_dynamic(scan)
         if self._segmented is not None and self._segmented[0] is scan:
             return self._segmented[1]
-        from dslr.infer import segment
-
-        mask = _dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
-        self._segmented = (scan, mask)
-        return mask
+        return None
 
 
 # dslr (and torch) are imported where used: runs without a learned model should not pay torch's import.
@@ -358,19 +365,26 @@ class DslrSeg(Segmenting):
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import inpaint_dynamic, reconstruct_seg
 
-        given = self.dynamic(scan)
+        # Model-Seg: the U-Net runs inside, on the same projection as the reconstruction; its mask is kept
+        given = self._segmentation_of(scan)
         network = {
             "weights": self.config.weights,
             "seg_weights": self.config.seg_weights,
             "on_rays": self.config.on_rays,
         }
         if self.config.composition == "range-image":
-            points = _dslr_call(
+            dynamic, points = _dslr_call(
                 reconstruct_seg, scan.points, scan.rings, self.sensor, given, outer_rows=True, **network
             )
-            return _reconstructed_scan(points)
-        dynamic, added = _dslr_call(inpaint_dynamic, scan.points, scan.rings, self.sensor, given, **network)
-        return _reconstructed_scan(added, kept=scan.select(~dynamic))
+            out = _reconstructed_scan(points)
+        else:
+            dynamic, added = _dslr_call(
+                inpaint_dynamic, scan.points, scan.rings, self.sensor, given, **network
+            )
+            out = _reconstructed_scan(added, kept=scan.select(~dynamic))
+        if self.config.seg == "model":
+            self._segmented = (scan, dynamic)
+        return out
 
 
 ALL = "all"

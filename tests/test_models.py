@@ -157,9 +157,9 @@ def test_dslr_seg_with_an_empty_mask_returns_the_input_cells(tmp_path) -> None:
     path = tmp_path / "w.pt"
     _weights_file(path, 40)
     points = _wall_scan("hdl64")
-    out = reconstruct_seg(points, dynamic=np.zeros(len(points), bool), weights=path)
+    _, out = reconstruct_seg(points, dynamic=np.zeros(len(points), bool), weights=path)
     assert np.allclose(np.linalg.norm(out[:, :2], axis=1), 20.0, atol=1e-3)  # the wall itself, untouched
-    everything = reconstruct_seg(points, dynamic=np.ones(len(points), bool), weights=path)
+    _, everything = reconstruct_seg(points, dynamic=np.ones(len(points), bool), weights=path)
     np.testing.assert_allclose(everything, reconstruct(points, weights=path), atol=1e-6)
 
 
