@@ -86,11 +86,14 @@ class OptimizerConfig(BaseModel):
 class StageSteps(BaseModel):
     """Optimiser steps per stage (one step = one batch)."""
 
-    ae: int = Field(1200, ge=0, description="Steps of the ae stage.")
+    ae: int = Field(4000, ge=0, description="Steps of the ae stage.")
     disc: int = Field(600, ge=0, description="Steps of the disc stage.")
     adv: int = Field(500, ge=0, description="Steps of the adv stage.")
     chcp_ae: int = Field(
-        1700, ge=0, description="Steps of the chcp-ae baseline (its budget: ae + adv steps)."
+        5100,
+        ge=0,
+        description="Steps of the chcp-ae baseline (its budget: ae + disc + adv, every step that trains "
+        "DSLR's autoencoder).",
     )
     seg: int = Field(1500, ge=0, description="Steps of the seg stage (U-Net).")
     dslr_pp: int = Field(500, ge=0, description="Steps of the dslr++ stage.")

@@ -5,7 +5,8 @@
 #      root ($SLAMEVAL_DATA or the per-user cache); existing sequences are reused;
 #   2. trains every stage into runs/dslr-weights/ in two processes of one torch thread each (measured: on
 #      the shared 2 cores one thread is ~5x faster per step than two): ae -> disc -> adv -> uda, and
-#      chcp-ae -> seg -> lqi -> (once disc is done) dslr++. An interrupted run resumes where it stopped;
+#      chcp-ae -> seg -> lqi -> (once disc is done) dslr++. An interrupted run resumes where it stopped.
+#      The 64-beam U-Net has its own recipe (scripts/train_seg.sh ships it): here it is the shipped seg.pt;
 #   3. evaluates on held-out SimTown evaluation sequences and the held-out target sequence (`dslr eval`);
 #   4. copies the weights with their model cards into dslr/weights/ (`dslr export`).
 # Extra arguments go to every `dslr train` call (e.g. --ae-steps 100 for a quick try).
@@ -30,6 +31,11 @@ if [ "$SENSOR" != hdl64 ]; then
     RUN=$RUN-$SENSOR
     OUT=$OUT/$SENSOR
 fi
+STAGES=(adv dslr++ uda chcp-ae disc seg lqi)
+if [ "$SENSOR" = hdl64 ]; then
+    STAGES=(adv dslr++ uda chcp-ae disc lqi)
+    mkdir -p "$RUN" && cp -n "$OUT/seg.pt" "$RUN/seg.pt"
+fi
 SIM=(--sensor "$SENSOR" --data "$DATA")
 COMMON=(--data "$DATA" --seq "${TRAIN[@]}" --uda-seq "${TARGET[@]}" --stride 2 --run-dir "$RUN" --no-progress)
 mkdir -p "$RUN"
@@ -52,4 +58,4 @@ echo "training wall time: $(( $(date +%s) - start )) s" | tee "$RUN/wall_time.tx
 .venv/bin/dslr eval --data "$DATA" --seq "${EVAL[@]}" --uda-seq "$HELD_OUT_TARGET" --weights-dir "$RUN" \
     --json "$RUN/eval.json"
 .venv/bin/dslr export --run-dir "$RUN" --out "$OUT" --report "$RUN/eval.json" \
-    --command "DSLR_SENSOR=$SENSOR bash scripts/train_weights.sh $*"
+    --stages "${STAGES[@]}" --command "DSLR_SENSOR=$SENSOR bash scripts/train_weights.sh $*"

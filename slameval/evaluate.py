@@ -407,6 +407,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             else {}
         ),
         **({"returns": config.returns.model_dump(mode="json")} if slam.loops.enabled else {}),
+        # Revision 1 is not written: the runs made before revisions existed stay reusable.
+        **({"revision": revision} if (revision := preprocessor.revision()) > 1 else {}),
     }
     # What `--config` reads back to repeat this run: the config with every default the sequence decided
     # filled in, and the data root and poses file it was read from.
@@ -423,17 +425,25 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.
     with destination_lock(path, on_wait=lambda: warn(f"waiting for another run writing {path}")):
         not_reused_because = None
-        recorded = None if config.force else rundir.finished_config(path, run_config, files, extras=("map",))
+        recorded = None
+        if not config.force:  # found whatever revision made it, to say why it is recomputed if it is
+            request = {key: value for key, value in run_config.items() if key != "revision"}
+            recorded = rundir.finished_config(path, request, files, extras=("map", "revision"))
         if recorded is not None:
             changes = rundir.version_changes(recorded)
-            if not changes:
+            if not changes and recorded["run"].get("revision", 1) == revision:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
                 try:
                     write_missing_figures(path)
                 except InputError as err:  # an older run's files: its scores stay reusable without them
                     warn(f"figures not drawn: {err}")
                 return RunOutcome(path=path, metrics=metrics, reused=True)
-            not_reused_because = f"package versions differ from the finished run's: {', '.join(changes)}"
+            not_reused_because = (
+                f"package versions differ from the finished run's: {', '.join(changes)}"
+                if changes
+                else f"made by revision {recorded['run'].get('revision', 1)} of {preprocessor.name}'s code, "
+                f"which a fix that changes its output replaced (now revision {revision})"
+            )
             # evaluate warns itself: run, compare and the sweeps' workers all reach the user this way
             warn(f"recomputing the finished run {path}: {not_reused_because}")
 

@@ -107,6 +107,12 @@ class Preprocessor:
         """The options this preprocessor's output depends on (recorded with every run)."""
         return {"name": self.name}
 
+    def revision(self) -> int:
+        """The revision of the code behind this preprocessor's output with these settings (recorded with every
+        run): a fix that changes the output raises it, so that runs made before the fix are recomputed, not
+        reused. A subclass that uses the dslr networks returns `network_revision()`."""
+        return 1
+
     @property
     def sensor(self) -> str:
         """The LiDAR preset the range-image models assume."""
@@ -228,6 +234,9 @@ class Segmenting(Preprocessor):
             settings["seg_weights"] = weights_tag("seg", self.config.seg_weights, self.sensor)
         return settings
 
+    def revision(self) -> int:
+        return network_revision() if self.config.seg == "model" else 1
+
     def gt_dynamic(self, scan: Scan) -> np.ndarray:
         """(N,) bool: the points the labels call dynamic (`dynamic_classes`)."""
         if scan.labels is None:
@@ -264,6 +273,13 @@ def _check_weights(model: str, weights: Path | None, sensor: str) -> None:
         load_model(model, weights, sensor)
     except WeightsError as err:
         raise InputError(str(err)) from None
+
+
+def network_revision() -> int:
+    """The revision of dslr's inference code (what a network's output scan depends on besides its weights)."""
+    from dslr import INFERENCE_REVISION
+
+    return INFERENCE_REVISION
 
 
 def weights_tag(model: str, weights: Path | None, sensor: str) -> str:
@@ -326,6 +342,9 @@ class Dslr(Preprocessor):
         weights = weights_tag("dslr", self.config.weights, self.sensor)
         return {"name": self.name, "weights": weights, **_ray_setting(self.config)}
 
+    def revision(self) -> int:
+        return network_revision()
+
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import reconstruct
 
@@ -361,6 +380,9 @@ class DslrSeg(Segmenting):
         weights = weights_tag("dslr", self.config.weights, self.sensor)
         composition = {"composition": self.config.composition, "weights": weights}
         return {**super().settings(), **composition, **_ray_setting(self.config)}
+
+    def revision(self) -> int:
+        return network_revision()
 
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import inpaint_dynamic, reconstruct_seg

@@ -154,3 +154,32 @@ def test_missing_weights_is_one_line_exit_2(labelled_kitti_head, tmp_path, monke
     assert exit_info.value.code == 2
     assert str(missing) in err and "not found" in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_a_run_made_by_an_earlier_network_revision_is_recomputed(labelled_kitti_head, tmp_path, cli) -> None:
+    import json
+
+    import dslr
+
+    out = tmp_path / "runs"
+    base = ["run", "--seq", "00", "--data", str(labelled_kitti_head), "--out", str(out)]
+    base += ["--frames", "3", "--no-loop-closure", "--no-map", "--preproc", "detect-delete"]
+    assert cli(*base, "--seg", "gt")[0] == 0
+    assert cli(*base, "--seg", "model")[0] == 0
+    (gt_run,) = out.glob("00/detect-delete-gt-*")
+    (model_run,) = out.glob("00/detect-delete-model-*")
+    # labels need no network: no revision recorded, so runs from before revisions existed stay reusable
+    assert "revision" not in json.loads((gt_run / "config.json").read_text())["run"]
+    config = json.loads((model_run / "config.json").read_text())
+    assert config["run"]["revision"] == dslr.INFERENCE_REVISION > 1
+
+    code, _, err = cli(*base, "--seg", "model")
+    assert code == 0 and "reused the finished run" in err
+    del config["run"]["revision"]  # as a run made before the fix that raised the revision records it
+    (model_run / "config.json").write_text(json.dumps(config))
+    code, _, err = cli(*base, "--seg", "model")
+    assert code == 0 and "reused" not in err
+    assert f"recomputing the finished run {model_run}: made by revision 1 of detect-delete's code" in err
+    assert json.loads((model_run / "config.json").read_text())["run"]["revision"] == dslr.INFERENCE_REVISION
+    code, _, err = cli(*base, "--seg", "gt")
+    assert code == 0 and "reused the finished run" in err
