@@ -34,7 +34,7 @@ fi
 STAGES=(adv dslr++ uda chcp-ae disc seg lqi)
 if [ "$SENSOR" = hdl64 ]; then
     STAGES=(adv dslr++ uda chcp-ae disc lqi)
-    mkdir -p "$RUN" && cp -n "$OUT/seg.pt" "$RUN/seg.pt"
+    mkdir -p "$RUN" && { [ -f "$RUN/seg.pt" ] || cp "$OUT/seg.pt" "$RUN/seg.pt"; }
 fi
 SIM=(--sensor "$SENSOR" --data "$DATA")
 COMMON=(--data "$DATA" --seq "${TRAIN[@]}" --uda-seq "${TARGET[@]}" --stride 2 --run-dir "$RUN" --no-progress)
