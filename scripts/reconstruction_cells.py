@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from itertools import pairwise
 from pathlib import Path
 
 import matplotlib
@@ -28,7 +29,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from dslr.data import DataConfig, load_sequence
+from dslr.data import DataConfig, load_sequence, range_config_for
 from dslr.infer import MODELS, load_model, network_from_weights, read_weights, reconstruct_image
 from dslr.range_image import RangeImageConfig, denormalise
 from slameval.data.location import data_root
@@ -38,11 +39,12 @@ FLOOR = "disc-stage AE, static -> static"
 
 
 def outputs(
-    dynamic: torch.Tensor, static: torch.Tensor, weights_dir: Path | None, floors: list[Path]
+    dynamic: torch.Tensor, static: torch.Tensor, weights_dir: Path | None, floors: list[Path], sensor: str
 ) -> dict[str, np.ndarray]:
     """Each method's output (N, R, C, 3) metres on the dynamic images; the floors (the disc stage's
-    autoencoder, then each autoencoder file of `floors`) on the static ones."""
-    ri = RangeImageConfig.for_sensor("hdl64")
+    autoencoder, then each autoencoder file of `floors`) on the static ones. weights_dir None: the
+    sensor's shipped weights."""
+    ri = range_config_for(sensor)
 
     def run(model: torch.nn.Module, source: torch.Tensor) -> np.ndarray:
         image = torch.cat([reconstruct_image(model, source[k : k + 8]) for k in range(0, len(source), 8)])
@@ -50,7 +52,7 @@ def outputs(
 
     out = {"identity (the dynamic scan)": denormalise(dynamic.numpy(), ri)}
     for label, name in (*METHODS.items(), (FLOOR, "disc-ae")):
-        model = load_model(name, None if weights_dir is None else weights_dir / MODELS[name][0])
+        model = load_model(name, None if weights_dir is None else weights_dir / MODELS[name][0], sensor)
         out[label] = run(model, static if label == FLOOR else dynamic)
     for path in floors:
         model = network_from_weights(read_weights(path), "autoencoder", path)
@@ -75,7 +77,37 @@ def cell_errors(
     return row
 
 
-def draw(frame: int, dynamic: dict, static: np.ndarray, mask: np.ndarray, path: Path) -> None:
+RANGE_BINS_M = (0.0, 20.0, 40.0, 80.0, np.inf)
+
+
+def static_errors_by_range(
+    output: np.ndarray, target: np.ndarray, both: np.ndarray, dynamic: np.ndarray
+) -> list[dict[str, float]]:
+    """The static cells' mean squared distance (m^2) per bin of the target's range (RANGE_BINS_M, metres),
+    with each bin's share of the static cells and of their total squared error."""
+    squared = ((output - target) ** 2).sum(-1)
+    distance = np.linalg.norm(target, axis=-1)
+    static = both & ~dynamic
+    total = float(squared[static].sum())
+    rows = []
+    for low, high in pairwise(RANGE_BINS_M):
+        cells = static & (distance >= low) & (distance < high)
+        values = squared[cells]
+        rows.append(
+            {
+                "from_m": low,
+                "to_m": high,
+                "cells_share": float(cells.sum() / max(static.sum(), 1)),
+                "mean_m2": float(values.mean()) if values.size else 0.0,
+                "error_share": float(values.sum() / total) if total > 0 else 0.0,
+            }
+        )
+    return rows
+
+
+def draw(
+    frame: int, dynamic: dict, static: np.ndarray, mask: np.ndarray, ri: RangeImageConfig, path: Path
+) -> None:
     """Range (m) of the input, the target and each output on one frame, and the error maps (m)."""
     names = list(dynamic)
     fig, axes = plt.subplots(len(names) + 1, 2, figsize=(16, 1.3 * (len(names) + 1)), constrained_layout=True)
@@ -95,7 +127,10 @@ def draw(frame: int, dynamic: dict, static: np.ndarray, mask: np.ndarray, path: 
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(shown, ax=axes[:, 1], shrink=0.6, label="m")
-    fig.suptitle(f"SimTown frame {frame}: network window 40 x 512 (rows 17-56 of 64)", fontsize=10)
+    rows = f"rows {ri.window_start}-{ri.window_start + ri.window_rows - 1} of {ri.rows}"
+    fig.suptitle(
+        f"SimTown frame {frame}: network window {static.shape[0]} x {static.shape[1]} ({rows})", fontsize=10
+    )
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -123,10 +158,12 @@ def main() -> None:
     static_images = torch.from_numpy(np.concatenate([s.static for s in sequences]))
     both = np.concatenate([s.dynamic_valid & s.static_valid for s in sequences])
     mask = np.concatenate([s.dynamic_mask for s in sequences])
-    ri = RangeImageConfig.for_sensor("hdl64")
+    sensor = sequences[0].sensor
+    ri = range_config_for(sensor)
     target = denormalise(static_images.numpy(), ri)
-    results = outputs(dynamic, static_images, args.weights_dir, args.floor)
+    results = outputs(dynamic, static_images, args.weights_dir, args.floor, sensor)
     table = {name: cell_errors(out, target, both, mask) for name, out in results.items()}
+    by_range = {name: static_errors_by_range(out, target, both, mask) for name, out in results.items()}
 
     header = (
         "| method | dynamic cells: mean / median (m²) | static cells: mean / median (m²) "
@@ -139,6 +176,19 @@ def main() -> None:
             f"{row['static_mean_m2']:.3f} / {row['static_median_m2']:.4f} "
             f"| {100 * row['dynamic_share']:.1f} % |"
         )
+    bins = [f"{low:g}-{high:g} m" for low, high in pairwise(RANGE_BINS_M)]
+    shares = " / ".join(f"{100 * b['cells_share']:.0f}" for b in next(iter(by_range.values())))
+    lines += [
+        "",
+        f"Static cells by the static scan's range ({', '.join(bins)}; {shares} % of the static cells): "
+        "mean squared distance (m²), and the bin's share of the static cells' total error.",
+        "",
+        "| method | " + " | ".join(bins) + " |",
+        "|---|" + "---:|" * len(bins),
+    ]
+    for name, row in by_range.items():
+        cells_text = [f"{b['mean_m2']:.2f} ({100 * b['error_share']:.0f} %)" for b in row]
+        lines.append(f"| {name} | " + " | ".join(cells_text) + " |")
     cells = int(both.sum())
     dynamic_cells = int((both & mask).sum())
     caption = (
@@ -151,7 +201,17 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".md").write_text(caption + "\n\n" + "\n".join(lines) + "\n")
     args.out.with_suffix(".json").write_text(
-        json.dumps({"sequences": args.seq, "frames": len(dynamic), "cells": cells, "table": table}, indent=2)
+        json.dumps(
+            {
+                "sequences": args.seq,
+                "sensor": sensor,
+                "frames": len(dynamic),
+                "cells": cells,
+                "table": table,
+                "static_by_range": by_range,
+            },
+            indent=2,
+        )
         + "\n"
     )
     k = int(np.argmax(mask.reshape(len(mask), -1).mean(1)))  # the frame with the most dynamic cells
@@ -160,6 +220,7 @@ def main() -> None:
         {name: out[k] for name, out in results.items()},
         target[k],
         mask[k],
+        ri,
         args.out.with_suffix(".png"),
     )
     print(f"wrote {args.out.with_suffix('.md')}, .json, .png")
