@@ -426,7 +426,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     with destination_lock(path, on_wait=lambda: warn(f"waiting for another run writing {path}")):
         not_reused_because = None
         recorded = None
-        if not config.force:  # found whatever revision made it, to say why it is recomputed if it is
+        if not config.force:  # the finished run whatever revision made it: a changed one is named below
             request = {key: value for key, value in run_config.items() if key != "revision"}
             recorded = rundir.finished_config(path, request, files, extras=("map", "revision"))
         if recorded is not None:
