@@ -72,7 +72,7 @@ class PreprocessConfig(BaseModel):
         "dslr/weights/seg.pt (16-beam sequences: dslr/weights/vlp16/seg.pt).",
     )
     composition: Composition = Field(
-        "range-image",
+        "full-resolution",
         description="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input "
         "on the network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their "
         "points); full-resolution = every static input point kept, reconstructed points added only in the "
