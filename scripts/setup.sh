@@ -21,9 +21,15 @@ fi
 stamp=.venv/.slameval-setup
 want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+    # The packages take about 3 GB in .venv; pip's own "No space left on device" comes mid-install.
+    free_mb=$(df -Pm . | awk 'NR==2 {print $4}')
+    if [ "$free_mb" -lt 3500 ]; then
+        echo "setup: only ${free_mb} MB free on the disk of $(pwd); the packages need about 3500 MB" >&2
+        exit 1
+    fi
     echo "setup: installing packages into .venv (first time: about two minutes)"
     log=.venv/setup.log
-    pipi() { .venv/bin/python -m pip install -q "$@" >>"$log" 2>&1 || { cat "$log" >&2; exit 1; }; }
+    pipi() { .venv/bin/python -m pip install -q --no-cache-dir "$@" >>"$log" 2>&1 || { cat "$log" >&2; exit 1; }; }
     : >"$log"
     pipi --upgrade pip
     # The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
