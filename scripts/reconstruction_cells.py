@@ -78,31 +78,61 @@ def cell_errors(
 
 
 RANGE_BINS_M = (0.0, 20.0, 40.0, 80.0, np.inf)
+# beam elevation bands, degrees, top first: above the horizon (facades, trees), the horizon to -4 (far
+# facades, cars' sides), -4 to -10 (near walls and cars, far ground), below -10 (near ground)
+ELEVATION_BANDS_DEG = (90.0, 0.0, -4.0, -10.0, -90.0)
 
 
-def static_errors_by_range(
-    output: np.ndarray, target: np.ndarray, both: np.ndarray, dynamic: np.ndarray
+def static_errors_by(
+    output: np.ndarray,
+    target: np.ndarray,
+    both: np.ndarray,
+    dynamic: np.ndarray,
+    value: np.ndarray,
+    bounds: tuple[float, ...],
 ) -> list[dict[str, float]]:
-    """The static cells' mean squared distance (m^2) per bin of the target's range (RANGE_BINS_M, metres),
-    with each bin's share of the static cells and of their total squared error."""
+    """The static cells' mean squared distance (m^2) per bin of `value` (N, R, C) between consecutive
+    `bounds` (ascending or descending), with each bin's share of the static cells and of their total error."""
     squared = ((output - target) ** 2).sum(-1)
-    distance = np.linalg.norm(target, axis=-1)
     static = both & ~dynamic
     total = float(squared[static].sum())
     rows = []
-    for low, high in pairwise(RANGE_BINS_M):
-        cells = static & (distance >= low) & (distance < high)
+    for first, second in pairwise(bounds):
+        low, high = min(first, second), max(first, second)
+        cells = static & (value >= low) & (value < high)
         values = squared[cells]
         rows.append(
             {
-                "from_m": low,
-                "to_m": high,
+                "from": first,
+                "to": second,
                 "cells_share": float(cells.sum() / max(static.sum(), 1)),
                 "mean_m2": float(values.mean()) if values.size else 0.0,
                 "error_share": float(values.sum() / total) if total > 0 else 0.0,
             }
         )
     return rows
+
+
+def binned_table(title: str, unit: str, by_bin: dict[str, list[dict[str, float]]]) -> list[str]:
+    """Markdown lines: the static cells' error per bin (`static_errors_by`) of every method."""
+    first = next(iter(by_bin.values()))
+    bins = [f"{b['from']:g} to {b['to']:g} {unit}" for b in first]
+    shares = " / ".join(f"{100 * b['cells_share']:.0f}" for b in first)
+    lines = [
+        "",
+        f"Static cells by {title} ({', '.join(bins)}; {shares} % of the static cells): mean squared "
+        "distance (m²), and the bin's share of the static cells' total error.",
+        "",
+        "| method | " + " | ".join(bins) + " |",
+        "|---|" + "---:|" * len(bins),
+    ]
+    for name, row in by_bin.items():
+        lines.append(
+            f"| {name} | "
+            + " | ".join(f"{b['mean_m2']:.2f} ({100 * b['error_share']:.0f} %)" for b in row)
+            + " |"
+        )
+    return lines
 
 
 def draw(
@@ -163,7 +193,15 @@ def main() -> None:
     target = denormalise(static_images.numpy(), ri)
     results = outputs(dynamic, static_images, args.weights_dir, args.floor, sensor)
     table = {name: cell_errors(out, target, both, mask) for name, out in results.items()}
-    by_range = {name: static_errors_by_range(out, target, both, mask) for name, out in results.items()}
+    distance = np.linalg.norm(target, axis=-1)
+    window = ri.elevations_deg()[ri.window_start : ri.window_start + ri.window_rows]
+    elevation = np.broadcast_to(window[None, :, None], both.shape)
+    by_range = {
+        n: static_errors_by(o, target, both, mask, distance, RANGE_BINS_M) for n, o in results.items()
+    }
+    by_elevation = {
+        n: static_errors_by(o, target, both, mask, elevation, ELEVATION_BANDS_DEG) for n, o in results.items()
+    }
 
     header = (
         "| method | dynamic cells: mean / median (m²) | static cells: mean / median (m²) "
@@ -176,19 +214,8 @@ def main() -> None:
             f"{row['static_mean_m2']:.3f} / {row['static_median_m2']:.4f} "
             f"| {100 * row['dynamic_share']:.1f} % |"
         )
-    bins = [f"{low:g}-{high:g} m" for low, high in pairwise(RANGE_BINS_M)]
-    shares = " / ".join(f"{100 * b['cells_share']:.0f}" for b in next(iter(by_range.values())))
-    lines += [
-        "",
-        f"Static cells by the static scan's range ({', '.join(bins)}; {shares} % of the static cells): "
-        "mean squared distance (m²), and the bin's share of the static cells' total error.",
-        "",
-        "| method | " + " | ".join(bins) + " |",
-        "|---|" + "---:|" * len(bins),
-    ]
-    for name, row in by_range.items():
-        cells_text = [f"{b['mean_m2']:.2f} ({100 * b['error_share']:.0f} %)" for b in row]
-        lines.append(f"| {name} | " + " | ".join(cells_text) + " |")
+    lines += binned_table("the static scan's range", "m", by_range)
+    lines += binned_table("their beam's elevation", "deg", by_elevation)
     cells = int(both.sum())
     dynamic_cells = int((both & mask).sum())
     caption = (
@@ -209,6 +236,7 @@ def main() -> None:
                 "cells": cells,
                 "table": table,
                 "static_by_range": by_range,
+                "static_by_elevation": by_elevation,
             },
             indent=2,
         )
