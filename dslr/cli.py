@@ -324,8 +324,12 @@ def eval_command(
     images = concat_sequences(_load(root, seq, data_config, cache))
     target = concat_sequences(_load(root, uda_seq, data_config, cache)) if uda_seq else None
     models = _models(weights_dir, images.sensor)
+    seg_images = None
+    if "seg" in models and models["seg"].config.rows == "all":  # the U-Net sees every beam, as in `run`
+        seg_images = concat_sequences(_load(root, seq, data_config.model_copy(update={"rows": "all"}), cache))
     config = EvalConfig(emd_points=emd_points)
-    report = evaluate(images, target, models, RangeImageConfig.for_sensor(images.sensor), config)  # type: ignore[arg-type]
+    ri = RangeImageConfig.for_sensor(images.sensor)  # type: ignore[arg-type]
+    report = evaluate(images, target, models, ri, config, seg_images)
     report["sequences"] = {"eval": seq, "target": uda_seq, "frames": frames, "stride": stride}
     _print_report(report, Console())
     if json_out is not None:

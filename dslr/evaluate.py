@@ -66,10 +66,16 @@ def _batched(fn: Callable[[torch.Tensor], torch.Tensor], images: torch.Tensor, s
 
 
 def method_outputs(
-    images: SequenceImages, models: dict[str, nn.Module], config: EvalConfig
+    images: SequenceImages,
+    models: dict[str, nn.Module],
+    config: EvalConfig,
+    seg_images: SequenceImages | None = None,
+    window: slice = slice(None),
 ) -> dict[str, torch.Tensor]:
     """Network-unit outputs (N, 3, R, C) of every method available in `models` (roles: chcp-ae, dslr,
-    dslr++, seg) on the sequence's dynamic images."""
+    dslr++, seg) on the sequence's dynamic images. seg_images: the same frames' images of every beam, for a
+    U-Net that sees them all (dslr.models.UNetConfig.rows), its mask then cut to the `window` rows, as the
+    preprocessors do; None: the U-Net runs on the window images."""
     dynamic = torch.from_numpy(images.dynamic)
     out = {"identity": dynamic}
     for name, label in (("chcp-ae", "CHCP-AE"), ("dslr", "DSLR"), ("dslr++", "DSLR++")):
@@ -80,9 +86,12 @@ def method_outputs(
     if "DSLR" in out:
         gt_mask = torch.from_numpy(images.dynamic_mask)
         if "seg" in models:
+            source = dynamic if seg_images is None else torch.from_numpy(seg_images.dynamic)
             mask = _batched(
-                lambda x: segment_image(models["seg"], x, config.seg_threshold), dynamic, config.batch_size
+                lambda x: segment_image(models["seg"], x, config.seg_threshold), source, config.batch_size
             )
+            if seg_images is not None:
+                mask = mask[:, window]
             out["DSLR-Seg (Model-Seg)"] = compose(out["DSLR"], dynamic, mask)
         out["DSLR-Seg (GT-Seg)"] = compose(out["DSLR"], dynamic, gt_mask)
     return out
@@ -188,11 +197,14 @@ def evaluate(
     models: dict[str, nn.Module],
     ri: RangeImageConfig,
     config: EvalConfig,
+    seg_images: SequenceImages | None = None,
 ) -> dict:
     """The whole report: the reconstruction table on `images` (held-out source-domain frames), DI accuracy,
     the LQI correlations and, with `target`, the target-domain LQI of DSLR vs DSLR-UDA. `models` maps the
-    names of dslr.infer.MODELS to networks; missing ones leave their rows out."""
-    outputs = method_outputs(images, models, config)
+    names of dslr.infer.MODELS to networks; missing ones leave their rows out. seg_images: `images`' frames
+    with every beam, for a U-Net of every beam (`method_outputs`)."""
+    window = slice(ri.window_start, ri.window_start + ri.window_rows)
+    outputs = method_outputs(images, models, config, seg_images, window)
     table, chamfer = reconstruction_table(outputs, images, ri, config)
     report: dict = {"frames": len(images), "table": table}
     if "disc" in models and "disc-ae" in models:

@@ -299,6 +299,46 @@ def test_evaluation_table_rows_and_the_gt_seg_composition(pairs) -> None:
     assert table["identity"]["chamfer_m2"] > 0.1  # cars 3-20 m in front of the wall
 
 
+def test_evaluation_cuts_the_mask_of_a_unet_of_every_beam_to_the_window(pairs) -> None:
+    """A U-Net that sees every beam segments the whole scan and its mask is cut to the window rows, as the
+    preprocessors do (it used to run on the window image alone)."""
+    images = _as_sequence(TrainingSet(pairs.dynamic[:4], pairs.static[:4], pairs.dynamic_mask[:4]))
+    ri = RangeImageConfig(
+        rows=ROWS + 8, cols=COLS, window_start=4, window_rows=ROWS, beam_elevations_deg=None
+    )
+    every_beam = np.ones((4, ROWS + 8, COLS), bool)  # outside the window: everything "dynamic"
+    every_beam[:, 4 : 4 + ROWS] = images.dynamic_mask
+    seg_images = SequenceImages(
+        "synthetic",
+        "test",
+        images.frames,
+        np.zeros((4, 3, ROWS + 8, COLS), np.float32),
+        np.zeros((4, 3, ROWS + 8, COLS), np.float32),
+        every_beam,
+        every_beam,
+        every_beam,
+    )
+    unet = _FixedMask(torch.from_numpy(every_beam))
+    report = evaluate(
+        images, None, {"dslr": _Oracle(images), "seg": unet}, ri, EvalConfig(emd_points=64), seg_images
+    )
+    table = report["table"]
+    assert table["DSLR-Seg (Model-Seg)"] == table["DSLR-Seg (GT-Seg)"]
+    assert table["DSLR-Seg (GT-Seg)"]["chamfer_m2"] < 0.01 * table["identity"]["chamfer_m2"]
+
+
+class _FixedMask(torch.nn.Module):
+    """A U-Net of every beam whose logits mark the given cells (B, R, C) of whatever it is shown."""
+
+    def __init__(self, mask: torch.Tensor) -> None:
+        super().__init__()
+        self.config = UNetConfig(rows="all", levels=1)
+        self.logits = mask.float() * 20 - 10
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.logits[: len(x)]
+
+
 class _Oracle(torch.nn.Module):
     """Returns the static image of each dynamic input (looked up by identity of the tensor rows)."""
 
