@@ -7,8 +7,8 @@ Read with scanio.kitti, the reader slameval uses too (dslr never imports slameva
     ROOT/sequences/NN/labels/000000.label         uint32 SemanticKITTI labels (low 16 bits class)
     ROOT/sequences/NN/metadata.json               the generator's record, with the sensor preset
 
-Each frame becomes, in the network window (dslr.range_image: rows 17..56 of 64 for hdl64, all 16 rows for
-vlp16), normalised (metres / 120) with holes filled by the nearest occupied cell:
+Each frame becomes, in the network window (dslr.range_image: rows 17..56 of 64 for hdl64, rows 8..15 of 16
+for vlp16), normalised (metres / 120) with holes filled by the nearest occupied cell:
 dynamic image (3, R, C), static image (3, R, C), their occupancy masks (R, C), and the dynamic mask (R, C):
 True where the dynamic scan's cell holds at least one point of a movable class (parked cars too, matching
 velodyne_static, which removes every movable object). Per-sequence results are cached as .npz (float16

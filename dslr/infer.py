@@ -77,8 +77,8 @@ class WeightsError(ValueError):
 
 def shipped_weights_dir(sensor: str = "hdl64") -> Path:
     """The folder of the shipped weights for a sensor preset: dslr/weights/ for hdl64 (KITTI's 64 beams, the
-    paper's 40 x 512 window), dslr/weights/<sensor>/ for any other (vlp16: 16 x 512). Raises WeightsError
-    naming the preset for an unknown one."""
+    paper's 40 x 512 window), dslr/weights/<sensor>/ for any other (vlp16: 8 x 512, its beams below the
+    horizon). Raises WeightsError naming the preset for an unknown one."""
     if sensor not in SENSOR_PRESETS:
         raise WeightsError(unknown_sensor(sensor))
     return WEIGHTS_DIR if sensor == "hdl64" else WEIGHTS_DIR / sensor

@@ -15,7 +15,10 @@ bool `mask` (rows, cols) marking the cells that received at least one point.
   5..44 of what remains: counted from the top beam that is rows 17..56. The 17 upper beams (elevation above
   about -4 deg on the HDL-64) are the outer circles of a top view: they reach 30-120 m, are the sparsest and
   noisiest and hit mostly far facades or nothing; the 7 lowest beams are the ground ring just around the car
-  (Caccia et al. also mask points within 2.6 m). For 16-beam sensors the window is all 16 rows.
+  (Caccia et al. also mask points within 2.6 m). For the 16-beam VLP-16 the window is its 8 beams below the
+  horizon (rows 8..15, -1 to -15 deg), for the same reason: with all 16 rows the autoencoders' error lay
+  in the 8 beams above the horizon (facades and trees at 15-30 m, 87 % of the static cells' error; the
+  beams below -4 deg were reconstructed as well as the HDL-64's window, docs/results/vlp16-window.md).
 - Network units (`normalise`): metres / max_range (the official code divides by 120 m), channels first
   (..., 3, rows, cols), so every coordinate of a point within max_range lies in [-1, 1].
 - Holes (`fill_holes`): an empty cell takes the x, y, z of the nearest non-empty cell in the image (Euclidean
@@ -108,13 +111,14 @@ class RangeImageConfig(BaseModel):
     @classmethod
     def for_sensor(cls, sensor: Literal["hdl64", "vlp16"], **overrides: object) -> RangeImageConfig:
         """The preset for a sensor: 'hdl64' (the defaults: KITTI's 64 beams, +2..-24.8 deg, 40-row window
-        rows 17..56) or 'vlp16' (16 beams evenly spaced over +15..-15 deg, the window is all 16 rows)."""
+        rows 17..56) or 'vlp16' (16 beams evenly spaced over +15..-15 deg, an 8-row window: rows 8..15, the
+        beams below the horizon)."""
         presets: dict[str, dict[str, object]] = {
             "hdl64": {},
             "vlp16": {
                 "rows": 16,
-                "window_start": 0,
-                "window_rows": 16,
+                "window_start": 8,
+                "window_rows": 8,
                 "fov_up_deg": 15.0,
                 "fov_down_deg": -15.0,
                 "beam_elevations_deg": None,

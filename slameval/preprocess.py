@@ -74,7 +74,7 @@ class PreprocessConfig(BaseModel):
     composition: Composition = Field(
         "full-resolution",
         description="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input "
-        "on the network window (40 x 512 for hdl64, 16 x 512 for vlp16; rows outside it keep their "
+        "on the network window (40 x 512 for hdl64, 8 x 512 for vlp16; rows outside it keep their "
         "points); full-resolution = every static input point kept, reconstructed points added only in the "
         "dynamic cells (docs/results/why-the-defaults.md).",
     )

@@ -121,7 +121,7 @@ def _weights_file(path, rows: int) -> None:
     )
 
 
-@pytest.mark.parametrize(("sensor", "rows"), [("hdl64", 40), ("vlp16", 16)])
+@pytest.mark.parametrize(("sensor", "rows"), [("hdl64", 40), ("vlp16", 8)])
 def test_reconstruct_gives_a_point_per_occupied_window_cell(tmp_path, sensor: str, rows: int) -> None:
     path = tmp_path / "w.pt"
     _weights_file(path, rows)
@@ -129,7 +129,7 @@ def test_reconstruct_gives_a_point_per_occupied_window_cell(tmp_path, sensor: st
     recon = reconstruct(points, sensor=sensor, weights=path)
     assert recon.shape == (rows * 512, 3)  # the wall fills every window cell
     with_outer = reconstruct(points, sensor=sensor, weights=path, outer_rows=True)
-    assert len(with_outer) == rows * 512 + (64 - rows) * 1024 * (sensor == "hdl64")
+    assert len(with_outer) == rows * 512 + {"hdl64": 24 * 1024, "vlp16": 8 * 1024}[sensor]
     assert segment(points, sensor=sensor, weights=path).shape == (len(points),)
 
 
@@ -166,7 +166,7 @@ def test_dslr_seg_with_an_empty_mask_returns_the_input_cells(tmp_path) -> None:
 def test_weights_for_another_sensor_are_refused(tmp_path) -> None:
     path = tmp_path / "w.pt"
     _weights_file(path, 40)
-    with pytest.raises(WeightsError, match="expect 40 x 512 range images; this sensor's window is 16 x 512"):
+    with pytest.raises(WeightsError, match="expect 40 x 512 range images; this sensor's window is 8 x 512"):
         reconstruct(_wall_scan("vlp16"), sensor="vlp16", weights=path)
 
 

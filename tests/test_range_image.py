@@ -84,7 +84,7 @@ def test_shuffled_scan_falls_back_to_elevation() -> None:
         infer_rings(points[perm], config.model_copy(update={"ring_method": "order"}))
 
 
-@pytest.mark.parametrize("sensor,rows,window", [("hdl64", 64, 40), ("vlp16", 16, 16)])
+@pytest.mark.parametrize("sensor,rows,window", [("hdl64", 64, 40), ("vlp16", 16, 8)])
 def test_shapes_per_sensor(sensor: str, rows: int, window: int) -> None:
     config = RangeImageConfig.for_sensor(sensor)
     points, rings = simulated_scan(config)
