@@ -34,7 +34,7 @@ from torch import nn
 from dslr.data import SequenceImages
 from dslr.infer import compose, reconstruct_image, segment_image
 from dslr.lqi import lqi_score
-from dslr.metrics import chamfer_distance, earth_movers_distance
+from dslr.metrics import earth_movers_distance, nearest_distances
 from dslr.range_image import RangeImageConfig, denormalise
 
 # Table 1 of the paper, CARLA-64 (Chamfer in the paper's unstated units; EMD; LQI).
@@ -106,13 +106,19 @@ def frame_metrics(
     config: EvalConfig,
 ) -> dict[str, float]:
     """Chamfer (m^2 per point; and the paper's sum in network units) and EMD (m per point) between one output
-    image (3, R, C) at the cells `valid` (R, C) and the static image at `static_valid`."""
+    image (3, R, C) at the cells `valid` (R, C) and the static image at `static_valid`; and the Chamfer's two
+    terms, the mean squared distance (m^2) from the output's points to the static scan's nearest
+    (`to_static`: how far off the surfaces the output lies) and from the static scan's to the output's
+    (`from_static`: what of the scene the output leaves out)."""
     a = denormalise(output, ri)[valid]
     b = denormalise(static, ri)[static_valid]
+    to_static, from_static = nearest_distances(a, b) ** 2, nearest_distances(b, a) ** 2
     scale = ri.max_range**2
     return {
-        "chamfer_m2": chamfer_distance(a, b, reduction="mean"),
-        "chamfer_sum": chamfer_distance(a, b, reduction="sum") / scale,
+        "chamfer_m2": float(to_static.mean() + from_static.mean()),
+        "chamfer_sum": float(to_static.sum() + from_static.sum()) / scale,
+        "chamfer_to_static_m2": float(to_static.mean()),
+        "chamfer_from_static_m2": float(from_static.mean()),
         "emd_m": earth_movers_distance(a, b, n=config.emd_points, seed=config.seed, reduction="mean"),
     }
 

@@ -297,6 +297,9 @@ def test_evaluation_table_rows_and_the_gt_seg_composition(pairs) -> None:
     assert table["DSLR"]["chamfer_m2"] == 0.0 and table["DSLR"]["emd_m"] == 0.0
     assert table["DSLR-Seg (GT-Seg)"]["chamfer_m2"] < 0.01 * table["identity"]["chamfer_m2"]
     assert table["identity"]["chamfer_m2"] > 0.1  # cars 3-20 m in front of the wall
+    # the cars lie off the static wall (to_static) and hide parts of it (from_static): both terms count
+    terms = table["identity"]["chamfer_to_static_m2"], table["identity"]["chamfer_from_static_m2"]
+    assert min(terms) > 0 and sum(terms) == pytest.approx(table["identity"]["chamfer_m2"])
 
 
 def test_evaluation_cuts_the_mask_of_a_unet_of_every_beam_to_the_window(pairs) -> None:
