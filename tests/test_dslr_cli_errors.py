@@ -148,7 +148,9 @@ def test_eval_caches_in_the_user_cache_never_in_the_data_root(
     assert code == 0 and err == ""
     assert "Reconstruction on 3 held-out frames" in out
     assert listing(root) == before
-    assert len(list((user_cache / "slameval" / "dslr-cache").glob("00-*.npz"))) == 1
+    # one file per set of range images: the network window's, and every beam's for a U-Net that sees them all
+    image_sets = 2 if load_model("seg").config.rows == "all" else 1
+    assert len(list((user_cache / "slameval" / "dslr-cache").glob("00-*.npz"))) == image_sets
 
 
 def _unshare_works() -> bool:
@@ -311,8 +313,10 @@ def test_damaged_cache_file_is_recomputed(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     first = run_dslr(capsys, monkeypatch, *eval_args(root))
-    (cache_file,) = (user_cache / "slameval" / "dslr-cache").glob("00-*.npz")
-    cache_file.write_bytes(cache_file.read_bytes()[:100])
+    cache_files = list((user_cache / "slameval" / "dslr-cache").glob("00-*.npz"))
+    assert cache_files
+    for cache_file in cache_files:
+        cache_file.write_bytes(cache_file.read_bytes()[:100])
     again = run_dslr(capsys, monkeypatch, *eval_args(root))
     assert again == first  # the same table, from recomputed images
     assert any("unreadable range-image cache file" in r.getMessage() for r in caplog.records)
