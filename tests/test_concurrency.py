@@ -191,13 +191,17 @@ def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_
     args += ["--data", str(simtown_root), "--out", str(out)]
     env = {**os.environ, "MPLBACKEND": "Agg"}
     command = [sys.executable, "-m", "slameval", *args, *executor]
-    driver = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    log = tmp_path / "driver.log"  # what a driver that ends on its own said, for the failure message
+    with log.open("wb") as sink:
+        driver = subprocess.Popen(command, stdout=sink, stderr=subprocess.STDOUT, env=env)
     seen: dict[int, psutil.Process] = {}
     names: set[str] = set()  # the command lines seen, read while the processes live
     try:
         deadline = time.monotonic() + 900
         while not finished_runs(out):
-            assert time.monotonic() < deadline and driver.poll() is None, "no run finished"
+            if driver.poll() is not None or time.monotonic() > deadline:
+                said = log.read_text()[-3000:]
+                pytest.fail(f"no run finished; the driver (exit {driver.poll()}) said: {said}")
             seen |= {p.pid: p for p in descendants(driver.pid)}
             names |= {command_line(p) for p in seen.values()}
             time.sleep(0.05)
