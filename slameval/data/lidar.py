@@ -122,6 +122,12 @@ class Lidar:
         self.slice_offsets = np.zeros((len(self.slice_times), 3))
         self.slice_offsets[:, 2] = np.arange(len(self.slice_times)) * SLICE_SPACING_M
         self._ray_offsets = self.slice_offsets[ray_slice].astype(np.float32)
+        # the ray directions per coordinate, (3, beams, columns) float32: the sweep's per-column rotation then
+        # runs over whole rows of columns (a loop over the last axis of 3 is most of its time otherwise)
+        beams, columns = len(config.elevations_deg), config.azimuth_steps
+        self._local_planes = np.ascontiguousarray(
+            self.directions.reshape(beams, columns, 3).astype(np.float32).transpose(2, 0, 1)
+        )
 
     def scan(
         self, column_poses: np.ndarray, movable: Mesh | None, rng: np.random.Generator
@@ -142,15 +148,15 @@ class Lidar:
         if column_poses.ndim == 2:  # one pose: version 6's arithmetic, byte for byte
             world_dirs = np.einsum("ij,kj->ik", self.directions, column_poses[:3, :3]).astype(np.float32)
         else:
-            rot = poses[:, :3, :3].astype(np.float32)
-            local = self.directions.reshape(beams, columns, 3).astype(np.float32)
-            world_dirs = (
-                local[..., 0:1] * rot[:, :, 0]
-                + local[..., 1:2] * rot[:, :, 1]
-                + local[..., 2:3] * rot[:, :, 2]
-            ).reshape(n, 3)
+            # each column's float32 rotation R times its rays, coordinate k: x R[k, 0] + y R[k, 1] + z R[k, 2]
+            rot = np.ascontiguousarray(poses[:, :3, :3].astype(np.float32).transpose(1, 2, 0))
+            x, y, z = self._local_planes
+            world = np.empty((beams, columns, 3), np.float32)
+            for k in range(3):
+                world[..., k] = x * rot[k, 0] + y * rot[k, 1] + z * rot[k, 2]
+            world_dirs = world.reshape(n, 3)
         rays = np.empty((n, 6), np.float32)
-        rays[:, :3] = np.broadcast_to(poses[None, :, :3, 3], (beams, columns, 3)).reshape(n, 3)
+        rays.reshape(beams, columns, 6)[..., :3] = poses[None, :, :3, 3]
         rays[:, 3:] = world_dirs
         hit = self._scene.cast_rays(o3d.core.Tensor(rays))
         t = hit["t_hit"].numpy()
@@ -173,8 +179,11 @@ class Lidar:
 
         def finish(t: np.ndarray, r: np.ndarray, inten: np.ndarray, labels: np.ndarray) -> Scan:
             valid = np.flatnonzero(kept & (t >= cfg.min_range_m) & (t <= cfg.max_range_m))
-            points = (self.directions[valid] * r[valid, None]).astype(np.float32)
-            return Scan(points, inten[valid], labels[valid], rings=self.rings[valid])
+            # np.take and an in-place product: the float64 arithmetic of directions[valid] * r, without fancy
+            # indexing's slower gather and a second large temporary
+            points = np.take(self.directions, valid, axis=0)
+            points *= r[valid, None]
+            return Scan(points.astype(np.float32), inten[valid], labels[valid], rings=self.rings[valid])
 
         static_scan = finish(t, r, inten, labels)
         if movable is None or len(movable.triangles) == 0:

@@ -530,7 +530,12 @@ def sweep_poses(poses: np.ndarray, frame: int, column_times: np.ndarray | None) 
     i = at.astype(np.int64)
     j = np.minimum(i + 1, len(poses) - 1)
     a = at - i
-    turn = Rotation.from_matrix(np.einsum("mji,mjk->mik", poses[i, :3, :3], poses[j, :3, :3])).as_rotvec()
+    # the turn between the two poses a column lies between, once per pair of poses (a scan spans two pairs;
+    # j follows from i)
+    first, pair_of = np.unique(i, return_inverse=True)
+    second = np.minimum(first + 1, len(poses) - 1)
+    relative = np.einsum("mji,mjk->mik", poses[first, :3, :3], poses[second, :3, :3])
+    turn = Rotation.from_matrix(relative).as_rotvec()[pair_of]
     out = np.tile(np.eye(4), (len(at), 1, 1))
     out[:, :3, :3] = np.einsum(
         "mij,mjk->mik", poses[i, :3, :3], Rotation.from_rotvec(turn * a[:, None]).as_matrix()
