@@ -41,15 +41,27 @@ class Scan:
     def __len__(self) -> int:
         return int(self.points.shape[0])
 
-    def select(self, mask: np.ndarray) -> Scan:
-        """The scan restricted to the points where `mask` (bool (N,) or an index array) selects."""
+    def select(self, mask: np.ndarray | slice) -> Scan:
+        """The scan restricted to the points `mask` selects: bool (N,), an index array or a slice."""
+        index = mask
+        if isinstance(mask, np.ndarray) and mask.dtype == bool:
+            if mask.shape != (len(self),):
+                raise IndexError(f"a boolean mask of shape {mask.shape} for a scan of {len(self)} points")
+            # one index array taken from every field: a boolean mask is searched again per field, 3x slower
+            index = np.flatnonzero(mask)
+
+        def pick(values: np.ndarray | None) -> np.ndarray | None:
+            if values is None:
+                return None
+            return np.take(values, index, axis=0) if index is not mask else values[mask]
+
         return replace(
             self,
-            points=self.points[mask],
-            intensity=self.intensity[mask],
-            labels=None if self.labels is None else self.labels[mask],
-            times=None if self.times is None else self.times[mask],
-            rings=None if self.rings is None else self.rings[mask],
+            points=pick(self.points),
+            intensity=pick(self.intensity),
+            labels=pick(self.labels),
+            times=pick(self.times),
+            rings=pick(self.rings),
         )
 
 

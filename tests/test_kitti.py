@@ -313,3 +313,17 @@ def test_written_files_and_folders_get_the_usual_permissions(tmp_path: Path) -> 
     os.umask(mask)
     assert (tmp_path / "a.txt").stat().st_mode & 0o777 == 0o666 & ~mask
     assert (tmp_path / "run").stat().st_mode & 0o777 == 0o777 & ~mask
+
+
+def test_selecting_points_by_mask_index_or_slice_keeps_every_field_aligned(real: KittiSequence) -> None:
+    scan = real[0]
+    scan = Scan(scan.points, scan.intensity, np.arange(len(scan), dtype=np.uint32), None, None)
+    mask = scan.points[:, 0] > 0
+    for chosen in (mask, np.flatnonzero(mask), slice(3, 50, 7)):
+        part = scan.select(chosen)
+        assert np.array_equal(part.points, scan.points[chosen])
+        assert np.array_equal(part.intensity, scan.intensity[chosen])
+        assert np.array_equal(part.labels, scan.labels[chosen])  # each point keeps its own label
+        assert part.times is None and part.rings is None
+    with pytest.raises(IndexError, match="a boolean mask of shape"):
+        scan.select(mask[:-1])
