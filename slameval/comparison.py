@@ -304,10 +304,15 @@ def failed_row(
 
 def trial_sequences(seq: str, seeds: Sequence[int] | None) -> list[tuple[int | None, str]]:
     """(traffic seed, sequence id) of each trial of `seq`: `seq` itself without seeds; else seq's drive,
-    scenario and density through the traffic of each seed (a seed in `seq` itself is replaced)."""
+    scenario and density through the traffic of each seed (a seed in `seq` itself is replaced). Seeds that
+    give the same sequence (all of them at density none) are one trial, the first one's: the same scans
+    again are not another sample of the traffic."""
     if seeds is None:
         return [(None, seq)]
-    return [(k, traffic_variant(seq, k)) for k in seeds]
+    first_seed: dict[str, int] = {}
+    for k in seeds:
+        first_seed.setdefault(traffic_variant(seq, k), k)
+    return [(k, sid) for sid, k in first_seed.items()]
 
 
 def table_sequence(seq: str, seeds: Sequence[int] | None) -> str:
@@ -325,9 +330,9 @@ def summarise(
     trials: Sequence[CompareRow],
     reference: Sequence[CompareRow] | None,
 ) -> CompareCell:
-    """A cell from its trials (in seed order) and the reference's trials on the same seeds (None: this is
-    the reference). A cell with a failed trial has no scores (its sequence's S% / SD% / MD% stay) and the
-    verdict "failed (K of N runs)"; one whose reference failed is not compared."""
+    """A cell from its trials (in seed order; its traffic_seeds are theirs) and the reference's trials on the
+    same seeds (None: this is the reference). A cell with a failed trial has no scores (its sequence's S% /
+    SD% / MD% stay) and the verdict "failed (K of N runs)"; one whose reference failed is not compared."""
     failed = sum(t.error is not None for t in trials)
     wrong = [t.wrong_closures for t in trials]
     ate = [t.ate_m for t in trials]
@@ -352,7 +357,7 @@ def summarise(
         sequence=sequence,
         run=ran[0].run if ran else "",
         label=trials[0].label,
-        traffic_seeds=None if seeds is None else list(seeds),
+        traffic_seeds=None if seeds is None else [t.traffic_seed for t in trials],  # type: ignore[misc]
         frames=ran[0].frames if ran else None,
         values={field: _values_spread([getattr(t, field) for t in trials]) for field in AVERAGED},
         wrong_closures=None if None in wrong else sum(wrong),  # type: ignore[arg-type]

@@ -213,7 +213,8 @@ def markdown_report(result: DynamismSweepResult) -> str:
         "",
         *(f"- {crossing_text(c, config.k)}" for c in result.crossings),
         "",
-        f"N = {n} traffic seeds ({seeds}) per density; cells: mean ATE ± sample sd over the seeds, in "
+        f"N = {n} traffic seeds ({seeds}) per density, one at none (nothing moves: every seed gives the same "
+        f"scans); cells: mean ATE ± sample sd over the seeds, in "
         f"brackets the ATE ratio to Pure-Dynamic and the verdict; MD%: the share of a scan's points on "
         f"moving objects, mean ± sd over the seeds. Crossing: the MD% at which the mean ATE first exceeds "
         f"{config.k:g} x the mean ATE at density none, linearly interpolated. "
@@ -266,8 +267,8 @@ def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
     system = "SLAM" if config.run.slam.loops.enabled else "odometry (no loop closure)"
     fig = dynamism_figure(
         title=f"SimTown {density_sequence(config.run.seq, None)}: {system} error as moving traffic grows "
-        f"(mean ± sd over {n} traffic seeds per density)\ndashed: {config.k:g} x each preprocessor's ATE "
-        f"with no moving traffic; x: where its mean ATE first exceeds that",
+        f"(mean ± sd over {n} traffic seeds per density, one at none)\ndashed: {config.k:g} x each "
+        f"preprocessor's ATE with no moving traffic; x: where its mean ATE first exceeds that",
         md_pct=[lv.md_pct for lv in levels],
         curves=curves,
         thresholds={c.label: c.threshold_ate_m for c in result.crossings},

@@ -45,6 +45,9 @@ def test_trials_are_the_drives_traffic_variants() -> None:
         (1, "05-platoon-dense-t1"),
     ]
     assert table_sequence("5-t3", [1, 2]) == "05" and table_sequence("5", None) == "05"
+    # nothing moves at density none, whatever the seed: the seeds are one trial
+    assert trial_sequences("05-none", [0, 1, 2]) == [(0, "05-none")]
+    assert trial_sequences("05-platoon-d0-t2", [1, 2]) == [(1, "05-platoon-d0")]
 
 
 def test_the_reference_runs_first_and_is_added_when_missing() -> None:

@@ -80,9 +80,10 @@ def test_the_crossing_is_where_the_mean_ate_first_exceeds_k_times_its_value_with
 
 @pytest.fixture(scope="module")
 def density_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """SimTown 05 with no moving traffic and in a jam, traffic seeds 0 and 1, 8 frames each."""
+    """SimTown 05 with no moving traffic and in a jam (traffic seeds 0 and 1; at none every seed gives
+    05-none), 8 frames each."""
     root = tmp_path_factory.mktemp("densities")
-    for seq in ("05-none", "05-none-t1", "05-jam", "05-jam-t1"):
+    for seq in ("05-none", "05-jam", "05-jam-t1"):
         generate_sequence(builtin_config(seq, frames=8), root)
     return root
 
@@ -96,9 +97,10 @@ def test_dynamism_sweep_end_to_end(density_root, tmp_path, cli) -> None:
     assert "| Pure-Dynamic |" in out and "N = 2 traffic seeds (0 1) per density" in out
     with open(folder / CSV_FILE, newline="") as f:
         cells = list(csv.DictReader(f))
-    assert [(c["density"], c["n"], c["verdict"]) for c in cells] == [
-        ("none", "2", "reference"),
-        ("jam", "2", "reference"),
+    # at none both seeds give the same scans: one trial, not two copies of it
+    assert [(c["density"], c["n"], c["traffic_seeds"], c["verdict"]) for c in cells] == [
+        ("none", "1", "0", "reference"),
+        ("jam", "2", "0 1", "reference"),
     ]
     md = [float(c["moving_dynamic_pct"]) for c in cells]
     assert md[0] == 0.0 and md[1] > 1.0  # nothing moves at none; a jam does
@@ -107,6 +109,5 @@ def test_dynamism_sweep_end_to_end(density_root, tmp_path, cli) -> None:
             "05-jam",
             "05-jam-t1",
             "05-none",
-            "05-none-t1",
         ]
     assert matplotlib.image.imread(folder / "dynamism.png").shape[2] in (3, 4)

@@ -299,8 +299,12 @@ def split_variant(seq: str) -> tuple[str, str | None, int, str]:
 
 def traffic_variant(seq: str, traffic_seed: int) -> str:
     """The id of `seq`'s drive, scenario and density through the moving traffic of `traffic_seed` (a seed in
-    `seq` itself is replaced): ("05", 3) -> "05-t3", ("05-platoon-dense-t2", 0) -> "05-platoon-dense"."""
+    `seq` itself is replaced): ("05", 3) -> "05-t3", ("05-platoon-dense-t2", 0) -> "05-platoon-dense". At a
+    density of no moving traffic every seed draws the same (none), so every seed gives the seed-0 id:
+    ("05-none", 3) -> "05-none" (a scenario's own movers do not depend on the traffic seed)."""
     base, density, _, scenario = split_variant(seq)
+    if density is not None and traffic_density(density) == 0:
+        traffic_seed = 0
     return variant_id(base, density, traffic_seed, scenario)
 
 
