@@ -34,7 +34,7 @@ from torch import nn
 from dslr.data import SequenceImages
 from dslr.infer import compose, reconstruct_image, segment_image
 from dslr.lqi import lqi_score
-from dslr.metrics import earth_movers_distance, nearest_distances
+from dslr.metrics import chamfer_terms, earth_movers_distance
 from dslr.range_image import RangeImageConfig, denormalise
 
 # Table 1 of the paper, CARLA-64 (Chamfer in the paper's unstated units; EMD; LQI).
@@ -112,7 +112,7 @@ def frame_metrics(
     (`from_static`: what of the scene the output leaves out)."""
     a = denormalise(output, ri)[valid]
     b = denormalise(static, ri)[static_valid]
-    to_static, from_static = nearest_distances(a, b) ** 2, nearest_distances(b, a) ** 2
+    to_static, from_static = chamfer_terms(a, b)
     scale = ri.max_range**2
     return {
         "chamfer_m2": float(to_static.mean() + from_static.mean()),

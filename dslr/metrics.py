@@ -33,6 +33,13 @@ def nearest_distances(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     return distances
 
 
+def chamfer_terms(a: np.ndarray, b: np.ndarray, squared: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The two directions of the Chamfer distance between a (N, 3) and b (M, 3): d_a (N,), each point of a
+    to its nearest in b, and d_b (M,), each point of b to its nearest in a (squared if `squared`)."""
+    forward, backward = nearest_distances(a, b), nearest_distances(b, a)
+    return (forward**2, backward**2) if squared else (forward, backward)
+
+
 def chamfer_distance(
     a: np.ndarray, b: np.ndarray, reduction: Reduction = "sum", squared: bool = True
 ) -> float:
@@ -48,10 +55,7 @@ def chamfer_distance(
     """
     if reduction not in ("sum", "mean"):
         raise ValueError(f"reduction must be 'sum' or 'mean', got {reduction!r}")
-    forward = nearest_distances(a, b)
-    backward = nearest_distances(b, a)
-    if squared:
-        forward, backward = forward**2, backward**2
+    forward, backward = chamfer_terms(a, b, squared)
     if reduction == "sum":
         return float(forward.sum() + backward.sum())
     return float(forward.mean() + backward.mean())
