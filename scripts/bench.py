@@ -201,7 +201,8 @@ def print_table(report: dict, base: str) -> None:
             str(row["runs"]),
             f"{row['runs'] / row['wall_s']:.2f}",
             "",
-            f"{row['speedup']:.2f}x local-1 (wall), metrics {'same' if row['same_metrics'] else 'DIFFERENT'}",
+            f"{row['speedup']:.2f}x local-1 (wall; {row['equal_speed']:.2f}x at equal run speed), metrics "
+            f"{'same' if row['same_metrics'] else 'DIFFERENT'}",
         )
     for m in results["memory"]:
         table.add_row(

@@ -10,6 +10,15 @@ against local 1 job, and whether every run's metrics (ATE, odometry ATE, drift, 
 S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Writes the numbers as
 JSON with --json.
 
+Two more columns tell the executor's losses from the machine's: "runs (s)", the runs' own times summed
+(metrics.json `seconds`: reading, preprocessing and SLAM, not the scoring), and "at equal speed", the
+speed-up x this executor's runs (s) / local 1 job's: the speed-up had the runs been as fast in both
+measurements. On a shared virtual machine the runs' speed drifts by 20 % from one minute to the next (and a
+run may be slower beside another, sharing caches), which moves the wall-clock speed-up by as much; what
+this column lacks of the number of workers is the executor's own loss: the workers' start-up (importing
+torch, Open3D and the rest, about 5 s each), the driver's serial work and workers idle at the end. The grid
+starts its runs longest first (slameval.executors).
+
 The sequences are generated once (only their first --frames frames) under --data, by default a folder in
 the system's temp folder.
 
@@ -27,9 +36,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from slameval.comparison import CompareConfig, run_comparison
+from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.data.sources import written_from
+from slameval.rundir import run_dir_path
 
 PREPROCESSORS = ("pure-dynamic", "detect-delete", "dslr", "dslr-seg")
 TARGET_SPEEDUP = 1.8
@@ -43,6 +53,15 @@ def generate(root: Path, seqs: list[str], frames: int) -> None:
             generate_sequence(config, root)
 
 
+def runs_seconds(comparison: Comparison, out: Path) -> float:
+    """The summed own time (metrics.json `seconds`) of the comparison's runs, seconds."""
+    return sum(
+        json.loads((run_dir_path(out, row.sequence, row.run) / "metrics.json").read_text())["seconds"]
+        for row in comparison.rows
+        if row.error is None
+    )
+
+
 def executor_config(name: str, jobs: int) -> dict[str, object]:
     """The executor subtree of one benchmarked executor."""
     if name == "ray":
@@ -54,7 +73,8 @@ def grid_rows(
     seqs: list[str], frames: int, preprocessors: list[str], jobs: int, executors: list[str], data: Path | None
 ) -> list[dict[str, object]]:
     """One row per executor (local-1, local-N, ray): runs, failed, wall_s, speedup against the first
-    executor, same_metrics (every run's metrics equal to the first executor's). Each executor computes
+    executor, runs_s (the runs' own times summed), equal_speed (speedup x runs_s / the first executor's
+    runs_s), same_metrics (every run's metrics equal to the first executor's). Each executor computes
     every run into a fresh folder; the sequences' first `frames` frames are generated under `data` (default
     a folder in the system's temp folder) unless there."""
     data = data or Path(tempfile.gettempdir()) / f"slameval-bench-grid-{frames}"
@@ -63,24 +83,30 @@ def grid_rows(
     reference = None
     with tempfile.TemporaryDirectory() as scratch:
         for name in executors:
+            executor = executor_config(name, jobs)
+            out = Path(scratch) / name
             config = CompareConfig(
                 seqs=seqs,
                 preprocessors=preprocessors,
-                executor=executor_config(name, jobs),
-                run={"data": data, "frames": frames, "out": Path(scratch) / name},
+                executor=executor,
+                run={"data": data, "frames": frames, "out": out},
             )
             start = time.perf_counter()
             comparison = run_comparison(config)
             wall = time.perf_counter() - start
             metrics = [row.model_dump() for row in comparison.rows]
             reference = metrics if reference is None else reference
+            runs_s = runs_seconds(comparison, out)
+            wall_ratio = rows[0]["wall_s"] / wall if rows else 1.0  # type: ignore[operator]
             rows.append(
                 {
                     "executor": name.replace("-N", f"-{jobs}"),
                     "runs": len(metrics),
                     "failed": len(comparison.failures),
                     "wall_s": wall,
-                    "speedup": rows[0]["wall_s"] / wall if rows else 1.0,  # type: ignore[operator]
+                    "speedup": wall_ratio,
+                    "runs_s": runs_s,
+                    "equal_speed": wall_ratio * runs_s / rows[0]["runs_s"] if rows else 1.0,  # type: ignore[operator]
                     "same_metrics": metrics == reference,
                 }
             )
@@ -107,11 +133,12 @@ def main() -> None:
         f"load average {' '.join(f'{v:.1f}' for v in os.getloadavg())} at the end"
     )
     header = f"{'executor':<10} {'runs':>4} {'failed':>6} {'wall (s)':>9} {'speed-up':>9}"
-    print(f"{header}  metrics as {rows[0]['executor']}")
+    print(f"{header} {'runs (s)':>9} {'at equal speed':>15}  metrics as {rows[0]['executor']}")
     for row in rows:
         print(
             f"{row['executor']:<10} {row['runs']:>4} {row['failed']:>6} {row['wall_s']:>9.1f} "
-            f"{row['speedup']:>8.2f}x  {'same' if row['same_metrics'] else 'DIFFERENT'}"
+            f"{row['speedup']:>8.2f}x {row['runs_s']:>9.1f} {row['equal_speed']:>14.2f}x  "
+            f"{'same' if row['same_metrics'] else 'DIFFERENT'}"
         )
     print(f"goal: >= {TARGET_SPEEDUP}x with 2 workers on 2 cores")
     if args.json is not None:

@@ -45,6 +45,7 @@ from slameval.preprocess import (
     PreprocessConfig,
     PreprocessorRows,
     make_preprocessor,
+    preprocessor_class,
     preprocessor_label,
 )
 from slameval.trajectory_files import read_tum_trajectory
@@ -506,6 +507,9 @@ class Trial(BaseModel):
     preprocessor: int = Field(description="the index of its preprocessor, the reference 0")
     label: str
     dynamism: Dynamism | None
+    cost: float = Field(
+        description="expected time: frames x the preprocessor's relative cost (Preprocessor.relative_cost)"
+    )
 
 
 def plan_trials(
@@ -527,6 +531,7 @@ def plan_trials(
     for seed, sid in trial_sequences(seq, seeds):
         sequence = open_run_sequence(base.model_copy(update={"seq": sid}), progress)
         shares = sequence_dynamism(sequence)
+        frames = len(sequence) if base.frames is None else min(base.frames, len(sequence))
         for index, preprocess in enumerate(with_reference(preprocessors)):
             if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
                 skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")
@@ -540,6 +545,7 @@ def plan_trials(
                     preprocessor=index,
                     label=preprocessor_label(preprocess),
                     dynamism=shares,
+                    cost=frames * preprocessor_class(preprocess.name).relative_cost(preprocess),
                 )
             )
     return trials, skipped
@@ -579,13 +585,14 @@ def grid_trials(
     skip_unlabelled: bool = False,
 ) -> list[SequenceTrials]:
     """Run (or reuse) every trial of every sequence of `seqs` (plan_trials: every sequence opened first) on
-    `executor` (None: the local default), and summarise each sequence's trials in its cells. A failed run is
-    a row with its error and fails its cell; the others go on. `progress` hears of sequences generated and
-    of the runs done."""
+    `executor` (None: the local default), the longest expected first, and summarise each sequence's trials in
+    its cells. A failed run is a row with its error and fails its cell; the others go on. `progress` hears of
+    sequences generated and of the runs done."""
     plans = [plan_trials(seq, preprocessors, base, seeds, progress, skip_unlabelled) for seq in seqs]
     trials = [trial for planned, _ in plans for trial in planned]
     cells = [(trial.config,) for trial in trials]
-    outcomes = iter(run_cells(evaluate, cells, executor or ExecutorConfig(), progress=progress))
+    costs = [trial.cost for trial in trials]
+    outcomes = iter(run_cells(evaluate, cells, executor or ExecutorConfig(), progress=progress, costs=costs))
     return [
         sequence_trials(seq, seeds, [(t, trial_row(t, next(outcomes))) for t in planned], skipped)
         for seq, (planned, skipped) in zip(seqs, plans, strict=True)

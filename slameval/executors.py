@@ -4,7 +4,9 @@ A grid (compare, srt-sweep, dynamism-sweep) is a list of cells, each one call of
 picklable arguments: one run, its RunConfig -> its outcome. A cell reads its sequence from a path and
 writes its run directory there, so the driver checks (and generates) every sequence before it dispatches
 the cells, and hands them absolute paths (evaluate.absolute_paths) that every node resolves alike.
-`run_cells` returns each cell's result or its CellFailure, in the cells' order, whichever executor ran them:
+`run_cells` returns each cell's result or its CellFailure, in the cells' order, whichever executor ran them;
+given each cell's expected cost, it starts them longest first, so that the grid does not end on one long cell
+running alone while the other workers idle:
 
 - local: `jobs` spawned worker processes (spawn, not fork: the driver may already run KISS-ICP's and Open3D's
   thread pools), each running one cell at a time; with one job, the cells run in this process. The workers
@@ -140,10 +142,12 @@ def run_cells(
     config: ExecutorConfig,
     report: Report | None = None,
     progress: Progress | None = None,
+    costs: Sequence[float] | None = None,
 ) -> list[Any]:
     """function(*cell) for every cell, on the executor `config` names: the results (or CellFailure) in the
     cells' order. `report(index, result)` is called in this process as each cell finishes, `progress` hears
-    of the cells done (task "runs").
+    of the cells done (task "runs"). `costs` (one per cell, any unit): the cells start in decreasing cost,
+    ties in the cells' order; None: in the cells' order.
 
     InputError (exit 2) for `--executor ray` without Ray installed. An exception here or Ctrl-C ends the
     workers (local) or cancels the tasks (ray) at once; cells already finished stay published as runs."""
@@ -159,14 +163,26 @@ def run_cells(
 
     if progress is not None and cells:
         progress(PROGRESS_TASK, 0, len(cells))
+    order = start_order(len(cells), costs)
     if ray is not None:
-        _ray_cells(ray, function, cells, config.address, finished)
+        _ray_cells(ray, function, cells, order, config.address, finished)
     elif min(config.jobs, len(cells)) <= 1:
-        for index, cell in enumerate(cells):
-            finished(index, run_cell(function, cell))
+        for index in order:
+            finished(index, run_cell(function, cells[index]))
     else:
-        _local_cells(function, cells, min(config.jobs, len(cells)), finished)
+        _local_cells(function, cells, order, min(config.jobs, len(cells)), finished)
     return [results[index] for index in range(len(cells))]
+
+
+def start_order(n: int, costs: Sequence[float] | None) -> list[int]:
+    """The indices of n cells in the order they start: decreasing cost, ties (and costs None) in index order.
+    Longest first is the classic list schedule (LPT): the last cells to start are the short ones, so the
+    workers finish close together."""
+    if costs is None:
+        return list(range(n))
+    if len(costs) != n:
+        raise ValueError(f"{len(costs)} costs for {n} cells")
+    return sorted(range(n), key=lambda index: -costs[index])
 
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
@@ -212,11 +228,16 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 
 
 def _local_cells(
-    function: Callable[..., Any], cells: Sequence[tuple[Any, ...]], jobs: int, finished: Report
+    function: Callable[..., Any],
+    cells: Sequence[tuple[Any, ...]],
+    order: Sequence[int],
+    jobs: int,
+    finished: Report,
 ) -> None:
-    """The cells on `jobs` worker processes. At most `jobs` cells are submitted at a time, so the cells in
-    flight are the ones running: those a dead worker took down with the pool, failed; a new pool goes on."""
-    waiting = deque(range(len(cells)))
+    """The cells on `jobs` worker processes, started in `order`. At most `jobs` cells are submitted at a
+    time, so the cells in flight are the ones running: those a dead worker took down with the pool, failed;
+    a new pool goes on."""
+    waiting = deque(order)
     pool = _start_pool(jobs)
     try:
         running: dict[Future[Any], int] = {}
@@ -262,17 +283,18 @@ def _ray_cells(
     ray: Any,
     function: Callable[..., Any],
     cells: Sequence[tuple[Any, ...]],
+    order: Sequence[int],
     address: str | None,
     finished: Report,
 ) -> None:
-    """The cells as tasks of one CPU each on `ray` (the module; no retry: a failed cell is reported, not
-    rerun)."""
+    """The cells as tasks of one CPU each on `ray` (the module), submitted in `order` (Ray starts queued
+    tasks of equal resources in submission order); no retry: a failed cell is reported, not rerun."""
     started = not ray.is_initialized()
     if started:
         ray.init(address=address, include_dashboard=False, configure_logging=False)
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(run_cell)
-        tasks = {task.remote(function, cell): index for index, cell in enumerate(cells)}
+        tasks = {task.remote(function, cells[index]): index for index in order}
         pending = list(tasks)
         try:
             while pending:

@@ -91,6 +91,11 @@ class PreprocessConfig(BaseModel):
     )
 
 
+# A network pass per scan against a Pure-Dynamic run's time per frame: measured on SimTown 05 and 00 (100
+# frames, one worker, 2026-12-19), DSLR's runs took 1.65-1.9x Pure-Dynamic's time, DSLR-Seg GT-Seg's 1.3-1.45x.
+NETWORK_PASS_COST = 0.5
+
+
 class Preprocessor:
     """Base of all preprocessors: `name`, `needs_labels`, `settings()` and `__call__(scan) -> scan`."""
 
@@ -112,6 +117,12 @@ class Preprocessor:
         run): a fix that changes the output raises it, so that runs made before the fix are recomputed, not
         reused. A subclass that uses the dslr networks returns `network_revision()`."""
         return 1
+
+    @classmethod
+    def relative_cost(cls, config: PreprocessConfig) -> float:
+        """A run's expected time per frame with `config` against Pure-Dynamic's (1.0): a grid starts its
+        longest runs first (slameval.executors). Each network pass per scan adds NETWORK_PASS_COST."""
+        return 1.0
 
     @property
     def sensor(self) -> str:
@@ -237,6 +248,10 @@ class Segmenting(Preprocessor):
     def revision(self) -> int:
         return network_revision() if self.config.seg == "model" else 1
 
+    @classmethod
+    def relative_cost(cls, config: PreprocessConfig) -> float:
+        return 1.0 + (NETWORK_PASS_COST if config.seg == "model" else 0.0)
+
     def gt_dynamic(self, scan: Scan) -> np.ndarray:
         """(N,) bool: the points the labels call dynamic (`dynamic_classes`)."""
         if scan.labels is None:
@@ -345,6 +360,10 @@ class Dslr(Preprocessor):
     def revision(self) -> int:
         return network_revision()
 
+    @classmethod
+    def relative_cost(cls, config: PreprocessConfig) -> float:
+        return 1.0 + NETWORK_PASS_COST
+
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import reconstruct
 
@@ -383,6 +402,10 @@ class DslrSeg(Segmenting):
 
     def revision(self) -> int:
         return network_revision()
+
+    @classmethod
+    def relative_cost(cls, config: PreprocessConfig) -> float:
+        return super().relative_cost(config) + NETWORK_PASS_COST
 
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import inpaint_dynamic, reconstruct_seg

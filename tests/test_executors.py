@@ -8,13 +8,15 @@ import os
 import shutil
 import signal
 import sys
+import time
 from pathlib import Path
 
 import pytest
 import torch
 
 from slameval.comparison import CompareConfig, run_comparison
-from slameval.executors import CellFailure, ExecutorConfig, run_cells
+from slameval.executors import CellFailure, ExecutorConfig, run_cells, start_order
+from slameval.preprocess import PreprocessConfig, preprocessor_class
 from slameval.rundir import METRICS_FILE
 
 
@@ -36,6 +38,54 @@ def test_a_cell_that_raises_is_a_failure_and_the_others_run_on_one_thread(jobs: 
     assert results[1] == CellFailure(error="ZeroDivisionError: division by zero")
     assert sorted(reported) == [0, 1, 2]
     assert torch.get_num_threads() == threads  # this process's own, restored after the cells (jobs 1)
+
+
+def started_at(x: int) -> tuple[int, float]:
+    """A cell: x and when it started (CLOCK_MONOTONIC, one clock for every process), after 0.4 s of work."""
+    start = time.monotonic()
+    time.sleep(0.4)
+    return x, start
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_cells_start_longest_first_and_return_in_the_cells_order(jobs: int) -> None:
+    costs = [1.0, 5.0, 3.0, 4.0, 2.0, 6.0, 3.0]
+    reported: list[int] = []
+    results = run_cells(
+        started_at,
+        [(i,) for i in range(7)],
+        ExecutorConfig(jobs=jobs),
+        lambda i, _: reported.append(i),
+        costs=costs,
+    )
+    assert [x for x, _ in results] == list(range(7))
+    by_start = [x for x, _ in sorted(results, key=lambda r: r[1])]
+    expected = [5, 1, 3, 2, 6, 4, 0]  # decreasing cost, the tie (2 and 6) in the cells' order
+    if jobs == 1:
+        assert by_start == expected == reported
+    else:  # two at a time: each pair of starts is the next two of the order, in either order
+        assert [set(by_start[i : i + 2]) for i in range(0, 7, 2)] == [
+            set(expected[i : i + 2]) for i in range(0, 7, 2)
+        ]
+
+
+def test_start_order_without_costs_is_the_cells_order_and_wrong_lengths_raise() -> None:
+    assert start_order(3, None) == [0, 1, 2]
+    assert start_order(3, [0.0, 2.0, 1.0]) == [1, 2, 0]
+    with pytest.raises(ValueError, match="2 costs for 3 cells"):
+        start_order(3, [1.0, 2.0])
+
+
+def test_a_grid_expects_network_preprocessors_to_take_longest() -> None:
+    def cost(**settings: object) -> float:
+        config = PreprocessConfig(**settings)
+        return preprocessor_class(config.name).relative_cost(config)
+
+    assert cost(name="pure-dynamic") == cost(name="detect-delete", seg="gt") == 1.0
+    assert (
+        cost(name="detect-delete", seg="model") == cost(name="dslr") == cost(name="dslr-seg", seg="gt") > 1.0
+    )
+    assert cost(name="dslr-seg", seg="model") > cost(name="dslr")
 
 
 def test_a_worker_that_dies_fails_its_cell_and_the_grid_goes_on() -> None:
