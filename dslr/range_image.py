@@ -329,6 +329,8 @@ def fill_holes(grid: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """
     grid = np.asarray(grid)
     mask = np.asarray(mask, dtype=bool)
+    if grid.shape[:2] != mask.shape:
+        raise RangeImageError(f"grid {grid.shape} and mask {mask.shape} do not match")
     if not mask.any():
         raise RangeImageError("range image has no occupied cell to fill holes from")
     width = mask.shape[1]
@@ -342,8 +344,9 @@ def fill_holes(grid: np.ndarray, mask: np.ndarray) -> np.ndarray:
         if distance[:, pad : pad + width].max() <= pad:
             break
     flat = rows[:, pad : pad + width] * width + (cols[:, pad : pad + width] - pad) % width
-    # one flat gather of whole (x, y, z) cells: a third of the time of grid[rows, cols]
-    return np.take(grid.reshape(-1, grid.shape[-1]), flat, axis=0).astype(np.float32, copy=False)
+    # one flat gather of whole cells (every trailing axis at once): faster than grid[rows, cols]
+    cells = grid.reshape(mask.size, *grid.shape[2:])
+    return np.take(cells, flat, axis=0).astype(np.float32, copy=False)
 
 
 def normalise(grid: np.ndarray, config: RangeImageConfig) -> np.ndarray:

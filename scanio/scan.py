@@ -98,6 +98,7 @@ def _class_table(classes: frozenset[int]) -> np.ndarray:
     """(65536,) bool, True at `classes`: looked up by a label's class part, a fifth of np.isin's time."""
     table = np.zeros(0x10000, dtype=bool)
     table[list(classes)] = True
+    table.flags.writeable = False
     return table
 
 

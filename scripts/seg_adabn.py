@@ -21,16 +21,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from dslr.infer import WindowImage, _scan_points, _window, load_model, segment_image
-from dslr.range_image import RangeImageConfig, project
+from dslr.infer import WindowImage, load_model, segment_image, window_image
+from dslr.range_image import RangeImageConfig
 from dslr.seg_eval import SegScores, frame_scores, pooled
 from slameval.data.sources import open_sequence
 
 
 def window(points: np.ndarray, config: RangeImageConfig) -> WindowImage:
     """A real scan's window image, its rings inferred as for any KITTI scan."""
-    pts = _scan_points(points)
-    return _window(pts, project(pts, None, config), config)
+    return window_image(points, None, config)
 
 
 def padded(unet: nn.Module, image: torch.Tensor) -> torch.Tensor:

@@ -161,9 +161,9 @@ def run_cells(
         if progress is not None:
             progress(PROGRESS_TASK, len(results), len(cells))
 
+    order = start_order(len(cells), costs)
     if progress is not None and cells:
         progress(PROGRESS_TASK, 0, len(cells))
-    order = start_order(len(cells), costs)
     if ray is not None:
         _ray_cells(ray, function, cells, order, config.address, finished)
     elif min(config.jobs, len(cells)) <= 1:

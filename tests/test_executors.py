@@ -8,12 +8,13 @@ import os
 import shutil
 import signal
 import sys
-import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
 import torch
 
+from slameval import executors
 from slameval.comparison import CompareConfig, run_comparison
 from slameval.executors import CellFailure, ExecutorConfig, run_cells, start_order
 from slameval.preprocess import PreprocessConfig, preprocessor_class
@@ -40,33 +41,46 @@ def test_a_cell_that_raises_is_a_failure_and_the_others_run_on_one_thread(jobs: 
     assert torch.get_num_threads() == threads  # this process's own, restored after the cells (jobs 1)
 
 
-def started_at(x: int) -> tuple[int, float]:
-    """A cell: x and when it started (CLOCK_MONOTONIC, one clock for every process), after 0.4 s of work."""
-    start = time.monotonic()
-    time.sleep(0.4)
-    return x, start
+def identity(x: int) -> int:
+    return x
 
 
-@pytest.mark.parametrize("jobs", [1, 2])
-def test_cells_start_longest_first_and_return_in_the_cells_order(jobs: int) -> None:
-    costs = [1.0, 5.0, 3.0, 4.0, 2.0, 6.0, 3.0]
+class SubmissionRecorder(ThreadPoolExecutor):
+    """A pool of threads standing in for the process pool, noting which cell each submit carries."""
+
+    submitted: list[int] = []
+
+    def submit(self, fn, /, *args, **kwargs):  # type: ignore[no-untyped-def]
+        SubmissionRecorder.submitted.append(args[1][0])  # run_cell(function, cell)
+        return super().submit(fn, *args, **kwargs)
+
+
+COSTS = [1.0, 5.0, 3.0, 4.0, 2.0, 6.0, 3.0]
+LONGEST_FIRST = [5, 1, 3, 2, 6, 4, 0]  # decreasing cost, the tie (2 and 6) in the cells' order
+
+
+def test_cells_start_longest_first_and_return_in_the_cells_order(monkeypatch) -> None:
     reported: list[int] = []
     results = run_cells(
-        started_at,
+        identity,
         [(i,) for i in range(7)],
-        ExecutorConfig(jobs=jobs),
+        ExecutorConfig(jobs=1),
         lambda i, _: reported.append(i),
-        costs=costs,
+        costs=COSTS,
     )
-    assert [x for x, _ in results] == list(range(7))
-    by_start = [x for x, _ in sorted(results, key=lambda r: r[1])]
-    expected = [5, 1, 3, 2, 6, 4, 0]  # decreasing cost, the tie (2 and 6) in the cells' order
-    if jobs == 1:
-        assert by_start == expected == reported
-    else:  # two at a time: each pair of starts is the next two of the order, in either order
-        assert [set(by_start[i : i + 2]) for i in range(0, 7, 2)] == [
-            set(expected[i : i + 2]) for i in range(0, 7, 2)
-        ]
+    assert results == list(range(7)) and reported == LONGEST_FIRST
+    # the pool is handed the cells in that order too, whenever the workers finish
+    SubmissionRecorder.submitted = []
+    monkeypatch.setattr(executors, "_start_pool", SubmissionRecorder)
+    assert run_cells(identity, [(i,) for i in range(7)], ExecutorConfig(jobs=2), costs=COSTS) == list(
+        range(7)
+    )
+    assert SubmissionRecorder.submitted == LONGEST_FIRST
+
+
+def test_results_keep_the_cells_order_on_worker_processes() -> None:
+    results = run_cells(reciprocal, [(4,), (1,), (2,)], ExecutorConfig(jobs=2), costs=[1.0, 3.0, 2.0])
+    assert results == [(0.25, 1), (1.0, 1), (0.5, 1)]
 
 
 def test_start_order_without_costs_is_the_cells_order_and_wrong_lengths_raise() -> None:
