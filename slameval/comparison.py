@@ -34,7 +34,15 @@ from scanio.progress import Progress
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.simtown import traffic_variant
-from slameval.evaluate import RunConfig, RunMetrics, RunOutcome, absolute_paths, evaluate, open_run_sequence
+from slameval.evaluate import (
+    RunConfig,
+    RunMetrics,
+    RunOutcome,
+    absolute_paths,
+    evaluate,
+    open_run_sequence,
+    run_frames,
+)
 from slameval.executors import CellFailure, ExecutorConfig, run_cells
 from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
@@ -531,7 +539,7 @@ def plan_trials(
     for seed, sid in trial_sequences(seq, seeds):
         sequence = open_run_sequence(base.model_copy(update={"seq": sid}), progress)
         shares = sequence_dynamism(sequence)
-        frames = len(sequence) if base.frames is None else min(base.frames, len(sequence))
+        frames = run_frames(base, sequence)
         for index, preprocess in enumerate(with_reference(preprocessors)):
             if skip_unlabelled and make_preprocessor(preprocess).needs_labels and not sequence.has_labels:
                 skipped.append(f"{sequence.seq} {preprocess.name}: the sequence has no labels")

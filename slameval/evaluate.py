@@ -212,6 +212,11 @@ def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> Sc
     )
 
 
+def run_frames(config: RunConfig, sequence: ScanSequence) -> int:
+    """How many frames a run of `config` covers: the sequence's first `config.frames`, or all of them."""
+    return len(sequence) if config.frames is None else min(config.frames, len(sequence))
+
+
 def absolute_paths(config: RunConfig) -> RunConfig:
     """`config` with its data root, poses file and output folder as absolute paths: a run handed to another
     process or node (slameval.executors) reads and writes the same folders whatever its working directory
@@ -383,7 +388,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             f"{sequence.path}: sequence {sequence.seq} has no labels, which {preprocessor.name} "
             f"--seg {config.preprocess.seg} needs (SemanticKITTI labels)"
         )
-    n = len(sequence) if config.frames is None else min(config.frames, len(sequence))
+    n = run_frames(config, sequence)
     if n < 2:
         raise InputError(f"{sequence.path}: {n} scan(s); a run needs at least 2")
     slam = config.slam
