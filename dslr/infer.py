@@ -37,6 +37,7 @@ from torch import nn
 
 from dslr.lqi import LQIError, lqi_from_state
 from dslr.models import model_from_state
+from dslr.packed import packed_for_inference
 from dslr.range_image import (
     Projection,
     RangeImageConfig,
@@ -148,13 +149,15 @@ def network_from_weights(state: dict, role: str, path: Path) -> nn.Module:
 
 @functools.lru_cache(maxsize=16)
 def _load(path: Path, role: str, mtime: float) -> nn.Module:
-    return network_from_weights(read_weights(path), role, path)
+    network = network_from_weights(read_weights(path), role, path)
+    return packed_for_inference(network) if role == "autoencoder" else network
 
 
 def load_model(name: str, weights: Path | None = None, sensor: str = "hdl64") -> nn.Module:
-    """Network `name` (see MODELS) in eval mode from `weights` or the sensor's shipped file; cached per file.
-    Raises WeightsError naming the file when it is missing, truncated, corrupt or of another architecture,
-    and naming the preset for an unknown sensor."""
+    """Network `name` (see MODELS) for inference from `weights` or the sensor's shipped file, cached per file:
+    eval mode, an autoencoder as a copy whose convolutions run prepacked (dslr.packed), not for training
+    (`network_from_weights` gives the plain network). Raises WeightsError naming the file when it is
+    missing, truncated, corrupt or of another architecture, and naming the preset for an unknown sensor."""
     path = weights_path(name, weights, sensor)
     mtime = path.stat().st_mtime if path.exists() else 0.0
     return _load(path.resolve(), MODELS[name][1], mtime)

@@ -1,0 +1,152 @@
+"""Inference copies of the networks whose convolutions run as single oneDNN calls with prepacked weights.
+
+In eager PyTorch every convolution reorders its weights into oneDNN's blocked layout on each call, and
+batch norm and the activation after it are two more passes over the activations. For the DSLR autoencoder
+on one 40 x 512 window that is most of its time: the latent 5 x 16 convolution and its transpose (160 x 64 x
+5 x 16 weights) spend 1.9 ms of a 9.3 ms forward pass reordering weights, and two of the (3, 4)-kernel
+layers fall back to ATen's im2col path (2026-12-19, a 2-core AMD EPYC with AVX-512, one thread). Here each
+convolution (or transposed convolution) takes the batch norm that follows it folded into its weights and
+bias, fuses the ReLU / LeakyReLU after that, and holds its weights packed once per input shape: the same
+forward pass takes 3.9 ms. The outputs are not bit-identical to the eager network (the folded batch norm
+and oneDNN's inference kernels sum in another order): 3e-7 network units at most on that window, 36 um after
+denormalising, the size of the difference between torch's AVX2 and AVX-512 kernels; the inference revision
+that changed it is recorded in runs (dslr.INFERENCE_REVISION, docs/results/revisions.md).
+
+`packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
+`.config` work as before) whose convolutions are `PackedConvolution`, activations channels-last inside and
+the output row-major; it is a snapshot of the weights, for inference under torch.no_grad / inference_mode
+only. Only the autoencoders are loaded packed (dslr.infer): the U-Net's 3 x 3 convolutions already run
+through oneDNN in eager mode and gain nothing (24.1 ms packed or not, same machine). Without oneDNN (a
+torch built without it) it returns the model itself.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+Convolution = nn.Conv2d | nn.ConvTranspose2d
+ACTIVATIONS = (nn.ReLU, nn.LeakyReLU)
+
+
+def _folded(conv: Convolution, norm: nn.BatchNorm2d | None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The weights and bias of `conv` followed by the eval-mode batch norm `norm` (None: conv's own)."""
+    weight = conv.weight.detach()
+    bias = None if conv.bias is None else conv.bias.detach()
+    if norm is None:
+        return weight.contiguous(), bias
+    scale = norm.weight.detach() / torch.sqrt(norm.running_var + norm.eps)
+    shift = norm.bias.detach() - norm.running_mean * scale
+    # output channels: dim 0 of a convolution's weights, dim 1 of a transposed convolution's
+    shape = (1, -1, 1, 1) if isinstance(conv, nn.ConvTranspose2d) else (-1, 1, 1, 1)
+    return (weight * scale.view(shape)).contiguous(), shift if bias is None else bias * scale + shift
+
+
+class PackedConvolution(nn.Module):
+    """One convolution or transposed convolution, with the batch norm after it folded in and its ReLU /
+    LeakyReLU fused, as one oneDNN call; weights packed on the first call with each input shape."""
+
+    def __init__(
+        self, conv: Convolution, norm: nn.BatchNorm2d | None = None, activation: nn.Module | None = None
+    ) -> None:
+        super().__init__()
+        with torch.no_grad():
+            self.weight, self.bias = _folded(conv, norm)
+        self.transposed = isinstance(conv, nn.ConvTranspose2d)
+        self.geometry = {
+            "padding": list(conv.padding),
+            "stride": list(conv.stride),
+            "dilation": list(conv.dilation),
+            "groups": conv.groups,
+        }
+        if self.transposed:
+            self.geometry["output_padding"] = list(conv.output_padding)
+        if isinstance(activation, nn.LeakyReLU):
+            self.attr, self.scalars = "leaky_relu", [activation.negative_slope]
+        else:
+            self.attr, self.scalars = ("relu" if isinstance(activation, nn.ReLU) else "none"), []
+        self._packed: dict[tuple[int, ...], torch.Tensor] = {}
+
+    def _packed_weight(self, shape: tuple[int, ...]) -> torch.Tensor:
+        if shape not in self._packed:
+            g = self.geometry
+            with torch.no_grad():
+                if self.transposed:
+                    self._packed[shape] = torch.ops.mkldnn._reorder_convolution_transpose_weight(
+                        self.weight, g["padding"], g["output_padding"], g["stride"], g["dilation"],
+                        g["groups"], list(shape),
+                    )  # fmt: skip
+                else:
+                    self._packed[shape] = torch.ops.mkldnn._reorder_convolution_weight(
+                        self.weight, g["padding"], g["stride"], g["dilation"], g["groups"], list(shape)
+                    )
+        return self._packed[shape]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # oneDNN's kernels write channels-last (NHWC) outputs and read them fastest: keep that layout inside
+        if not x.is_contiguous(memory_format=torch.channels_last):
+            x = x.contiguous(memory_format=torch.channels_last)
+        weight, g = self._packed_weight(tuple(x.shape)), self.geometry
+        if self.transposed:
+            return torch.ops.mkldnn._convolution_transpose_pointwise(
+                x, weight, self.bias, g["padding"], g["output_padding"], g["stride"], g["dilation"],
+                g["groups"], self.attr, self.scalars, None,
+            )  # fmt: skip
+        return torch.ops.mkldnn._convolution_pointwise(
+            x, weight, self.bias, g["padding"], g["stride"], g["dilation"], g["groups"], self.attr,
+            self.scalars, None,
+        )  # fmt: skip
+
+
+def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:
+    """`layers` with each convolution and the batch norm and activation right after it as one
+    PackedConvolution; other layers as they are."""
+    out: list[nn.Module] = []
+    i = 0
+    while i < len(layers):
+        layer = layers[i]
+        i += 1
+        if isinstance(layer, nn.Sequential):
+            out.append(nn.Sequential(*_packed_sequence(list(layer))))
+            continue
+        if not isinstance(layer, Convolution):
+            _pack_children(layer)
+            out.append(layer)
+            continue
+        norm = activation = None
+        if i < len(layers) and isinstance(layers[i], nn.BatchNorm2d):
+            norm, i = layers[i], i + 1
+        if i < len(layers) and isinstance(layers[i], ACTIVATIONS):
+            activation, i = layers[i], i + 1
+        out.append(PackedConvolution(layer, norm, activation))
+    return out
+
+
+def _pack_children(module: nn.Module) -> None:
+    for name, child in module.named_children():
+        if isinstance(child, nn.Sequential):
+            setattr(module, name, nn.Sequential(*_packed_sequence(list(child))))
+        elif isinstance(child, Convolution):
+            setattr(module, name, PackedConvolution(child))
+        else:
+            _pack_children(child)
+
+
+def packed_for_inference(model: nn.Module) -> nn.Module:
+    """An eval-mode copy of `model` whose convolutions (with the batch norm and activation after each, inside
+    a Sequential) are PackedConvolutions; `model` itself when this torch has no oneDNN."""
+    if not torch.backends.mkldnn.is_available():
+        return model
+    packed = copy.deepcopy(model).eval()
+    _pack_children(packed)
+    packed.register_forward_hook(_row_major_output)
+    return packed.requires_grad_(False)
+
+
+def _row_major_output(
+    module: nn.Module, inputs: tuple[torch.Tensor, ...], output: torch.Tensor
+) -> torch.Tensor:
+    """The network's output in the row-major layout callers index as numpy arrays."""
+    return output.contiguous()
