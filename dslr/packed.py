@@ -9,8 +9,8 @@ convolution (or transposed convolution) takes the batch norm that follows it fol
 bias, fuses the ReLU / LeakyReLU after that, and holds its weights packed once per input shape: the same
 forward pass takes 3.9 ms. The outputs are not bit-identical to the eager network (the folded batch norm
 and oneDNN's inference kernels sum in another order): 3e-7 network units at most on that window, 36 um after
-denormalising, the size of the difference between torch's AVX2 and AVX-512 kernels; the inference revision
-that changed it is recorded in runs (dslr.INFERENCE_REVISION, docs/results/revisions.md).
+denormalising, as large as the difference between torch's own scalar and AVX-512 kernels; the inference
+revision that changed it is recorded in runs (dslr.INFERENCE_REVISION, docs/results/revisions.md).
 
 `packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
 `.config` work as before) whose convolutions are `PackedConvolution`, activations channels-last inside and
