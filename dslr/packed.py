@@ -141,12 +141,12 @@ def packed_for_inference(model: nn.Module) -> nn.Module:
         return model
     packed = copy.deepcopy(model).eval()
     _pack_children(packed)
-    packed.register_forward_hook(_row_major_output)
+    # the network and its parts called alone (an autoencoder's encoder, decoder) give row-major outputs
+    for part in (packed, *packed.children()):
+        part.register_forward_hook(_row_major_output)
     return packed.requires_grad_(False)
 
 
-def _row_major_output(
-    module: nn.Module, inputs: tuple[torch.Tensor, ...], output: torch.Tensor
-) -> torch.Tensor:
-    """The network's output in the row-major layout callers index as numpy arrays."""
-    return output.contiguous()
+def _row_major_output(module: nn.Module, inputs: tuple[object, ...], output: object) -> object:
+    """A tensor output in the row-major layout callers index as numpy arrays; anything else as it is."""
+    return output.contiguous() if isinstance(output, torch.Tensor) else output

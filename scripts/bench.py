@@ -14,7 +14,9 @@ torch runs on one thread and KISS-ICP on its default one, so the CPU time is one
 - run <preproc>:   `slameval.evaluate.evaluate` on the first `--frames` frames, all of `slameval run` but
                    the Chamfer scoring; its time against the first --preproc (goal: dslr-seg <= 1.3x
                    pure-dynamic);
-- networks:        the DSLR autoencoder and the U-Net on one 40 x 512 window image;
+- networks:        the DSLR autoencoder (as the preprocessors load it, packed: dslr.packed; and the same
+                   weights as the eager torch network, revision 2's, for the ratio) and the U-Net on one
+                   40 x 512 window image;
 - preprocessors:   dslr-seg (GT-Seg, the default composition), dslr-seg (Model-Seg), dslr and the
                    points -> window-image projection alone, per scan on `--scans` scans read beforehand
                    (goal: dslr-seg GT-Seg <= 10 ms on one core);
@@ -49,7 +51,15 @@ from bench_simulate import bench as bench_simulate
 from rich.console import Console
 from rich.table import Table
 
-from dslr.infer import load_model, reconstruct_image, segment_image, window_image
+from dslr.infer import (
+    load_model,
+    network_from_weights,
+    read_weights,
+    reconstruct_image,
+    segment_image,
+    weights_path,
+    window_image,
+)
 from dslr.metrics import chamfer_distance
 from dslr.range_image import RangeImageConfig
 from scanio.atomic_files import atomic_file
@@ -140,6 +150,9 @@ def memory(seq: str, data: Path | None, frames: list[int]) -> list[dict[str, flo
     return results
 
 
+EAGER_AUTOENCODER = "network: DSLR autoencoder, eager"
+
+
 def dslr_rows(seq: str, data: Path | None, n_scans: int) -> dict[str, dict[str, float]]:
     """The networks on one window image, and the DSLR preprocessors per scan on scans read beforehand."""
     sequence = open_sequence(seq, data)
@@ -148,8 +161,11 @@ def dslr_rows(seq: str, data: Path | None, n_scans: int) -> dict[str, dict[str, 
     config = RangeImageConfig.for_sensor("hdl64")
     images = [window_image(scan.points, scan.rings, config).image for scan in scans]
     autoencoder, unet = load_model("dslr"), load_model("seg")
+    path = weights_path("dslr")
+    eager = network_from_weights(read_weights(path), "autoencoder", path)
     rows = {
         "network: DSLR autoencoder": per_item(lambda image: reconstruct_image(autoencoder, image), images),
+        EAGER_AUTOENCODER: per_item(lambda image: reconstruct_image(eager, image), images),
         "network: U-Net (Model-Seg)": per_item(lambda image: segment_image(unet, image), images),
         "projection: points -> window image": per_item(
             lambda scan: window_image(scan.points, scan.rings, config), scans
@@ -194,6 +210,9 @@ def print_table(report: dict, base: str) -> None:
             ratio = f"{wall:.2f}x {base} (wall), {cpu:.2f}x (CPU)"
         elif name == "kiss-icp alone":
             ratio = "1.00x (the pipelines' reference)"
+        elif name == "network: DSLR autoencoder" and EAGER_AUTOENCODER in results["speed"]:
+            wall = r["wall_ms"] / results["speed"][EAGER_AUTOENCODER]["wall_ms"]
+            ratio = f"{wall:.2f}x the eager network (wall)"
         table.add_row(name, str(r["items"]), f"{r['per_s']:.1f}", f"{r['cpu_ms']:.2f}", ratio)
     for row in results["grid"] or []:
         table.add_row(

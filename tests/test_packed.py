@@ -81,6 +81,9 @@ def test_folding_and_fusing_match_the_eager_layers_for_any_statistics() -> None:
         latent_expected, latent_got = model.encoder(image), packed.encoder(image)
     assert float((got - expected).abs().max()) < TOLERANCE * float(expected.abs().max())
     assert float((latent_got - latent_expected).abs().max()) < TOLERANCE * float(latent_expected.abs().max())
+    with torch.inference_mode():
+        decoded = packed.decoder(latent_got)
+    assert decoded.is_contiguous() and float((decoded - got).abs().max()) == 0.0
 
 
 def test_the_packed_copy_keeps_the_interface_and_leaves_the_original_trainable() -> None:
