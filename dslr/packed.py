@@ -7,17 +7,18 @@ on one 40 x 512 window that is most of its time: the latent 5 x 16 convolution a
 layers fall back to ATen's im2col path (2026-12-19, a 2-core AMD EPYC with AVX-512, one thread). Here each
 convolution (or transposed convolution) takes the batch norm that follows it folded into its weights and
 bias, fuses the ReLU / LeakyReLU after that, and holds its weights packed once per input shape: the same
-forward pass takes 3.9 ms. The outputs are not bit-identical to the eager network (the folded batch norm
-and oneDNN's inference kernels sum in another order): 3e-7 network units at most on that window, 36 um after
-denormalising, as large as the difference between torch's own scalar and AVX-512 kernels; the inference
-revision that changed it is recorded in runs (dslr.INFERENCE_REVISION, docs/results/revisions.md).
+forward pass takes 3.9-4.4 ms. The outputs are not bit-identical to the eager network (the folded batch norm
+and oneDNN's inference kernels sum in another order): 3.6e-7 network units at most on a window, 43 um
+after denormalising, as large as the difference between torch's own scalar and AVX-512 kernels
+(ATEN_CPU_CAPABILITY); the inference revision that changed it is recorded in runs
+(dslr.INFERENCE_REVISION, docs/results/revisions.md).
 
 `packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
 `.config` work as before) whose convolutions are `PackedConvolution`, activations channels-last inside and
 the output row-major; it is a snapshot of the weights, for inference under torch.no_grad / inference_mode
 only. Only the autoencoders are loaded packed (dslr.infer): the U-Net's 3 x 3 convolutions already run
-through oneDNN in eager mode and gain nothing (24.1 ms packed or not, same machine). Without oneDNN (a
-torch built without it) it returns the model itself.
+through oneDNN in eager mode and gain nothing (22-24 ms on the 64 rows it sees, packed or not). Without
+oneDNN (a torch built without it) it returns the model itself.
 """
 
 from __future__ import annotations
@@ -31,6 +32,20 @@ Convolution = nn.Conv2d | nn.ConvTranspose2d
 ACTIVATIONS = (nn.ReLU, nn.LeakyReLU)
 
 
+def packable(conv: Convolution) -> bool:
+    """Whether `conv` runs as one oneDNN call here: zero padding given in numbers, no groups (the folding
+    below scales whole output channels), no output padding beyond the stride."""
+    plain = conv.padding_mode == "zeros" and not isinstance(conv.padding, str) and conv.groups == 1
+    if isinstance(conv, nn.ConvTranspose2d):
+        return plain and all(p < s for p, s in zip(conv.output_padding, conv.stride, strict=True))
+    return plain
+
+
+def foldable(norm: nn.Module) -> bool:
+    """Whether `norm` is a batch norm with running statistics and affine parameters (eval mode uses them)."""
+    return isinstance(norm, nn.BatchNorm2d) and norm.affine and norm.track_running_stats
+
+
 def _folded(conv: Convolution, norm: nn.BatchNorm2d | None) -> tuple[torch.Tensor, torch.Tensor | None]:
     """The weights and bias of `conv` followed by the eval-mode batch norm `norm` (None: conv's own)."""
     weight = conv.weight.detach()
@@ -39,7 +54,7 @@ def _folded(conv: Convolution, norm: nn.BatchNorm2d | None) -> tuple[torch.Tenso
         return weight.contiguous(), bias
     scale = norm.weight.detach() / torch.sqrt(norm.running_var + norm.eps)
     shift = norm.bias.detach() - norm.running_mean * scale
-    # output channels: dim 0 of a convolution's weights, dim 1 of a transposed convolution's
+    # output channels: dim 0 of a convolution's weights, dim 1 of a transposed convolution's (groups: 1)
     shape = (1, -1, 1, 1) if isinstance(conv, nn.ConvTranspose2d) else (-1, 1, 1, 1)
     return (weight * scale.view(shape)).contiguous(), shift if bias is None else bias * scale + shift
 
@@ -53,7 +68,10 @@ class PackedConvolution(nn.Module):
     ) -> None:
         super().__init__()
         with torch.no_grad():
-            self.weight, self.bias = _folded(conv, norm)
+            weight, bias = _folded(conv, norm)
+        # buffers, not parameters: nothing here trains; not saved: the network's own state_dict is the truth
+        self.register_buffer("weight", weight, persistent=False)
+        self.register_buffer("bias", bias, persistent=False)
         self.transposed = isinstance(conv, nn.ConvTranspose2d)
         self.geometry = {
             "padding": list(conv.padding),
@@ -85,6 +103,8 @@ class PackedConvolution(nn.Module):
         return self._packed[shape]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.is_grad_enabled() and x.requires_grad:
+            raise RuntimeError("a packed network is for inference: its oneDNN calls have no gradient")
         # oneDNN's kernels write channels-last (NHWC) outputs and read them fastest: keep that layout inside
         if not x.is_contiguous(memory_format=torch.channels_last):
             x = x.contiguous(memory_format=torch.channels_last)
@@ -108,15 +128,15 @@ def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:
     while i < len(layers):
         layer = layers[i]
         i += 1
-        if isinstance(layer, nn.Sequential):
+        if type(layer) is nn.Sequential:
             out.append(nn.Sequential(*_packed_sequence(list(layer))))
             continue
-        if not isinstance(layer, Convolution):
+        if not isinstance(layer, Convolution) or not packable(layer):
             _pack_children(layer)
             out.append(layer)
             continue
         norm = activation = None
-        if i < len(layers) and isinstance(layers[i], nn.BatchNorm2d):
+        if i < len(layers) and foldable(layers[i]):
             norm, i = layers[i], i + 1
         if i < len(layers) and isinstance(layers[i], ACTIVATIONS):
             activation, i = layers[i], i + 1
@@ -126,9 +146,9 @@ def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:
 
 def _pack_children(module: nn.Module) -> None:
     for name, child in module.named_children():
-        if isinstance(child, nn.Sequential):
+        if type(child) is nn.Sequential:  # a subclass may have its own forward: its children are packed alone
             setattr(module, name, nn.Sequential(*_packed_sequence(list(child))))
-        elif isinstance(child, Convolution):
+        elif isinstance(child, Convolution) and packable(child):
             setattr(module, name, PackedConvolution(child))
         else:
             _pack_children(child)
@@ -136,11 +156,16 @@ def _pack_children(module: nn.Module) -> None:
 
 def packed_for_inference(model: nn.Module) -> nn.Module:
     """An eval-mode copy of `model` whose convolutions (with the batch norm and activation after each, inside
-    a Sequential) are PackedConvolutions; `model` itself when this torch has no oneDNN."""
+    a Sequential) are PackedConvolutions; `model` itself when this torch has no oneDNN. Convolutions that
+    are not `packable` (groups, circular or reflected padding) and batch norms that are not `foldable` stay
+    as they are. Pack a network, not a packed copy."""
     if not torch.backends.mkldnn.is_available():
         return model
     packed = copy.deepcopy(model).eval()
-    _pack_children(packed)
+    if type(packed) is nn.Sequential:
+        packed = nn.Sequential(*_packed_sequence(list(packed)))
+    else:
+        _pack_children(packed)
     # the network and its parts called alone (an autoencoder's encoder, decoder) give row-major outputs
     for part in (packed, *packed.children()):
         part.register_forward_hook(_row_major_output)

@@ -38,9 +38,12 @@ for capability in default avx2; do
         echo "== torch tests under ATEN_CPU_CAPABILITY=$capability: the kernels of the run above, not rerun"
         continue
     fi
-    echo "== torch tests under ATEN_CPU_CAPABILITY=$capability (torch CPU kernels: $got)"
+    # oneDNN (the packed autoencoders, dslr.packed) picks its kernels by its own switch: the same ISA cap
+    isa=$([ "$capability" = avx2 ] && echo AVX2 || echo SSE41)
+    echo "== torch tests under ATEN_CPU_CAPABILITY=$capability, ONEDNN_MAX_CPU_ISA=$isa (torch CPU kernels: $got)"
     status=0
-    ATEN_CPU_CAPABILITY=$capability .venv/bin/python -m pytest -q -m torch "$@" || status=$?
+    ATEN_CPU_CAPABILITY=$capability ONEDNN_MAX_CPU_ISA=$isa .venv/bin/python -m pytest -q -m torch "$@" \
+        || status=$?
     # 5: the arguments selected no torch test
     if [ "$status" -ne 0 ] && [ "$status" -ne 5 ]; then
         failed+=("torch tests ($capability)")

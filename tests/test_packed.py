@@ -39,7 +39,7 @@ def _with_running_statistics(model: nn.Module, seed: int) -> nn.Module:
     generator = torch.Generator().manual_seed(seed)
     with torch.no_grad():
         for module in model.modules():
-            if isinstance(module, nn.BatchNorm2d):
+            if isinstance(module, nn.BatchNorm2d) and module.track_running_stats:
                 n = module.num_features
                 module.running_mean.copy_(torch.randn(n, generator=generator) * 0.3)
                 module.running_var.copy_(torch.rand(n, generator=generator) * 2 + 0.2)
@@ -93,7 +93,8 @@ def test_the_packed_copy_keeps_the_interface_and_leaves_the_original_trainable()
     assert packed.config == model.config
     packed_layers = [m for m in packed.modules() if isinstance(m, PackedConvolution)]
     assert len(packed_layers) == 12  # 6 encoder + 6 decoder convolutions, no norm or activation left alone
-    assert not any(isinstance(m, nn.BatchNorm2d | nn.Conv2d | nn.ConvTranspose2d) for m in packed.modules())
+    left = (nn.BatchNorm2d, nn.Conv2d, nn.ConvTranspose2d, nn.ReLU, nn.LeakyReLU)
+    assert not any(isinstance(m, left) for m in packed.modules())
     assert any(isinstance(m, nn.Conv2d) for m in model.modules())
     for key, value in model.state_dict().items():
         assert torch.equal(value, before[key]), key
@@ -109,3 +110,36 @@ def test_load_model_packs_the_autoencoders_only(simtown_root) -> None:
     with torch.inference_mode():
         expected = _shipped("dslr")(image)
     np.testing.assert_allclose(output.numpy(), expected.numpy(), rtol=0, atol=TOLERANCE)
+
+
+def test_layers_it_cannot_fold_stay_eager_and_give_their_output() -> None:
+    """Circular padding, groups and a batch norm without running statistics are left to torch; the
+    convolutions around them are still packed, and the whole gives the eager output."""
+    model = nn.Sequential(
+        nn.Conv2d(3, 8, 3, padding=1, padding_mode="circular"),
+        nn.BatchNorm2d(8),
+        nn.ReLU(),
+        nn.Conv2d(8, 8, 3, padding=1, groups=2),
+        nn.Conv2d(8, 8, 3, padding=1),
+        nn.BatchNorm2d(8, track_running_stats=False),
+        nn.LeakyReLU(0.1),
+        nn.ConvTranspose2d(8, 4, 4, stride=2, padding=1, bias=True),
+        nn.BatchNorm2d(4),
+    )
+    model = _with_running_statistics(model, 3)
+    packed = packed_for_inference(model)
+    kinds = [type(m).__name__ for m in packed]
+    assert kinds == [
+        "Conv2d", "BatchNorm2d", "ReLU", "Conv2d", "PackedConvolution", "BatchNorm2d", "LeakyReLU",
+        "PackedConvolution",
+    ]  # fmt: skip
+    image = torch.randn(2, 3, 8, 16, generator=torch.Generator().manual_seed(4))
+    with torch.inference_mode():
+        expected, got = model(image), packed(image)
+    assert float((got - expected).abs().max()) < TOLERANCE * float(expected.abs().max())
+
+
+def test_a_packed_network_refuses_to_be_trained_through() -> None:
+    packed = packed_for_inference(Autoencoder(AutoencoderConfig(rows=16, cols=128, base_channels=4)).eval())
+    with pytest.raises(RuntimeError, match="for inference"):
+        packed(torch.randn(1, 3, 16, 128, requires_grad=True))
