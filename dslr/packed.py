@@ -14,7 +14,8 @@ after denormalising, as large as the difference between torch's own scalar and A
 (dslr.INFERENCE_REVISION, docs/results/revisions.md).
 
 `packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
-`.config` work as before) whose convolutions are `PackedConvolution`, activations channels-last inside and
+`.config` work as before) whose packable convolutions are `PackedConvolution`, activations channels-last
+inside and
 the output row-major; it is a snapshot of the weights, for inference under torch.no_grad / inference_mode
 only. Only the autoencoders are loaded packed (dslr.infer): the U-Net's 3 x 3 convolutions already run
 through oneDNN in eager mode and gain nothing (22-24 ms on the 64 rows it sees, packed or not). Without
@@ -33,8 +34,9 @@ ACTIVATIONS = (nn.ReLU, nn.LeakyReLU)
 
 
 def packable(conv: Convolution) -> bool:
-    """Whether `conv` runs as one oneDNN call here: zero padding given in numbers, no groups (the folding
-    below scales whole output channels), no output padding beyond the stride."""
+    """Whether `conv` runs as one oneDNN call here: zero padding given in numbers, no groups (a grouped
+    transposed convolution's weights hold out / groups channels each, which the folding does not scale),
+    output padding below the stride."""
     plain = conv.padding_mode == "zeros" and not isinstance(conv.padding, str) and conv.groups == 1
     if isinstance(conv, nn.ConvTranspose2d):
         return plain and all(p < s for p, s in zip(conv.output_padding, conv.stride, strict=True))
@@ -121,8 +123,8 @@ class PackedConvolution(nn.Module):
 
 
 def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:
-    """`layers` with each convolution and the batch norm and activation right after it as one
-    PackedConvolution; other layers as they are."""
+    """`layers` with each packable convolution, and the foldable batch norm and the activation right after it,
+    as one PackedConvolution; other layers as they are."""
     out: list[nn.Module] = []
     i = 0
     while i < len(layers):
@@ -157,8 +159,9 @@ def _pack_children(module: nn.Module) -> None:
 def packed_for_inference(model: nn.Module) -> nn.Module:
     """An eval-mode copy of `model` whose convolutions (with the batch norm and activation after each, inside
     a Sequential) are PackedConvolutions; `model` itself when this torch has no oneDNN. Convolutions that
-    are not `packable` (groups, circular or reflected padding) and batch norms that are not `foldable` stay
-    as they are. Pack a network, not a packed copy."""
+    are not `packable` (groups; circular, reflect, replicate or 'same' / 'valid' padding; a transposed
+    convolution's output padding at or beyond its stride) and batch norms that are not `foldable` stay as
+    they are. Pack a network, not a packed copy."""
     if not torch.backends.mkldnn.is_available():
         return model
     packed = copy.deepcopy(model).eval()
@@ -166,8 +169,10 @@ def packed_for_inference(model: nn.Module) -> nn.Module:
         packed = nn.Sequential(*_packed_sequence(list(packed)))
     else:
         _pack_children(packed)
-    # the network and its parts called alone (an autoencoder's encoder, decoder) give row-major outputs
-    for part in (packed, *packed.children()):
+    # the network and its parts called alone (an autoencoder's encoder, decoder) give row-major outputs;
+    # a Sequential's parts are its layers, which pass channels-last activations on
+    parts = () if type(packed) is nn.Sequential else tuple(packed.children())
+    for part in (packed, *parts):
         part.register_forward_hook(_row_major_output)
     return packed.requires_grad_(False)
 

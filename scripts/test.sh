@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Run the test suite (sets up .venv first): ruff, pytest on the machine's own torch CPU kernels, then the
-# tests marked `torch` again under torch's scalar (default) and AVX2 kernels, whichever of those the machine's
-# own run did not already use: float results differ by instruction set, so a test that holds on one only
-# fails here, not on a user's machine. Extra arguments go to every pytest run.
+# tests marked `torch` again under torch's scalar (default) and AVX2 kernels, with oneDNN capped to SSE4.1
+# and AVX2 likewise, whichever of those the machine's own run did not already use: float results differ by
+# instruction set, so a test that holds on one only fails here, not on a user's machine. Extra arguments go to every pytest run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -46,7 +46,7 @@ for capability in default avx2; do
         || status=$?
     # 5: the arguments selected no torch test
     if [ "$status" -ne 0 ] && [ "$status" -ne 5 ]; then
-        failed+=("torch tests ($capability)")
+        failed+=("torch tests ($capability, oneDNN $isa)")
     fi
 done
 if [ ${#failed[@]} -gt 0 ]; then

@@ -113,8 +113,9 @@ def test_load_model_packs_the_autoencoders_only(simtown_root) -> None:
 
 
 def test_layers_it_cannot_fold_stay_eager_and_give_their_output() -> None:
-    """Circular padding, groups and a batch norm without running statistics are left to torch; the
-    convolutions around them are still packed, and the whole gives the eager output."""
+    """Circular padding, groups (of a convolution, and of a transposed one followed by a batch norm) and a
+    batch norm without running statistics are left to torch; the convolutions around them are still packed,
+    and the whole gives the eager output."""
     model = nn.Sequential(
         nn.Conv2d(3, 8, 3, padding=1, padding_mode="circular"),
         nn.BatchNorm2d(8),
@@ -123,7 +124,9 @@ def test_layers_it_cannot_fold_stay_eager_and_give_their_output() -> None:
         nn.Conv2d(8, 8, 3, padding=1),
         nn.BatchNorm2d(8, track_running_stats=False),
         nn.LeakyReLU(0.1),
-        nn.ConvTranspose2d(8, 4, 4, stride=2, padding=1, bias=True),
+        nn.ConvTranspose2d(8, 8, 4, stride=2, padding=1, groups=2),
+        nn.BatchNorm2d(8),
+        nn.ConvTranspose2d(8, 4, 3, padding=1, bias=True),
         nn.BatchNorm2d(4),
     )
     model = _with_running_statistics(model, 3)
@@ -131,7 +134,7 @@ def test_layers_it_cannot_fold_stay_eager_and_give_their_output() -> None:
     kinds = [type(m).__name__ for m in packed]
     assert kinds == [
         "Conv2d", "BatchNorm2d", "ReLU", "Conv2d", "PackedConvolution", "BatchNorm2d", "LeakyReLU",
-        "PackedConvolution",
+        "ConvTranspose2d", "BatchNorm2d", "PackedConvolution",
     ]  # fmt: skip
     image = torch.randn(2, 3, 8, 16, generator=torch.Generator().manual_seed(4))
     with torch.inference_mode():
