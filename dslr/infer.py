@@ -148,19 +148,22 @@ def network_from_weights(state: dict, role: str, path: Path) -> nn.Module:
 
 
 @functools.lru_cache(maxsize=16)
-def _load(path: Path, role: str, mtime: float) -> nn.Module:
+def _load(path: Path, role: str, mtime: float, packed: bool) -> nn.Module:
     network = network_from_weights(read_weights(path), role, path)
-    return packed_for_inference(network) if role == "autoencoder" else network
+    return packed_for_inference(network) if packed and role == "autoencoder" else network
 
 
-def load_model(name: str, weights: Path | None = None, sensor: str = "hdl64") -> nn.Module:
-    """Network `name` (see MODELS) for inference from `weights` or the sensor's shipped file, cached per file:
-    eval mode, an autoencoder as a copy whose convolutions run prepacked (dslr.packed), not for training
-    (`network_from_weights` gives the plain network). Raises WeightsError naming the file when it is
-    missing, truncated, corrupt or of another architecture, and naming the preset for an unknown sensor."""
+def load_model(
+    name: str, weights: Path | None = None, sensor: str = "hdl64", packed: bool = True
+) -> nn.Module:
+    """Network `name` (see MODELS) in eval mode from `weights` or the sensor's shipped file, cached per file.
+    `packed`: an autoencoder as a copy whose convolutions run prepacked (dslr.packed), for inference only;
+    False: the eager torch network (to time against, or to re-estimate its batch norms on a copy). Raises
+    WeightsError naming the file when it is missing, truncated, corrupt or of another architecture, and
+    naming the preset for an unknown sensor."""
     path = weights_path(name, weights, sensor)
     mtime = path.stat().st_mtime if path.exists() else 0.0
-    return _load(path.resolve(), MODELS[name][1], mtime)
+    return _load(path.resolve(), MODELS[name][1], mtime, packed)
 
 
 @dataclass

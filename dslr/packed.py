@@ -15,11 +15,10 @@ after denormalising, as large as the difference between torch's own scalar and A
 
 `packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
 `.config` work as before) whose packable convolutions are `PackedConvolution`, activations channels-last
-inside and
-the output row-major; it is a snapshot of the weights, for inference under torch.no_grad / inference_mode
-only. Only the autoencoders are loaded packed (dslr.infer): the U-Net's 3 x 3 convolutions already run
-through oneDNN in eager mode and gain nothing (22-24 ms on the 64 rows it sees, packed or not). Without
-oneDNN (a torch built without it) it returns the model itself.
+inside and the output row-major; it is a snapshot of the weights, for inference under torch.no_grad /
+inference_mode only. Only the autoencoders are loaded packed (dslr.infer): the U-Net's 3 x 3 convolutions
+already run through oneDNN in eager mode and gain nothing (22-24 ms on the 64 rows it sees, packed or not).
+Without oneDNN (a torch built without it) it returns the model itself.
 """
 
 from __future__ import annotations
@@ -124,18 +123,14 @@ class PackedConvolution(nn.Module):
 
 def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:
     """`layers` with each packable convolution, and the foldable batch norm and the activation right after it,
-    as one PackedConvolution; other layers as they are."""
+    as one PackedConvolution; other layers packed inside (`_packed`)."""
     out: list[nn.Module] = []
     i = 0
     while i < len(layers):
         layer = layers[i]
         i += 1
-        if type(layer) is nn.Sequential:
-            out.append(nn.Sequential(*_packed_sequence(list(layer))))
-            continue
         if not isinstance(layer, Convolution) or not packable(layer):
-            _pack_children(layer)
-            out.append(layer)
+            out.append(_packed(layer))
             continue
         norm = activation = None
         if i < len(layers) and foldable(layers[i]):
@@ -146,14 +141,17 @@ def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:
     return out
 
 
-def _pack_children(module: nn.Module) -> None:
+def _packed(module: nn.Module) -> nn.Module:
+    """What replaces `module`: a Sequential rebuilt from its packed layers (a subclass, which may have its own
+    forward, keeps itself and has its children packed alone), a packable convolution as PackedConvolution,
+    anything else itself with its children packed in place."""
+    if type(module) is nn.Sequential:
+        return nn.Sequential(*_packed_sequence(list(module)))
+    if isinstance(module, Convolution) and packable(module):
+        return PackedConvolution(module)
     for name, child in module.named_children():
-        if type(child) is nn.Sequential:  # a subclass may have its own forward: its children are packed alone
-            setattr(module, name, nn.Sequential(*_packed_sequence(list(child))))
-        elif isinstance(child, Convolution) and packable(child):
-            setattr(module, name, PackedConvolution(child))
-        else:
-            _pack_children(child)
+        setattr(module, name, _packed(child))
+    return module
 
 
 def packed_for_inference(model: nn.Module) -> nn.Module:
@@ -164,11 +162,7 @@ def packed_for_inference(model: nn.Module) -> nn.Module:
     they are. Pack a network, not a packed copy."""
     if not torch.backends.mkldnn.is_available():
         return model
-    packed = copy.deepcopy(model).eval()
-    if type(packed) is nn.Sequential:
-        packed = nn.Sequential(*_packed_sequence(list(packed)))
-    else:
-        _pack_children(packed)
+    packed = _packed(copy.deepcopy(model).eval())
     # the network and its parts called alone (an autoencoder's encoder, decoder) give row-major outputs;
     # a Sequential's parts are its layers, which pass channels-last activations on
     parts = () if type(packed) is nn.Sequential else tuple(packed.children())

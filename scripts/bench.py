@@ -51,15 +51,7 @@ from bench_simulate import bench as bench_simulate
 from rich.console import Console
 from rich.table import Table
 
-from dslr.infer import (
-    load_model,
-    network_from_weights,
-    read_weights,
-    reconstruct_image,
-    segment_image,
-    weights_path,
-    window_image,
-)
+from dslr.infer import load_model, reconstruct_image, segment_image, window_image
 from dslr.metrics import chamfer_distance
 from dslr.range_image import RangeImageConfig
 from scanio.atomic_files import atomic_file
@@ -161,8 +153,7 @@ def dslr_rows(seq: str, data: Path | None, n_scans: int) -> dict[str, dict[str, 
     config = RangeImageConfig.for_sensor("hdl64")
     images = [window_image(scan.points, scan.rings, config).image for scan in scans]
     autoencoder, unet = load_model("dslr"), load_model("seg")
-    path = weights_path("dslr")
-    eager = network_from_weights(read_weights(path), "autoencoder", path)
+    eager = load_model("dslr", packed=False)
     rows = {
         "network: DSLR autoencoder": per_item(lambda image: reconstruct_image(autoencoder, image), images),
         EAGER_AUTOENCODER: per_item(lambda image: reconstruct_image(eager, image), images),

@@ -21,14 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dslr.infer import (
-    WindowImage,
-    network_from_weights,
-    read_weights,
-    segment_image,
-    weights_path,
-    window_image,
-)
+from dslr.infer import WindowImage, load_model, segment_image, window_image
 from dslr.range_image import RangeImageConfig
 from dslr.seg_eval import SegScores, frame_scores, pooled
 from slameval.data.sources import open_sequence
@@ -87,8 +80,7 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=Path("../shared/data"), help="the shared data folder")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    path = weights_path("seg")
-    unet = network_from_weights(read_weights(path), "unet", path)  # plain: its batch norms are re-estimated
+    unet = load_model("seg", packed=False)  # eager: its batch norms are re-estimated on copies
     config = RangeImageConfig.for_sensor("hdl64")
     config = config.all_rows() if unet.config.rows == "all" else config
     kitti = open_sequence("00", args.data / "kitti-00-16")

@@ -2,7 +2,8 @@
 # Run the test suite (sets up .venv first): ruff, pytest on the machine's own torch CPU kernels, then the
 # tests marked `torch` again under torch's scalar (default) and AVX2 kernels, with oneDNN capped to SSE4.1
 # and AVX2 likewise, whichever of those the machine's own run did not already use: float results differ by
-# instruction set, so a test that holds on one only fails here, not on a user's machine. Extra arguments go to every pytest run.
+# instruction set, so a test that holds on one only fails here, not on a user's machine. Extra arguments go
+# to every pytest run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh

@@ -12,10 +12,7 @@ from torch import nn
 
 from dslr.infer import (
     load_model,
-    network_from_weights,
-    read_weights,
     reconstruct_image,
-    weights_path,
     window_image,
 )
 from dslr.models import Autoencoder, AutoencoderConfig
@@ -48,11 +45,6 @@ def _with_running_statistics(model: nn.Module, seed: int) -> nn.Module:
     return model.eval()
 
 
-def _shipped(name: str) -> nn.Module:
-    path = weights_path(name)
-    return network_from_weights(read_weights(path), "autoencoder", path)
-
-
 def _window(root: Path) -> torch.Tensor:
     """The network window of a SimTown 05 scan, its rings inferred as for a KITTI file."""
     return window_image(KittiSequence(root, "05")[7].points, None, RangeImageConfig()).image
@@ -61,7 +53,7 @@ def _window(root: Path) -> torch.Tensor:
 @pytest.mark.parametrize("batch", [1, 3])
 def test_the_shipped_autoencoder_packed_gives_its_output_on_a_scan(batch, simtown_root) -> None:
     image = _window(simtown_root).repeat(batch, 1, 1, 1)
-    plain = _shipped("dslr")
+    plain = load_model("dslr", packed=False)
     with torch.inference_mode():
         expected = plain(image)
         got = packed_for_inference(plain)(image)
@@ -108,7 +100,7 @@ def test_load_model_packs_the_autoencoders_only(simtown_root) -> None:
     image = _window(simtown_root)
     output = reconstruct_image(autoencoder, image)
     with torch.inference_mode():
-        expected = _shipped("dslr")(image)
+        expected = load_model("dslr", packed=False)(image)
     np.testing.assert_allclose(output.numpy(), expected.numpy(), rtol=0, atol=TOLERANCE)
 
 
