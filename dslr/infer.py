@@ -150,7 +150,7 @@ def network_from_weights(state: dict, role: str, path: Path) -> nn.Module:
 @functools.lru_cache(maxsize=16)
 def _load(path: Path, role: str, mtime: float, packed: bool) -> nn.Module:
     network = network_from_weights(read_weights(path), role, path)
-    return packed_for_inference(network) if packed and role == "autoencoder" else network
+    return packed_for_inference(network) if packed else network
 
 
 def load_model(
@@ -163,7 +163,9 @@ def load_model(
     naming the preset for an unknown sensor."""
     path = weights_path(name, weights, sensor)
     mtime = path.stat().st_mtime if path.exists() else 0.0
-    return _load(path.resolve(), MODELS[name][1], mtime, packed)
+    role = MODELS[name][1]
+    # only autoencoders are packed: another network is one cached eager copy whatever `packed` says
+    return _load(path.resolve(), role, mtime, packed and role == "autoencoder")
 
 
 @dataclass

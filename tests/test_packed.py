@@ -97,6 +97,7 @@ def test_load_model_packs_the_autoencoders_only(simtown_root) -> None:
     autoencoder, unet = load_model("dslr"), load_model("seg")
     assert any(isinstance(m, PackedConvolution) for m in autoencoder.modules())
     assert not any(isinstance(m, PackedConvolution) for m in unet.modules())
+    assert load_model("seg", packed=False) is unet  # one cached U-Net, whatever `packed` says
     image = _window(simtown_root)
     output = reconstruct_image(autoencoder, image)
     with torch.inference_mode():
