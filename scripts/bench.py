@@ -59,7 +59,7 @@ from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.slam import SlamConfig
-from slameval.slam.odometry import Odometry
+from slameval.slam.odometry import KissIcpOdometry
 
 
 class Clock:
@@ -103,11 +103,11 @@ def kiss_icp_alone(seq: str, data: Path | None, n: int) -> dict[str, float]:
     sequence = open_sequence(seq, data)
     odometry = SlamConfig().odometry
     odometry.data.deskew = sequence.motion_distorted
-    odometry = Odometry(odometry)
+    odometry = KissIcpOdometry(odometry)
     clock = Clock()
     for i in range(n):
         scan = sequence[i]
-        odometry.register(scan.points, scan.times)
+        odometry.register(scan)
     return row(n, *clock.elapsed())
 
 

@@ -27,7 +27,7 @@ from scanio.kitti import KittiSequence, path_length
 from slameval.data.dynamism import sequence_dynamism
 from slameval.data.sources import open_sequence
 from slameval.metrics import TrajectoryMetrics, trajectory_metrics
-from slameval.slam.odometry import Odometry, OdometryConfig
+from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
 
 def odometry_metrics(
@@ -35,8 +35,8 @@ def odometry_metrics(
 ) -> tuple[TrajectoryMetrics, float]:
     """KISS-ICP over the first n `scans`, scored against the sequence's poses; and the final error (m)."""
     max_range = float((sequence.metadata or {}).get("sensor", {}).get("max_range_m", 100.0))
-    odometry = Odometry(OdometryConfig(data={"max_range": max_range, "deskew": deskew}))
-    est = np.stack([odometry.register(scans[i].points)[0] for i in range(n)])
+    odometry = KissIcpOdometry(OdometryConfig(data={"max_range": max_range, "deskew": deskew}))
+    est = np.stack([odometry.register(scans[i])[0] for i in range(n)])
     gt = np.linalg.inv(sequence.poses[0]) @ sequence.poses[:n]
     return trajectory_metrics(gt, est), float(np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]))
 

@@ -36,6 +36,7 @@ from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
+from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.slam.seeding import ransac_is_seeded
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
@@ -123,6 +124,7 @@ class RunMetrics(BaseModel):
 
     sequence: str
     run: str = Field(description="run name: preprocessor and options")
+    backend: str = Field("kiss-icp", description="the odometry backend (slam.odometry.backend)")
     frames: int
     seconds: float = Field(
         description="wall time of reading, preprocessing and SLAM (not the map and its scores'), seconds"
@@ -183,10 +185,13 @@ class RunOutcome(BaseModel):
 def run_name(
     preprocessor: Preprocessor, slam: SlamConfig, frames: int | None, motion_distorted: bool = False
 ) -> str:
-    """The run directory's name: preprocessor and options, '-odometry' without loop closure, '-no-deskew' /
-    '-deskew' where deskewing differs from what the scans need (`motion_distorted`), '-first<N>'."""
+    """The run directory's name: preprocessor and options, the odometry backend unless it is kiss-icp,
+    '-odometry' without loop closure, '-no-deskew' / '-deskew' where deskewing differs from what the scans
+    need (`motion_distorted`), '-first<N>'."""
     settings = preprocessor.settings()
     parts = [settings["name"], *(str(v) for k, v in settings.items() if k != "name")]
+    if slam.odometry.backend != "kiss-icp":
+        parts.append(slam.odometry.backend)
     if not slam.loops.enabled:
         parts.append("odometry")
     deskew = slam.odometry.data.deskew
@@ -361,7 +366,7 @@ def _write_run(
         write_tum_trajectory(path / tum_file, poses, stamps)
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
     accepted = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in closures if c.accepted]
-    title = f"sequence {metrics.sequence}, {metrics.run}"
+    title = f"sequence {metrics.sequence}, {metrics.run} ({metrics.backend})"
     write_run_figures(path, run_figures(title, result.poses, result.odometry_poses, gt, accepted))
     rundir.write_json(path / rundir.METRICS_FILE, metrics)
     rundir.write_config(path, run_config, config.model_dump(mode="json", exclude={"force"}))
@@ -403,8 +408,19 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         "frames": n,
         "preprocessor": preprocessor.settings(),
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
-        # closures to judge): it stays reusable when they change.
-        "slam": slam.model_dump(mode="json", exclude=None if slam.loops.enabled else {"loops"}),
+        # closures to judge): it stays reusable when they change; nor on the parameters of other backends.
+        "slam": {
+            "odometry": slam.odometry.active(),
+            **slam.model_dump(
+                mode="json", exclude={"odometry"} if slam.loops.enabled else {"odometry", "loops"}
+            ),
+        },
+        # kiss-icp's version is among the tracked packages (rundir.package_versions) already
+        **(
+            {"odometry_backend": {"name": slam.odometry.backend, "version": backend_version(slam.odometry)}}
+            if slam.odometry.backend != "kiss-icp"
+            else {}
+        ),
         # The map's scores count the labels' dynamic points by dynamic_classes, whatever the preprocessor.
         **(
             {"map": {**config.map.model_dump(mode="json"), "dynamic_classes": preprocess.dynamic_classes}}
@@ -457,9 +473,12 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n, recorder.observe)
         if progress is not None:
             scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
+        layout = sensor_layout(sequence, slam.odometry)
         with staged_dir(path) as staging:
             start = time.perf_counter()
-            result = run_slam(scans, slam, on_frame=recorder.registered)
+            result = run_slam(
+                scans, slam, recorder.registered, layout=layout, stamps=scan_stamps(sequence, n, layout)
+            )
             seconds = time.perf_counter() - start - recorder.seconds  # the run's own time, not the scoring's
             if len(result.poses) != n:
                 raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
@@ -470,6 +489,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             metrics = RunMetrics(
                 sequence=sequence.seq,
                 run=name,
+                backend=slam.odometry.backend,
                 frames=n,
                 seconds=seconds,
                 frames_per_second=n / seconds,

@@ -26,7 +26,7 @@ from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.loops import register
-from slameval.slam.odometry import Odometry, OdometryConfig
+from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
 FILES_PER_WRITER = 20
 
@@ -236,7 +236,7 @@ def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> 
         assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
     # KISS-ICP keeps a process's first thread count: asking for another is an error, not silently ignored.
     with pytest.raises(ValueError, match="num_threads=0: KISS-ICP runs with num_threads=1"):
-        Odometry(OdometryConfig(registration={"max_num_threads": 0}))
+        KissIcpOdometry(OdometryConfig(registration={"max_num_threads": 0}))
 
 
 def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:

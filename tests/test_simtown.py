@@ -32,7 +32,7 @@ from slameval.data.simtown import (
 from slameval.data.sources import open_sequence
 from slameval.data.town import CAR_TRIANGLES, Mesh, box_vertices
 from slameval.metrics import kitti_segment_errors
-from slameval.slam.odometry import Odometry, OdometryConfig
+from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
 SHORT = 60  # frames of 05 generated once for the module (about 50 m of driving)
 
@@ -280,8 +280,8 @@ def test_static_scans_odometry_does_not_drift(root05: Path) -> None:
     assert length > 30.0
     final = {}
     for deskew in (True, False):
-        odometry = Odometry(OdometryConfig(data={"max_range": 120.0, "deskew": deskew}))
-        est = np.stack([odometry.register(scan.points)[0] for scan in seq.static()])
+        odometry = KissIcpOdometry(OdometryConfig(data={"max_range": 120.0, "deskew": deskew}))
+        est = np.stack([odometry.register(scan)[0] for scan in seq.static()])
         final[deskew] = np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]) / length
     assert final[True] < 0.01
     # Deskewing the sweep lowers the error; leaving it off raises it (the full 05: ATE 0.07 vs 0.66 m).

@@ -11,6 +11,7 @@ import typer
 from configtree import ConfigError
 from scanio.errors import InputError
 from slameval.executors import CellsFailed
+from slameval.slam.backend import BackendFailure
 
 app = typer.Typer(
     name="slameval",
@@ -53,6 +54,9 @@ def main() -> None:
     except (InputError, ConfigError) as err:
         print(f"slameval: error: {err}", file=sys.stderr)
         sys.exit(InputError.exit_code)
+    except BackendFailure as err:  # the SLAM system failed, not the input: one line naming it and the frame
+        print(f"slameval: error: {err}", file=sys.stderr)
+        sys.exit(1)
     except CellsFailed as err:
         print("slameval: error: " + "\n".join(err.lines()), file=sys.stderr)
         sys.exit(CellsFailed.exit_code)

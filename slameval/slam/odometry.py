@@ -1,14 +1,20 @@
-"""LiDAR odometry: KISS-ICP (package kiss-icp), one scan at a time."""
+"""LiDAR odometry: the configuration of every backend (slam.odometry), and KISS-ICP (package kiss-icp), the
+default backend, one scan at a time."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from kiss_icp.config import KISSConfig
 from kiss_icp.config.config import DataConfig, RegistrationConfig
 from kiss_icp.kiss_icp import KissICP
-from pydantic import Field
+from pydantic import BaseModel, Field, field_validator
 
-from scanio.scan import sweep_times
+from scanio.scan import Scan, sweep_times
+from slameval.slam.backend import OdometryBackend, check_backend_name
+from slameval.slam.evalio_pipelines import PARAMS, PIPELINES
+from slameval.slam.external import ExternalConfig
 
 
 class OdometryData(DataConfig):
@@ -25,24 +31,112 @@ class OdometryData(DataConfig):
     )
 
 
+# The evalio pipelines' parameter models (made from evalio's defaults), named so that the fields below can
+# be annotated with them.
+GenzIcpParams = PARAMS["genz-icp"]
+MadIcpParams = PARAMS["mad-icp"]
+CtIcpParams = PARAMS["ct-icp"]
+LoamParams = PARAMS["loam"]
+FormParams = PARAMS["form"]
+
+
+def _evalio_group(name: str) -> Any:
+    return Field(
+        default_factory=PARAMS[name],
+        description=f"{name}'s parameters, as evalio's {PIPELINES[name]} pipeline names them (used when "
+        f"backend is {name}).",
+    )
+
+
 class OdometryConfig(KISSConfig):
-    """KISS-ICP's own configuration tree (kiss_icp.config.KISSConfig: data, registration, mapping,
-    adaptive_threshold; a kiss-icp YAML file's content fits here), with two defaults of slameval's.
+    """The odometry backend and its parameters. `backend` picks the system; KISS-ICP's own configuration
+    tree (kiss_icp.config.KISSConfig: data, registration, mapping, adaptive_threshold; a kiss-icp YAML
+    file's content fits here) is the default backend's, and data.min_range / max_range / deskew apply to
+    every backend. Each evalio pipeline's parameters are a group of their own (genz_icp, mad_icp, ct_icp,
+    loam, form), the external program's is `external`, an installed backend's go in `options`.
 
-    data.deskew: null, decided per sequence (OdometryData). registration.max_num_threads: 1, so that two
-    identical runs write identical bytes (0: all cores, whose sums come in varying order: poses differ at
-    1e-14 m run to run); KISS-ICP applies the first value a process uses to the whole process.
-    mapping.voxel_size null: max_range / 100, as KISS-ICP's load_config chooses. out_dir is
-    kiss_icp_pipeline's and unused here."""
+    KISS-ICP with two defaults of slameval's: data.deskew null, decided per sequence (OdometryData);
+    registration.max_num_threads 1, so that two identical runs write identical bytes (0: all cores, whose
+    sums come in varying order: poses differ at 1e-14 m run to run); KISS-ICP applies the first value a
+    process uses to the whole process. mapping.voxel_size null: max_range / 100, as KISS-ICP's load_config
+    chooses. out_dir is kiss_icp_pipeline's and unused here."""
 
+    backend: str = Field(
+        "kiss-icp",
+        description="The odometry system: kiss-icp (package kiss-icp), genz-icp, mad-icp, ct-icp, loam, form "
+        "(evalio's compiled pipelines), external (your own program: `external.command`), or the name of a "
+        "backend an installed package offers under the entry point group slameval.odometry_backends.",
+    )
+    max_step_m: float = Field(
+        10.0,
+        gt=0,
+        description="A backend whose pose moves more than this between two consecutive scans has diverged: "
+        "the run stops, naming the backend and the frame (m; 10 m per scan is 360 km/h at 10 Hz).",
+    )
+    frame_timeout_s: float = Field(
+        300.0,
+        gt=0,
+        description="An evalio pipeline that takes longer than this over one scan has hung: the run stops, "
+        "naming it and the frame (s).",
+    )
+    genz_icp: GenzIcpParams = _evalio_group("genz-icp")
+    mad_icp: MadIcpParams = _evalio_group("mad-icp")
+    ct_icp: CtIcpParams = _evalio_group("ct-icp")
+    loam: LoamParams = _evalio_group("loam")
+    form: FormParams = _evalio_group("form")
+    external: ExternalConfig = Field(
+        default_factory=ExternalConfig, description="Your own SLAM program (used when backend is external)."
+    )
+    options: dict[str, Any] = Field(
+        default_factory=dict,
+        description="The parameters of an installed backend (entry point group slameval.odometry_backends), "
+        "checked by its own Params model.",
+    )
     data: OdometryData = Field(default_factory=OdometryData)
     registration: RegistrationConfig = Field(default_factory=lambda: RegistrationConfig(max_num_threads=1))
+
+    @field_validator("backend")
+    @classmethod
+    def _known_backend(cls, name: str) -> str:
+        return check_backend_name(name)
+
+    def backend_params(self) -> BaseModel | dict[str, Any] | None:
+        """The parameter group of the chosen backend (None for kiss-icp, whose tree is the config itself)."""
+        group = BACKEND_GROUPS.get(self.backend)
+        if group is not None:
+            return getattr(self, group)
+        return None if self.backend == "kiss-icp" else self.options
+
+    def active(self) -> dict[str, Any]:
+        """The config as JSON with only the chosen backend's parameters: what a run depends on (the other
+        backends' groups, and KISS-ICP's own tree for another backend, change nothing but the min / max range
+        and deskewing in data)."""
+        others = set(BACKEND_GROUPS.values()) | {"external", "options"}
+        keep = BACKEND_GROUPS.get(self.backend, "options" if self.backend != "kiss-icp" else None)
+        exclude: set[str] = others - {keep}
+        if self.backend != "kiss-icp":
+            exclude |= {"registration", "mapping", "adaptive_threshold", "out_dir"}
+        dumped = self.model_dump(mode="json", exclude=exclude)
+        if self.backend == "kiss-icp":
+            dumped.pop("backend")  # the default: runs made before backends existed stay reusable
+            for name in ("max_step_m", "frame_timeout_s"):
+                dumped.pop(name)
+        return dumped
+
+
+# The backend name -> its parameter group in OdometryConfig.
+BACKEND_GROUPS: dict[str, str] = {
+    **{name: name.replace("-", "_") for name in PIPELINES},
+    "external": "external",
+}
 
 
 def kiss_config(config: OdometryConfig, deskew: bool) -> KISSConfig:
     """The KISSConfig KissICP runs with: `config` with deskewing decided and the voxel size filled in (as
     load_config fills it)."""
-    kiss = KISSConfig.model_validate(config.model_dump(exclude={"data": {"deskew"}}))
+    kiss = KISSConfig.model_validate(
+        config.model_dump(include=set(KISSConfig.model_fields), exclude={"data": {"deskew"}})
+    )
     kiss.data.deskew = deskew
     if kiss.mapping.voxel_size is None:
         kiss.mapping.voxel_size = kiss.data.max_range / 100.0
@@ -54,11 +148,14 @@ def kiss_config(config: OdometryConfig, deskew: bool) -> KISSConfig:
 _process_threads: dict[str, int] = {}
 
 
-class Odometry:
-    """KISS-ICP odometry. Poses are 4x4 float64 LiDAR poses in the first scan's frame (pose 0 = identity).
+class KissIcpOdometry(OdometryBackend):
+    """KISS-ICP odometry (the default backend, in this process). Poses are 4x4 float64 LiDAR poses in the
+    first scan's frame (pose 0 = identity).
 
     ValueError when `config.registration.max_num_threads` differs from the one this process's first
-    Odometry used."""
+    KissIcpOdometry used."""
+
+    name = "kiss-icp"
 
     def __init__(self, config: OdometryConfig) -> None:
         threads = config.registration.max_num_threads
@@ -78,18 +175,25 @@ class Odometry:
         """The local-map voxel size in use (m)."""
         return float(self._kiss.config.mapping.voxel_size)
 
-    def register(self, points: np.ndarray, times: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Register one scan.
+    def version(self) -> str:
+        from importlib.metadata import version
 
-        points: (N, 3) metres, sensor frame. times: (N,) per-point time in [0, 1] or None (then, when
-        deskewing, from the azimuths). Returns the scan's pose (4x4 float64, sensor -> world, at the end of
-        the sweep when deskewing) and the scan as registered: (M, 3) float64, sensor frame, deskewed when
-        deskewing, cropped to [min_range, max_range].
+        return f"kiss-icp {version('kiss-icp')}"
+
+    def register(self, scan: Scan, stamp: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Register one scan (its stamp is not used: KISS-ICP models no time between scans).
+
+        scan.points: (N, 3) metres, sensor frame. scan.times: (N,) per-point time in [0, 1] or None (then,
+        when deskewing, from the azimuths). Returns the scan's pose (4x4 float64, sensor -> world, at the
+        end of the sweep when deskewing) and the scan as registered: (M, 3) float64, sensor frame, deskewed
+        when deskewing, cropped to [min_range, max_range].
         """
-        points = np.asarray(points, dtype=np.float64)
+        points = np.asarray(scan.points, dtype=np.float64)
         if not self.deskew:
             stamps = self._no_times
+        elif scan.times is None:
+            stamps = sweep_times(points)
         else:
-            stamps = sweep_times(points) if times is None else np.asarray(times, dtype=np.float64)
+            stamps = np.asarray(scan.times, dtype=np.float64)
         frame, _ = self._kiss.register_frame(points, stamps)
         return self._kiss.last_pose.copy(), frame

@@ -1,18 +1,32 @@
-"""The streaming SLAM run: KISS-ICP odometry, loop closures between local maps, a GTSAM pose graph."""
+"""The streaming SLAM run: odometry (any backend, slameval.slam.backend), loop closures between local maps, a
+GTSAM pose graph."""
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydantic import BaseModel, Field
 
 from scanio.scan import Scan
+from slameval.slam.backend import OdometryBackend, SensorLayout
 from slameval.slam.graph import PoseGraphConfig, optimize_pose_graph
 from slameval.slam.loops import LoopClosure, LoopClosureConfig, LoopDetector
-from slameval.slam.odometry import Odometry, OdometryConfig
+from slameval.slam.odometry import OdometryConfig
+from slameval.slam.registry import make_odometry
+
+# The layout of a KITTI-like HDL-64E scan at 10 Hz: what run_slam assumes when it is given none.
+DEFAULT_LAYOUT = SensorLayout(
+    preset="hdl64",
+    rows=64,
+    columns=2048,
+    rate_hz=10.0,
+    min_range=0.0,
+    max_range=100.0,
+    motion_distorted=False,
+)
 
 
 class SlamConfig(BaseModel):
@@ -20,8 +34,9 @@ class SlamConfig(BaseModel):
 
     odometry: OdometryConfig = Field(
         default_factory=OdometryConfig,
-        description="KISS-ICP's configuration tree (kiss_icp.config.KISSConfig; out_dir unused), data.deskew "
-        "null: per sequence, registration.max_num_threads 1: repeatable runs.",
+        description="The odometry backend (kiss-icp by default) and the parameters of each: KISS-ICP's "
+        "configuration tree (kiss_icp.config.KISSConfig; out_dir unused; data.deskew null: per sequence, "
+        "registration.max_num_threads 1: repeatable runs), then one group per other backend.",
     )
     loops: LoopClosureConfig = Field(
         default_factory=LoopClosureConfig, description="Loop-closure detection, verification, constraints."
@@ -52,35 +67,62 @@ class SlamResult:
         return [closure for closure in self.closures if closure.accepted]
 
 
+def _registered(
+    odometry: OdometryBackend,
+    scans: Iterable[Scan],
+    stamps: Sequence[float] | None,
+    sweep_s: float,
+    timings: dict[str, float],
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(pose, registered scan) per scan, in order, the backend's time added to timings["odometry"]."""
+    for index, scan in enumerate(scans):
+        tick = time.perf_counter()
+        registered = odometry.register(scan, index * sweep_s if stamps is None else float(stamps[index]))
+        timings["odometry"] += time.perf_counter() - tick
+        if registered is not None:
+            yield registered
+    tick = time.perf_counter()
+    for registered in odometry.finish():
+        timings["odometry"] += time.perf_counter() - tick
+        yield registered
+        tick = time.perf_counter()
+
+
 def run_slam(
     scans: Iterable[Scan],
     config: SlamConfig,
     on_frame: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
+    layout: SensorLayout | None = None,
+    stamps: Sequence[float] | None = None,
 ) -> SlamResult:
     """Run SLAM over `scans`, consumed one at a time (raw scans are not kept: see LoopDetector).
 
-    Each scan is registered by KISS-ICP; when loops are enabled it also goes into the current local map, and
+    Each scan is registered by the odometry backend (config.odometry.backend; config.odometry.data.deskew
+    decided, not None) built for `layout` (None: DEFAULT_LAYOUT), at its stamp (seconds, the end of its
+    sweep; None: one sweep apart); when loops are enabled it also goes into the current local map, and
     every completed local map is matched against the earlier ones. The pose graph is optimised once, at the
     end, if any closure was accepted. `on_frame(i, pose, frame)` is called after frame i with its odometry
-    pose (4x4) and the scan as registered (Odometry.register: (M, 3) metres, sensor frame, deskewed).
+    pose (4x4) and the scan as the backend registered it ((M, 3) metres, sensor frame; deskewed by
+    KISS-ICP). BackendFailure (one line naming the backend and the frame) when the backend fails.
     """
     start = time.perf_counter()
-    odometry = Odometry(config.odometry)
+    layout = DEFAULT_LAYOUT if layout is None else layout
+    odometry = make_odometry(config.odometry, layout)
     detector = LoopDetector(config.loops) if config.loops.enabled else None
     poses: list[np.ndarray] = []
     closures: list[LoopClosure] = []
     timings = {"odometry": 0.0, "loops": 0.0, "graph": 0.0}
-    for index, scan in enumerate(scans):
-        tick = time.perf_counter()
-        pose, frame = odometry.register(scan.points, scan.times)
-        poses.append(pose)
-        tock = time.perf_counter()
-        timings["odometry"] += tock - tick
-        if detector is not None:
-            closures += detector.add_frame(index, pose, frame)
-            timings["loops"] += time.perf_counter() - tock
-        if on_frame is not None:
-            on_frame(index, pose, frame)
+    try:
+        for index, (pose, frame) in enumerate(_registered(odometry, scans, stamps, layout.sweep_s, timings)):
+            poses.append(pose)
+            if detector is not None:
+                tick = time.perf_counter()
+                closures += detector.add_frame(index, pose, frame)
+                timings["loops"] += time.perf_counter() - tick
+            if on_frame is not None:
+                on_frame(index, pose, frame)
+    finally:
+        odometry.close()
     if detector is not None:
         tick = time.perf_counter()
         closures += detector.finish()

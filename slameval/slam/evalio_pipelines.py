@@ -1,0 +1,312 @@
+"""LiDAR odometry through evalio's compiled pipelines (package evalio): GenZ-ICP, MAD-ICP, CT-ICP, LOAM, FORM.
+
+Each pipeline's parameters are a pydantic model made from the pipeline's own `default_params()`, so the
+config tree holds exactly the names evalio uses (slam.odometry.loam.num_local_map_scans), refuses others, and
+`slameval config dump` lists them. slameval's defaults differ from evalio's in two ways: one thread
+(num_threads, ls_num_threads: evalio's 0 / 8 use every core, whose sums come in varying order, so runs would
+not repeat), and `deskew` null, decided per sequence like KISS-ICP's.
+
+A scan is handed over as evalio expects one (evalio.types.LidarMeasurement): a dense row-major grid of
+`rows` x `columns` cells, a point's row its beam (Scan.rings, else inferred from the point order as the
+range image does, dslr.range_image.infer_rings), its column its azimuth counter-clockwise from +x, empty
+cells at the origin; the stamp at the start of the sweep and each point's time after it (seconds), from
+Scan.times or the azimuth (scanio.scan.sweep_times) for a motion-distorted sequence, 0 otherwise.
+Deskewing is the pipeline's own. CT-ICP is continuous-time and normalises the point times by their span, so
+on instantaneous scans (every time 0) its default `motion_compensation` is NONE (CONTINUOUS divides by zero).
+
+The pipeline runs in a child process (evalio itself runs each in one): a crash in native code ends the run
+with one line naming the pipeline and the frame instead of taking slameval down, and a frame that takes
+longer than `frame_timeout_s` ends it too, never a hang.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from multiprocessing.connection import Connection
+from typing import Any, ClassVar
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from scanio.scan import Scan, sweep_times
+from slameval.slam.backend import BackendFailure, OdometryBackend, SensorLayout, check_pose, cropped
+
+# slameval's backend name -> evalio's pipeline class name
+PIPELINES = {
+    "genz-icp": "GenZICP",
+    "mad-icp": "MadICP",
+    "ct-icp": "CTICP",
+    "loam": "LOAM",
+    "form": "FORM",
+}
+# Where slameval's default differs from evalio's, and why (the module docstring).
+_DEFAULTS: dict[str, dict[str, Any]] = {
+    "mad-icp": {"num_threads": 1},
+    "form": {"num_threads": 1},
+    "ct-icp": {"ls_num_threads": 1, "motion_compensation": None},
+}
+# The parameters whose null means "decided per sequence" (deskewing).
+_PER_SEQUENCE = {"deskew", "motion_compensation"}
+
+
+def _pipeline_class(name: str) -> Any:
+    import evalio.pipelines
+
+    return getattr(evalio.pipelines, PIPELINES[name])
+
+
+def _params_model(name: str) -> type[BaseModel]:
+    pipeline = _pipeline_class(name)
+    fields: dict[str, Any] = {}
+    for key, evalio_default in sorted(pipeline.default_params().items()):
+        default = _DEFAULTS.get(name, {}).get(key, evalio_default)
+        kind: Any = type(evalio_default)
+        help_text = f"evalio's {pipeline.name()} parameter {key} (evalio's default: {evalio_default!r})."
+        if key in _PER_SEQUENCE:
+            kind = kind | None
+            default = None
+            help_text += (
+                " null: decided per sequence (on for a motion-distorted sequence; CT-ICP: CONTINUOUS "
+                "there, NONE on instantaneous scans)."
+            )
+        fields[key] = (kind, Field(default, description=help_text))
+    title = f"{PIPELINES[name]}Params"
+    return create_model(title, __config__=ConfigDict(extra="forbid"), **fields)
+
+
+PARAMS: dict[str, type[BaseModel]] = {name: _params_model(name) for name in PIPELINES}
+
+
+def pipeline_version(name: str) -> str:
+    """'evalio X / <pipeline> Y': the versions of evalio and of the pipeline it wraps."""
+    import evalio
+
+    return f"evalio {evalio.__version__} / {_pipeline_class(name).name()} {_pipeline_class(name).version()}"
+
+
+def pipeline_params(name: str, params: BaseModel, deskew: bool) -> dict[str, bool | int | float | str]:
+    """The parameters handed to evalio's set_params: `params` with the per-sequence ones decided."""
+    values = params.model_dump()
+    if "deskew" in values and values["deskew"] is None:
+        values["deskew"] = deskew
+    if "motion_compensation" in values and values["motion_compensation"] is None:
+        values["motion_compensation"] = "CONTINUOUS" if deskew else "NONE"
+    return values
+
+
+def organised_scan(
+    points: np.ndarray, intensity: np.ndarray, rows: np.ndarray, times_s: np.ndarray, layout: SensorLayout
+) -> np.ndarray:
+    """The scan as a dense row-major grid: a structured array of rows x columns cells with fields x, y, z,
+    intensity (float32), t (float32 seconds after the sweep's start) and ring (uint16). Each point's column
+    is its azimuth counter-clockwise from +x in 1 / columns turns; where two points fall in one cell the
+    first is kept; empty cells are at the origin."""
+    dtype = np.dtype(
+        [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("t", "<f4"), ("ring", "<u2")]
+    )
+    grid = np.zeros(layout.rows * layout.columns, dtype=dtype)
+    grid["ring"] = np.repeat(np.arange(layout.rows, dtype=np.uint16), layout.columns)
+    azimuth = np.mod(np.arctan2(points[:, 1], points[:, 0]), 2 * np.pi)
+    columns = np.rint(azimuth * (layout.columns / (2 * np.pi))).astype(np.int64) % layout.columns
+    inside = (rows >= 0) & (rows < layout.rows)
+    cells = rows[inside].astype(np.int64) * layout.columns + columns[inside]
+    cells, first = np.unique(cells, return_index=True)
+    chosen = np.flatnonzero(inside)[first]
+    for axis, field in enumerate("xyz"):
+        grid[field][cells] = points[chosen, axis]
+    grid["intensity"][cells] = intensity[chosen]
+    grid["t"][cells] = times_s[chosen]
+    return grid
+
+
+def _measurement(grid: np.ndarray, stamp: float, layout: SensorLayout) -> Any:
+    from evalio._cpp import helpers
+    from evalio.types import Stamp
+
+    fields = [
+        helpers.Field(name=name, datatype=getattr(helpers.DataType, kind), offset=grid.dtype.fields[name][1])
+        for name, kind in (
+            ("x", "FLOAT32"),
+            ("y", "FLOAT32"),
+            ("z", "FLOAT32"),
+            ("intensity", "FLOAT32"),
+            ("t", "FLOAT32"),
+            ("ring", "UINT16"),
+        )
+    ]
+    meta = helpers.PointCloudMetadata(
+        stamp=Stamp.from_sec(stamp),
+        width=layout.columns,
+        height=layout.rows,
+        point_step=grid.dtype.itemsize,
+        row_step=grid.dtype.itemsize * layout.columns,
+        is_bigendian=0,
+        is_dense=0,
+    )
+    measurement = helpers.pc2_to_evalio(meta, fields, grid.tobytes())
+    helpers.fill_col_row_major(measurement)
+    return measurement
+
+
+class _Pipeline:
+    """An evalio pipeline set up for `layout`, in the process that runs it."""
+
+    def __init__(self, name: str, params: dict[str, Any], layout: SensorLayout) -> None:
+        from evalio.types import SE3, ImuParams, LidarParams
+
+        self.layout = layout
+        self.pipe = _pipeline_class(name)()
+        unused = self.pipe.set_params(params)
+        if unused:
+            raise BackendFailure(f"{name}: evalio did not use the parameters {', '.join(sorted(unused))}")
+        self.pipe.set_imu_params(ImuParams())
+        self.pipe.set_lidar_params(
+            LidarParams(
+                num_rows=layout.rows,
+                num_columns=layout.columns,
+                min_range=layout.min_range,
+                max_range=layout.max_range,
+                rate=layout.rate_hz,
+            )
+        )
+        self.pipe.set_imu_T_lidar(SE3.identity())
+        self.pipe.initialize()
+
+    def register(self, grid: np.ndarray, stamp: float) -> np.ndarray | None:
+        self.pipe.add_lidar(_measurement(grid, stamp - self.layout.sweep_s, self.layout))
+        estimates = self.pipe.saved_estimates()
+        return None if not estimates else np.asarray(estimates[-1][1].to_mat(), dtype=np.float64)
+
+
+def serve(read_fd: int, write_fd: int) -> None:
+    """The child process: read (name, params, layout), set the pipeline up, then answer each (grid, stamp)
+    with its pose or an error, until None."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    connection = Connection(read_fd, writable=False)
+    answers = Connection(write_fd, readable=False)
+    try:
+        pipeline = _Pipeline(*connection.recv())
+        answers.send(("ready", None))
+    except Exception as err:  # noqa: BLE001 - any setup error goes back as its one line
+        answers.send(("error", f"{type(err).__name__}: {err}"))
+        return
+    while (request := connection.recv()) is not None:
+        try:
+            answers.send(("pose", pipeline.register(*request)))
+        except Exception as err:  # noqa: BLE001
+            answers.send(("error", f"{type(err).__name__}: {err}"))
+            return
+
+
+class EvalioOdometry(OdometryBackend):
+    """One of evalio's LiDAR-only pipelines (PIPELINES), run in a child process. Poses are relative to the
+    first scan's pose (pose 0 = identity)."""
+
+    pipelines: ClassVar[dict[str, str]] = PIPELINES
+
+    def __init__(
+        self,
+        name: str,
+        params: BaseModel,
+        layout: SensorLayout,
+        deskew: bool,
+        max_step_m: float,
+        frame_timeout_s: float,
+    ) -> None:
+        from dslr.range_image import RangeImageConfig
+
+        self.name = name  # type: ignore[misc]
+        self.layout = layout
+        self.deskew = deskew
+        self.max_step_m = max_step_m
+        self.frame_timeout_s = frame_timeout_s
+        self.params = pipeline_params(name, params, deskew)
+        self._rings = RangeImageConfig.for_sensor(layout.preset).all_rows()
+        self._first: np.ndarray | None = None
+        self._previous: np.ndarray | None = None
+        self._frame = 0
+        # A fresh interpreter, not multiprocessing's spawn: that one reruns the caller's __main__ module
+        child_reads, to_child = os.pipe()
+        from_child, child_writes = os.pipe()
+        command = f"from slameval.slam.evalio_pipelines import serve; serve({child_reads}, {child_writes})"
+        self._process = subprocess.Popen(
+            [sys.executable, "-c", command],
+            pass_fds=(child_reads, child_writes),
+        )
+        os.close(child_reads)
+        os.close(child_writes)
+        self._requests = Connection(to_child, readable=False)
+        self._connection = Connection(from_child, writable=False)
+        self._requests.send((name, self.params, layout))
+        self._answer("setting up")
+
+    def version(self) -> str:
+        return pipeline_version(self.name)
+
+    def _answer(self, doing: str) -> Any:
+        where = f"{self.name}: {doing}"
+        if not self._connection.poll(self.frame_timeout_s):
+            self.close()
+            raise BackendFailure(
+                f"{where}: no answer in {self.frame_timeout_s:g} s (slam.odometry.frame_timeout_s); stopped"
+            )
+        try:
+            kind, value = self._connection.recv()
+        except (EOFError, ConnectionError):
+            try:
+                code = self._process.wait(5)
+            except subprocess.TimeoutExpired:
+                code = None
+            cause = (
+                f"killed by signal {signal.Signals(-code).name}"
+                if code is not None and code < 0
+                else f"exit code {code}"
+            )
+            raise BackendFailure(f"{where}: the pipeline crashed in native code ({cause})") from None
+        if kind == "error":
+            self.close()
+            raise BackendFailure(f"{where}: {value}")
+        return value
+
+    def register(self, scan: Scan, stamp: float) -> tuple[np.ndarray, np.ndarray]:
+        from dslr.range_image import infer_rings
+
+        points = np.asarray(scan.points, dtype=np.float32)
+        rings = scan.rings if scan.rings is not None else infer_rings(points, self._rings)
+        if self.layout.motion_distorted:
+            times = sweep_times(points) if scan.times is None else np.asarray(scan.times)
+            times_s = times * self.layout.sweep_s
+        else:
+            times_s = np.zeros(len(points))
+        grid = organised_scan(points, scan.intensity, np.asarray(rings), times_s, self.layout)
+        try:
+            self._requests.send((grid, float(stamp)))
+        except (BrokenPipeError, OSError):
+            pass  # the child is gone: _answer says why
+        pose = self._answer(f"frame {self._frame}")
+        if pose is None:
+            raise BackendFailure(f"{self.name}: no pose for frame {self._frame}")
+        if self._first is None:
+            self._first = np.linalg.inv(pose)
+        pose = self._first @ pose
+        check_pose(self.name, self._frame, pose, self._previous, self.max_step_m)
+        self._previous = pose
+        self._frame += 1
+        return pose, cropped(points, self.layout.min_range, self.layout.max_range)
+
+    def close(self) -> None:
+        if self._process.poll() is None:
+            try:
+                self._requests.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+            try:
+                self._process.wait(5)
+            except subprocess.TimeoutExpired:
+                self._process.kill()
+                self._process.wait()
+        self._requests.close()
+        self._connection.close()
