@@ -74,6 +74,12 @@ class CompareConfig(PreprocessorRows):
         "<id>[-<scenario>][-<density>]-t<K> (the same drive through other moving traffic; 0 is the sequence "
         "itself), generated on first use. null: each sequence once, as given.",
     )
+    backends: list[str] | None = Field(
+        None,
+        description="Odometry backends (slam.odometry.backend names), one or several: every sequence x "
+        "preprocessor is run on each, and compared with Pure-Dynamic on the same backend. null: the run's "
+        "slam.odometry.backend alone.",
+    )
     executor: ExecutorConfig = Field(default_factory=ExecutorConfig, description="Where the runs run.")
     run: RunConfig = Field(
         default_factory=RunConfig,
@@ -88,6 +94,7 @@ class CompareRow(BaseModel):
 
     sequence: str = Field(description="the trial's sequence id (a traffic variant: 05-t3)")
     traffic_seed: int | None = Field(description="the trial's traffic seed; None: compare without seeds")
+    backend: str = Field("kiss-icp", description="the odometry backend")
     run: str = Field(description="run name: preprocessor and options ('' for a run that failed)")
     label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
     frames: int | None
@@ -161,6 +168,7 @@ COMPARISON_COLUMNS = (
 RENAMED_COLUMNS = {"preprocessor": "run"}
 CELL_COLUMNS = (
     "sequence",
+    "backend",
     "run",
     "label",
     "n",
@@ -178,6 +186,7 @@ class CompareCell(BaseModel):
     """One cell of the table: one sequence through one preprocessor over its trials."""
 
     sequence: str = Field(description="the sequence as asked for (the traffic variants' seed-0 id)")
+    backend: str = Field("kiss-icp", description="the odometry backend")
     run: str = Field(description="run name: preprocessor and options")
     label: str = Field(description="the preprocessor as the paper names it: 'DSLR-Seg (GT-Seg)'")
     traffic_seeds: list[int] | None = Field(description="the trials' traffic seeds; None: one run, no seeds")
@@ -198,6 +207,7 @@ class CompareCell(BaseModel):
         """The cell as a flat CSV row (CELL_COLUMNS)."""
         row: dict[str, Any] = {
             "sequence": self.sequence,
+            "backend": self.backend,
             "run": self.run,
             "label": self.label,
             "n": self.n,
@@ -255,6 +265,7 @@ class CompareCell(BaseModel):
         seeds = [int(k) for k in row["traffic_seeds"].split()] if row.get("traffic_seeds") else None
         return cls(
             sequence=row["sequence"],
+            backend=row.get("backend") or "kiss-icp",
             run=row["run"],
             label=row["label"],
             traffic_seeds=seeds,
@@ -278,6 +289,7 @@ def compare_row(
     return CompareRow(
         sequence=metrics.sequence,
         traffic_seed=traffic_seed,
+        backend=metrics.backend,
         run=metrics.run,
         label=label,
         frames=metrics.frames,
@@ -296,13 +308,19 @@ def compare_row(
 
 
 def failed_row(
-    sequence: str, dynamism: Dynamism | None, traffic_seed: int | None, label: str, error: str
+    sequence: str,
+    dynamism: Dynamism | None,
+    traffic_seed: int | None,
+    label: str,
+    error: str,
+    backend: str = "kiss-icp",
 ) -> CompareRow:
     """The trial row of a run that failed: no scores, its error."""
     scores = {field: None for field in ROW_SCORES}
     return CompareRow(
         sequence=sequence,
         traffic_seed=traffic_seed,
+        backend=backend,
         run="",
         label=label,
         **scores,
@@ -364,6 +382,7 @@ def summarise(
     ran = [t for t in trials if t.run]
     return CompareCell(
         sequence=sequence,
+        backend=trials[0].backend,
         run=ran[0].run if ran else "",
         label=trials[0].label,
         traffic_seeds=None if seeds is None else [t.traffic_seed for t in trials],  # type: ignore[misc]
@@ -403,22 +422,23 @@ def table_note(cells: Sequence[CompareCell]) -> str:
 
 
 def failure_text(row: CompareRow) -> str:
-    """A failed trial in one line: its sequence, preprocessor and error."""
-    return f"{row.sequence} {row.label}: {row.error}"
+    """A failed trial in one line: its sequence, preprocessor, backend and error."""
+    return f"{row.sequence} {row.label} [{row.backend}]: {row.error}"
 
 
 def markdown_table(cells: Sequence[CompareCell], rows: Sequence[CompareRow] = ()) -> str:
     """The cells as a GitHub-flavoured Markdown table (numbers right-aligned, '-' for no value), the note
     below it (table_note) and, when trials among `rows` failed, the list of them with their errors."""
     averaged = [h for h, _ in AVERAGED.values()]
-    headers = ["seq", "preprocessor", "N", *averaged[:_WRONG_AFTER], "wrong", *averaged[_WRONG_AFTER:]]
+    headers = ["seq", "backend", "preprocessor", "N", *averaged[:_WRONG_AFTER], "wrong"]
+    headers += averaged[_WRONG_AFTER:]
     headers += [
         f"ATE ratio vs {_REFERENCE_LABEL} [95% CI]",
         "ATE diff. (m) [95% CI]",
         "Wilcoxon p",
         "verdict",
     ]
-    left = {0, 1, len(headers) - 1}  # seq, preprocessor, verdict
+    left = {0, 1, 2, len(headers) - 1}  # seq, backend, preprocessor, verdict
     aligns = [":---" if i in left else "---:" for i in range(len(headers))]
     lines = ["| " + " | ".join(headers) + " |", "|" + "|".join(aligns) + "|"]
     for cell in cells:
@@ -432,7 +452,8 @@ def markdown_table(cells: Sequence[CompareCell], rows: Sequence[CompareRow] = ()
                 f"{paired.wilcoxon_p:.3g}",
             ]
         wrong = "-" if cell.wrong_closures is None else str(cell.wrong_closures)
-        row = [cell.sequence, cell.label, str(cell.n), *values[:_WRONG_AFTER], wrong, *values[_WRONG_AFTER:]]
+        row = [cell.sequence, cell.backend, cell.label, str(cell.n), *values[:_WRONG_AFTER], wrong]
+        row += values[_WRONG_AFTER:]
         row += [*compared, cell.verdict]
         lines.append("| " + " | ".join(row) + " |")
     text = "\n".join(lines) + "\n\n" + table_note(cells) + "\n"
@@ -512,6 +533,7 @@ class Trial(BaseModel):
     config: RunConfig
     sequence: str = Field(description="the id of the sequence opened (a traffic variant: 05-t3)")
     traffic_seed: int | None
+    backend: str = Field("kiss-icp", description="its odometry backend")
     preprocessor: int = Field(description="the index of its preprocessor, the reference 0")
     label: str
     dynamism: Dynamism | None
@@ -550,6 +572,7 @@ def plan_trials(
                     config=config,
                     sequence=sequence.seq,
                     traffic_seed=seed,
+                    backend=base.slam.odometry.backend,
                     preprocessor=index,
                     label=preprocessor_label(preprocess),
                     dynamism=shares,
@@ -562,7 +585,9 @@ def plan_trials(
 def trial_row(trial: Trial, outcome: RunOutcome | CellFailure) -> CompareRow:
     """The row of a trial that ran, or failed."""
     if isinstance(outcome, CellFailure):
-        return failed_row(trial.sequence, trial.dynamism, trial.traffic_seed, trial.label, outcome.error)
+        return failed_row(
+            trial.sequence, trial.dynamism, trial.traffic_seed, trial.label, outcome.error, trial.backend
+        )
     return compare_row(outcome.metrics, trial.dynamism, trial.traffic_seed, trial.label)
 
 
@@ -583,6 +608,16 @@ def sequence_trials(
     return SequenceTrials(cells=cells, rows=[row for _, row in rows], skipped=list(skipped))
 
 
+def with_backend(base: RunConfig, backend: str | None) -> RunConfig:
+    """`base` with its odometry backend set to `backend` (None: as it is)."""
+    if backend is None or backend == base.slam.odometry.backend:
+        return base
+    slam = base.slam.model_copy(
+        update={"odometry": base.slam.odometry.model_copy(update={"backend": backend})}
+    )
+    return base.model_copy(update={"slam": slam})
+
+
 def grid_trials(
     seqs: Sequence[str],
     preprocessors: Sequence[PreprocessConfig],
@@ -591,27 +626,36 @@ def grid_trials(
     executor: ExecutorConfig | None = None,
     progress: Progress | None = None,
     skip_unlabelled: bool = False,
+    backends: Sequence[str] | None = None,
 ) -> list[SequenceTrials]:
-    """Run (or reuse) every trial of every sequence of `seqs` (plan_trials: every sequence opened first) on
-    `executor` (None: the local default), the longest expected first, and summarise each sequence's trials in
-    its cells. A failed run is a row with its error and fails its cell; the others go on. `progress` hears of
-    sequences generated and of the runs done."""
-    plans = [plan_trials(seq, preprocessors, base, seeds, progress, skip_unlabelled) for seq in seqs]
+    """Run (or reuse) every trial of every sequence of `seqs` on every backend of `backends` (None: base's
+    own; plan_trials: every sequence opened first) on `executor` (None: the local default), the longest
+    expected first, and summarise each sequence's trials on each backend in its cells (sequence-major). A
+    failed run is a row with its error and fails its cell; the others go on. `progress` hears of sequences
+    generated and of the runs done."""
+    groups = [(seq, with_backend(base, backend)) for seq in seqs for backend in (backends or [None])]
+    plans = [plan_trials(seq, preprocessors, run, seeds, progress, skip_unlabelled) for seq, run in groups]
     trials = [trial for planned, _ in plans for trial in planned]
     cells = [(trial.config,) for trial in trials]
     costs = [trial.cost for trial in trials]
     outcomes = iter(run_cells(evaluate, cells, executor or ExecutorConfig(), progress=progress, costs=costs))
     return [
         sequence_trials(seq, seeds, [(t, trial_row(t, next(outcomes))) for t in planned], skipped)
-        for seq, (planned, skipped) in zip(seqs, plans, strict=True)
+        for (seq, _), (planned, skipped) in zip(groups, plans, strict=True)
     ]
+
+
+def figure_name(stem: str, backend: str) -> str:
+    """A comparison figure's file name: STEM.png, STEM-BACKEND.png for a backend other than kiss-icp."""
+    return f"{stem}.png" if backend == "kiss-icp" else f"{stem}-{backend}.png"
 
 
 def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
     """For each trial sequence among `rows`: OUT/RUNSEQ/compare.png, its runs' SLAM trajectories over the
     ground truth, each SE(3)-aligned onto it as ATE scores it (from the first pose without ground truth), and
-    with ground truth OUT/RUNSEQ/compare-ape.png, each run's APE along the distance travelled. Runs are
-    named by their labels ('DSLR-Seg (GT-Seg)')."""
+    with ground truth OUT/RUNSEQ/compare-ape.png, each run's APE along the distance travelled (the names
+    carry the backend unless it is kiss-icp: figure_name; `rows` are of one backend). Runs are named by
+    their labels ('DSLR-Seg (GT-Seg)')."""
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
@@ -624,14 +668,17 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
             scored = {label: aligned_trajectory(gt, poses) for label, poses in trajectories.items()}
             drawn = {label: s.poses for label, s in scored.items()}
             title = f"sequence {sid}: SLAM per preprocessor, SE(3)-aligned as ATE scores it"
-        figure = rundir.run_dir_path(out, sid, "compare.png")
+        backend = next(row.backend for row in rows if row.sequence == sid)
+        title = f"{title} ({backend})"
+        figure = rundir.run_dir_path(out, sid, figure_name("compare", backend))
         save_figure(compare_figure(title, drawn, gt), figure)
         figures.append(figure)
         if gt is not None:
             distance = distance_travelled(gt)
             curves = {f"{label} (ATE {s.ate_m:.3f} m)": (distance, s.ape_m) for label, s in scored.items()}
-            figure = rundir.run_dir_path(out, sid, "compare-ape.png")
-            save_figure(ape_distance_figure(f"sequence {sid}: SLAM APE along the drive", curves), figure)
+            figure = rundir.run_dir_path(out, sid, figure_name("compare-ape", backend))
+            title = f"sequence {sid}: SLAM APE along the drive ({backend})"
+            save_figure(ape_distance_figure(title, curves), figure)
             figures.append(figure)
     return figures
 
@@ -642,10 +689,11 @@ def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     if any(row.ate_m is None for row in trials.rows):
         return None
     cells = trials.cells
-    figure = rundir.run_dir_path(out, cells[0].sequence, "compare-ate.png")
+    figure = rundir.run_dir_path(out, cells[0].sequence, figure_name("compare-ate", cells[0].backend))
     n = cells[0].n
     fig = spread_figure(
-        f"sequence {cells[0].sequence}: SLAM ATE per preprocessor over {n} traffic seed{'s' * (n > 1)} "
+        f"sequence {cells[0].sequence} ({cells[0].backend}): SLAM ATE per preprocessor over {n} traffic "
+        f"seed{'s' * (n > 1)} "
         f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
         {c.label: [r.ate_m for r in trials.rows if r.run == c.run] for c in cells},
         {c.label: _spread_note(c) for c in cells},
@@ -663,6 +711,7 @@ def compare_runs(
     skip_unlabelled: bool = False,
     seeds: Sequence[int] | None = None,
     executor: ExecutorConfig | None = None,
+    backends: Sequence[str] | None = None,
 ) -> Comparison:
     """Run (or reuse) every sequence x traffic seed x preprocessor on `executor` (grid_trials), then write
     the tables and figures (see the module docstring).
@@ -673,7 +722,7 @@ def compare_runs(
     them.
     """
     require_writable_folder(base.out, "--out")
-    grid = grid_trials(seqs, preprocessors, base, seeds, executor, progress, skip_unlabelled)
+    grid = grid_trials(seqs, preprocessors, base, seeds, executor, progress, skip_unlabelled, backends)
     cells: list[CompareCell] = []
     rows: list[CompareRow] = []
     figures: list[Path] = []
@@ -710,4 +759,5 @@ def run_comparison(config: CompareConfig, progress: Progress | None = None) -> C
         skip_unlabelled=ALL in config.preprocessors,
         seeds=list(dict.fromkeys(config.traffic_seeds)) if config.traffic_seeds else None,
         executor=config.executor,
+        backends=list(dict.fromkeys(config.backends)) if config.backends else None,
     )

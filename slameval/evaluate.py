@@ -80,6 +80,12 @@ class RunConfig(BaseModel):
     force: bool = Field(
         False, description="Recompute a run even when a finished run directory with the same config exists."
     )
+    static_scans: bool = Field(
+        False,
+        description="Run the sequence's static counterparts (SimTown's velodyne_static/: every scan again "
+        "with every movable object removed, at the same pose) instead of its scans: the reference for how "
+        "much moving objects hurt a SLAM system. The run is named ...-static-scans.",
+    )
     chamfer_frames: int = Field(
         10, ge=0, description="Frames sampled (seeded) for the Chamfer distance to the static ground truth."
     )
@@ -183,13 +189,20 @@ class RunOutcome(BaseModel):
 
 
 def run_name(
-    preprocessor: Preprocessor, slam: SlamConfig, frames: int | None, motion_distorted: bool = False
+    preprocessor: Preprocessor,
+    slam: SlamConfig,
+    frames: int | None,
+    motion_distorted: bool = False,
+    static_scans: bool = False,
 ) -> str:
-    """The run directory's name: preprocessor and options, the odometry backend unless it is kiss-icp,
+    """The run directory's name: preprocessor and options, '-static-scans' on the static counterparts, the
+    odometry backend unless it is kiss-icp,
     '-odometry' without loop closure, '-no-deskew' / '-deskew' where deskewing differs from what the scans
     need (`motion_distorted`), '-first<N>'."""
     settings = preprocessor.settings()
     parts = [settings["name"], *(str(v) for k, v in settings.items() if k != "name")]
+    if static_scans:
+        parts.append("static-scans")
     if slam.odometry.backend != "kiss-icp":
         parts.append(slam.odometry.backend)
     if not slam.loops.enabled:
@@ -211,10 +224,20 @@ def _reporting(scans: Iterable[Scan], total: int, task: str, progress: Progress)
 
 
 def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> ScanSequence:
-    """The sequence `config` reads (its seq, data, dataset, poses and topic; slameval.data.sources)."""
-    return open_sequence(
+    """The sequence `config` reads (its seq, data, dataset, poses and topic; slameval.data.sources), or its
+    static counterparts with `config.static_scans` (InputError when it has none)."""
+    sequence = open_sequence(
         config.seq, config.data, progress, dataset=config.dataset, poses=config.poses, topic=config.topic
     )
+    if not config.static_scans:
+        return sequence
+    static = sequence.static()
+    if static is None:
+        raise InputError(
+            f"{sequence.path}: sequence {sequence.seq} has no static counterparts (--static-scans needs "
+            "SimTown's velodyne_static/)"
+        )
+    return static
 
 
 def run_frames(config: RunConfig, sequence: ScanSequence) -> int:
@@ -400,12 +423,13 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     if slam.odometry.data.deskew is None:
         slam = slam.model_copy(deep=True)
         slam.odometry.data.deskew = sequence.motion_distorted
-    name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted)
+    name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
     run_config = {
         "sequence": sequence.seq,
         "data_root": str(data_root(config.data).resolve()),
         "sequence_metadata": sequence.metadata,
         "frames": n,
+        **({"static_scans": True} if config.static_scans else {}),
         "preprocessor": preprocessor.settings(),
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
         # closures to judge): it stays reusable when they change; nor on the parameters of other backends.

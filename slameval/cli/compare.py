@@ -21,6 +21,7 @@ COMPARE_FLAGS = (
     FieldFlag("--seq", "seqs"),
     FieldFlag("--preproc", "preprocessors"),
     FieldFlag("--seg", "segs"),
+    FieldFlag("--backend", "backends"),
     *SEED_FLAGS,
     *EXECUTOR_FLAGS,
     *prefixed("run", (*RUN_FLAGS, *RECONSTRUCTION_FLAGS)),

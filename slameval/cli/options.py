@@ -23,6 +23,7 @@ RUN_FLAGS: tuple[FieldFlag, ...] = (
     FieldFlag("--force", "force", switch_value=True),
     FieldFlag("--dynamic-classes", "preprocess.dynamic_classes"),
     FieldFlag("--no-loop-closure", "slam.loops.enabled", switch_value=False),
+    FieldFlag("--static-scans", "static_scans", switch_value=True),
     FieldFlag("--map-voxel", "map.voxel_size_m"),
     FieldFlag("--no-map", "map.enabled", switch_value=False),
 )
@@ -94,13 +95,14 @@ SEED_FLAGS: tuple[FieldFlag, ...] = (
 
 
 class SlamevalCommand(MultiValueCommand):
-    """A command whose --seq, --preproc, --seg, --scenario, --traffic, --traffic-seed, --traffic-seeds and
-    --set options take several space-separated values."""
+    """A command whose --seq, --preproc, --seg, --backend, --scenario, --traffic, --traffic-seed,
+    --traffic-seeds and --set options take several space-separated values."""
 
     multi_value_options: tuple[str, ...] = (
         "--seq",
         "--preproc",
         "--seg",
+        "--backend",
         "--scenario",
         "--traffic",
         "--traffic-seed",

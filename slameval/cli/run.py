@@ -17,6 +17,7 @@ RUN_COMMAND_FLAGS = (
     FieldFlag("--seq", "seq"),
     FieldFlag("--seg", "preprocess.seg"),
     FieldFlag("--deskew/--no-deskew", "slam.odometry.data.deskew"),
+    FieldFlag("--backend", "slam.odometry.backend"),
     *RUN_FLAGS,
     *RECONSTRUCTION_FLAGS,
 )

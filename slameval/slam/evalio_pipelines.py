@@ -34,6 +34,9 @@ from pydantic import BaseModel, ConfigDict, Field, create_model
 from scanio.scan import Scan, sweep_times
 from slameval.slam.backend import BackendFailure, OdometryBackend, SensorLayout, check_pose, cropped
 
+# The organised grid's empty cells lie at the origin; a pipeline's min_range of at least this keeps them out
+# of its features (KISS-ICP's default min_range, 0, would take them for points).
+EMPTY_CELL_RANGE = 0.1
 # slameval's backend name -> evalio's pipeline class name
 PIPELINES = {
     "genz-icp": "GenZICP",
@@ -74,10 +77,16 @@ def _params_model(name: str) -> type[BaseModel]:
             )
         fields[key] = (kind, Field(default, description=help_text))
     title = f"{PIPELINES[name]}Params"
-    return create_model(title, __config__=ConfigDict(extra="forbid"), **fields)
+    return create_model(title, __config__=ConfigDict(extra="forbid"), __module__=__name__, **fields)
 
 
 PARAMS: dict[str, type[BaseModel]] = {name: _params_model(name) for name in PIPELINES}
+# Module attributes under the models' own names, so that configs holding them pickle (grid workers).
+GenZICPParams = PARAMS["genz-icp"]
+MadICPParams = PARAMS["mad-icp"]
+CTICPParams = PARAMS["ct-icp"]
+LOAMParams = PARAMS["loam"]
+FORMParams = PARAMS["form"]
 
 
 def pipeline_version(name: str) -> str:
@@ -167,7 +176,7 @@ class _Pipeline:
             LidarParams(
                 num_rows=layout.rows,
                 num_columns=layout.columns,
-                min_range=layout.min_range,
+                min_range=max(layout.min_range, EMPTY_CELL_RANGE),
                 max_range=layout.max_range,
                 rate=layout.rate_hz,
             )

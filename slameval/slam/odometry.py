@@ -13,7 +13,15 @@ from pydantic import BaseModel, Field, field_validator
 
 from scanio.scan import Scan, sweep_times
 from slameval.slam.backend import OdometryBackend, check_backend_name
-from slameval.slam.evalio_pipelines import PARAMS, PIPELINES
+from slameval.slam.evalio_pipelines import (
+    PARAMS,
+    PIPELINES,
+    CTICPParams,
+    FORMParams,
+    GenZICPParams,
+    LOAMParams,
+    MadICPParams,
+)
 from slameval.slam.external import ExternalConfig
 
 
@@ -29,15 +37,6 @@ class OdometryData(DataConfig):
         "motion-compensated). A run that differs from the sequence's need is named ...-deskew / "
         "...-no-deskew.",
     )
-
-
-# The evalio pipelines' parameter models (made from evalio's defaults), named so that the fields below can
-# be annotated with them.
-GenzIcpParams = PARAMS["genz-icp"]
-MadIcpParams = PARAMS["mad-icp"]
-CtIcpParams = PARAMS["ct-icp"]
-LoamParams = PARAMS["loam"]
-FormParams = PARAMS["form"]
 
 
 def _evalio_group(name: str) -> Any:
@@ -79,11 +78,11 @@ class OdometryConfig(KISSConfig):
         description="An evalio pipeline that takes longer than this over one scan has hung: the run stops, "
         "naming it and the frame (s).",
     )
-    genz_icp: GenzIcpParams = _evalio_group("genz-icp")
-    mad_icp: MadIcpParams = _evalio_group("mad-icp")
-    ct_icp: CtIcpParams = _evalio_group("ct-icp")
-    loam: LoamParams = _evalio_group("loam")
-    form: FormParams = _evalio_group("form")
+    genz_icp: GenZICPParams = _evalio_group("genz-icp")
+    mad_icp: MadICPParams = _evalio_group("mad-icp")
+    ct_icp: CTICPParams = _evalio_group("ct-icp")
+    loam: LOAMParams = _evalio_group("loam")
+    form: FORMParams = _evalio_group("form")
     external: ExternalConfig = Field(
         default_factory=ExternalConfig, description="Your own SLAM program (used when backend is external)."
     )
