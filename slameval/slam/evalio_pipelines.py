@@ -25,6 +25,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from multiprocessing.connection import Connection
 from typing import Any, ClassVar
 
@@ -184,10 +185,16 @@ class _Pipeline:
         self.pipe.set_imu_T_lidar(SE3.identity())
         self.pipe.initialize()
 
-    def register(self, grid: np.ndarray, stamp: float) -> np.ndarray | None:
-        self.pipe.add_lidar(_measurement(grid, stamp - self.layout.sweep_s, self.layout))
+    def register(self, grid: np.ndarray, stamp: float) -> tuple[np.ndarray | None, float]:
+        """The pose after the scan `grid` (None: the pipeline gave none) and the seconds the pipeline's own
+        add_lidar took (its time without slameval's conversion and transport)."""
+        measurement = _measurement(grid, stamp - self.layout.sweep_s, self.layout)
+        start = time.perf_counter()
+        self.pipe.add_lidar(measurement)
+        seconds = time.perf_counter() - start
         estimates = self.pipe.saved_estimates()
-        return None if not estimates else np.asarray(estimates[-1][1].to_mat(), dtype=np.float64)
+        pose = None if not estimates else np.asarray(estimates[-1][1].to_mat(), dtype=np.float64)
+        return pose, seconds
 
 
 def serve(read_fd: int, write_fd: int) -> None:
@@ -234,6 +241,7 @@ class EvalioOdometry(OdometryBackend):
         self.frame_timeout_s = frame_timeout_s
         self.params = pipeline_params(name, params, deskew)
         self._rings = RangeImageConfig.for_sensor(layout.preset).all_rows()
+        self.pipeline_seconds = 0.0  # in the pipeline's own add_lidar, over every scan so far
         self._first: np.ndarray | None = None
         self._previous: np.ndarray | None = None
         self._frame = 0
@@ -295,7 +303,8 @@ class EvalioOdometry(OdometryBackend):
             self._requests.send((grid, float(stamp)))
         except (BrokenPipeError, OSError):
             pass  # the child is gone: _answer says why
-        pose = self._answer(f"frame {self._frame}")
+        pose, seconds = self._answer(f"frame {self._frame}")
+        self.pipeline_seconds += seconds
         if pose is None:
             raise BackendFailure(f"{self.name}: no pose for frame {self._frame}")
         if self._first is None:
