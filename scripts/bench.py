@@ -23,6 +23,9 @@ torch runs on one thread and KISS-ICP on its default one, so the CPU time is one
 - chamfer:         `dslr.metrics.chamfer_distance` of a scan against its static counterpart;
 - memory:          peak RSS and the tracemalloc peak of `run` on two lengths, each in a fresh process (flat:
                    scans are streamed), and this process's peak RSS;
+- backends:        each odometry backend (bench_backends.py) on the first `--backend-frames` scans, read
+                   beforehand: frames/s through slameval's interface and the pipeline's own, and their
+                   ratio (goal: the wrapper <= 1.2x the pipeline's own time); `--backend-frames 0` skips it;
 - grid speed-up:   bench_grid.py's grid (SimTown 05 and 00, `--grid-frames` frames each, x pure-dynamic,
                    detect-delete, dslr and dslr-seg: 8 runs) with 1 and with 2 local workers: wall times,
                    the speed-up, and whether the metrics agree (goal >= 1.8x on 2 cores); `--grid-frames 0`
@@ -46,6 +49,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from bench_backends import backend_rows
 from bench_grid import PREPROCESSORS, grid_rows
 from bench_simulate import bench as bench_simulate
 from rich.console import Console
@@ -222,6 +226,13 @@ def print_table(report: dict, base: str) -> None:
             "",
             f"peak RSS {m['rss_peak_mb']:.0f} MB, traced {m['traced_peak_mb']:.1f} MB",
         )
+    for backend, r in (results.get("backends") or {}).items():
+        ratio = (
+            "in this process"
+            if r["wrapper_ratio"] is None
+            else (f"{r['wrapper_ratio']:.2f}x the pipeline's own time ({r['own_per_s']:.2f} frames/s)")
+        )
+        table.add_row(f"backend: {backend}", str(r["frames"]), f"{r['per_s']:.2f}", "", ratio)
     table.add_row("memory: this process", "", "", "", f"peak RSS {results['peak_rss_mb']:.0f} MB")
     Console(width=150).print(table)
     print(
@@ -247,6 +258,9 @@ def main() -> None:
     )
     parser.add_argument(
         "--grid-frames", type=int, default=100, help="frames per run of the grid rows (default 100; 0: skip)"
+    )
+    parser.add_argument(
+        "--backend-frames", type=int, default=100, help="scans per odometry backend (default 100; 0: skip)"
     )
     parser.add_argument("--json", type=Path, default=None, help="write the results here as JSON")
     parser.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
@@ -277,8 +291,10 @@ def main() -> None:
     grid = None
     if args.grid_frames > 0:
         grid = grid_rows(["05", "00"], args.grid_frames, list(PREPROCESSORS), 2, ["local-1", "local-N"], None)
+    backends = backend_rows(args.seq, args.data, args.backend_frames) if args.backend_frames > 0 else None
     results = {
         "speed": speed,
+        "backends": backends,
         "pipeline": pipeline,
         "grid": grid,
         "memory": memory(args.seq, args.data, args.memory_frames),

@@ -97,12 +97,17 @@ def test_organised_scan_puts_each_point_in_its_beam_and_azimuth_cell():
     points = np.stack([10 * np.cos(azimuth), 10 * np.sin(azimuth), np.zeros(8)], axis=1)
     rows = np.array([0, 1, 2, 3, 0, 1, 2, 3])
     grid = organised_scan(points, np.ones(8, np.float32), rows, np.linspace(0, 0.1, 8), layout)
-    assert grid.shape == (32,)
+    assert grid.shape == (32, 6)
     cells = rows * 8 + np.arange(8)
-    assert np.allclose(grid["x"][cells], points[:, 0], atol=1e-5)
-    assert np.allclose(grid["t"][cells], np.linspace(0, 0.1, 8), atol=1e-6)
+    assert np.allclose(grid[cells, :3], points, atol=1e-5)
+    assert np.allclose(grid[cells, 4], np.linspace(0, 0.1, 8), atol=1e-6)
     empty = np.setdiff1d(np.arange(32), cells)
-    assert np.all(grid["x"][empty] == 0) and np.all(grid["ring"] == np.repeat(np.arange(4), 8))
+    assert np.all(grid[empty, :3] == 0) and np.all(grid[:, 5] == np.repeat(np.arange(4), 8))
+    # two points in one cell: the first is kept
+    twice = organised_scan(
+        points[[0, 0]] * [[1], [2]], np.ones(2, np.float32), np.zeros(2, int), np.zeros(2), layout
+    )
+    assert twice[0, 0] == pytest.approx(10.0)
 
 
 def test_a_backend_that_crashes_in_native_code_ends_the_run_with_one_line(static_drive):

@@ -107,28 +107,32 @@ def pipeline_params(name: str, params: BaseModel, deskew: bool) -> dict[str, boo
     return values
 
 
+# The organised scan's columns, one float32 each (evalio's PointCloud2 reader casts a float ring to its row).
+GRID_FIELDS = ("x", "y", "z", "intensity", "t", "ring")
+
+
 def organised_scan(
     points: np.ndarray, intensity: np.ndarray, rows: np.ndarray, times_s: np.ndarray, layout: SensorLayout
 ) -> np.ndarray:
-    """The scan as a dense row-major grid: a structured array of rows x columns cells with fields x, y, z,
-    intensity (float32), t (float32 seconds after the sweep's start) and ring (uint16). Each point's column
-    is its azimuth counter-clockwise from +x in 1 / columns turns; where two points fall in one cell the
-    first is kept; empty cells are at the origin."""
-    dtype = np.dtype(
-        [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("t", "<f4"), ("ring", "<u2")]
-    )
-    grid = np.zeros(layout.rows * layout.columns, dtype=dtype)
-    grid["ring"] = np.repeat(np.arange(layout.rows, dtype=np.uint16), layout.columns)
-    azimuth = np.mod(np.arctan2(points[:, 1], points[:, 0]), 2 * np.pi)
+    """The scan as a dense row-major grid: (rows x columns, 6) float32, the columns GRID_FIELDS (x, y, z in
+    metres, intensity, t in seconds after the sweep's start, ring = the cell's row). Each point's column is
+    its azimuth counter-clockwise from +x in 1 / columns turns; where two points fall in one cell the first
+    is kept; empty cells are at the origin."""
+    cells_total = layout.rows * layout.columns
+    grid = np.zeros((cells_total, len(GRID_FIELDS)), dtype=np.float32)
+    grid[:, 5] = np.repeat(np.arange(layout.rows, dtype=np.float32), layout.columns)
+    azimuth = np.arctan2(points[:, 1], points[:, 0])
     columns = np.rint(azimuth * (layout.columns / (2 * np.pi))).astype(np.int64) % layout.columns
-    inside = (rows >= 0) & (rows < layout.rows)
-    cells = rows[inside].astype(np.int64) * layout.columns + columns[inside]
-    cells, first = np.unique(cells, return_index=True)
-    chosen = np.flatnonzero(inside)[first]
-    for axis, field in enumerate("xyz"):
-        grid[field][cells] = points[chosen, axis]
-    grid["intensity"][cells] = intensity[chosen]
-    grid["t"][cells] = times_s[chosen]
+    inside = np.flatnonzero((rows >= 0) & (rows < layout.rows))[::-1]  # reversed: the first point wins
+    # each cell's point by one integer scatter, then one gather per field in cell order (3x faster here than
+    # scattering the (N, 3) coordinates themselves)
+    source = np.full(cells_total, -1, dtype=np.int64)
+    source[rows[inside].astype(np.int64) * layout.columns + columns[inside]] = inside
+    filled = source >= 0
+    chosen = source[filled]
+    grid[:, :3][filled] = np.take(points, chosen, axis=0)
+    grid[filled, 3] = np.take(intensity, chosen)
+    grid[filled, 4] = np.take(times_s, chosen)
     return grid
 
 
@@ -136,23 +140,17 @@ def _measurement(grid: np.ndarray, stamp: float, layout: SensorLayout) -> Any:
     from evalio._cpp import helpers
     from evalio.types import Stamp
 
+    step = grid.dtype.itemsize * len(GRID_FIELDS)
     fields = [
-        helpers.Field(name=name, datatype=getattr(helpers.DataType, kind), offset=grid.dtype.fields[name][1])
-        for name, kind in (
-            ("x", "FLOAT32"),
-            ("y", "FLOAT32"),
-            ("z", "FLOAT32"),
-            ("intensity", "FLOAT32"),
-            ("t", "FLOAT32"),
-            ("ring", "UINT16"),
-        )
+        helpers.Field(name=name, datatype=helpers.DataType.FLOAT32, offset=i * grid.dtype.itemsize)
+        for i, name in enumerate(GRID_FIELDS)
     ]
     meta = helpers.PointCloudMetadata(
         stamp=Stamp.from_sec(stamp),
         width=layout.columns,
         height=layout.rows,
-        point_step=grid.dtype.itemsize,
-        row_step=grid.dtype.itemsize * layout.columns,
+        point_step=step,
+        row_step=step * layout.columns,
         is_bigendian=0,
         is_dense=0,
     )
