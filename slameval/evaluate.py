@@ -204,7 +204,7 @@ def run_name(
     if static_scans:
         parts.append("static-scans")
     if slam.odometry.backend != "kiss-icp":
-        parts.append(slam.odometry.backend)
+        parts.append(slam.odometry.backend.replace(":", "."))
     if not slam.loops.enabled:
         parts.append("odometry")
     deskew = slam.odometry.data.deskew

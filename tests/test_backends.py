@@ -248,6 +248,14 @@ def test_an_installed_backend_runs_from_its_entry_point(static_drive, tmp_path):
     )
     assert refused.returncode == 2
     assert "slam.odometry.options for backend 'stand-still': offset" in refused.stderr
+    # the same class from the Python path, without installing it
+    by_path = [*base[:-1], "stand_still:StandStill", "--set", "slam.odometry.options={offset_m: 2.5}"]
+    done = subprocess.run(by_path, capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    run = tmp_path / "runs/05/pure-dynamic-static-scans-stand_still.StandStill-odometry"
+    assert np.allclose(read_pose_file(run / "poses_tum.txt").poses[:, 2, 3], 0.0)  # relative to the first
+    version = json.loads((run / "config.json").read_text())["run"]["odometry_backend"]["version"]
+    assert version.startswith("stand_still:StandStill ") and len(version.split()[1]) == 12
 
 
 def test_static_scans_needs_static_counterparts(cli, kitti_head, tmp_path):

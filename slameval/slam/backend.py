@@ -1,11 +1,11 @@
 """The odometry interface every SLAM backend implements, the sensor layout it is handed, and its failures.
 
 A backend registers scans one at a time and gives each one's pose: a 4x4 float64 LiDAR pose (sensor ->
-world, world = the first scan's frame, metres), and the scan as it registered it ((M, 3) float64 metres,
-sensor frame), which the loop closure and the cleaned map build on. A backend that can only run over the
-whole sequence at once (a user's own program, slameval.slam.external) returns None per scan and gives every
-(pose, scan) pair from `finish`. The loop closure and the pose graph (slameval.slam.slam) need nothing else,
-so they work on top of any backend.
+world, metres; in any world frame: run_slam takes the poses relative to the first one), and the scan as it
+registered it ((M, 3) float64 metres, sensor frame), which the loop closure and the cleaned map build on. A
+backend that can only run over the whole sequence at once (a user's own program, slameval.slam.external)
+returns None per scan and gives every (pose, scan) pair from `finish`. The loop closure and the pose graph
+(slameval.slam.slam) need nothing else, so they work on top of any backend.
 """
 
 from __future__ import annotations
@@ -80,12 +80,6 @@ class OdometryBackend(ABC):
         return {"name": self.name, "version": self.version()}
 
 
-def relative_to_first(poses: list[np.ndarray], pose: np.ndarray) -> np.ndarray:
-    """`pose` in the frame of the first of `poses` (pose 0 = identity), appending it to `poses`."""
-    poses.append(pose)
-    return np.linalg.inv(poses[0]) @ pose
-
-
 def check_pose(
     backend: str, frame: int, pose: np.ndarray, previous: np.ndarray | None, max_step: float
 ) -> None:
@@ -123,11 +117,15 @@ def installed_backends() -> dict[str, Any]:
 
 
 def check_backend_name(name: str) -> str:
-    """`name` when it names a built-in or installed backend; ValueError listing them otherwise."""
-    if name in BUILT_IN:
+    """`name` when it names a built-in or installed backend or is 'package.module:Class' (imported when the
+    run starts); ValueError listing them otherwise."""
+    if name in BUILT_IN or ":" in name:
         return name
     installed = installed_backends()
     if name not in installed:
         known = ", ".join([*BUILT_IN, *sorted(installed)])
-        raise ValueError(f"unknown odometry backend {name!r} (known: {known})")
+        raise ValueError(
+            f"unknown odometry backend {name!r} (known: {known}; or package.module:Class, a subclass of "
+            "slameval.slam.OdometryBackend)"
+        )
     return name

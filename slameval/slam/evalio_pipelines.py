@@ -2,9 +2,10 @@
 
 Each pipeline's parameters are a pydantic model made from the pipeline's own `default_params()`, so the
 config tree holds exactly the names evalio uses (slam.odometry.loam.num_local_map_scans), refuses others, and
-`slameval config dump` lists them. slameval's defaults differ from evalio's in two ways: one thread
+`slameval config dump` lists them. slameval's defaults differ from evalio's in three ways: one thread
 (num_threads, ls_num_threads: evalio's 0 / 8 use every core, whose sums come in varying order, so runs would
-not repeat), and `deskew` null, decided per sequence like KISS-ICP's.
+not repeat), MAD-ICP's `realtime` off (on, it skips work by the wall clock: two runs of the same 40 scans
+ended 7.3 m apart here), and `deskew` null, decided per sequence like KISS-ICP's.
 
 A scan is handed over as evalio expects one (evalio.types.LidarMeasurement): a dense row-major grid of
 `rows` x `columns` cells, a point's row its beam (Scan.rings, else inferred from the point order as the
@@ -48,7 +49,7 @@ PIPELINES = {
 }
 # Where slameval's default differs from evalio's, and why (the module docstring).
 _DEFAULTS: dict[str, dict[str, Any]] = {
-    "mad-icp": {"num_threads": 1},
+    "mad-icp": {"num_threads": 1, "realtime": False},
     "form": {"num_threads": 1},
     "ct-icp": {"ls_num_threads": 1, "motion_compensation": None},
 }
@@ -216,8 +217,8 @@ def serve(read_fd: int, write_fd: int) -> None:
 
 
 class EvalioOdometry(OdometryBackend):
-    """One of evalio's LiDAR-only pipelines (PIPELINES), run in a child process. Poses are relative to the
-    first scan's pose (pose 0 = identity)."""
+    """One of evalio's LiDAR-only pipelines (PIPELINES), run in a child process; its poses are the
+    pipeline's, in its world frame."""
 
     pipelines: ClassVar[dict[str, str]] = PIPELINES
 
@@ -240,7 +241,6 @@ class EvalioOdometry(OdometryBackend):
         self.params = pipeline_params(name, params, deskew)
         self._rings = RangeImageConfig.for_sensor(layout.preset).all_rows()
         self.pipeline_seconds = 0.0  # in the pipeline's own add_lidar, over every scan so far
-        self._first: np.ndarray | None = None
         self._previous: np.ndarray | None = None
         self._frame = 0
         # A fresh interpreter, not multiprocessing's spawn: that one reruns the caller's __main__ module
@@ -305,9 +305,6 @@ class EvalioOdometry(OdometryBackend):
         self.pipeline_seconds += seconds
         if pose is None:
             raise BackendFailure(f"{self.name}: no pose for frame {self._frame}")
-        if self._first is None:
-            self._first = np.linalg.inv(pose)
-        pose = self._first @ pose
         check_pose(self.name, self._frame, pose, self._previous, self.max_step_m)
         self._previous = pose
         self._frame += 1

@@ -5,7 +5,7 @@ The command is a template: `{scans}` is replaced by the folder of scans (000000.
 KITTI's float32 x y z intensity; or 000000.ply, ... binary PLY), `{poses}` by the file the program must
 write: one LiDAR pose per scan, in scan order, in KITTI (12 numbers per line, 3x4 row-major) or TUM format
 (`t x y z qx qy qz qw`), told apart by the first line; `{times}` by a file of the scans' stamps (seconds,
-one per line). The poses are T_world_lidar in any world frame: they are taken relative to the first one.
+one per line). The poses are T_world_lidar in any world frame (run_slam takes them relative to the first).
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def command_version(command: str) -> str:
 
 class ExternalOdometry(OdometryBackend):
     """A program run once over the whole sequence: `register` writes each scan, `finish` runs the command
-    and gives every scan's pose (relative to the first) with the scan as written, cropped to the range."""
+    and gives every scan's pose (as the program wrote it) with the scan as written, cropped to the range."""
 
     name = "external"
 
@@ -147,10 +147,8 @@ class ExternalOdometry(OdometryBackend):
                 f"external: {path} holds {len(poses)} poses for {len(self._stamps)} scans"
                 f"{self._stderr(self._stderr_text)}"
             )
-        first = np.linalg.inv(poses[0])
         previous = None
         for index, pose in enumerate(poses):
-            pose = first @ pose
             check_pose(self.name, index, pose, previous, self.max_step_m)
             previous = pose
             if self.config.scan_format == "bin":

@@ -3,7 +3,11 @@ installed one (entry point group slameval.odometry_backends)."""
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import inspect
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 import numpy as np
 from pydantic import ValidationError
@@ -17,13 +21,18 @@ from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
 
 def installed_backend(name: str) -> type[OdometryBackend]:
-    """The class an installed package registered as backend `name`; InputError when it is not one."""
-    entry = installed_backends()[name]
-    backend = entry.load()
+    """The class an installed package registered as backend `name`, or 'package.module:Class' imported from
+    the Python path; InputError when it cannot be imported or is not an OdometryBackend."""
+    if ":" in name:
+        module, _, attribute = name.partition(":")
+        try:
+            backend = getattr(importlib.import_module(module), attribute)
+        except (ImportError, AttributeError) as err:
+            raise InputError(f"odometry backend {name!r}: {type(err).__name__}: {err}") from None
+    else:
+        backend = installed_backends()[name].load()
     if not (isinstance(backend, type) and issubclass(backend, OdometryBackend)):
-        raise InputError(
-            f"odometry backend {name!r} ({entry.value}) is not a subclass of slameval.slam.OdometryBackend"
-        )
+        raise InputError(f"odometry backend {name!r} is not a subclass of slameval.slam.OdometryBackend")
     return backend
 
 
@@ -87,14 +96,17 @@ def scan_stamps(sequence: ScanSequence, n: int, layout: SensorLayout) -> np.ndar
 
 def backend_version(config: OdometryConfig) -> str:
     """The version of the backend `config.backend` names, without setting it up: the package's (evalio's and
-    its pipeline's), a hash of the external program's command and file, or an installed backend's
-    distribution version."""
+    its pipeline's), a hash of the external program's command and file, of a package.module:Class
+    backend's module file, or an installed backend's distribution version."""
     if config.backend == "kiss-icp":
         return f"kiss-icp {version('kiss-icp')}"
     if config.backend in PIPELINES:
         return pipeline_version(config.backend)
     if config.backend == "external":
         return command_version(config.external.command)
+    if ":" in config.backend:  # its module's source: an edited backend is not taken for the same one
+        source = inspect.getsourcefile(installed_backend(config.backend)) or ""
+        return f"{config.backend} {hashlib.sha256(Path(source).read_bytes()).hexdigest()[:12]}"
     entry = installed_backends()[config.backend]
     try:
         distribution = entry.dist.name if entry.dist is not None else entry.module

@@ -88,6 +88,18 @@ def _registered(
         tick = time.perf_counter()
 
 
+def _from_first(
+    registered: Iterator[tuple[np.ndarray, np.ndarray]],
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """The poses relative to the first one (pose 0 = identity), whatever world frame the backend uses; a
+    first pose that is the identity already (KISS-ICP's) leaves every pose's bytes as they are."""
+    inverse: np.ndarray | None = None
+    for index, (pose, frame) in enumerate(registered):
+        if index == 0 and not np.array_equal(pose, np.eye(4)):
+            inverse = np.linalg.inv(pose)
+        yield (pose if inverse is None else inverse @ pose), frame
+
+
 def run_slam(
     scans: Iterable[Scan],
     config: SlamConfig,
@@ -113,7 +125,8 @@ def run_slam(
     closures: list[LoopClosure] = []
     timings = {"odometry": 0.0, "loops": 0.0, "graph": 0.0}
     try:
-        for index, (pose, frame) in enumerate(_registered(odometry, scans, stamps, layout.sweep_s, timings)):
+        registered = _from_first(_registered(odometry, scans, stamps, layout.sweep_s, timings))
+        for index, (pose, frame) in enumerate(registered):
             poses.append(pose)
             if detector is not None:
                 tick = time.perf_counter()
