@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -189,42 +188,23 @@ def test_an_external_program_that_fails_or_writes_too_few_poses_is_one_clear_err
         build_tree(RunConfig, TreeSources(sets=["slam.odometry.external.commandd=x"]))
 
 
-PLUGIN = '''
-import numpy as np
-from pydantic import BaseModel
-
-from slameval.slam.backend import OdometryBackend
+README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-class StandStill(OdometryBackend):
-    """A backend that never moves: every pose the identity."""
-
-    name = "stand-still"
-
-    class Params(BaseModel, extra="forbid"):
-        offset_m: float = 0.0
-
-    def __init__(self, params, layout):
-        self.params = params
-
-    def version(self):
-        return "stand-still 1"
-
-    def register(self, scan, stamp):
-        pose = np.eye(4)
-        pose[2, 3] = self.params.offset_m
-        return pose, np.asarray(scan.points, dtype=np.float64)
-'''
+def readme_backend_example() -> str:
+    """The Python block of the README's "Your own class" paragraph: my_odometry.py."""
+    section = README.read_text().split("**Your own class**", 1)[1]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
 
 
-def test_an_installed_backend_runs_from_its_entry_point(static_drive, tmp_path):
+def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_drive, tmp_path):
     site = tmp_path / "site"
-    (site / "stand_still-1.0.dist-info").mkdir(parents=True)
-    (site / "stand_still.py").write_text(textwrap.dedent(PLUGIN))
-    info = site / "stand_still-1.0.dist-info"
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: stand-still\nVersion: 1.0\n")
+    info = site / "my_odometry-1.0.dist-info"
+    info.mkdir(parents=True)
+    (site / "my_odometry.py").write_text(readme_backend_example())
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: my-odometry\nVersion: 1.0\n")
     (info / "entry_points.txt").write_text(
-        "[slameval.odometry_backends]\nstand-still = stand_still:StandStill\n"
+        "[slameval.odometry_backends]\nstand-still = my_odometry:StandStill\n"
     )
     env = {**os.environ, "PYTHONPATH": f"{site}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     base = [
@@ -249,13 +229,13 @@ def test_an_installed_backend_runs_from_its_entry_point(static_drive, tmp_path):
     assert refused.returncode == 2
     assert "slam.odometry.options for backend 'stand-still': offset" in refused.stderr
     # the same class from the Python path, without installing it
-    by_path = [*base[:-1], "stand_still:StandStill", "--set", "slam.odometry.options={offset_m: 2.5}"]
+    by_path = [*base[:-1], "my_odometry:StandStill", "--set", "slam.odometry.options={offset_m: 2.5}"]
     done = subprocess.run(by_path, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    run = tmp_path / "runs/05/pure-dynamic-static-scans-stand_still.StandStill-odometry"
+    run = tmp_path / "runs/05/pure-dynamic-static-scans-my_odometry.StandStill-odometry"
     assert np.allclose(read_pose_file(run / "poses_tum.txt").poses[:, 2, 3], 0.0)  # relative to the first
     version = json.loads((run / "config.json").read_text())["run"]["odometry_backend"]["version"]
-    assert version.startswith("stand_still:StandStill ") and len(version.split()[1]) == 12
+    assert version.startswith("my_odometry:StandStill ") and len(version.split()[1]) == 12
 
 
 def test_static_scans_needs_static_counterparts(cli, kitti_head, tmp_path):
