@@ -42,7 +42,7 @@ from slameval.comparison import (
     with_reference,
 )
 from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_density, variant_id
-from slameval.evaluate import RunConfig, open_run_sequence
+from slameval.evaluate import RunConfig, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
@@ -224,15 +224,10 @@ def markdown_report(result: DynamismSweepResult) -> str:
 
 
 def sweep_folder(config: DynamismSweepConfig) -> Path:
-    """OUT/SEQ/dynamism[-odometry][-firstN]-seeds-K-... (SEQ: the drive and scenario, no density)."""
-    run = config.run
-    name = "dynamism"
-    if not run.slam.loops.enabled:
-        name += "-odometry"
-    if run.frames is not None:
-        name += f"-first{run.frames}"
-    name += "-seeds-" + "-".join(map(str, config.traffic_seeds))
-    return rundir.run_dir_path(run.out, density_sequence(config.run.seq, None), name)
+    """OUT/SEQ/dynamism[-BACKEND][-odometry][-firstN]-seeds-K-... (SEQ: the drive and scenario, no density;
+    evaluate.study_name)."""
+    name = study_name("dynamism", config.run, config.traffic_seeds)
+    return rundir.run_dir_path(config.run.out, density_sequence(config.run.seq, None), name)
 
 
 def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:

@@ -9,7 +9,7 @@ or anchor them). See slameval.rundir for what a run directory holds.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -213,6 +213,21 @@ def run_name(
     if frames is not None:
         parts.append(f"first{frames}")
     return "-".join(parts)
+
+
+def study_name(study: str, config: RunConfig, seeds: Sequence[int] | None) -> str:
+    """The folder name of a study over runs of `config` (a sweep): STUDY[-BACKEND][-odometry][-firstN]
+    [-seeds-K-...], BACKEND the odometry backend unless it is kiss-icp."""
+    name = study
+    if config.slam.odometry.backend != "kiss-icp":
+        name += "-" + config.slam.odometry.backend.replace(":", ".")
+    if not config.slam.loops.enabled:
+        name += "-odometry"
+    if config.frames is not None:
+        name += f"-first{config.frames}"
+    if seeds is not None:
+        name += "-seeds-" + "-".join(map(str, seeds))
+    return name
 
 
 def _reporting(scans: Iterable[Scan], total: int, task: str, progress: Progress) -> Iterator[Scan]:

@@ -205,14 +205,15 @@ def cells_table(cells: Sequence[CompareCell], leading: Sequence[tuple[str, Seque
     verdict first, then every other AVERAGED field's mean ± sd and the wrong closures. `leading`: (header,
     one text per cell) columns put first."""
     others = {field: spec for field, spec in AVERAGED.items() if field != "ate_m"}
-    headers = [h for h, _ in leading] + ["seq", "preprocessor", "N", "seeds", AVERAGED["ate_m"][0]]
+    headers = [h for h, _ in leading] + ["seq", "backend", "preprocessor", "N", "seeds", AVERAGED["ate_m"][0]]
     headers += ["ATE ratio [95% CI]", "verdict", "ATE diff. (m) [95% CI]", "Wilcoxon p"]
     headers += [header for header, _ in others.values()] + ["wrong closures"]
     rows = []
     for i, cell in enumerate(cells):
         seeds = "-" if cell.traffic_seeds is None else " ".join(map(str, cell.traffic_seeds))
         row = [Cell(texts[i]) for _, texts in leading]
-        row += [Cell(cell.sequence), Cell(cell.label, title=cell.run), number_cell(cell.n, "d"), Cell(seeds)]
+        row += [Cell(cell.sequence), Cell(cell.backend), Cell(cell.label, title=cell.run)]
+        row += [number_cell(cell.n, "d"), Cell(seeds)]
         row.append(spread_cell(cell.values.get("ate_m"), AVERAGED["ate_m"][1]))
         paired = cell.versus_reference
         verdict = Cell(cell.verdict, css=f"verdict {verdict_css(cell.verdict)}")

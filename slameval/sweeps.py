@@ -40,7 +40,7 @@ from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval import rundir
 from slameval.data.simtown import traffic_variant
-from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence
+from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, study_name
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
@@ -351,14 +351,8 @@ def estimate_threshold(points: Sequence[SweepLevel], mode: SweepMode, k: float) 
 
 
 def sweep_folder(config: SweepConfig) -> Path:
-    """OUT/SEQ/sweep-MODE[-odometry][-firstN][-seeds-K-...]."""
-    name = f"sweep-{config.mode}"
-    if not config.run.slam.loops.enabled:
-        name += "-odometry"
-    if config.run.frames is not None:
-        name += f"-first{config.run.frames}"
-    if config.traffic_seeds is not None:
-        name += "-seeds-" + "-".join(map(str, config.traffic_seeds))
+    """OUT/SEQ/sweep-MODE[-BACKEND][-odometry][-firstN][-seeds-K-...] (evaluate.study_name)."""
+    name = study_name(f"sweep-{config.mode}", config.run, config.traffic_seeds)
     return rundir.run_dir_path(config.run.out, normalize_sequence_id(config.run.seq), name)
 
 

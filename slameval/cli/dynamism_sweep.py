@@ -15,6 +15,7 @@ DYNAMISM_FLAGS = (
     FieldFlag("--traffic", "densities"),
     FieldFlag("--preproc", "preprocessors"),
     FieldFlag("--seg", "segs"),
+    FieldFlag("--backend", "run.slam.odometry.backend"),
     *SEED_FLAGS,
     FieldFlag("--k", "k"),
     *EXECUTOR_FLAGS,

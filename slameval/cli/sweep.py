@@ -29,6 +29,7 @@ from slameval.sweeps import (
 
 SWEEP_FLAGS = (
     FieldFlag("--seq", "run.seq"),
+    FieldFlag("--backend", "run.slam.odometry.backend"),
     FieldFlag("--mode", "mode"),
     FieldFlag("--levels", "levels"),
     FieldFlag("--k", "k"),
