@@ -70,8 +70,10 @@ def test_cells_carry_n_spread_interval_and_verdict() -> None:
     assert cell.wrong_closures == 0 and cell.values["loop_closures"].mean == pytest.approx(0.5)
     table = markdown_table([base, cell])
     lines = table.splitlines()
-    assert lines[0].startswith("| seq | preprocessor | N | ATE (m) |")
-    assert "| 05 | DSLR-Seg (GT-Seg) | 8 | 0.029 ± 0.007 |" in lines[3] and lines[3].endswith("| better |")
+    assert lines[0].startswith("| seq | backend | preprocessor | N | ATE (m) |")
+    assert "| 05 | kiss-icp | DSLR-Seg (GT-Seg) | 8 | 0.029 ± 0.007 |" in lines[3] and lines[3].endswith(
+        "| better |"
+    )
     assert "N = 8 traffic seeds (0 1 2 3 4 5 6 7)" in table and "percentile bootstrap" in table
     assert "better if the whole ratio interval is below 1" in table
     row = cell.csv_row("the method")

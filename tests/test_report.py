@@ -147,7 +147,16 @@ def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, t
     cells = [CompareCell.from_csv_row(r) for r in csv.DictReader(open(runs_dir / "compare.csv", newline=""))]
     header, *rows = parsed.tables[0]
     columns = [h for h, _ in header]
-    assert columns[:7] == ["seq", "preprocessor", "N", "seeds", "ATE (m)", "ATE ratio [95% CI]", "verdict"]
+    assert columns[:8] == [
+        "seq",
+        "backend",
+        "preprocessor",
+        "N",
+        "seeds",
+        "ATE (m)",
+        "ATE ratio [95% CI]",
+        "verdict",
+    ]
     assert [(r[1][0], r[2][0], r[3][0]) for r in rows] == [
         ("Pure-Dynamic", "2", "0 1"),
         ("Detect & Delete (GT-Seg)", "2", "0 1"),
@@ -181,8 +190,8 @@ def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, t
     # copy of the page with the clicks added; each order recorded on <body>)
     clicked = tmp_path / "clicked.html"
     click = """<script>
-const table = document.querySelector("table"), th = table.tHead.rows[0].cells[4];
-const order = () => [...table.tBodies[0].rows].map((row) => row.cells[1].textContent).join("|");
+const table = document.querySelector("table"), th = table.tHead.rows[0].cells[5];
+const order = () => [...table.tBodies[0].rows].map((row) => row.cells[2].textContent).join("|");
 th.click(); document.body.dataset.first = order(); th.click(); document.body.dataset.second = order();
 </script>"""
     clicked.write_text(text.replace("</body>", click + "</body>"))
@@ -229,7 +238,7 @@ def test_a_dynamism_sweep_shows_its_crossings_and_every_cell() -> None:
         crossings[0].md_pct, abs=0.05
     )
     assert [r[0][0] for r in cell_table[1:]] == ["none (0/100 m)", "jam (8/100 m)"]
-    assert all(r[7] == ("reference", "verdict verdict-reference") for r in cell_table[1:])
+    assert all(r[8] == ("reference", "verdict verdict-reference") for r in cell_table[1:])
 
 
 def test_files_that_do_not_read_are_listed_not_fatal(runs_dir, tmp_path) -> None:
