@@ -14,6 +14,8 @@ cells at the origin; the stamp at the start of the sweep and each point's time a
 Scan.times or the azimuth (scanio.scan.sweep_times) for a motion-distorted sequence, 0 otherwise.
 Deskewing is the pipeline's own. CT-ICP is continuous-time and normalises the point times by their span, so
 on instantaneous scans (every time 0) its default `motion_compensation` is NONE (CONTINUOUS divides by zero).
+CT-ICP gives each scan's pose at the start of its sweep; slameval's poses are at the end (the ground truth's
+convention), so on a sweep scan k's pose is taken from scan k + 1's start, the last one's extrapolated.
 
 The pipeline runs in a child process (evalio itself runs each in one): a crash in native code ends the run
 with one line naming the pipeline and the frame instead of taking slameval down, and a frame that takes
@@ -27,6 +29,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from multiprocessing.connection import Connection
 from typing import Any, ClassVar
 
@@ -241,6 +244,11 @@ class EvalioOdometry(OdometryBackend):
         self.params = pipeline_params(name, params, deskew)
         self._rings = RangeImageConfig.for_sensor(layout.preset).all_rows()
         self.pipeline_seconds = 0.0  # in the pipeline's own add_lidar, over every scan so far
+        # CT-ICP reports each scan's pose at the start of its sweep (evalio's stamp), slameval's scans are at
+        # its end: on a sweep, scan k's pose is the start of scan k + 1's
+        self.pose_at_sweep_start = name == "ct-icp"
+        self._held: tuple[np.ndarray, np.ndarray] | None = None
+        self._before_last: np.ndarray | None = None
         self._previous: np.ndarray | None = None
         self._frame = 0
         # A fresh interpreter, not multiprocessing's spawn: that one reruns the caller's __main__ module
@@ -308,7 +316,24 @@ class EvalioOdometry(OdometryBackend):
         check_pose(self.name, self._frame, pose, self._previous, self.max_step_m)
         self._previous = pose
         self._frame += 1
-        return pose, cropped(points, self.layout.min_range, self.layout.max_range)
+        registered = (pose, cropped(points, self.layout.min_range, self.layout.max_range))
+        if not self.pose_at_sweep_start:
+            return registered
+        # the sweep's start is the previous sweep's end: this pose is the previous scan's
+        held, self._held = self._held, registered
+        self._before_last = None if held is None else held[0]
+        return None if held is None else (pose, held[1])
+
+    def finish(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """The last scan's pose when the poses lag a sweep (pose_at_sweep_start): its start pose moved on by
+        the last scan-to-scan motion (constant velocity)."""
+        if self._held is None:
+            return
+        pose, points = self._held
+        if self._before_last is None:
+            yield pose, points
+            return
+        yield pose @ (np.linalg.inv(self._before_last) @ pose), points
 
     def close(self) -> None:
         if self._process.poll() is None:
