@@ -33,6 +33,9 @@ from slameval.evaluate import RunConfig, RunOutcome, absolute_paths, evaluate
 from slameval.executors import CellFailure, ExecutorConfig, run_cells
 from slameval.paired_stats import RESAMPLES, RNG_SEED, min_bootstrap_pairs, paired_comparison, spread
 
+# Seconds per scan relative to KISS-ICP's, about (scripts/bench_backends.py): the longest runs start first.
+RELATIVE_COST = {"kiss-icp": 1.0, "genz-icp": 1.5, "mad-icp": 2.0, "ct-icp": 5.0, "form": 9.0, "loam": 15.0}
+
 COLUMNS = (
     "backend",
     "scenario",
@@ -124,7 +127,7 @@ def main() -> int:
         ]
         plan += [(backend, seq, None, seq, True) for backend in args.backends for seq in args.seq]
         cells = [(_run_config(args, sid, backend, static),) for backend, _, _, sid, static in plan]
-        costs = [1.0 if backend == "kiss-icp" else 4.0 for backend, *_ in plan]
+        costs = [RELATIVE_COST.get(backend, 4.0) for backend, *_ in plan]
         executor = ExecutorConfig(kind="local", jobs=args.jobs)
         outcomes: list[RunOutcome | CellFailure] = run_cells(
             evaluate, cells, executor, progress=progress, costs=costs

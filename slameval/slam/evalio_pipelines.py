@@ -24,24 +24,24 @@ longer than `frame_timeout_s` ends it too, never a hang.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from scanio.scan import Scan, sweep_times
+from slameval.slam import evalio_process
 from slameval.slam.backend import BackendFailure, OdometryBackend, SensorLayout, check_pose, cropped
+from slameval.slam.evalio_process import GRID_FIELDS
 
-# The organised grid's empty cells lie at the origin; a pipeline's min_range of at least this keeps them out
-# of its features (KISS-ICP's default min_range, 0, would take them for points).
-EMPTY_CELL_RANGE = 0.1
 # slameval's backend name -> evalio's pipeline class name
 PIPELINES = {
     "genz-icp": "GenZICP",
@@ -111,10 +111,6 @@ def pipeline_params(name: str, params: BaseModel, deskew: bool) -> dict[str, boo
     return values
 
 
-# The organised scan's columns, one float32 each (evalio's PointCloud2 reader casts a float ring to its row).
-GRID_FIELDS = ("x", "y", "z", "intensity", "t", "ring")
-
-
 def organised_scan(
     points: np.ndarray, intensity: np.ndarray, rows: np.ndarray, times_s: np.ndarray, layout: SensorLayout
 ) -> np.ndarray:
@@ -138,85 +134,6 @@ def organised_scan(
     grid[filled, 3] = np.take(intensity, chosen)
     grid[filled, 4] = np.take(times_s, chosen)
     return grid
-
-
-def _measurement(grid: np.ndarray, stamp: float, layout: SensorLayout) -> Any:
-    from evalio._cpp import helpers
-    from evalio.types import Stamp
-
-    step = grid.dtype.itemsize * len(GRID_FIELDS)
-    fields = [
-        helpers.Field(name=name, datatype=helpers.DataType.FLOAT32, offset=i * grid.dtype.itemsize)
-        for i, name in enumerate(GRID_FIELDS)
-    ]
-    meta = helpers.PointCloudMetadata(
-        stamp=Stamp.from_sec(stamp),
-        width=layout.columns,
-        height=layout.rows,
-        point_step=step,
-        row_step=step * layout.columns,
-        is_bigendian=0,
-        is_dense=0,
-    )
-    measurement = helpers.pc2_to_evalio(meta, fields, grid.tobytes())
-    helpers.fill_col_row_major(measurement)
-    return measurement
-
-
-class _Pipeline:
-    """An evalio pipeline set up for `layout`, in the process that runs it."""
-
-    def __init__(self, name: str, params: dict[str, Any], layout: SensorLayout) -> None:
-        from evalio.types import SE3, ImuParams, LidarParams
-
-        self.layout = layout
-        self.pipe = _pipeline_class(name)()
-        unused = self.pipe.set_params(params)
-        if unused:
-            raise BackendFailure(f"{name}: evalio did not use the parameters {', '.join(sorted(unused))}")
-        self.pipe.set_imu_params(ImuParams())
-        self.pipe.set_lidar_params(
-            LidarParams(
-                num_rows=layout.rows,
-                num_columns=layout.columns,
-                min_range=max(layout.min_range, EMPTY_CELL_RANGE),
-                max_range=layout.max_range,
-                rate=layout.rate_hz,
-            )
-        )
-        self.pipe.set_imu_T_lidar(SE3.identity())
-        self.pipe.initialize()
-
-    def register(self, grid: np.ndarray, stamp: float) -> tuple[np.ndarray | None, float]:
-        """The pose after the scan `grid` (None: the pipeline gave none) and the seconds the pipeline's own
-        add_lidar took (its time without slameval's conversion and transport)."""
-        measurement = _measurement(grid, stamp - self.layout.sweep_s, self.layout)
-        start = time.perf_counter()
-        self.pipe.add_lidar(measurement)
-        seconds = time.perf_counter() - start
-        estimates = self.pipe.saved_estimates()
-        pose = None if not estimates else np.asarray(estimates[-1][1].to_mat(), dtype=np.float64)
-        return pose, seconds
-
-
-def serve(read_fd: int, write_fd: int) -> None:
-    """The child process: read (name, params, layout), set the pipeline up, then answer each (grid, stamp)
-    with its pose or an error, until None."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    connection = Connection(read_fd, writable=False)
-    answers = Connection(write_fd, readable=False)
-    try:
-        pipeline = _Pipeline(*connection.recv())
-        answers.send(("ready", None))
-    except Exception as err:  # noqa: BLE001 - any setup error goes back as its one line
-        answers.send(("error", f"{type(err).__name__}: {err}"))
-        return
-    while (request := connection.recv()) is not None:
-        try:
-            answers.send(("pose", pipeline.register(*request)))
-        except Exception as err:  # noqa: BLE001
-            answers.send(("error", f"{type(err).__name__}: {err}"))
-            return
 
 
 class EvalioOdometry(OdometryBackend):
@@ -254,16 +171,18 @@ class EvalioOdometry(OdometryBackend):
         # A fresh interpreter, not multiprocessing's spawn: that one reruns the caller's __main__ module
         child_reads, to_child = os.pipe()
         from_child, child_writes = os.pipe()
-        command = f"from slameval.slam.evalio_pipelines import serve; serve({child_reads}, {child_writes})"
+        # the child's module by path: importing it through the package would import all of slameval
+        script = Path(evalio_process.__file__)
+        command = f"import runpy; runpy.run_path({str(script)!r}, run_name='__main__')"
         self._process = subprocess.Popen(
-            [sys.executable, "-c", command],
+            [sys.executable, "-c", command, str(child_reads), str(child_writes)],
             pass_fds=(child_reads, child_writes),
         )
         os.close(child_reads)
         os.close(child_writes)
         self._requests = Connection(to_child, readable=False)
         self._connection = Connection(from_child, writable=False)
-        self._requests.send((name, self.params, layout))
+        self._requests.send(("setup", PIPELINES[name], self.params, dataclasses.asdict(layout)))
         self._answer("setting up")
 
     def version(self) -> str:
@@ -306,7 +225,7 @@ class EvalioOdometry(OdometryBackend):
             times_s = np.zeros(len(points))
         grid = organised_scan(points, scan.intensity, np.asarray(rings), times_s, self.layout)
         try:
-            self._requests.send((grid, float(stamp)))
+            self._requests.send((grid, float(stamp) - self.layout.sweep_s))
         except (BrokenPipeError, OSError):
             pass  # the child is gone: _answer says why
         pose, seconds = self._answer(f"frame {self._frame}")
