@@ -9,9 +9,10 @@ Generates the sequences (instantaneous scans, `slameval simulate --no-motion-dis
 the scan's pose, so that no backend's deskewing or pose-time convention enters the comparison) into --data
 once, then runs (or reuses: an interrupted run resumes) Pure-Dynamic on each sequence x traffic seed x
 backend and on each drive's static counterparts (`--static-scans`, the same for every seed: one run per
-drive and backend), odometry alone (or with --loop-closure), through the executors. Per backend and
-scenario: ATE and drift on the scans (mean ± sd over the seeds) and on the static counterparts, and their
-ratios scans / static: geometric mean over the seeds with a 95 % percentile-bootstrap interval over them
+drive and backend), with loop closure (or --no-loop-closure: odometry alone), through the executors. Per
+backend, scenario and trajectory (the backend's odometry, and the pose graph with loop closure): ATE and
+drift on the scans (mean ± sd over the seeds) and on the static counterparts, and their ratios scans /
+static: geometric mean over the seeds with a 95 % percentile-bootstrap interval over them
 (slameval.paired_stats, the scenario table's method). Writes OUT/calibration.md and OUT/calibration.csv
 (atomically) and prints the table.
 """
@@ -39,6 +40,7 @@ RELATIVE_COST = {"kiss-icp": 1.0, "genz-icp": 1.5, "mad-icp": 2.0, "ct-icp": 5.0
 COLUMNS = (
     "backend",
     "scenario",
+    "trajectory",
     "n",
     "frames",
     "ate_static_m",
@@ -95,6 +97,43 @@ def _interval(ratio: float | None, low: float | None, high: float | None) -> str
     return f"{ratio:.2f}" if low is None else f"{ratio:.2f} [{low:.2f}, {high:.2f}]"
 
 
+def _row(
+    backend: str,
+    seq: str,
+    trajectory: str,
+    scans: list[RunOutcome | CellFailure],
+    static: RunOutcome | CellFailure,
+) -> dict[str, object]:
+    """One table row: `trajectory` is "odometry" (the backend's own) or "slam" (with loop closure)."""
+    ok = [o for o in scans if isinstance(o, RunOutcome) and getattr(o.metrics, trajectory) is not None]
+    failed = [o.error for o in [*scans, static] if isinstance(o, CellFailure)]
+    row: dict[str, object] = dict.fromkeys(COLUMNS)
+    row.update(
+        backend=backend, scenario=seq, trajectory=trajectory, n=len(ok), failed=" | ".join(failed) or None
+    )
+    if not isinstance(static, RunOutcome) or not ok or len(ok) != len(scans):
+        return row
+    ate = [getattr(o.metrics, trajectory).ate_m for o in ok]
+    drift = [getattr(o.metrics, trajectory).drift_m for o in ok]
+    static_metrics = getattr(static.metrics, trajectory)
+    ate_spread, drift_spread = spread(ate), spread(drift)
+    row.update(
+        frames=ok[0].metrics.frames,
+        ate_static_m=static_metrics.ate_m,
+        ate_scans_m=ate_spread.mean,
+        ate_scans_sd_m=ate_spread.sd,
+        drift_static_m=static_metrics.drift_m,
+        drift_scans_m=drift_spread.mean,
+        drift_scans_sd_m=drift_spread.sd,
+        fps_scans=float(np.mean([o.metrics.frames_per_second for o in ok])),
+    )
+    row["ate_ratio"], row["ate_ratio_ci_low"], row["ate_ratio_ci_high"] = _ratio(ate, static_metrics.ate_m)
+    row["drift_ratio"], row["drift_ratio_ci_low"], row["drift_ratio_ci_high"] = _ratio(
+        drift, static_metrics.drift_m
+    )
+    return row
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, required=True, help="data root the sequences are generated into")
@@ -106,7 +145,10 @@ def main() -> int:
         "--backends", nargs="+", default=["kiss-icp", "genz-icp", "mad-icp", "ct-icp", "loam", "form"]
     )
     parser.add_argument(
-        "--loop-closure", action="store_true", help="SLAM with loop closure (default: odometry)"
+        "--no-loop-closure",
+        dest="loop_closure",
+        action="store_false",
+        help="odometry alone (default: with loop closure, which reports both trajectories)",
     )
     parser.add_argument("--jobs", type=int, default=2, help="local worker processes")
     args = parser.parse_args()
@@ -136,40 +178,15 @@ def main() -> int:
     results: dict[tuple[str, str, bool], list[RunOutcome | CellFailure]] = {}
     for (backend, seq, _, _, static), outcome in zip(plan, outcomes, strict=True):
         results.setdefault((backend, seq, static), []).append(outcome)
-    rows = []
-    for backend in args.backends:
-        for seq in args.seq:
-            scans = results[(backend, seq, False)]
-            static = results[(backend, seq, True)][0]
-            ok = [o for o in scans if isinstance(o, RunOutcome) and o.metrics.odometry is not None]
-            failed = [o.error for o in [*scans, static] if isinstance(o, CellFailure)]
-            row: dict[str, object] = dict.fromkeys(COLUMNS)
-            row.update(backend=backend, scenario=seq, n=len(ok), failed=" | ".join(failed) or None)
-            if isinstance(static, RunOutcome) and ok and len(ok) == len(scans):
-                metric = "slam" if args.loop_closure else "odometry"
-                ate = [getattr(o.metrics, metric).ate_m for o in ok]
-                drift = [getattr(o.metrics, metric).drift_m for o in ok]
-                static_metrics = getattr(static.metrics, metric)
-                ate_spread, drift_spread = spread(ate), spread(drift)
-                row.update(
-                    frames=ok[0].metrics.frames,
-                    ate_static_m=static_metrics.ate_m,
-                    ate_scans_m=ate_spread.mean,
-                    ate_scans_sd_m=ate_spread.sd,
-                    drift_static_m=static_metrics.drift_m,
-                    drift_scans_m=drift_spread.mean,
-                    drift_scans_sd_m=drift_spread.sd,
-                    fps_scans=float(np.mean([o.metrics.frames_per_second for o in ok])),
-                )
-                row["ate_ratio"], row["ate_ratio_ci_low"], row["ate_ratio_ci_high"] = _ratio(
-                    ate, static_metrics.ate_m
-                )
-                row["drift_ratio"], row["drift_ratio_ci_low"], row["drift_ratio_ci_high"] = _ratio(
-                    drift, static_metrics.drift_m
-                )
-            rows.append(row)
+    trajectories = ("odometry", "slam") if args.loop_closure else ("odometry",)
+    rows = [
+        _row(backend, seq, trajectory, results[(backend, seq, False)], results[(backend, seq, True)][0])
+        for backend in args.backends
+        for seq in args.seq
+        for trajectory in trajectories
+    ]
 
-    what = "SLAM with loop closure" if args.loop_closure else "odometry alone"
+    what = "with loop closure" if args.loop_closure else "odometry alone"
     seeds = " ".join(map(str, args.traffic_seeds))
     lines = [
         f"Pure-Dynamic, {what}, first {args.frames} frames, traffic seeds {seeds} (instantaneous SimTown "
@@ -177,16 +194,22 @@ def main() -> int:
         f"bootstrap over them ({RESAMPLES} resamples, RNG seed {RNG_SEED}; no interval below "
         f"{min_bootstrap_pairs()} seeds).",
         "",
-        "| backend | scenario | N | ATE static (m) | ATE scans (m) | ATE ratio [95% CI] | drift static (m) | "
-        "drift scans (m) | drift ratio [95% CI] | frames/s |",
-        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "trajectory: odometry = the backend's own; slam = with loop closure (MapClosures + GTSAM).",
+        "",
+        "| backend | scenario | trajectory | N | ATE static (m) | ATE scans (m) | ATE ratio [95% CI] | "
+        "drift static (m) | drift scans (m) | drift ratio [95% CI] | frames/s |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for row in rows:
         if row["ate_ratio"] is None:
-            lines.append(f"| {row['backend']} | {row['scenario']} | {row['n']} | failed: {row['failed']} |")
+            lines.append(
+                f"| {row['backend']} | {row['scenario']} | {row['trajectory']} | {row['n']} | "
+                f"failed: {row['failed']} |"
+            )
             continue
         lines.append(
-            f"| {row['backend']} | {row['scenario']} | {row['n']} | {_fmt(row['ate_static_m'])} | "
+            f"| {row['backend']} | {row['scenario']} | {row['trajectory']} | {row['n']} | "
+            f"{_fmt(row['ate_static_m'])} | "
             f"{_fmt(row['ate_scans_m'])} ± {_fmt(row['ate_scans_sd_m'])} | "
             f"{_interval(row['ate_ratio'], row['ate_ratio_ci_low'], row['ate_ratio_ci_high'])} | "
             f"{_fmt(row['drift_static_m'])} | "
