@@ -19,9 +19,10 @@ from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.backend import BackendFailure, SensorLayout, check_pose
 from slameval.slam.evalio_pipelines import PARAMS, EvalioOdometry, organised_scan
 
+BACKENDS = ["kiss-icp", "genz-icp", "mad-icp", "ct-icp", "loam", "form"]
 FRAMES = 20
 # ATE after SE(3) alignment on the first 20 instantaneous static scans of SimTown 05, measured 2026-12-22:
-# kiss-icp 0.081 (its slow start), genz-icp 0.027, mad-icp 0.030, ct-icp 0.146, loam 0.013, form 0.013 m.
+# kiss-icp 0.081 (its slow start), genz-icp 0.027, mad-icp 0.003, ct-icp 0.005, loam 0.013, form 0.013 m.
 # The bound is well above each (the float kernels of another CPU move them) and far below what a backend
 # fed a wrong grid gives (LOAM and FORM with the grid's empty cells taken for points: metres).
 STATIC_ATE_BOUND_M = 0.5
@@ -50,7 +51,7 @@ def _run(root: Path, out: Path, backend: str, **fields: object):
     return evaluate(config)
 
 
-@pytest.mark.parametrize("backend", ["kiss-icp", "genz-icp", "mad-icp", "ct-icp", "loam", "form"])
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_each_backend_gives_one_pose_per_scan_near_the_ground_truth(static_drive, tmp_path, backend):
     outcome = _run(static_drive, tmp_path, backend)
     poses = read_pose_file(outcome.path / "poses_tum.txt").poses
@@ -243,3 +244,42 @@ def test_static_scans_needs_static_counterparts(cli, kitti_head, tmp_path):
         "run", "--data", str(kitti_head), "--seq", "00", "--static-scans", "--out", str(tmp_path)
     )
     assert code == 2 and "has no static counterparts" in err
+
+
+KITTI_00_16 = Path(__file__).resolve().parents[2] / "shared/data/kitti-00-16"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_each_backend_on_real_kitti_scans_with_poses(tmp_path, backend):
+    """KITTI 00 frames 0-15 (real HDL-64E scans, rings inferred, ground truth). ATE measured 2026-12-22:
+    kiss-icp 0.363, genz-icp 0.368, mad-icp 0.371, ct-icp 0.376, loam 0.398, form 0.386 m (a slow start over
+    16 frames); LOAM's and FORM's were near 4 m while the organised grid's empty cells (at the origin) passed
+    for points."""
+    if not (KITTI_00_16 / "sequences/00/velodyne").is_dir():
+        pytest.skip(f"real KITTI scans not found at {KITTI_00_16}")
+    config = RunConfig.model_validate(
+        {
+            "seq": "00",
+            "data": KITTI_00_16,
+            "out": tmp_path,
+            "map": {"enabled": False},
+            "slam": {"loops": {"enabled": False}, "odometry": {"backend": backend}},
+        }
+    )
+    outcome = evaluate(config)
+    assert outcome.metrics.frames == 16 and outcome.metrics.odometry.ate_m < 1.0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_each_backend_runs_on_a_folder_of_real_scans_without_poses(kitti_head, tmp_path, cli, backend):
+    folder = kitti_head.parent / "kitti-raw-pcd-22" / "pcd"
+    if not folder.is_dir():
+        pytest.skip(f"real KITTI raw scans not found at {folder}")
+    code, out, err = cli(
+        "run", "--data", str(folder), "--frames", "6", "--backend", backend, "--out", str(tmp_path)
+    )
+    assert code == 0, err
+    name = "pure-dynamic-first6" if backend == "kiss-icp" else f"pure-dynamic-{backend}-first6"
+    poses = read_pose_file(tmp_path / "pcd" / name / "poses_tum.txt").poses
+    # the car drives forward along +x, about 0.8 m per scan (KISS-ICP: 16.9 m over all 22)
+    assert len(poses) == 6 and 2.0 < poses[-1][0, 3] < 8.0
