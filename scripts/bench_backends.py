@@ -47,6 +47,7 @@ def backend_rows(
             start = time.perf_counter()
             for scan, stamp in zip(scans, stamps, strict=True):
                 odometry.register(scan, float(stamp))
+            list(odometry.finish())
             wall = time.perf_counter() - start
         finally:
             odometry.close()

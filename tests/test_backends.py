@@ -118,12 +118,14 @@ def test_a_backend_that_crashes_in_native_code_ends_the_run_with_one_line(static
     scan = KittiSequence(static_drive, "05")[0]
     odometry.register(scan, 0.1)
     os.kill(odometry._process.pid, signal.SIGSEGV)
+    # the pipeline works on a scan while the next one is read: the crash is frame 0's or frame 1's
     with pytest.raises(
         BackendFailure,
-        match=r"genz-icp: frame 1: the pipeline crashed in native code "
+        match=r"genz-icp: frame [01]: the pipeline crashed in native code "
         r"\(killed by signal SIGSEGV\)",
     ):
         odometry.register(scan, 0.2)
+        list(odometry.finish())
     odometry.close()
 
 

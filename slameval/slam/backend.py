@@ -2,10 +2,11 @@
 
 A backend registers scans one at a time and gives each one's pose: a 4x4 float64 LiDAR pose (sensor ->
 world, metres; in any world frame: run_slam takes the poses relative to the first one), and the scan as it
-registered it ((M, 3) float64 metres, sensor frame), which the loop closure and the cleaned map build on. A
-backend that can only run over the whole sequence at once (a user's own program, slameval.slam.external)
-returns None per scan and gives every (pose, scan) pair from `finish`. The loop closure and the pose graph
-(slameval.slam.slam) need nothing else, so they work on top of any backend.
+registered it ((M, 3) float64 metres, sensor frame), which the loop closure and the cleaned map build on. The
+pairs come in scan order, each when it is ready: a backend working on a scan while the caller reads the next
+(evalio's pipelines) gives each one a scan late, and one that can only run over the whole sequence at once (a
+user's own program, slameval.slam.external) returns None per scan; `finish` gives the pairs still due. The
+loop closure and the pose graph (slameval.slam.slam) need nothing else, so they work on top of any backend.
 """
 
 from __future__ import annotations
@@ -60,12 +61,12 @@ class OdometryBackend(ABC):
 
     @abstractmethod
     def register(self, scan: Scan, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
-        """Register one scan taken at `stamp` (seconds, the end of its sweep; increasing). Returns its pose
-        (4x4) and the scan as registered ((M, 3) float64, sensor frame), or None when the backend gives its
-        poses only at the end (then `finish` gives them all)."""
+        """Register one scan taken at `stamp` (seconds, the end of its sweep; increasing). Returns the pose
+        (4x4) and the scan as registered ((M, 3) float64, sensor frame) of the earliest scan not given yet,
+        this one's or an earlier one's, or None when none is ready (then `finish` gives it)."""
 
     def finish(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """The (pose, registered scan) of every scan `register` returned None for, in order."""
+        """The (pose, registered scan) of every scan `register` has not given yet, in order."""
         return iter(())
 
     def close(self) -> None:  # noqa: B027 - most backends hold nothing to release

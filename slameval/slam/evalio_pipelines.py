@@ -165,6 +165,7 @@ class EvalioOdometry(OdometryBackend):
         # its end: on a sweep, scan k's pose is the start of scan k + 1's
         self.pose_at_sweep_start = name == "ct-icp"
         self._held: tuple[np.ndarray, np.ndarray] | None = None
+        self._in_flight: np.ndarray | None = None  # the cropped points of the scan the pipeline works on
         self._before_last: np.ndarray | None = None
         self._previous: np.ndarray | None = None
         self._frame = 0
@@ -213,7 +214,10 @@ class EvalioOdometry(OdometryBackend):
             raise BackendFailure(f"{where}: {value}")
         return value
 
-    def register(self, scan: Scan, stamp: float) -> tuple[np.ndarray, np.ndarray]:
+    def register(self, scan: Scan, stamp: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Hands the scan to the pipeline and returns the previous scan's pose (None for the first): the
+        pipeline registers scan k while the caller reads, cleans and loop-checks scan k + 1, and this process
+        builds its grid; finish() collects the last."""
         from dslr.range_image import infer_rings
 
         points = np.asarray(scan.points, dtype=np.float32)
@@ -224,10 +228,19 @@ class EvalioOdometry(OdometryBackend):
         else:
             times_s = np.zeros(len(points))
         grid = organised_scan(points, scan.intensity, np.asarray(rings), times_s, self.layout)
+        frame = cropped(points, self.layout.min_range, self.layout.max_range)
+        previous = self._collect() if self._in_flight is not None else None
         try:
-            self._requests.send((grid, float(stamp) - self.layout.sweep_s))
+            self._requests.send(float(stamp) - self.layout.sweep_s)
+            self._requests.send_bytes(grid)
         except (BrokenPipeError, OSError):
             pass  # the child is gone: _answer says why
+        self._in_flight = frame
+        return previous
+
+    def _collect(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The pipeline's answer for the scan in flight: (its pose, its cropped points), or None while the
+        poses lag a sweep (pose_at_sweep_start)."""
         pose, seconds = self._answer(f"frame {self._frame}")
         self.pipeline_seconds += seconds
         if pose is None:
@@ -235,7 +248,7 @@ class EvalioOdometry(OdometryBackend):
         check_pose(self.name, self._frame, pose, self._previous, self.max_step_m)
         self._previous = pose
         self._frame += 1
-        registered = (pose, cropped(points, self.layout.min_range, self.layout.max_range))
+        registered, self._in_flight = (pose, self._in_flight), None
         if not self.pose_at_sweep_start:
             return registered
         # the sweep's start is the previous sweep's end: this pose is the previous scan's
@@ -244,8 +257,12 @@ class EvalioOdometry(OdometryBackend):
         return None if held is None else (pose, held[1])
 
     def finish(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """The last scan's pose when the poses lag a sweep (pose_at_sweep_start): its start pose moved on by
-        the last scan-to-scan motion (constant velocity)."""
+        """The scan still in flight, and then, when the poses lag a sweep (pose_at_sweep_start), the last
+        scan's: its start pose moved on by the last scan-to-scan motion (constant velocity)."""
+        if self._in_flight is not None:
+            registered = self._collect()
+            if registered is not None:
+                yield registered
         if self._held is None:
             return
         pose, points = self._held

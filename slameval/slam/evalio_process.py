@@ -3,8 +3,9 @@ then answers each organised scan with the pipeline's pose, over two pipes.
 
 It imports nothing of slameval (only numpy and evalio), so that it starts in about a second instead of the
 package's many; run as `serve(read_fd, write_fd)` by runpy from the parent. The messages are plain
-pickled values: ("setup", evalio pipeline class name, parameters, layout fields as a dict), then
-(grid, stamp) per scan (grid: (cells, 6) float32, GRID_FIELDS; stamp: the sweep's start, s), then None.
+pickled values: ("setup", evalio pipeline class name, parameters, layout fields as a dict), then per scan
+its stamp (the sweep's start, s) and its grid's raw bytes ((cells, 6) float32, GRID_FIELDS; not pickled: the
+bytes go to evalio as they arrive), then None.
 The answers: ("ready", None), ("pose", (4x4 float64 or None, seconds in add_lidar)), or ("error", one line).
 """
 
@@ -25,14 +26,16 @@ GRID_FIELDS = ("x", "y", "z", "intensity", "t", "ring")
 EMPTY_CELL_RANGE = 0.1
 
 
-def measurement(grid: np.ndarray, stamp: float, rows: int, columns: int) -> Any:
-    """The evalio LidarMeasurement of an organised scan (its columns filled in from the row-major order)."""
+def measurement(grid: bytes, stamp: float, rows: int, columns: int) -> Any:
+    """The evalio LidarMeasurement of an organised scan, its grid's bytes (rows x columns x GRID_FIELDS,
+    float32; its columns filled in from the row-major order)."""
     from evalio._cpp import helpers
     from evalio.types import Stamp
 
-    step = grid.dtype.itemsize * len(GRID_FIELDS)
+    size = np.dtype(np.float32).itemsize
+    step = size * len(GRID_FIELDS)
     fields = [
-        helpers.Field(name=name, datatype=helpers.DataType.FLOAT32, offset=i * grid.dtype.itemsize)
+        helpers.Field(name=name, datatype=helpers.DataType.FLOAT32, offset=i * size)
         for i, name in enumerate(GRID_FIELDS)
     ]
     meta = helpers.PointCloudMetadata(
@@ -44,7 +47,7 @@ def measurement(grid: np.ndarray, stamp: float, rows: int, columns: int) -> Any:
         is_bigendian=0,
         is_dense=0,
     )
-    scan = helpers.pc2_to_evalio(meta, fields, grid.tobytes())
+    scan = helpers.pc2_to_evalio(meta, fields, grid)
     helpers.fill_col_row_major(scan)
     return scan
 
@@ -74,9 +77,9 @@ class Pipeline:
         self.pipe.set_imu_T_lidar(SE3.identity())
         self.pipe.initialize()
 
-    def register(self, grid: np.ndarray, stamp: float) -> tuple[np.ndarray | None, float]:
-        """The pose after the scan `grid` (None: the pipeline gave none) and the seconds the pipeline's own
-        add_lidar took (its time without slameval's conversion and transport)."""
+    def register(self, grid: bytes, stamp: float) -> tuple[np.ndarray | None, float]:
+        """The pose after the scan whose grid's bytes are `grid` (None: the pipeline gave none) and the
+        seconds the pipeline's own add_lidar took (its time without slameval's conversion and transport)."""
         scan = measurement(grid, stamp, self.rows, self.columns)
         start = time.perf_counter()
         self.pipe.add_lidar(scan)
@@ -100,13 +103,14 @@ def serve(read_fd: int, write_fd: int) -> None:
         return
     while True:
         try:
-            request = requests.recv()
+            stamp = requests.recv()
+            if stamp is None:
+                return
+            grid = requests.recv_bytes()
         except EOFError:  # the parent is gone
             return
-        if request is None:
-            return
         try:
-            answers.send(("pose", running.register(*request)))
+            answers.send(("pose", running.register(grid, stamp)))
         except Exception as err:  # noqa: BLE001
             answers.send(("error", f"{type(err).__name__}: {err}"))
             return
