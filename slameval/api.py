@@ -89,8 +89,8 @@ def compare(
 def report(
     config: ReportConfig | str | Path | None = None, progress: Progress | None = None, **fields: Any
 ) -> Path:
-    """The HTML page of a folder of results (as `slameval report`: `report(runs_dir="runs",
-    output="report.html")`), written atomically; returns its path. InputError for a missing folder or one
+    """The HTML page of a folder of results (as `slameval report`: `report(runs_dir="runs", out="pages")`
+    writes pages/report.html), written atomically; returns its path. InputError for a missing folder or one
     without results."""
     return write_report(config_tree(ReportConfig, config, **fields), progress)
 

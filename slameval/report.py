@@ -19,12 +19,13 @@ from itertools import groupby
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, field_validator
 
 from scanio.atomic_files import atomic_file
 from scanio.progress import Progress
 from slameval import __version__
 from slameval.comparison import AVERAGED, ROW_COLUMNS, CompareCell, interval_text, mean_sd_text
+from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import Spread
 from slameval.runs_folder import (
     ComparisonResult,
@@ -52,16 +53,26 @@ class ReportConfig(BaseModel):
         description="The folder of results to report (what --out of run, compare and the sweeps wrote): "
         "comparisons, sweeps, run directories and `dslr eval --json` reports, found at any depth.",
     )
-    output: Path | None = Field(None, description=f"The HTML file to write. null: RUNS_DIR/{REPORT_FILE}.")
+    out: Path | None = Field(
+        None, description=f"The folder the page goes into, as OUT/{REPORT_FILE} (created). null: RUNS_DIR."
+    )
     run_figures: bool = Field(
         True,
         description="Embed each run's own figures (trajectory.png ...) too, not only those of the "
         "comparisons and sweeps (a smaller page without).",
     )
 
+    @field_validator("out")
+    @classmethod
+    def _a_folder(cls, out: Path | None) -> Path | None:
+        # `-o report.html` named the file before --out named a folder: refused, not made a folder
+        if out is not None and out.suffix.lower() in (".html", ".htm"):
+            raise ValueError(f"names a folder (the page is OUT/{REPORT_FILE}), not the page file")
+        return out
+
     def output_path(self) -> Path:
         """Where the page goes."""
-        return self.runs_dir / REPORT_FILE if self.output is None else self.output
+        return (self.runs_dir if self.out is None else self.out) / REPORT_FILE
 
 
 STYLE = """
@@ -404,8 +415,9 @@ def report_html(found: RunsFolder, run_figures: bool = True, title: str | None =
 def write_report(config: ReportConfig, progress: Progress | None = None) -> Path:
     """Read config.runs_dir (read_runs_folder), write the page atomically to config.output_path() and
     return that path; InputError when the folder is missing or holds no results."""
-    found = read_runs_folder(config.runs_dir, progress)
     path = config.output_path()
+    require_writable_folder(path.parent, "--out")
+    found = read_runs_folder(config.runs_dir, progress)
     with atomic_file(path) as tmp:
         tmp.write_text(report_html(found, config.run_figures), encoding="utf-8")
     return path

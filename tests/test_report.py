@@ -65,12 +65,20 @@ def test_text_from_the_files_is_escaped() -> None:
 
 
 def test_a_missing_or_empty_folder_exits_2_with_one_line(tmp_path, cli) -> None:
-    code, _, err = cli("report", str(tmp_path / "missing"), "-o", str(tmp_path / "r.html"))
+    code, _, err = cli("report", str(tmp_path / "missing"), "-o", str(tmp_path / "pages"))
     assert code == 2 and err == f"slameval: error: {tmp_path / 'missing'}: no such folder\n"
     (tmp_path / "empty" / "sub").mkdir(parents=True)
-    code, _, err = cli("report", str(tmp_path / "empty"), "-o", str(tmp_path / "r.html"))
+    code, _, err = cli("report", str(tmp_path / "empty"), "-o", str(tmp_path / "pages"))
     assert code == 2 and err.count("\n") == 1 and "no results in it" in err and "Traceback" not in err
-    assert not (tmp_path / "r.html").exists()
+    assert not (tmp_path / "pages").exists()
+
+
+def test_report_out_is_a_folder_as_in_every_command(tmp_path, cli) -> None:
+    code, _, err = cli("report", str(tmp_path), "--out", str(tmp_path / "page.html"))
+    assert code == 2 and "--out" in err and "names a folder (the page is OUT/report.html)" in err
+    (tmp_path / "file").write_text("")
+    code, _, err = cli("report", str(tmp_path / "missing"), "-o", str(tmp_path / "file"))
+    assert code == 2 and err.startswith(f"slameval: error: --out {tmp_path / 'file'}: cannot write there")
 
 
 @pytest.fixture(scope="module")
@@ -124,8 +132,8 @@ class PageParser(HTMLParser):
 
 
 def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, tmp_path, cli) -> None:
-    page = tmp_path / "report.html"
-    code, _, err = cli("report", str(runs_dir), "-o", str(page))
+    page = tmp_path / "pages" / "report.html"
+    code, _, err = cli("report", str(runs_dir), "-o", str(page.parent))
     assert code == 0, err
     text = page.read_text()
     assert not re.search(r'(src|href)="(?!data:|#)', text)  # nothing to fetch: every figure is embedded

@@ -15,7 +15,7 @@ from slameval.cli.options import SlamevalCommand
 from slameval.report import ReportConfig, write_report
 
 REPORT_FLAGS = (
-    FieldFlag("--output", "output", aliases=("-o",)),
+    FieldFlag("--out", "out", aliases=("-o",)),
     FieldFlag("--run-figures/--no-run-figures", "run_figures"),
 )
 
@@ -39,7 +39,7 @@ def report(
     The page is self-contained (figures embedded, no network requests: open it anywhere, mail it);
     click a column header to sort a table. The data come from the machine-readable files (compare.csv,
     compare-runs.csv, sweep.json, dynamism.json, metrics.json, *.png); a file that cannot be read is listed
-    at the end of the page. Written atomically to --output (default RUNS_DIR/report.html). A folder that is
+    at the end of the page. Written atomically to OUT/report.html (default RUNS_DIR). A folder that is
     missing or holds no results exits 2.
     """
     if runs_dir is not None:
