@@ -5,7 +5,14 @@ Used by both `slameval` and `dslr` (it imports neither): each model field declar
 once, and the command line, the YAML file and `config dump` all derive from it.
 """
 
-from configtree.flags import FieldFlag, MultiValueCommand, prefixed, spread_multi_values, tree_command
+from configtree.flags import (
+    FieldFlag,
+    MultiValueCommand,
+    one_of,
+    prefixed,
+    spread_multi_values,
+    tree_command,
+)
 from configtree.tree import ConfigError, TreeSources, build_tree, field_at, read_document
 from configtree.yaml_dump import dump_yaml
 
@@ -17,6 +24,7 @@ __all__ = [
     "build_tree",
     "dump_yaml",
     "field_at",
+    "one_of",
     "prefixed",
     "spread_multi_values",
     "read_document",

@@ -32,7 +32,9 @@ class FieldFlag:
     ("slam.loops.enabled"). switch_value: for a flag without a value (--no-loop-closure), what it sets the
     field to; TAKES_VALUE: the flag takes the field's value. A flag whose value is not the field's own
     (--seeds N for the seeds 0 .. N-1) names its value_type, the convert from it to the field's value, and
-    its help. aliases: more click names of a flag that takes a value (a short option: "-o")."""
+    its help. aliases: more click names of a flag that takes a value (a short option: "-o"). argument: the
+    metavar of a positional argument that gives the flag's value too ("DATA": `run DATA` as `run --data
+    DATA`); a command has at most one."""
 
     names: str
     path: str
@@ -41,6 +43,7 @@ class FieldFlag:
     convert: Callable[[Any], Any] | None = None
     help: str | None = None
     aliases: tuple[str, ...] = ()
+    argument: str | None = None
 
     @property
     def name(self) -> str:
@@ -51,6 +54,11 @@ class FieldFlag:
     def parameter(self) -> str:
         """The Python parameter typer passes the flag's value in."""
         return "flag_" + self.name.lstrip("-").replace("-", "_")
+
+    @property
+    def argument_parameter(self) -> str:
+        """The Python parameter typer passes the positional argument's value in (its name in the help)."""
+        return str(self.argument).lower()
 
 
 def prefixed(prefix: str, flags: Sequence[FieldFlag]) -> list[FieldFlag]:
@@ -75,7 +83,8 @@ def field_help(info: FieldInfo, path: str, default: Any) -> str:
     return f"{info.description or ''} [{path}{shown}]".strip()
 
 
-def _flag_parameter(model: type[BaseModel], flag: FieldFlag) -> inspect.Parameter:
+def _flag_parameters(model: type[BaseModel], flag: FieldFlag) -> list[inspect.Parameter]:
+    """The typer parameters of `flag`: its option, and its positional argument when it has one."""
     info = field_at(model, flag.path)
     default = info.get_default(call_default_factory=True)
     if isinstance(default, BaseModel):
@@ -85,17 +94,38 @@ def _flag_parameter(model: type[BaseModel], flag: FieldFlag) -> inspect.Paramete
     if flag.switch_value is not TAKES_VALUE:
         help_text = f"Sets {flag.path} to {flow_scalar(flag.switch_value)}: {info.description or ''}".strip()
         annotation: Any = Annotated[bool, typer.Option(flag.names, help=escape(help_text))]
-        return inspect.Parameter(
-            flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=False, annotation=annotation
-        )
+        return [
+            inspect.Parameter(
+                flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=False, annotation=annotation
+            )
+        ]
     value_type = flag.value_type or _value_type(info, flag.path)
     # typer renders help as rich markup, which would take "[all]" or "[none, light]" for tags and drop them
     help_text = escape(flag.help or field_help(info, flag.path, default))
+    if flag.argument is not None:  # shown here too: typer drops an argument's help under click 8.5
+        help_text += f" Also given as the positional argument {flag.argument}."
     option = typer.Option(flag.names, *flag.aliases, help=help_text, show_default=False)
-    annotation = Annotated[value_type | None, option]
-    return inspect.Parameter(
-        flag.parameter, inspect.Parameter.KEYWORD_ONLY, default=None, annotation=annotation
-    )
+    parameters = [
+        inspect.Parameter(
+            flag.parameter,
+            inspect.Parameter.KEYWORD_ONLY,
+            default=None,
+            annotation=Annotated[value_type | None, option],
+        )
+    ]
+    if flag.argument is not None:
+        argument = typer.Argument(
+            metavar=flag.argument, help=f"As {flag.name} {flag.argument}.", show_default=False
+        )
+        parameters.append(
+            inspect.Parameter(
+                flag.argument_parameter,
+                inspect.Parameter.KEYWORD_ONLY,
+                default=None,
+                annotation=Annotated[value_type | None, argument],
+            )
+        )
+    return parameters
 
 
 def _field_value(flag: FieldFlag, value: Any) -> Any:
@@ -119,6 +149,7 @@ ConfigFileOption = Annotated[
     Path | None,
     typer.Option(
         "--config",
+        "-c",
         help="YAML file of the configuration tree (`slameval config dump` writes one); a run's config.json "
         "works too. Flags and --set override its fields.",
         show_default=False,
@@ -145,7 +176,7 @@ def tree_command(
 
     The command gets --config, --set and `flags` as options, and is called with the tree they describe
     (build_tree: defaults < file < flags < --set) instead of them. recorded_key: see build_tree."""
-    generated = [_flag_parameter(model, flag) for flag in flags]
+    generated = [parameter for flag in flags for parameter in _flag_parameters(model, flag)]
 
     def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
         hints = get_type_hints(func, include_extras=True)
@@ -169,6 +200,8 @@ def tree_command(
             given: dict[str, str] = {}
             for flag in flags:
                 value = kwargs.pop(flag.parameter)
+                if flag.argument is not None:
+                    value = one_of(flag.argument, kwargs.pop(flag.argument_parameter), flag.name, value)
                 if value is None or value is False and flag.switch_value is not TAKES_VALUE:
                     continue
                 if flag.path in given:
@@ -183,6 +216,14 @@ def tree_command(
         return command
 
     return decorate
+
+
+def one_of(argument: str, positional: Any, option: str, value: Any) -> Any:
+    """The value given as the positional `argument` or as `option` (None when neither); ConfigError when
+    both are."""
+    if positional is not None and value is not None:
+        raise ConfigError(f"{argument} and {option} exclude each other; give one")
+    return value if positional is None else positional
 
 
 def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
@@ -209,9 +250,11 @@ def spread_multi_values(args: list[str], names: tuple[str, ...]) -> list[str]:
 
 class MultiValueCommand(TyperCommand):
     """A typer command whose options named in `multi_value_options` (a subclass sets them; here --set) take
-    several space-separated values: `--seq 00 05` as `--seq 00 --seq 05`."""
+    several space-separated values: `--seq 00 05` as `--seq 00 --seq 05`; so do their other names (-s)."""
 
     multi_value_options: tuple[str, ...] = ("--set",)
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))
+        named = set(self.multi_value_options)
+        names = tuple(name for p in self.params if named & set(p.opts) for name in p.opts)
+        return super().parse_args(ctx, spread_multi_values(args, names))

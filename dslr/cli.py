@@ -77,7 +77,10 @@ DataDir = Annotated[
     ),
 ]
 FramesOpt = Annotated[
-    int | None, typer.Option("--frames", min=1, help="At most this many frames per sequence. Default: all.")
+    int | None,
+    typer.Option(
+        "--frames", "-n", "--n-scans", min=1, help="At most this many frames per sequence. Default: all."
+    ),
 ]
 StrideOpt = Annotated[int, typer.Option("--stride", min=1, help="Use every N-th frame of each sequence.")]
 CacheOpt = Annotated[
@@ -175,7 +178,9 @@ def train(
     data: DataDir = None,
     seq: Annotated[
         list[str],
-        typer.Option("--seq", help="Training sequences, space-separated (paired dynamic/static scans)."),
+        typer.Option(
+            "--seq", "-s", help="Training sequences, space-separated (paired dynamic/static scans)."
+        ),
     ] = TRAIN_IDS,
     uda_seq: Annotated[
         list[str],
@@ -284,7 +289,9 @@ def eval_command(
     data: DataDir = None,
     seq: Annotated[
         list[str],
-        typer.Option("--seq", help="Held-out evaluation sequences, space-separated (with velodyne_static)."),
+        typer.Option(
+            "--seq", "-s", help="Held-out evaluation sequences, space-separated (with velodyne_static)."
+        ),
     ] = ["05", "00"],  # noqa: B006 (typer needs a list default; it is not mutated)
     uda_seq: Annotated[
         list[str],
@@ -379,7 +386,7 @@ def eval_seg_command(
             show_default=False,
         ),
     ] = None,
-    seq: Annotated[list[str], typer.Option("--seq", help="Sequences, space-separated.")] = ["00"],  # noqa: B006
+    seq: Annotated[list[str], typer.Option("--seq", "-s", help="Sequences, space-separated.")] = ["00"],  # noqa: B006
     weights: Annotated[
         Path | None,
         typer.Option(
@@ -463,7 +470,7 @@ def export(
     run_dir: Annotated[Path, typer.Option("--run-dir", help="The training run to export.")] = Path(
         "runs/dslr"
     ),
-    out: Annotated[Path, typer.Option("--out", help="Destination folder.")] = WEIGHTS_DIR,
+    out: Annotated[Path, typer.Option("--out", "-o", help="Destination folder.")] = WEIGHTS_DIR,
     report: Annotated[
         Path | None, typer.Option("--report", help="`dslr eval --json` output to quote in the model cards.")
     ] = None,

@@ -18,8 +18,8 @@ from slameval.comparison import CompareConfig, markdown_table, run_comparison
 from slameval.executors import CellsFailed
 
 COMPARE_FLAGS = (
-    FieldFlag("--seq", "seqs"),
-    FieldFlag("--preproc", "preprocessors"),
+    FieldFlag("--seq", "seqs", aliases=("-s",)),
+    FieldFlag("--preproc", "preprocessors", aliases=("-p",)),
     FieldFlag("--seg", "segs"),
     FieldFlag("--backend", "backends"),
     *SEED_FLAGS,

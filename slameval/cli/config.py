@@ -43,7 +43,9 @@ def dump(
     ] = "run",
     preproc: Annotated[
         list[str] | None,
-        typer.Option("--preproc", help="Preprocessor(s) of the tree (run: one name).", show_default=False),
+        typer.Option(
+            "--preproc", "-p", help="Preprocessor(s) of the tree (run: one name).", show_default=False
+        ),
     ] = None,
     set_fields: Annotated[
         list[str] | None,

@@ -11,9 +11,9 @@ from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS, Slameval
 from slameval.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
 
 DYNAMISM_FLAGS = (
-    FieldFlag("--seq", "run.seq"),
+    FieldFlag("--seq", "run.seq", aliases=("-s",)),
     FieldFlag("--traffic", "densities"),
-    FieldFlag("--preproc", "preprocessors"),
+    FieldFlag("--preproc", "preprocessors", aliases=("-p",)),
     FieldFlag("--seg", "segs"),
     FieldFlag("--backend", "run.slam.odometry.backend"),
     *SEED_FLAGS,

@@ -11,7 +11,15 @@ from rich.table import Table
 from scanio.kitti import SequenceSummary, summarize
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
-from slameval.cli.options import DataOption, DatasetOption, PosesOption, SeqOption, TopicOption
+from slameval.cli.options import (
+    DataArgument,
+    DataOption,
+    DatasetOption,
+    PosesOption,
+    SeqOption,
+    TopicOption,
+    data_path,
+)
 from slameval.data.sources import open_sequence
 
 
@@ -43,7 +51,8 @@ def summary_table(summary: SequenceSummary) -> Table:
 
 @app.command()
 def info(
-    data: DataOption = None,
+    data: DataArgument = None,
+    data_option: DataOption = None,
     seq: SeqOption = "05",
     dataset: DatasetOption = None,
     poses: PosesOption = None,
@@ -65,6 +74,7 @@ def info(
     counts; rigid pose rotations; increasing times; scan sizes) and every scan read (with --check the static
     counterparts in velodyne_static/ too); bad input exits with code 2.
     """
+    data = data_path(data, data_option)
     with ProgressBars() as progress:
         sequence = open_sequence(seq, data, progress, dataset=dataset, poses=poses, topic=topic)
     summary = summarize(sequence, read_all_scans=check)

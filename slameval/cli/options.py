@@ -8,18 +8,22 @@ from typing import Annotated
 
 import typer
 
-from configtree import ConfigError, FieldFlag, MultiValueCommand, prefixed
+from configtree import ConfigError, FieldFlag, MultiValueCommand, one_of, prefixed
 from slameval.evaluate import RunConfig
+
+# Short names mean the same in every command, kiss-icp's where it has one (-s sequence, -n n-scans, -c config,
+# -d dataloader, -t topic): -s --seq, -n --frames, -p --preproc, -o --out (a folder), -c --config, -d
+# --dataset, -t --topic. The data path is also the one positional argument, as kiss-icp's.
 
 # The flags of a RunConfig's fields (relative paths; configtree.prefixed places them in a bigger tree). Type,
 # help and default come from the fields; every other field is reached through --config or --set.
 RUN_FLAGS: tuple[FieldFlag, ...] = (
-    FieldFlag("--data", "data"),
-    FieldFlag("--dataset", "dataset"),
+    FieldFlag("--data", "data", argument="DATA"),
+    FieldFlag("--dataset", "dataset", aliases=("-d",)),
     FieldFlag("--poses", "poses"),
-    FieldFlag("--topic", "topic"),
-    FieldFlag("--out", "out"),
-    FieldFlag("--frames", "frames"),
+    FieldFlag("--topic", "topic", aliases=("-t",)),
+    FieldFlag("--out", "out", aliases=("-o",)),
+    FieldFlag("--frames", "frames", aliases=("-n", "--n-scans")),
     FieldFlag("--force", "force", switch_value=True),
     FieldFlag("--dynamic-classes", "preprocess.dynamic_classes"),
     FieldFlag("--no-loop-closure", "slam.loops.enabled", switch_value=False),
@@ -40,26 +44,40 @@ DataOption = Annotated[
     Path | None,
     typer.Option(
         "--data",
-        help=f"{RunConfig.model_fields['data'].description} Only `simulate` writes into a folder named here.",
+        help=f"{RunConfig.model_fields['data'].description} Only `simulate` writes into a folder named here. "
+        "Also given as the positional argument DATA.",
         show_default=False,
     ),
 ]
-SeqOption = Annotated[str, typer.Option("--seq", help=RunConfig.model_fields["seq"].description)]
+DataArgument = Annotated[
+    Path | None, typer.Argument(metavar="DATA", help="As --data DATA.", show_default=False)
+]
+
+
+def data_path(argument: Path | None, option: Path | None) -> Path | None:
+    """The data root given as the positional DATA or as --data (not both), or None."""
+    return one_of("DATA", argument, "--data", option)
+
+
+SeqOption = Annotated[str, typer.Option("--seq", "-s", help=RunConfig.model_fields["seq"].description)]
 # The scan-source options of a command that reads a sequence without building a RunConfig (info).
 DatasetOption = Annotated[
     str | None,
-    typer.Option("--dataset", help=RunConfig.model_fields["dataset"].description, show_default=False),
+    typer.Option("--dataset", "-d", help=RunConfig.model_fields["dataset"].description, show_default=False),
 ]
 PosesOption = Annotated[
     Path | None, typer.Option("--poses", help=RunConfig.model_fields["poses"].description, show_default=False)
 ]
 TopicOption = Annotated[
-    str | None, typer.Option("--topic", help=RunConfig.model_fields["topic"].description, show_default=False)
+    str | None,
+    typer.Option("--topic", "-t", help=RunConfig.model_fields["topic"].description, show_default=False),
 ]
 FramesOption = Annotated[
     int | None,
     typer.Option(
         "--frames",
+        "-n",
+        "--n-scans",
         min=2,
         help="Use only the first N frames (at least 2), for quick tries. Default: all frames.",
         show_default=False,

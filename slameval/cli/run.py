@@ -13,8 +13,8 @@ from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.metrics import TrajectoryMetrics
 
 RUN_COMMAND_FLAGS = (
-    FieldFlag("--preproc", "preprocess.name"),
-    FieldFlag("--seq", "seq"),
+    FieldFlag("--preproc", "preprocess.name", aliases=("-p",)),
+    FieldFlag("--seq", "seq", aliases=("-s",)),
     FieldFlag("--seg", "preprocess.seg"),
     FieldFlag("--deskew/--no-deskew", "slam.odometry.data.deskew"),
     FieldFlag("--backend", "slam.odometry.backend"),

@@ -17,7 +17,14 @@ from scanio.kitti import KittiSequence, sequence_dir
 from scanio.progress import ProgressBars
 from scanio.scan import SENSOR_PRESETS
 from slameval.cli.app import app
-from slameval.cli.options import DataOption, FramesOption, SeqOption, SlamevalCommand
+from slameval.cli.options import (
+    DataArgument,
+    DataOption,
+    FramesOption,
+    SeqOption,
+    SlamevalCommand,
+    data_path,
+)
 from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.location import data_root
@@ -51,11 +58,13 @@ def simulate(
         list[str],
         typer.Option(
             "--seq",
+            "-s",
             help="Built-in SimTown ids, one or several: --seq 00 05 train03 uda00 "
             "(evaluation 00-10, training train00-train09, target domain uda00-uda04).",
         ),
     ] = ["05"],  # noqa: B006 (typer needs a list default; it is not mutated)
-    data: DataOption = None,
+    data: DataArgument = None,
+    data_option: DataOption = None,
     sensor: Annotated[
         Sensor,
         typer.Option(
@@ -134,7 +143,7 @@ def simulate(
     anything SimTown did not write (another sequence, a poses file of its own, other files: exit code 2);
     the other commands never generate into a folder named by --data."""
     _exit_on_sigterm()
-    root = data_root(data)
+    root = data_root(data_path(data, data_option))
     console = Console(stderr=True)
     rows: dict[str, Dynamism] = {}
     densities = traffic or [None]
@@ -169,10 +178,11 @@ def simulate(
 
 @app.command()
 def render(
+    data: DataArgument = None,
     seq: SeqOption = "05",
-    data: DataOption = None,
+    data_option: DataOption = None,
     frame: Annotated[int, typer.Option("--frame", help="The scan to draw (0-based index).")] = 0,
-    out: Annotated[Path, typer.Option("--out", help="Folder for the PNGs.")] = Path("render"),
+    out: Annotated[Path, typer.Option("--out", "-o", help="Folder for the PNGs.")] = Path("render"),
     extent: Annotated[
         float, typer.Option("--extent", help="Half-width of the scan picture, metres around the sensor.")
     ] = 60.0,
@@ -183,6 +193,7 @@ def render(
     """Bird's-eye pictures: OUT/SEQ_scanNNNNNN.png (one scan coloured by class) and OUT/SEQ_route.png (the
     static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
     Without --data, a missing built-in SimTown id is generated first into the default data root."""
+    data = data_path(data, data_option)
     require_writable_folder(out, "--out")
     with ProgressBars() as progress:
         sequence = open_sequence(seq, data, progress)

@@ -28,7 +28,7 @@ from slameval.sweeps import (
 )
 
 SWEEP_FLAGS = (
-    FieldFlag("--seq", "run.seq"),
+    FieldFlag("--seq", "run.seq", aliases=("-s",)),
     FieldFlag("--backend", "run.slam.odometry.backend"),
     FieldFlag("--mode", "mode"),
     FieldFlag("--levels", "levels"),
