@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Create or update the project's virtual env in .venv/ from nothing; idempotent (a second call is fast).
-# Installs the Debian package Open3D needs, pins the CPU build of torch, installs the project + the test and ray extras.
+# Installs the Debian package Open3D needs, the CPU build of torch, the project + the test and ray extras, each
+# at the exact version scripts/constraints.txt pins (pyproject.toml gives ranges).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,7 +20,7 @@ if [ ! -x .venv/bin/python ]; then
 fi
 
 stamp=.venv/.slameval-setup
-want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -d' ' -f1)
+want=$(cat pyproject.toml scripts/setup.sh scripts/constraints.txt | sha256sum | cut -d' ' -f1)
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     # The packages take about 3 GB in .venv; pip's own "No space left on device" comes mid-install.
     free_mb=$(df -Pm . | awk 'NR==2 {print $4}')
@@ -33,9 +34,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     : >"$log"
     pipi --upgrade pip
     # The CPU build of torch first: an unpinned torch would pull a multi-GB CUDA build.
-    pipi torch==2.13.0
+    pipi -c scripts/constraints.txt torch
     # ray: the tests run a grid through a local Ray instance
-    pipi -e '.[test,ray]'
+    pipi -c scripts/constraints.txt -e '.[test,ray]'
     .venv/bin/python -c "import slameval, dslr, open3d, kiss_icp, gtsam, evo, torch" \
         || { echo "setup: the install did not complete (pip log: .venv/setup.log)" >&2; exit 1; }
     echo "$want" > "$stamp"
