@@ -21,6 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from slameval.data.sources import open_sequence
+from slameval.evaluate import RunConfig
 from slameval.slam import SlamConfig
 from slameval.slam.evalio_pipelines import EvalioOdometry
 from slameval.slam.registry import make_odometry, scan_stamps, sensor_layout
@@ -40,7 +41,7 @@ def backend_rows(
     for backend in backends:
         config = SlamConfig().odometry.model_copy(update={"backend": backend})
         config.data.deskew = sequence.motion_distorted
-        layout = sensor_layout(sequence, config)
+        layout = sensor_layout(sequence, config, RunConfig().rate_hz)
         stamps = scan_stamps(sequence, n, layout)
         odometry = make_odometry(config, layout)
         try:

@@ -73,6 +73,15 @@ class RunConfig(BaseModel):
         None,
         description="The sensor_msgs/PointCloud2 topic of a bag to read. null: the bag's only one.",
     )
+    rate_hz: float = Field(
+        10.0,
+        gt=0,
+        description="The sensor's scan rate (Hz) where the source does not record one: a source without scan "
+        "times (a folder of scans without --poses or with KITTI-format poses) has its poses stamped "
+        "1 / rate apart from 0, and a backend's sweep lasts 1 / rate. The scan times of a source that has "
+        "them (KITTI's times.txt, a TUM poses file, a bag's header stamps) and SimTown's recorded rate win; "
+        "config.json's run.scan_times says which ('source' or 'rate').",
+    )
     out: Path = Field(Path("runs"), description="Folder for run directories; each run goes to OUT/SEQ/NAME.")
     frames: int | None = Field(
         None, ge=2, description="Use only the first N frames (at least 2), for quick tries. null: all frames."
@@ -379,6 +388,7 @@ def returns_closed(gt: np.ndarray, closures: list[ClosureRecord], config: Return
 def _write_run(
     path: Path,
     sequence: ScanSequence,
+    stamps: np.ndarray,
     result: SlamResult,
     gt: np.ndarray | None,
     metrics: RunMetrics,
@@ -387,8 +397,6 @@ def _write_run(
     config: RunConfig,
     cleaned_map: ChunkedMap,
 ) -> None:
-    n = metrics.frames
-    stamps = sequence.times[:n] if sequence.times is not None else np.arange(n, dtype=np.float64)
     if gt is not None:
         results = evo_results(gt, result.poses, stamps, f"{metrics.sequence} {metrics.run}")
         for file, evo_result in zip((rundir.APE_RESULT_FILE, rundir.RPE_RESULT_FILE), results, strict=True):
@@ -439,11 +447,15 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         slam = slam.model_copy(deep=True)
         slam.odometry.data.deskew = sequence.motion_distorted
     name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
+    layout = sensor_layout(sequence, slam.odometry, config.rate_hz)
     run_config = {
         "sequence": sequence.seq,
         "data_root": str(data_root(config.data).resolve()),
         "sequence_metadata": sequence.metadata,
         "frames": n,
+        # The poses' stamps: the source's scan times, else one sweep apart at the sensor rate.
+        "scan_times": "source" if sequence.times is not None else "rate",
+        "rate_hz": layout.rate_hz,
         **({"static_scans": True} if config.static_scans else {}),
         "preprocessor": preprocessor.settings(),
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
@@ -512,12 +524,10 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n, recorder.observe)
         if progress is not None:
             scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
-        layout = sensor_layout(sequence, slam.odometry)
+        stamps = scan_stamps(sequence, n, layout)
         with staged_dir(path) as staging:
             start = time.perf_counter()
-            result = run_slam(
-                scans, slam, recorder.registered, layout=layout, stamps=scan_stamps(sequence, n, layout)
-            )
+            result = run_slam(scans, slam, recorder.registered, layout=layout, stamps=stamps)
             seconds = time.perf_counter() - start - recorder.seconds  # the run's own time, not the scoring's
             if len(result.poses) != n:
                 raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
@@ -551,7 +561,16 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             )
             try:
                 _write_run(
-                    staging, sequence, result, gt, metrics, closures, run_config, resolved, recorder.map
+                    staging,
+                    sequence,
+                    stamps,
+                    result,
+                    gt,
+                    metrics,
+                    closures,
+                    run_config,
+                    resolved,
+                    recorder.map,
                 )
             except OSError as err:  # a full disk, say: the staged folder vanishes, nothing is published
                 raise InputError(f"{path}: cannot write the run ({err.strerror or err})") from None

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import open3d as o3d
 import pytest
+from evo.tools import file_interface
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
@@ -21,7 +22,7 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence, write_bin, write_poses
 from scanio.scan import Scan
 from slameval.data.sources import dataset_registry, open_sequence
-from slameval.rundir import METRICS_FILE
+from slameval.rundir import CONFIG_FILE, METRICS_FILE
 from slameval.trajectory_files import write_tum_trajectory
 
 TOPIC = "/velodyne_points"
@@ -312,6 +313,28 @@ def test_run_on_a_folder_without_labels_or_poses(tmp_path: Path, kitti_head: Pat
     assert code == 0 and "no score possible" in err
     metrics = json.loads((out / "head" / "pure-dynamic-odometry" / METRICS_FILE).read_text())
     assert metrics["slam"] is None and metrics["frames"] == 3
+
+
+def test_a_folder_without_scan_times_is_stamped_at_the_sensor_rate(tmp_path: Path, kitti_head: Path, cli):
+    """Poses of a folder without scan times are one sweep apart at --rate (not 1 s); a TUM poses file's
+    times win; config.json says which."""
+    kitti = KittiSequence(kitti_head, "00")
+    folder = write_folder(tmp_path / "head", [kitti[i] for i in range(3)], ".bin")
+    tum = write_pose_file(tmp_path / "poses.tum", kitti.poses[:3], 100.0 + 0.1 * np.arange(3), "tum")
+    fast = ["run", "--data", str(folder), "--no-loop-closure", "--no-map"]
+    for args, stamps, source in (
+        (["--rate", "20"], [0.0, 0.05, 0.1], "rate"),
+        (["--poses", str(tum), "--rate", "20"], [100.0, 100.1, 100.2], "source"),
+    ):
+        out = tmp_path / source
+        code, _, err = cli(*fast, *args, "--out", str(out))
+        assert code == 0, err
+        run = out / "head" / "pure-dynamic-odometry"
+        written = file_interface.read_tum_trajectory_file(str(run / "poses_tum.txt")).timestamps
+        np.testing.assert_allclose(written, stamps, atol=1e-9)
+        recorded = json.loads((run / CONFIG_FILE).read_text())
+        assert (recorded["run"]["scan_times"], recorded["run"]["rate_hz"]) == (source, 20.0)
+        assert recorded["config"]["rate_hz"] == 20.0
 
 
 def test_the_same_scans_as_kitti_ply_folder_and_bag_give_the_same_ate(tmp_path: Path, kitti_head: Path, cli):

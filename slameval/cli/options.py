@@ -18,6 +18,7 @@ RUN_FLAGS: tuple[FieldFlag, ...] = (
     FieldFlag("--dataset", "dataset"),
     FieldFlag("--poses", "poses"),
     FieldFlag("--topic", "topic"),
+    FieldFlag("--rate", "rate_hz"),
     FieldFlag("--out", "out"),
     FieldFlag("--frames", "frames"),
     FieldFlag("--force", "force", switch_value=True),

@@ -65,13 +65,12 @@ def make_odometry(config: OdometryConfig, layout: SensorLayout) -> OdometryBacke
 # Azimuth bins of a sensor preset's organised scan when the sequence does not say (SimTown's metadata does):
 # about KITTI's HDL-64E horizontal resolution (0.17 deg), a VLP-16's at 10 Hz (0.2 deg).
 PRESET_ROWS_COLUMNS = {"hdl64": (64, 2048), "vlp16": (16, 1800)}
-DEFAULT_RATE_HZ = 10.0
 
 
-def sensor_layout(sequence: ScanSequence, config: OdometryConfig) -> SensorLayout:
+def sensor_layout(sequence: ScanSequence, config: OdometryConfig, rate_hz: float) -> SensorLayout:
     """The layout of `sequence`'s scans: beams, azimuth steps and rate from its metadata's sensor (SimTown
-    writes them), else its sensor preset's at 10 Hz; the range crop from config.data; motion-distorted as
-    config.data.deskew decides (None: as the sequence says)."""
+    writes them), else its sensor preset's at `rate_hz` (RunConfig.rate_hz); the range crop from
+    config.data; motion-distorted as config.data.deskew decides (None: as the sequence says)."""
     sensor = (sequence.metadata or {}).get("sensor")
     sensor = sensor if isinstance(sensor, dict) else {}
     rows, columns = PRESET_ROWS_COLUMNS.get(sequence.sensor_preset, PRESET_ROWS_COLUMNS["hdl64"])
@@ -80,7 +79,7 @@ def sensor_layout(sequence: ScanSequence, config: OdometryConfig) -> SensorLayou
         preset=sequence.sensor_preset,
         rows=int(sensor.get("beams", rows)),
         columns=int(sensor.get("azimuth_steps", columns)),
-        rate_hz=float(sensor.get("rate_hz", DEFAULT_RATE_HZ)),
+        rate_hz=float(sensor.get("rate_hz", rate_hz)),
         min_range=float(config.data.min_range),
         max_range=float(config.data.max_range),
         motion_distorted=sequence.motion_distorted if deskew is None else bool(deskew),
