@@ -1,4 +1,5 @@
-"""The one error type for bad input that reaches the user as a single line (exit code 2, no traceback)."""
+"""The one error type for bad input that reaches the user as a single line (exit code 2, no traceback), and
+how its messages count things."""
 
 
 class InputError(Exception):
@@ -9,3 +10,8 @@ class InputError(Exception):
     """
 
     exit_code = 2
+
+
+def counted(n: int, noun: str) -> str:
+    """`n` of `noun` for a message: '0 scans', '1 scan', '3 scans' (plural: noun + 's')."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"

@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import BaseModel
 
 from scanio.atomic_files import atomic_file, staged_dir
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.scan import SENSOR_PRESETS, Scan, unknown_sensor
 
 SCAN_DIR = "velodyne"
@@ -411,7 +411,9 @@ class KittiSequence:
         if pose_path.is_file():
             poses_cam = read_poses(pose_path)
             if len(poses_cam) != n:
-                raise InputError(f"{pose_path}: {len(poses_cam)} poses but {n} scans in {scan_dir}")
+                raise InputError(
+                    f"{pose_path}: {counted(len(poses_cam), 'pose')} but {counted(n, 'scan')} in {scan_dir}"
+                )
             self.poses = camera_to_lidar(poses_cam, self.Tr)
 
         self.times: np.ndarray | None = None
@@ -419,7 +421,10 @@ class KittiSequence:
         if times_path.is_file():
             self.times = read_times(times_path)
             if len(self.times) != n:
-                raise InputError(f"{times_path}: {len(self.times)} timestamps but {n} scans in {scan_dir}")
+                raise InputError(
+                    f"{times_path}: {counted(len(self.times), 'timestamp')} but {counted(n, 'scan')} in "
+                    f"{scan_dir}"
+                )
 
         self.metadata = read_metadata(self.path)
         self.sensor_preset = sensor_preset(self.metadata, self.path / METADATA_FILE)

@@ -19,7 +19,7 @@ from pydantic import BaseModel, Field
 
 from scanio.atomic_files import destination_lock, staged_dir
 from scanio.datasets import ScanSequence
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.kitti import MIN_SCAN_POINTS
 from scanio.progress import Progress
 from scanio.scan import Scan, dynamic_mask
@@ -298,8 +298,8 @@ def preprocessed_scans(
             raise InputError(f"{where}: {err}") from None
         if len(scan) < MIN_SCAN_POINTS:
             raise InputError(
-                f"{where}: {preprocessor.name} left {len(scan)} points, fewer than the {MIN_SCAN_POINTS} "
-                "a scan needs for odometry"
+                f"{where}: {preprocessor.name} left {counted(len(scan), 'point')}, fewer than the "
+                f"{MIN_SCAN_POINTS} a scan needs for odometry"
             )
         if observe is not None:
             observe(i, raw, scan)
@@ -441,7 +441,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         )
     n = run_frames(config, sequence)
     if n < 2:
-        raise InputError(f"{sequence.path}: {n} scan(s); a run needs at least 2")
+        raise InputError(f"{sequence.path}: holds {counted(n, 'scan')}; a run needs at least 2")
     slam = config.slam
     if slam.odometry.data.deskew is None:
         slam = slam.model_copy(deep=True)

@@ -298,6 +298,24 @@ def test_bad_input_is_one_input_error_naming_the_file(tmp_path: Path, kitti_head
     assert message in str(error.value) and "\n" not in str(error.value)
 
 
+def test_messages_say_what_was_found_and_what_is_needed(tmp_path: Path, cli) -> None:
+    scans, poses, times = drive(n=3)
+    for n, found in ((10, "a cloud of 10 points"), (0, "an empty cloud (0 points)")):
+        bag = write_bag(
+            tmp_path / f"{n}.bag", [Scan(s.points[:n], s.intensity[:n]) for s in scans], times, "ros1"
+        )
+        with pytest.raises(InputError) as error:
+            open_sequence("00", bag)
+        assert str(error.value) == f"{bag} topic {TOPIC} message 0: {found}; a scan needs at least 100"
+    folder = write_folder(tmp_path / "three", scans, ".bin")
+    one_pose = write_pose_file(tmp_path / "one.txt", poses[:1], times[:1], "kitti")
+    with pytest.raises(InputError, match=f"{one_pose}: 1 pose but 3 scans in {folder}$"):
+        open_sequence("00", folder, poses=one_pose)
+    one = write_folder(tmp_path / "one", scans[:1], ".bin")
+    code, _, err = cli("run", "--data", str(one), "--out", str(tmp_path / "runs"))
+    assert code == 2 and err == f"slameval: error: {one}: holds 1 scan; a run needs at least 2\n"
+
+
 def test_run_on_a_folder_without_labels_or_poses(tmp_path: Path, kitti_head: Path, cli) -> None:
     """No labels: --seg gt fails before the work, naming the folder; no poses: written, not scored."""
     folder = tmp_path / "head"

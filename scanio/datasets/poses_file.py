@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.kitti import ROTATION_TOLERANCE, read_poses
 
 KITTI_WIDTH = 12
@@ -102,5 +102,7 @@ def read_scan_poses(path: Path, scans: int, source: Path) -> PoseFile:
     """read_pose_file, checked to hold one pose per scan of `source`; InputError naming both otherwise."""
     pose_file = read_pose_file(path)
     if len(pose_file.poses) != scans:
-        raise InputError(f"{path}: {len(pose_file.poses)} poses but {scans} scans in {source}")
+        raise InputError(
+            f"{path}: {counted(len(pose_file.poses), 'pose')} but {counted(scans, 'scan')} in {source}"
+        )
     return pose_file

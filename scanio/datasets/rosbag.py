@@ -29,7 +29,7 @@ from scanio.datasets.pointcloud2 import decode_points
 from scanio.datasets.poses_file import read_scan_poses
 from scanio.datasets.registry import DatasetReader, SourceRequest
 from scanio.datasets.sequence import SingleSequence, finite_scan
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.kitti import MIN_SCAN_POINTS, normalize_sequence_id
 from scanio.progress import Progress
 from scanio.scan import Scan
@@ -98,11 +98,14 @@ class BagSequence(SingleSequence):
             for connection, log_time, raw in reader.messages(connections):
                 msg: Any = reader.deserialize(raw, connection.msgtype)
                 where = self._where(len(log_times))
-                if msg.width * msg.height < MIN_SCAN_POINTS:
-                    raise InputError(
-                        f"{where}: {msg.width * msg.height} points, fewer than the {MIN_SCAN_POINTS} a scan "
-                        "needs (empty cloud)"
+                points = msg.width * msg.height
+                if points < MIN_SCAN_POINTS:
+                    found = (
+                        "an empty cloud (0 points)"
+                        if points == 0
+                        else f"a cloud of {counted(points, 'point')}"
                     )
+                    raise InputError(f"{where}: {found}; a scan needs at least {MIN_SCAN_POINTS}")
                 log_times.append(log_time)
                 stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
         if not log_times:

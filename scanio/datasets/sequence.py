@@ -15,7 +15,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.kitti import MIN_SCAN_POINTS
 from scanio.scan import Scan
 
@@ -65,10 +65,11 @@ def finite_scan(points: np.ndarray, intensity: np.ndarray, where: str) -> Scan:
     (N, 3) float32 metres and intensity (N,) float32 as stored; InputError naming `where` when fewer than
     MIN_SCAN_POINTS remain (an empty or truncated scan gives odometry nothing to register)."""
     finite = np.isfinite(points).all(axis=1)
-    if int(finite.sum()) < MIN_SCAN_POINTS:
+    count = int(finite.sum())
+    if count < MIN_SCAN_POINTS:
         raise InputError(
-            f"{where}: {int(finite.sum())} points with finite coordinates, fewer than the {MIN_SCAN_POINTS} "
-            "a scan needs (empty or truncated)"
+            f"{where}: {counted(count, 'point')} with finite coordinates, fewer than the {MIN_SCAN_POINTS} "
+            f"a scan needs{' (an empty scan)' if count == 0 else ''}"
         )
     intensity = np.nan_to_num(intensity[finite], nan=0.0, posinf=0.0, neginf=0.0)
     return Scan(

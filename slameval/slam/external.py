@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from scanio.datasets.poses_file import read_pose_file
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.kitti import write_bin
 from scanio.scan import Scan
 from slameval.slam.backend import BackendFailure, OdometryBackend, SensorLayout, check_pose, cropped
@@ -144,7 +144,8 @@ class ExternalOdometry(OdometryBackend):
             ) from None
         if len(poses) != len(self._stamps):
             raise BackendFailure(
-                f"external: {path} holds {len(poses)} poses for {len(self._stamps)} scans"
+                f"external: {path} holds {counted(len(poses), 'pose')} for "
+                f"{counted(len(self._stamps), 'scan')}"
                 f"{self._stderr(self._stderr_text)}"
             )
         previous = None
