@@ -691,10 +691,10 @@ def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     cells = trials.cells
     figure = rundir.run_dir_path(out, cells[0].sequence, figure_name("compare-ate", cells[0].backend))
     n = cells[0].n
+    drawn = "box: quartiles; dots: seeds" if n > 1 else "dot: the run"
     fig = spread_figure(
         f"sequence {cells[0].sequence} ({cells[0].backend}): SLAM ATE per preprocessor over {n} traffic "
-        f"seed{'s' * (n > 1)} "
-        f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
+        f"seed{'s' * (n > 1)} ({drawn}; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
         {c.label: [r.ate_m for r in trials.rows if r.run == c.run] for c in cells},
         {c.label: _spread_note(c) for c in cells},
         ylabel="ATE after SE(3) alignment (m)",

@@ -33,7 +33,7 @@ from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error
 from slameval.output_folder import require_writable_folder
 from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
-from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
+from slameval.run_figures import left_out_figures, run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
 from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
@@ -183,6 +183,11 @@ class RunMetrics(BaseModel):
         description="point-wise IoU TP / (TP + FP + FN) of the U-Net's dynamic points against the labels' "
         "(dynamic_classes) over every scored scan, LiDAR-MOS's moving-object IoU; None unless the "
         "preprocessor segments with --seg model on a labelled sequence",
+    )
+    figures_left_out: dict[str, str] = Field(
+        default_factory=dict,
+        description="figures the run directory does not hold though it is scored, each with why "
+        "(kitti-segments.png on a drive shorter than KITTI's shortest segment, 100 m)",
     )
 
 
@@ -558,6 +563,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
                 ),
                 map_scores=None if recorder.removal is None else recorder.removal.scores(),
                 segmentation_iou=None if recorder.segmentation is None else recorder.segmentation.iou(),
+                figures_left_out=left_out_figures(gt),
             )
             try:
                 _write_run(

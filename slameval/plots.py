@@ -63,10 +63,11 @@ def trajectory_figure(
 
     estimate, gt, odometry: (n,4,4) poses in one world frame (the estimates SE(3)-aligned onto the ground
     truth, metrics.aligned_trajectory), drawn as given. ape_m: (n,) the estimate's APE per frame, metres: the
-    line is coloured by it (evo's colour map, jet, with a colour bar); None (no ground truth): one colour.
-    closures: (query_frame, reference_frame, wrong) of the accepted closures, each a line between its two
-    poses labelled with both frame ids, black, or magenta and dashed when wrong (ground-truth error above
-    the tolerances). odometry: drawn thin and dashed.
+    line is coloured by it (viridis, perceptually uniform, with a colour bar); None (no ground truth): one
+    colour. closures: (query_frame, reference_frame, wrong) of the accepted closures, each a line between
+    its two poses labelled with both frame ids, black, or magenta and dashed when wrong (ground-truth error
+    above the tolerances). odometry: thin, dashed, red (no viridis colour) and above SLAM's line, so that it
+    shows where the two coincide.
     """
     fig = Figure(figsize=(8, 7))
     ax = fig.add_subplot()
@@ -75,7 +76,8 @@ def trajectory_figure(
         ax.plot(xy[:, 0], xy[:, 1], color="0.6", lw=4.0, alpha=0.6, label="ground truth", gid="gt")
     if odometry is not None:
         xy = odometry[:, :2, 3]
-        ax.plot(xy[:, 0], xy[:, 1], color="0.25", lw=0.8, ls="--", label="odometry", gid="odometry")
+        style = {"color": "tab:red", "lw": 1.0, "ls": "--", "zorder": 3}
+        ax.plot(xy[:, 0], xy[:, 1], label="odometry", gid="odometry", **style)
     xy = estimate[:, :2, 3]
     segments = np.stack([xy[:-1], xy[1:]], axis=1)
     if ape_m is None:
@@ -83,7 +85,7 @@ def trajectory_figure(
         ax.add_collection(line)
     else:
         # A segment takes the mean APE of its two ends.
-        line = LineCollection(segments, cmap="jet", linewidths=1.8, label="SLAM", gid="estimate")
+        line = LineCollection(segments, cmap="viridis", linewidths=1.8, label="SLAM", gid="estimate")
         line.set_array(0.5 * (ape_m[:-1] + ape_m[1:]))
         ax.add_collection(line)
         fig.colorbar(line, ax=ax, shrink=0.8, label="SLAM APE (m, translation, after SE(3) alignment)")
@@ -163,15 +165,6 @@ def segment_errors_figure(title: str, errors: Mapping[str, Sequence[SegmentError
         style["zorder"] = 3 - 0.01 * i  # the first on top
         t_ax.plot(lengths, [row.t_err_pct for row in rows], gid=f"t_err {name}", **style)
         r_ax.plot(lengths, [row.r_err_deg_per_100m for row in rows], gid=f"r_err {name}", **style)
-    if not any(errors.values()):
-        t_ax.text(
-            0.5,
-            0.5,
-            "no segment: the drive is shorter than the shortest length",
-            ha="center",
-            transform=t_ax.transAxes,
-            wrap=True,
-        )
     for ax, ylabel in ((t_ax, "translation error (%)"), (r_ax, "rotation error (deg / 100 m)")):
         ax.set_xlabel("segment length (m)")
         ax.set_ylabel(ylabel)
@@ -189,20 +182,25 @@ def spread_figure(
     notes: Mapping[str, str],
     ylabel: str,
 ) -> Figure:
-    """One box per group (name -> its trials' values, e.g. a preprocessor's ATE in m over traffic seeds):
-    quartiles, median, whiskers to the farthest value within 1.5 IQR, and every trial as a dot. `notes`
-    (name -> text) go under the group's name on the x axis; a dashed line marks the first group's mean
-    (the reference)."""
+    """One box per group of two or more values (name -> its trials' values, e.g. a preprocessor's ATE in m
+    over traffic seeds): quartiles, median, whiskers to the farthest value within 1.5 IQR, and every trial as
+    a dot (a group of one: the dot alone). `notes` (name -> text) go under the group's name on the x axis; a
+    dashed line marks the first group's mean (the reference, ratio 1); the y axis starts at 0."""
     names = list(groups)
     fig = Figure(figsize=(max(6.0, 2.3 * len(names)), 5.5))
     ax = fig.add_subplot()
     data = [np.asarray(groups[name], dtype=np.float64) for name in names]
-    ax.boxplot(data, positions=range(len(names)), widths=0.5, showfliers=False)
+    boxed = [i for i, values in enumerate(data) if len(values) > 1]
+    if boxed:
+        ax.boxplot([data[i] for i in boxed], positions=boxed, widths=0.5, showfliers=False)
     for i, values in enumerate(data):
         offsets = np.linspace(-0.12, 0.12, len(values)) if len(values) > 1 else np.zeros(1)
         ax.plot(i + offsets, values, "o", color=COLORS[i % len(COLORS)], alpha=0.8, ms=5)
-    ax.axhline(float(data[0].mean()), color="gray", ls="--", lw=1.0, label=f"{names[0]} mean")
+    mean = float(data[0].mean())
+    ax.axhline(mean, color="gray", ls="--", lw=1.0, label=f"{names[0]} mean (ratio 1)", gid="reference")
     ax.set_xticks(range(len(names)), [f"{name}\n{notes.get(name, '')}" for name in names], fontsize="small")
+    ax.set_xlim(-0.5, len(names) - 0.5)
+    ax.set_ylim(bottom=0.0)
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize="medium", wrap=True)
     ax.grid(True, axis="y", alpha=0.3)

@@ -7,7 +7,7 @@
 - ape-distance.png: SLAM's and odometry's APE against the distance travelled along the ground truth, the
   closures' query frames marked.
 - kitti-segments.png: KITTI's errors per segment length (metrics.segment_errors_by_length), the lengths the
-  drive has a segment of.
+  drive has a segment of; not drawn on a drive shorter than the shortest length (left_out_figures).
 """
 
 from __future__ import annotations
@@ -39,18 +39,36 @@ from slameval.trajectory_files import read_tum_trajectory
 Closure = tuple[int, int, bool]  # (query frame, reference frame, wrong) of an accepted closure
 
 
-def figure_files(scored: bool) -> tuple[str, ...]:
-    """The figures a run directory holds: all three when the run is scored (has ground truth), else one."""
-    return (
-        (rundir.PLOT_FILE, rundir.APE_PLOT_FILE, rundir.SEGMENTS_PLOT_FILE) if scored else (rundir.PLOT_FILE,)
+def left_out_figures(gt: np.ndarray | None) -> dict[str, str]:
+    """The figures a scored run does not draw, each with why (metrics.json's figures_left_out):
+    kitti-segments.png when the ground truth `gt` (n,4,4) is shorter than KITTI's shortest segment, which
+    leaves its axes empty."""
+    if gt is None:
+        return {}
+    drive, shortest = float(distance_travelled(gt)[-1]), min(KITTI_SEGMENT_LENGTHS_M)
+    if drive > shortest:
+        return {}
+    reason = f"the {drive:.1f} m drive is shorter than KITTI's shortest segment ({shortest:g} m)"
+    return {rundir.SEGMENTS_PLOT_FILE: reason}
+
+
+def figure_files(gt: np.ndarray | None) -> tuple[str, ...]:
+    """The figures a run directory holds: with ground truth `gt` all three but those left_out_figures
+    names, else one."""
+    if gt is None:
+        return (rundir.PLOT_FILE,)
+    names, left_out = (
+        (rundir.PLOT_FILE, rundir.APE_PLOT_FILE, rundir.SEGMENTS_PLOT_FILE),
+        left_out_figures(gt),
     )
+    return tuple(name for name in names if name not in left_out)
 
 
 def run_figures(
     title: str, slam: np.ndarray, odometry: np.ndarray, gt: np.ndarray | None, closures: Sequence[Closure]
 ) -> dict[str, Figure]:
-    """The run's figures by file name (rundir.PLOT_FILE, APE_PLOT_FILE, SEGMENTS_PLOT_FILE; only the first
-    without ground truth). slam, odometry, gt: (n,4,4) LiDAR poses, metres."""
+    """The run's figures by file name (figure_files: rundir.PLOT_FILE, APE_PLOT_FILE, SEGMENTS_PLOT_FILE but
+    those left out; only the first without ground truth). slam, odometry, gt: (n,4,4) LiDAR poses, metres."""
     if gt is None:
         figure = trajectory_figure(
             f"{title}\nnot scored (no ground truth)", anchored(slam), None, None, closures, anchored(odometry)
@@ -75,13 +93,15 @@ def run_figures(
         },
         closures_at_m=[float(distance[query]) for query, _, _ in closures],
     )
-    lengths = ", ".join(f"{length:g}" for length in KITTI_SEGMENT_LENGTHS_M)
-    segments = segment_errors_figure(
-        f"{title}: KITTI segment errors\n"
-        f"(lengths {lengths} m; those over the {distance[-1]:.0f} m drive left out)",
-        {"SLAM": segment_errors_by_length(gt, slam), "odometry": segment_errors_by_length(gt, odometry)},
-    )
-    return {rundir.PLOT_FILE: trajectory, rundir.APE_PLOT_FILE: ape, rundir.SEGMENTS_PLOT_FILE: segments}
+    figures = {rundir.PLOT_FILE: trajectory, rundir.APE_PLOT_FILE: ape}
+    if rundir.SEGMENTS_PLOT_FILE in figure_files(gt):
+        lengths = ", ".join(f"{length:g}" for length in KITTI_SEGMENT_LENGTHS_M)
+        figures[rundir.SEGMENTS_PLOT_FILE] = segment_errors_figure(
+            f"{title}: KITTI segment errors\n"
+            f"(lengths {lengths} m; those over the {distance[-1]:.0f} m drive left out)",
+            {"SLAM": segment_errors_by_length(gt, slam), "odometry": segment_errors_by_length(gt, odometry)},
+        )
+    return figures
 
 
 def write_run_figures(folder: Path, figures: dict[str, Figure]) -> None:
@@ -124,8 +144,9 @@ def run_dir_figures(path: Path) -> dict[str, Figure]:
 def write_missing_figures(path: Path) -> list[str]:
     """Draw the figures the finished run directory `path` lacks (a run written before they existed); returns
     the names written."""
-    scored = (Path(path) / rundir.trajectory_files("gt")[1]).is_file()
-    if all((Path(path) / name).is_file() for name in figure_files(scored)):
+    gt = Path(path) / rundir.trajectory_files("gt")[1]
+    expected = figure_files(read_tum_trajectory(gt)[0] if gt.is_file() else None)
+    if all((Path(path) / name).is_file() for name in expected):
         return []
     figures = run_dir_figures(path)
     missing = {name: figure for name, figure in figures.items() if not (Path(path) / name).is_file()}

@@ -18,7 +18,8 @@
         map.ply                the cleaned map: preprocessed scans, voxelised, in the SLAM poses' world frame
                                (slameval.cleaned_map)
         ape-distance.png       APE of SLAM and odometry along the distance travelled (when scored)
-        kitti-segments.png     KITTI's translation / rotation errors per segment length (when scored)
+        kitti-segments.png     KITTI's translation / rotation errors per segment length (when scored, and
+                               the drive is longer than 100 m: metrics.json's figures_left_out says so)
 
 A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
 OUT/SEQ/NAME's lock (scanio.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an

@@ -29,7 +29,8 @@ from slameval.metrics import (
     segment_errors_by_length,
     trajectory_metrics,
 )
-from slameval.run_figures import read_closures, run_figures, write_missing_figures
+from slameval.plots import spread_figure
+from slameval.run_figures import left_out_figures, read_closures, run_figures, write_missing_figures
 from slameval.trajectory_files import write_tum_trajectory
 
 
@@ -92,6 +93,11 @@ def test_the_trajectory_is_drawn_as_ate_scores_it(drive) -> None:
     np.testing.assert_allclose(segments[:, 0], xy[:-1], atol=1e-9, rtol=0)
     np.testing.assert_allclose(segments[:, 1], xy[1:], atol=1e-9, rtol=0)
     np.testing.assert_allclose(line.get_array(), 0.5 * (scored.ape_m[:-1] + scored.ape_m[1:]), atol=1e-12)
+    assert line.get_cmap().name == "viridis"  # perceptually uniform, not evo's jet
+    # The odometry lies above SLAM's line, dashed, in a colour viridis lacks: visible where they coincide.
+    odometry = by_gid(fig, "odometry")
+    assert odometry.get_zorder() > line.get_zorder() and odometry.get_linestyle() == "--"
+    assert odometry.get_color() == "tab:red"
     np.testing.assert_allclose(by_gid(fig, "gt").get_xydata(), drive["gt"][:, :2, 3], atol=1e-12)
     assert f"ATE {ate:.3f} m" in fig.axes[0].get_title()
     assert any("APE" in ax.get_ylabel() for ax in fig.axes[1:])  # the colour bar
@@ -125,6 +131,31 @@ def test_ape_along_the_drive_and_the_kitti_segments(drive) -> None:
     assert odometry_errors[0].r_err_deg_per_100m == pytest.approx(np.degrees(2e-4) / 0.628 * 100, rel=0.05)
 
 
+def test_a_drive_shorter_than_the_shortest_segment_has_no_segments_figure(drive, tmp_path: Path) -> None:
+    short = {name: poses[:100] for name, poses in drive.items()}  # 62 m
+    figures = run_figures("seq", short["slam"], short["odometry"], short["gt"], [])
+    assert list(figures) == [rundir.PLOT_FILE, rundir.APE_PLOT_FILE]
+    assert left_out_figures(short["gt"]) == {
+        rundir.SEGMENTS_PLOT_FILE: "the 62.2 m drive is shorter than KITTI's shortest segment (100 m)"
+    }
+    assert left_out_figures(drive["gt"]) == {} and left_out_figures(None) == {}
+    run = tmp_path / "05" / "pure-dynamic"
+    write_run(run, short, closures=((90, 2, True),))
+    assert write_missing_figures(run) == [rundir.PLOT_FILE, rundir.APE_PLOT_FILE]
+    assert write_missing_figures(run) == []  # complete without it: nothing drawn again
+
+
+def test_the_spread_of_one_trial_is_dots_from_zero_and_of_several_boxes() -> None:
+    notes = {"ref": "", "other": "×1.10"}
+    one = spread_figure("t", {"ref": [0.5], "other": [0.55]}, notes, "ATE (m)").axes[0]
+    # Two dots and the reference's mean: no box, whisker or median line of a single value.
+    assert [len(line.get_xdata()) for line in one.lines] == [1, 1, 2]
+    assert one.get_ylim()[0] == 0.0 and one.get_ylim()[1] > 0.55
+    assert one.get_legend().get_texts()[0].get_text() == "ref mean (ratio 1)"
+    several = spread_figure("t", {"ref": [0.5, 0.6, 0.7], "other": [0.55]}, notes, "ATE (m)").axes[0]
+    assert len(several.lines) > 3 and several.get_ylim()[0] == 0.0  # the reference's box
+
+
 def test_segment_errors_average_to_kiss_icps_port_of_the_devkit(drive) -> None:
     gt, odometry = drive["gt"], drive["odometry"]
     errors = segment_errors_by_length(gt, odometry)
@@ -137,7 +168,9 @@ def test_segment_errors_average_to_kiss_icps_port_of_the_devkit(drive) -> None:
     assert segment_errors_by_length(gt[:100], odometry[:100]) == []  # 62 m: no segment
 
 
-def write_run(folder: Path, drive, label_run: str = "pure-dynamic") -> None:
+def write_run(
+    folder: Path, drive, label_run: str = "pure-dynamic", closures=((380, 2, True), (390, 5, False))
+) -> None:
     folder.mkdir(parents=True)
     stamps = np.arange(len(drive["gt"])) * 0.1
     for name, poses in (("poses", drive["slam"]), ("odometry", drive["odometry"]), ("gt", drive["gt"])):
@@ -145,7 +178,7 @@ def write_run(folder: Path, drive, label_run: str = "pure-dynamic") -> None:
     rows = [
         {c: None for c in CLOSURE_COLUMNS}
         | {"query_frame": q, "reference_frame": r, "accepted": accepted, "wrong": False}
-        for q, r, accepted in ((380, 2, True), (390, 5, False))
+        for q, r, accepted in closures
     ]
     rundir.write_csv(folder / rundir.CLOSURES_FILE, rows, CLOSURE_COLUMNS)
     rundir.write_json(folder / rundir.METRICS_FILE, {"sequence": "05", "run": label_run})
@@ -172,7 +205,9 @@ def test_the_comparison_overlays_the_ape_under_readable_names(drive, tmp_path, m
     for i, (run, label) in enumerate(runs.items()):
         write_run(tmp_path / "05" / run, drive if i == 0 else drive | {"slam": drive["odometry"]}, run)
         row = dict.fromkeys(CompareRow.model_fields) | {"sequence": "05", "run": run, "label": label}
-        rows.append(CompareRow.model_validate(row | {"frames": 400, "loop_closures": 0}))
+        rows.append(
+            CompareRow.model_validate(row | {"frames": 400, "loop_closures": 0, "backend": "kiss-icp"})
+        )
     drawn: dict[str, Figure] = {}
     monkeypatch.setattr("slameval.comparison.save_figure", lambda fig, path: drawn.setdefault(path.name, fig))
     paths = trajectory_figures(tmp_path, rows)

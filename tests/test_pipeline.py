@@ -29,7 +29,7 @@ from slameval.rundir import (
     SEGMENTS_PLOT_FILE,
 )
 
-RUN_FILES = (CONFIG_FILE, METRICS_FILE, CLOSURES_FILE, PLOT_FILE, APE_PLOT_FILE, SEGMENTS_PLOT_FILE)
+RUN_FILES = (CONFIG_FILE, METRICS_FILE, CLOSURES_FILE, PLOT_FILE, APE_PLOT_FILE)
 RUN_FILES += tuple(f"{name}_{fmt}.txt" for name in ("poses", "odometry", "gt") for fmt in ("kitti", "tum"))
 CAR, MOVING_CAR, ROAD = 10, 252, 40
 
@@ -86,6 +86,11 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     # 4.3 m of real driving: KISS-ICP from a cold start is off by decimetres, not metres.
     assert 0.0 < scores["slam"]["ate_m"] < 1.0
     assert scores["frames"] == 6 and scores["slam"]["kitti_t_err_pct"] is None  # too short for segments
+    # ... so no segments figure with empty axes, and metrics.json says why.
+    assert not (run / SEGMENTS_PLOT_FILE).exists()
+    assert scores["figures_left_out"] == {
+        SEGMENTS_PLOT_FILE: "the 4.3 m drive is shorter than KITTI's shortest segment (100 m)"
+    }
     # 4.3 m of driving straight on: no return to close, none closed, no closure wrong.
     assert (scores["gt_returns"], scores["returns_closed"], scores["closures_wrong"]) == (0, 0, 0)
     assert scores["ransac_seeded"] is True  # the seed hook works on Linux x86-64 glibc
