@@ -9,8 +9,10 @@ DATA=$(realpath "${KITTI_HEAD:-../shared/data/kitti-00-head}")
 W=$(mktemp -d)
 trap 'rm -rf "$W"' EXIT
 export MPLBACKEND=Agg
-FILES="config.json metrics.json loop_closures.csv trajectory.png poses_kitti.txt poses_tum.txt
-       odometry_kitti.txt odometry_tum.txt gt_kitti.txt gt_tum.txt"
+FILES="config.json metrics.json loop_closures.csv trajectory.png"
+for name in poses odometry gt; do
+    for fmt in kitti kitti_lidar tum; do FILES="$FILES pure-dynamic_${name}_${fmt}.txt"; done
+done
 incomplete=0 failed=0
 for i in $(seq 1 "$N"); do
     out=$W/out-$i

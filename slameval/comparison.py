@@ -659,8 +659,11 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
-        trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
-        gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
+        trajectories = {
+            label: read_tum_trajectory(rundir.trajectory_path(run, "poses", "tum"))[0]
+            for label, run in runs.items()
+        }
+        gt = _trajectory(rundir.trajectory_path(next(iter(runs.values())), "gt", "tum"))
         if gt is None:
             drawn = {label: anchored(poses) for label, poses in trajectories.items()}
             title = f"sequence {sid}: SLAM per preprocessor, from the first pose (no ground truth)"

@@ -412,9 +412,11 @@ def _write_run(
     if gt is not None:
         named["gt"] = gt
     for name, poses in named.items():
-        kitti_file, tum_file = rundir.trajectory_files(name)
-        write_kitti_trajectory(path / kitti_file, poses, sequence.Tr)
-        write_tum_trajectory(path / tum_file, poses, stamps)
+        write_kitti_trajectory(path / rundir.trajectory_file(metrics.run, name, "kitti"), poses, sequence.Tr)
+        write_kitti_trajectory(
+            path / rundir.trajectory_file(metrics.run, name, "kitti_lidar"), poses, np.eye(4)
+        )
+        write_tum_trajectory(path / rundir.trajectory_file(metrics.run, name, "tum"), poses, stamps)
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
     accepted = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in closures if c.accepted]
     title = f"sequence {metrics.sequence}, {metrics.run} ({metrics.backend})"
@@ -498,7 +500,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         }
     )
     path = rundir.run_dir_path(config.out, sequence.seq, name)
-    files = rundir.run_files(ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
+    files = rundir.run_files(name, ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.
     with destination_lock(path, on_wait=lambda: warn(f"waiting for another run writing {path}")):
         not_reused_because = None

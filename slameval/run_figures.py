@@ -131,7 +131,7 @@ def run_dir_figures(path: Path) -> dict[str, Figure]:
     """run_figures of the finished run directory `path`, from its pose files, closures and metrics.json."""
     path = Path(path)
     metrics = rundir.read_json(path / rundir.METRICS_FILE)
-    slam, odometry, gt = (path / rundir.trajectory_files(name)[1] for name in ("poses", "odometry", "gt"))
+    slam, odometry, gt = (rundir.trajectory_path(path, name, "tum") for name in ("poses", "odometry", "gt"))
     return run_figures(
         f"sequence {metrics['sequence']}, {metrics['run']}",
         read_tum_trajectory(slam)[0],
@@ -144,7 +144,7 @@ def run_dir_figures(path: Path) -> dict[str, Figure]:
 def write_missing_figures(path: Path) -> list[str]:
     """Draw the figures the finished run directory `path` lacks (a run written before they existed); returns
     the names written."""
-    gt = Path(path) / rundir.trajectory_files("gt")[1]
+    gt = rundir.trajectory_path(path, "gt", "tum")
     expected = figure_files(read_tum_trajectory(gt)[0] if gt.is_file() else None)
     if all((Path(path) / name).is_file() for name in expected):
         return []

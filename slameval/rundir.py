@@ -4,11 +4,11 @@
         config.json            what the numbers depend on ("run"), the config tree that repeats the run
                                ("config", a `slameval run --config` file) and the package versions
         metrics.json           scores of the SLAM and odometry-only trajectories (or why there are none)
-        poses_kitti.txt        SLAM poses, KITTI format, camera frame (see slameval.trajectory_files)
-        poses_tum.txt          SLAM poses, TUM format, LiDAR frame
-        odometry_kitti.txt     odometry-only poses, the same two formats
-        odometry_tum.txt
-        gt_kitti.txt, gt_tum.txt   the ground truth of the scored frames, same formats (when it exists)
+        NAME_poses_kitti.txt   SLAM poses, KITTI format, camera frame (see slameval.trajectory_files)
+        NAME_poses_kitti_lidar.txt   SLAM poses, KITTI format, LiDAR frame
+        NAME_poses_tum.txt     SLAM poses, TUM format, LiDAR frame
+        NAME_odometry_kitti.txt, ..._kitti_lidar.txt, ..._tum.txt   odometry-only poses, the same formats
+        NAME_gt_kitti.txt, ...     the ground truth of the scored frames, same formats (when it exists)
         loop_closures.csv      every verified closure candidate, accepted or not, with its ground-truth error
         trajectory.png         top view of the SLAM trajectory as scored (SE(3)-aligned, coloured by its APE)
                                over the ground truth, with odometry and the loop closures (frame ids)
@@ -66,7 +66,7 @@ TRACKED_PACKAGES = (
     "scipy",
     "torch",
 )
-TRAJECTORY_FORMATS = ("kitti", "tum")
+TRAJECTORY_FORMATS = ("kitti", "kitti_lidar", "tum")
 
 
 def package_versions() -> dict[str, str | None]:
@@ -104,16 +104,28 @@ def run_dir_path(out: Path, seq: str, name: str) -> Path:
     return Path(out) / seq / name
 
 
-def trajectory_files(name: str) -> tuple[str, ...]:
-    """The files of trajectory `name` ('poses', 'odometry', 'gt'): NAME_kitti.txt, NAME_tum.txt."""
-    return tuple(f"{name}_{fmt}.txt" for fmt in TRAJECTORY_FORMATS)
+def trajectory_file(run: str, name: str, fmt: str) -> str:
+    """The file of run `run`'s trajectory `name` ('poses': SLAM, 'odometry', 'gt') in format `fmt` (one of
+    TRAJECTORY_FORMATS): RUN_NAME_FMT.txt. It starts with the run's name because evo names a trajectory
+    after its file: two runs' files stay apart in evo_traj's legend (as kiss-icp's SEQ_poses_kitti.txt)."""
+    return f"{run}_{name}_{fmt}.txt"
 
 
-def run_files(ground_truth: bool, cleaned_map: bool = True) -> tuple[str, ...]:
-    """Every file a finished run holds; the gt_* files and evo's results only when the sequence has
+def trajectory_path(run_dir: Path, name: str, fmt: str) -> Path:
+    """The trajectory_file of the finished run directory `run_dir` (OUT/SEQ/RUN)."""
+    return Path(run_dir) / trajectory_file(Path(run_dir).name, name, fmt)
+
+
+def trajectory_files(run: str, name: str) -> tuple[str, ...]:
+    """Run `run`'s files of trajectory `name`, one per format (trajectory_file)."""
+    return tuple(trajectory_file(run, name, fmt) for fmt in TRAJECTORY_FORMATS)
+
+
+def run_files(run: str, ground_truth: bool, cleaned_map: bool = True) -> tuple[str, ...]:
+    """Every file the finished run `run` holds; the gt files and evo's results only when the sequence has
     ground-truth poses, map.ply only with `cleaned_map`."""
     names = ("poses", "odometry", *(("gt",) if ground_truth else ()))
-    trajectories = tuple(file for name in names for file in trajectory_files(name))
+    trajectories = tuple(file for name in names for file in trajectory_files(run, name))
     results = (APE_RESULT_FILE, RPE_RESULT_FILE) if ground_truth else ()
     maps = (MAP_FILE,) if cleaned_map else ()
     return (*trajectories, *results, CLOSURES_FILE, PLOT_FILE, *maps, METRICS_FILE, CONFIG_FILE)

@@ -1,11 +1,14 @@
 """Trajectory files that evo and the KITTI devkit read: KITTI poses and TUM trajectories.
 
-Frames (what a run directory holds):
+Frames (what a run directory holds, files named by slameval.rundir.trajectory_file):
 - KITTI format (`*_kitti.txt`): 3x4 row-major per line, in the KITTI *camera* frame, Tr @ T_lidar @ inv(Tr),
-  exactly as ROOT/poses/NN.txt is written, so `evo_ape kitti ROOT/poses/NN.txt poses_kitti.txt` and the
+  exactly as ROOT/poses/NN.txt is written, so `evo_ape kitti ROOT/poses/NN.txt RUN_poses_kitti.txt` and the
   KITTI devkit compare them directly with the benchmark's ground truth.
+- KITTI format in the *LiDAR* frame (`*_kitti_lidar.txt`): the same poses with Tr = identity, as kiss-icp
+  writes them for a folder of scans (its generic loader), so the two compare directly.
 - TUM format (`*_tum.txt`): `timestamp tx ty tz qx qy qz qw` per line (seconds, metres, unit quaternion) in
   the *LiDAR* frame, the frame the metrics are computed in.
+A source without a camera (a folder, a bag) has Tr = identity: its three files hold the same poses.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from scanio.kitti import lidar_to_camera, write_poses
 
 
 def write_kitti_trajectory(path: Path, poses_lidar: np.ndarray, tr: np.ndarray) -> None:
-    """Write LiDAR-frame poses (n,4,4) as a KITTI poses file in the camera frame given by Tr (4,4)."""
+    """Write LiDAR-frame poses (n,4,4) as a KITTI poses file in the camera frame given by Tr (4,4; identity:
+    the LiDAR frame)."""
     write_poses(path, lidar_to_camera(poses_lidar, tr))
 
 

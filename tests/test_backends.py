@@ -16,6 +16,7 @@ from configtree import ConfigError, TreeSources, build_tree
 from scanio.datasets.poses_file import read_pose_file
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.evaluate import RunConfig, evaluate
+from slameval.rundir import trajectory_path
 from slameval.slam.backend import BackendFailure, SensorLayout, check_pose
 from slameval.slam.evalio_pipelines import PARAMS, EvalioOdometry, organised_scan
 
@@ -54,7 +55,7 @@ def _run(root: Path, out: Path, backend: str, **fields: object):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_each_backend_gives_one_pose_per_scan_near_the_ground_truth(static_drive, tmp_path, backend):
     outcome = _run(static_drive, tmp_path, backend)
-    poses = read_pose_file(outcome.path / "poses_tum.txt").poses
+    poses = read_pose_file(trajectory_path(outcome.path, "poses", "tum")).poses
     assert len(poses) == FRAMES
     assert np.allclose(poses[0], np.eye(4), atol=1e-9)
     assert outcome.metrics.odometry.ate_m < STATIC_ATE_BOUND_M
@@ -151,13 +152,13 @@ poses.write_text("".join(source.read_text().splitlines(keepends=True)[:n]))
 def test_the_external_backend_round_trips_a_known_trajectory(static_drive, tmp_path):
     gt_tum = tmp_path / "gt_tum.txt"
     reference = _run(static_drive, tmp_path / "reference", "kiss-icp")
-    gt_tum.write_text((reference.path / "gt_tum.txt").read_text())
+    gt_tum.write_text(trajectory_path(reference.path, "gt", "tum").read_text())
     program = tmp_path / "my_slam.py"
     program.write_text(GT_WRITER)
     command = f"{sys.executable} {program} {{scans}} {{poses}} {gt_tum}"
     outcome = _run(static_drive, tmp_path / "runs", "external", external={"command": command})
     assert outcome.metrics.odometry.ate_m < 1e-6
-    assert len(read_pose_file(outcome.path / "poses_tum.txt").poses) == FRAMES
+    assert len(read_pose_file(trajectory_path(outcome.path, "poses", "tum")).poses) == FRAMES
     version = json.loads((outcome.path / "config.json").read_text())["run"]["odometry_backend"]["version"]
     # a changed program is another backend version: the finished run is not reused for it
     program.write_text(GT_WRITER + "\n# changed\n")
@@ -224,7 +225,9 @@ def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_dri
     base += ["--no-loop-closure", "--no-map", "--out", str(tmp_path / "runs"), "--backend", "stand-still"]
     done = subprocess.run(base, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    poses = read_pose_file(tmp_path / "runs/05/pure-dynamic-static-scans-stand-still-odometry/poses_tum.txt")
+    poses = read_pose_file(
+        trajectory_path(tmp_path / "runs/05/pure-dynamic-static-scans-stand-still-odometry", "poses", "tum")
+    )
     assert np.allclose(poses.poses, np.eye(4))
     refused = subprocess.run(
         [*base, "--set", "slam.odometry.options={offset: 1}"], capture_output=True, text=True, env=env
@@ -236,7 +239,9 @@ def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_dri
     done = subprocess.run(by_path, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
     run = tmp_path / "runs/05/pure-dynamic-static-scans-my_odometry.StandStill-odometry"
-    assert np.allclose(read_pose_file(run / "poses_tum.txt").poses[:, 2, 3], 0.0)  # relative to the first
+    assert np.allclose(
+        read_pose_file(trajectory_path(run, "poses", "tum")).poses[:, 2, 3], 0.0
+    )  # relative to the first
     version = json.loads((run / "config.json").read_text())["run"]["odometry_backend"]["version"]
     assert version.startswith("my_odometry:StandStill ") and len(version.split()[1]) == 12
 
@@ -282,6 +287,6 @@ def test_each_backend_runs_on_a_folder_of_real_scans_without_poses(kitti_head, t
     )
     assert code == 0, err
     name = "pure-dynamic-first6" if backend == "kiss-icp" else f"pure-dynamic-{backend}-first6"
-    poses = read_pose_file(tmp_path / "pcd" / name / "poses_tum.txt").poses
+    poses = read_pose_file(trajectory_path(tmp_path / "pcd" / name, "poses", "tum")).poses
     # the car drives forward along +x, about 0.8 m per scan (KISS-ICP: 16.9 m over all 22)
     assert len(poses) == 6 and 2.0 < poses[-1][0, 3] < 8.0

@@ -94,7 +94,7 @@ def test_two_identical_runs_started_together_publish_one_complete_run(kitti_head
     # One computed the run; the other waited for it (or came after it) and reused it.
     assert sorted("reused the finished run" in err for _, err in results) == [False, True], results
     run = out / "00" / "pure-dynamic-first6"
-    assert rundir.is_complete(run, rundir.run_files(ground_truth=True))
+    assert rundir.is_complete(run, rundir.run_files(run.name, ground_truth=True))
     assert stray_temp_folders(run.parent) == []
 
 
@@ -231,7 +231,12 @@ def test_a_killed_compare_leaves_nothing_running_and_a_rerun_computes_only_what_
 
 def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> None:
     runs = [evaluate(RunConfig(seq="00", data=kitti_head, out=tmp_path / name)).path for name in "ab"]
-    files = (*rundir.trajectory_files("poses"), *rundir.trajectory_files("odometry"), rundir.CLOSURES_FILE)
+    run = runs[0].name
+    files = (
+        *rundir.trajectory_files(run, "poses"),
+        *rundir.trajectory_files(run, "odometry"),
+        rundir.CLOSURES_FILE,
+    )
     for name in files:
         assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
     # KISS-ICP keeps a process's first thread count: asking for another is an error, not silently ignored.

@@ -22,7 +22,7 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence, write_bin, write_poses
 from scanio.scan import Scan
 from slameval.data.sources import dataset_registry, open_sequence
-from slameval.rundir import CONFIG_FILE, METRICS_FILE
+from slameval.rundir import CONFIG_FILE, METRICS_FILE, trajectory_path
 from slameval.trajectory_files import write_tum_trajectory
 
 TOPIC = "/velodyne_points"
@@ -348,7 +348,9 @@ def test_a_folder_without_scan_times_is_stamped_at_the_sensor_rate(tmp_path: Pat
         code, _, err = cli(*fast, *args, "--out", str(out))
         assert code == 0, err
         run = out / "head" / "pure-dynamic-odometry"
-        written = file_interface.read_tum_trajectory_file(str(run / "poses_tum.txt")).timestamps
+        written = file_interface.read_tum_trajectory_file(
+            str(trajectory_path(run, "poses", "tum"))
+        ).timestamps
         np.testing.assert_allclose(written, stamps, atol=1e-9)
         recorded = json.loads((run / CONFIG_FILE).read_text())
         assert (recorded["run"]["scan_times"], recorded["run"]["rate_hz"]) == (source, 20.0)

@@ -174,7 +174,7 @@ def write_run(
     folder.mkdir(parents=True)
     stamps = np.arange(len(drive["gt"])) * 0.1
     for name, poses in (("poses", drive["slam"]), ("odometry", drive["odometry"]), ("gt", drive["gt"])):
-        write_tum_trajectory(folder / rundir.trajectory_files(name)[1], poses, stamps)
+        write_tum_trajectory(rundir.trajectory_path(folder, name, "tum"), poses, stamps)
     rows = [
         {c: None for c in CLOSURE_COLUMNS}
         | {"query_frame": q, "reference_frame": r, "accepted": accepted, "wrong": False}

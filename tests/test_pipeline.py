@@ -27,10 +27,11 @@ from slameval.rundir import (
     METRICS_FILE,
     PLOT_FILE,
     SEGMENTS_PLOT_FILE,
+    trajectory_files,
+    trajectory_path,
 )
 
 RUN_FILES = (CONFIG_FILE, METRICS_FILE, CLOSURES_FILE, PLOT_FILE, APE_PLOT_FILE)
-RUN_FILES += tuple(f"{name}_{fmt}.txt" for name in ("poses", "odometry", "gt") for fmt in ("kitti", "tum"))
 CAR, MOVING_CAR, ROAD = 10, 252, 40
 
 
@@ -80,7 +81,9 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     code, stdout, _ = slameval(monkeypatch, capsys, *base)
     assert code == 0
     run = out / "00" / "pure-dynamic"
-    assert all((run / name).is_file() for name in RUN_FILES)
+    trajectories = [file for name in ("poses", "odometry", "gt") for file in trajectory_files(run.name, name)]
+    assert all((run / name).is_file() for name in (*RUN_FILES, *trajectories))
+    assert "pure-dynamic_poses_kitti.txt" in trajectories  # evo names a trajectory after its file: the run's
     assert "ATE (m)" in stdout
     scores = json.loads((run / METRICS_FILE).read_text())
     # 4.3 m of real driving: KISS-ICP from a cold start is off by decimetres, not metres.
@@ -102,8 +105,8 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
 
     # evo reads the written files and gets the same ATE; the KITTI file is in the benchmark's camera frame.
     gt, est = sync.associate_trajectories(
-        file_interface.read_tum_trajectory_file(str(run / "gt_tum.txt")),
-        file_interface.read_tum_trajectory_file(str(run / "poses_tum.txt")),
+        file_interface.read_tum_trajectory_file(str(trajectory_path(run, "gt", "tum"))),
+        file_interface.read_tum_trajectory_file(str(trajectory_path(run, "poses", "tum"))),
     )
     est.align(gt)
     ape = evo_metrics.APE(evo_metrics.PoseRelation.translation_part)
@@ -111,8 +114,16 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     evo_ate = ape.get_statistic(evo_metrics.StatisticsType.rmse)
     assert evo_ate == pytest.approx(scores["slam"]["ate_m"], rel=1e-9)
     benchmark_gt = file_interface.read_kitti_poses_file(str(poses_file(kitti_head, "00")))
-    ours_gt = file_interface.read_kitti_poses_file(str(run / "gt_kitti.txt"))
+    ours_gt = file_interface.read_kitti_poses_file(str(trajectory_path(run, "gt", "kitti")))
     np.testing.assert_allclose(np.array(ours_gt.poses_se3), np.array(benchmark_gt.poses_se3), atol=1e-9)
+    # The *_kitti_lidar.txt files are the TUM files' LiDAR poses in KITTI format (what kiss-icp writes for
+    # a folder of scans); the camera-frame *_kitti.txt files differ from them by KITTI's Tr.
+    for name in ("poses", "odometry", "gt"):
+        lidar = file_interface.read_kitti_poses_file(str(trajectory_path(run, name, "kitti_lidar")))
+        tum = file_interface.read_tum_trajectory_file(str(trajectory_path(run, name, "tum")))
+        np.testing.assert_allclose(np.array(lidar.poses_se3), np.array(tum.poses_se3), atol=1e-6)
+        camera = file_interface.read_kitti_poses_file(str(trajectory_path(run, name, "kitti")))
+        assert not np.allclose(np.array(camera.poses_se3), np.array(lidar.poses_se3), atol=1e-3)
 
     # A second run with the same config reuses the finished one; --force recomputes it.
     stamp = (run / METRICS_FILE).stat().st_mtime_ns
@@ -146,9 +157,9 @@ def test_reuse_needs_every_file_and_the_installed_package_versions(
     assert json.loads((run / CONFIG_FILE).read_text())["versions"]["torch"] == installed
 
     # A run that lacks one of its files is not finished: recomputed.
-    (run / "odometry_tum.txt").unlink()
+    trajectory_path(run, "odometry", "tum").unlink()
     code, _, err = slameval(monkeypatch, capsys, *args)
-    assert code == 0 and "reused" not in err and (run / "odometry_tum.txt").is_file()
+    assert code == 0 and "reused" not in err and trajectory_path(run, "odometry", "tum").is_file()
     code, _, err = slameval(monkeypatch, capsys, *args)
     assert code == 0 and "reused" in err and "warning" not in err
 
@@ -213,7 +224,7 @@ def test_a_sequence_without_poses_runs_but_is_not_scored(kitti_head, tmp_path, m
     scores = json.loads((out / "00" / "pure-dynamic-first3" / METRICS_FILE).read_text())
     assert scores["slam"] is None and "no ground-truth poses" in scores["no_score_reason"]
     assert scores["gt_returns"] is None and scores["returns_closed"] is None
-    assert (out / "00" / "pure-dynamic-first3" / "poses_tum.txt").is_file()
+    assert trajectory_path(out / "00" / "pure-dynamic-first3", "poses", "tum").is_file()
 
 
 def drop_last_pose(root: Path) -> None:
