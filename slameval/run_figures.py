@@ -57,10 +57,8 @@ def figure_files(gt: np.ndarray | None) -> tuple[str, ...]:
     names, else one."""
     if gt is None:
         return (rundir.PLOT_FILE,)
-    names, left_out = (
-        (rundir.PLOT_FILE, rundir.APE_PLOT_FILE, rundir.SEGMENTS_PLOT_FILE),
-        left_out_figures(gt),
-    )
+    left_out = left_out_figures(gt)
+    names = (rundir.PLOT_FILE, rundir.APE_PLOT_FILE, rundir.SEGMENTS_PLOT_FILE)
     return tuple(name for name in names if name not in left_out)
 
 
