@@ -200,7 +200,7 @@ def spread_figure(
     ax.axhline(mean, color="gray", ls="--", lw=1.0, label=f"{names[0]} mean (ratio 1)", gid="reference")
     ax.set_xticks(range(len(names)), [f"{name}\n{notes.get(name, '')}" for name in names], fontsize="small")
     ax.set_xlim(-0.5, len(names) - 0.5)
-    ax.set_ylim(bottom=0.0)
+    ax.set_ylim(0.0, 1.15 * max(float(values.max()) for values in data))  # headroom over the highest dot
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize="medium", wrap=True)
     ax.grid(True, axis="y", alpha=0.3)

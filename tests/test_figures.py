@@ -150,7 +150,7 @@ def test_the_spread_of_one_trial_is_dots_from_zero_and_of_several_boxes() -> Non
     one = spread_figure("t", {"ref": [0.5], "other": [0.55]}, notes, "ATE (m)").axes[0]
     # Two dots and the reference's mean: no box, whisker or median line of a single value.
     assert [len(line.get_xdata()) for line in one.lines] == [1, 1, 2]
-    assert one.get_ylim()[0] == 0.0 and one.get_ylim()[1] > 0.55
+    assert one.get_ylim() == pytest.approx((0.0, 1.15 * 0.55))
     assert one.get_legend().get_texts()[0].get_text() == "ref mean (ratio 1)"
     several = spread_figure("t", {"ref": [0.5, 0.6, 0.7], "other": [0.55]}, notes, "ATE (m)").axes[0]
     assert len(several.lines) > 3 and several.get_ylim()[0] == 0.0  # the reference's box
