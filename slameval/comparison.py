@@ -659,8 +659,11 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
-        trajectories = {label: read_tum_trajectory(run / "poses_tum.txt")[0] for label, run in runs.items()}
-        gt = _trajectory(next(iter(runs.values())) / "gt_tum.txt")
+        trajectories = {
+            label: read_tum_trajectory(rundir.trajectory_path(run, "poses", "tum"))[0]
+            for label, run in runs.items()
+        }
+        gt = _trajectory(rundir.trajectory_path(next(iter(runs.values())), "gt", "tum"))
         if gt is None:
             drawn = {label: anchored(poses) for label, poses in trajectories.items()}
             title = f"sequence {sid}: SLAM per preprocessor, from the first pose (no ground truth)"
@@ -691,10 +694,10 @@ def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     cells = trials.cells
     figure = rundir.run_dir_path(out, cells[0].sequence, figure_name("compare-ate", cells[0].backend))
     n = cells[0].n
+    drawn = "box: quartiles; dots: seeds" if n > 1 else "dot: the run"
     fig = spread_figure(
         f"sequence {cells[0].sequence} ({cells[0].backend}): SLAM ATE per preprocessor over {n} traffic "
-        f"seed{'s' * (n > 1)} "
-        f"(box: quartiles; dots: seeds; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
+        f"seed{'s' * (n > 1)} ({drawn}; below: ATE ratio to {_REFERENCE_LABEL} [95% CI], verdict)",
         {c.label: [r.ate_m for r in trials.rows if r.run == c.run] for c in cells},
         {c.label: _spread_note(c) for c in cells},
         ylabel="ATE after SE(3) alignment (m)",

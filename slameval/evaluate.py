@@ -19,7 +19,7 @@ from pydantic import BaseModel, Field
 
 from scanio.atomic_files import destination_lock, staged_dir
 from scanio.datasets import ScanSequence
-from scanio.errors import InputError
+from scanio.errors import InputError, counted
 from scanio.kitti import MIN_SCAN_POINTS
 from scanio.progress import Progress
 from scanio.scan import Scan, dynamic_mask
@@ -33,7 +33,7 @@ from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error
 from slameval.output_folder import require_writable_folder
 from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
-from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
+from slameval.run_figures import left_out_figures, run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
 from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
@@ -72,6 +72,15 @@ class RunConfig(BaseModel):
     topic: str | None = Field(
         None,
         description="The sensor_msgs/PointCloud2 topic of a bag to read. null: the bag's only one.",
+    )
+    rate_hz: float = Field(
+        10.0,
+        gt=0,
+        description="The sensor's scan rate (Hz) where the source does not record one: a source without scan "
+        "times (a folder of scans without --poses or with KITTI-format poses) has its poses stamped "
+        "1 / rate apart from 0, and a backend's sweep lasts 1 / rate. The scan times of a source that has "
+        "them (KITTI's times.txt, a TUM poses file, a bag's header stamps) and SimTown's recorded rate win; "
+        "config.json's run.scan_times says which ('source' or 'rate').",
     )
     out: Path = Field(Path("runs"), description="Folder for run directories; each run goes to OUT/SEQ/NAME.")
     frames: int | None = Field(
@@ -174,6 +183,11 @@ class RunMetrics(BaseModel):
         description="point-wise IoU TP / (TP + FP + FN) of the U-Net's dynamic points against the labels' "
         "(dynamic_classes) over every scored scan, LiDAR-MOS's moving-object IoU; None unless the "
         "preprocessor segments with --seg model on a labelled sequence",
+    )
+    figures_left_out: dict[str, str] = Field(
+        default_factory=dict,
+        description="figures the run directory does not hold though it is scored, each with why "
+        "(kitti-segments.png on a drive shorter than KITTI's shortest segment, 100 m)",
     )
 
 
@@ -289,8 +303,8 @@ def preprocessed_scans(
             raise InputError(f"{where}: {err}") from None
         if len(scan) < MIN_SCAN_POINTS:
             raise InputError(
-                f"{where}: {preprocessor.name} left {len(scan)} points, fewer than the {MIN_SCAN_POINTS} "
-                "a scan needs for odometry"
+                f"{where}: {preprocessor.name} left {counted(len(scan), 'point')}, fewer than the "
+                f"{MIN_SCAN_POINTS} a scan needs for odometry"
             )
         if observe is not None:
             observe(i, raw, scan)
@@ -379,6 +393,7 @@ def returns_closed(gt: np.ndarray, closures: list[ClosureRecord], config: Return
 def _write_run(
     path: Path,
     sequence: ScanSequence,
+    stamps: np.ndarray,
     result: SlamResult,
     gt: np.ndarray | None,
     metrics: RunMetrics,
@@ -387,8 +402,6 @@ def _write_run(
     config: RunConfig,
     cleaned_map: ChunkedMap,
 ) -> None:
-    n = metrics.frames
-    stamps = sequence.times[:n] if sequence.times is not None else np.arange(n, dtype=np.float64)
     if gt is not None:
         results = evo_results(gt, result.poses, stamps, f"{metrics.sequence} {metrics.run}")
         for file, evo_result in zip((rundir.APE_RESULT_FILE, rundir.RPE_RESULT_FILE), results, strict=True):
@@ -399,9 +412,11 @@ def _write_run(
     if gt is not None:
         named["gt"] = gt
     for name, poses in named.items():
-        kitti_file, tum_file = rundir.trajectory_files(name)
-        write_kitti_trajectory(path / kitti_file, poses, sequence.Tr)
-        write_tum_trajectory(path / tum_file, poses, stamps)
+        write_kitti_trajectory(path / rundir.trajectory_file(metrics.run, name, "kitti"), poses, sequence.Tr)
+        write_kitti_trajectory(
+            path / rundir.trajectory_file(metrics.run, name, "kitti_lidar"), poses, np.eye(4)
+        )
+        write_tum_trajectory(path / rundir.trajectory_file(metrics.run, name, "tum"), poses, stamps)
     rundir.write_csv(path / rundir.CLOSURES_FILE, closures, CLOSURE_COLUMNS)
     accepted = [(c.query_frame, c.reference_frame, bool(c.wrong)) for c in closures if c.accepted]
     title = f"sequence {metrics.sequence}, {metrics.run} ({metrics.backend})"
@@ -433,17 +448,21 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         )
     n = run_frames(config, sequence)
     if n < 2:
-        raise InputError(f"{sequence.path}: {n} scan(s); a run needs at least 2")
+        raise InputError(f"{sequence.path}: holds {counted(n, 'scan')}; a run needs at least 2")
     slam = config.slam
     if slam.odometry.data.deskew is None:
         slam = slam.model_copy(deep=True)
         slam.odometry.data.deskew = sequence.motion_distorted
     name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
+    layout = sensor_layout(sequence, slam.odometry, config.rate_hz)
     run_config = {
         "sequence": sequence.seq,
         "data_root": str(data_root(config.data).resolve()),
         "sequence_metadata": sequence.metadata,
         "frames": n,
+        # The poses' stamps: the source's scan times, else one sweep apart at the sensor rate.
+        "scan_times": "source" if sequence.times is not None else "rate",
+        "rate_hz": layout.rate_hz,
         **({"static_scans": True} if config.static_scans else {}),
         "preprocessor": preprocessor.settings(),
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
@@ -481,7 +500,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         }
     )
     path = rundir.run_dir_path(config.out, sequence.seq, name)
-    files = rundir.run_files(ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
+    files = rundir.run_files(name, ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.
     with destination_lock(path, on_wait=lambda: warn(f"waiting for another run writing {path}")):
         not_reused_because = None
@@ -512,12 +531,10 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n, recorder.observe)
         if progress is not None:
             scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
-        layout = sensor_layout(sequence, slam.odometry)
+        stamps = scan_stamps(sequence, n, layout)
         with staged_dir(path) as staging:
             start = time.perf_counter()
-            result = run_slam(
-                scans, slam, recorder.registered, layout=layout, stamps=scan_stamps(sequence, n, layout)
-            )
+            result = run_slam(scans, slam, recorder.registered, layout=layout, stamps=stamps)
             seconds = time.perf_counter() - start - recorder.seconds  # the run's own time, not the scoring's
             if len(result.poses) != n:
                 raise RuntimeError(f"SLAM returned {len(result.poses)} poses for {n} scans")
@@ -548,10 +565,20 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
                 ),
                 map_scores=None if recorder.removal is None else recorder.removal.scores(),
                 segmentation_iou=None if recorder.segmentation is None else recorder.segmentation.iou(),
+                figures_left_out=left_out_figures(gt),
             )
             try:
                 _write_run(
-                    staging, sequence, result, gt, metrics, closures, run_config, resolved, recorder.map
+                    staging,
+                    sequence,
+                    stamps,
+                    result,
+                    gt,
+                    metrics,
+                    closures,
+                    run_config,
+                    resolved,
+                    recorder.map,
                 )
             except OSError as err:  # a full disk, say: the staged folder vanishes, nothing is published
                 raise InputError(f"{path}: cannot write the run ({err.strerror or err})") from None

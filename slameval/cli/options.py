@@ -22,6 +22,7 @@ RUN_FLAGS: tuple[FieldFlag, ...] = (
     FieldFlag("--dataset", "dataset", aliases=("-d",)),
     FieldFlag("--poses", "poses"),
     FieldFlag("--topic", "topic", aliases=("-t",)),
+    FieldFlag("--rate", "rate_hz"),
     FieldFlag("--out", "out", aliases=("-o",)),
     FieldFlag("--frames", "frames", aliases=("-n", "--n-scans")),
     FieldFlag("--force", "force", switch_value=True),
