@@ -196,7 +196,7 @@ def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys)
     assert lines[5].startswith("N = 1: one run per cell")
     assert (out / "compare.csv").read_text().count("\n") == 3
     csv_lines = (out / "compare-runs.csv").read_text().splitlines()
-    assert csv_lines[0].startswith("sequence,traffic_seed,run,label,frames,ate_m")
+    assert csv_lines[0].startswith("sequence,traffic_seed,backend,run,label,frames,ate_m")
     assert len(csv_lines) == 3 and "pure-dynamic-odometry-first4" in csv_lines[1]
     assert "detect-delete-gt-movable-odometry-first4" in csv_lines[2]
     # The made-up labels put a few percent of the points on a parked and a moving "car".
