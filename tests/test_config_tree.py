@@ -65,6 +65,22 @@ def test_file_then_flags_then_set(tmp_path: Path) -> None:
             "slam.odometry.mapping.voxl_size: no such field",
         ),
         ("frames: 1\n", "frames: Input should be greater than or equal to 2"),
+        (
+            "slam:\n  odometry:\n    data:\n      max_range: -80\n",
+            "slam.odometry.data.max_range: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  odometry:\n    data:\n      min_range: 120\n",
+            "slam.odometry.data: Value error, min_range (120.0 m) must be below max_range (100.0 m)",
+        ),
+        (
+            "slam:\n  odometry:\n    mapping:\n      voxel_size: 0\n",
+            "slam.odometry.mapping.voxel_size: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  odometry:\n    adaptive_threshold:\n      initial_threshold: -1\n",
+            "slam.odometry.adaptive_threshold.initial_threshold: Input should be greater than 0",
+        ),
         ("slam: [\n", "not valid YAML (line 2"),
         ("- 1\n- 2\n", "holds a list, not a mapping"),
     ],
@@ -106,6 +122,14 @@ def test_cli_errors_exit_2_in_one_line(cli, tmp_path: Path) -> None:
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     code, _, err = cli("run", "--set", "slam.graph.robust_kernel=tukey")
     assert code == 2 and "slam.graph.robust_kernel: Input should be" in err
+    # a value out of range is refused with the tree, before any scan is read
+    out = tmp_path / "runs"
+    code, _, err = cli("run", "--out", str(out), "--set", "slam.odometry.data.max_range=-80")
+    assert err == (
+        "slameval: error: --set slam.odometry.data.max_range=-80: slam.odometry.data.max_range: Input should "
+        "be greater than 0\n"
+    )
+    assert code == 2 and not out.exists()
 
 
 def test_config_dump_writes_a_tree_run_reads(cli, tmp_path: Path) -> None:

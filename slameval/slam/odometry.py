@@ -7,9 +7,14 @@ from typing import Any
 
 import numpy as np
 from kiss_icp.config import KISSConfig
-from kiss_icp.config.config import DataConfig, RegistrationConfig
+from kiss_icp.config.config import (
+    AdaptiveThresholdConfig,
+    DataConfig,
+    MappingConfig,
+    RegistrationConfig,
+)
 from kiss_icp.kiss_icp import KissICP
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
 from scanio.scan import Scan, sweep_times
 from slameval.slam.backend import OdometryBackend, check_backend_name
@@ -25,8 +30,15 @@ from slameval.slam.evalio_pipelines import (
 from slameval.slam.external import ExternalConfig
 
 
+# KISS-ICP's own config models declare no bounds: a negative range or voxel size would run the whole SLAM
+# and fail (or score nonsense) at the end. These subclasses keep its fields and defaults, bounded.
 class OdometryData(DataConfig):
-    """KISS-ICP's DataConfig (max_range, min_range in m), with deskew also left open to the sequence."""
+    """KISS-ICP's DataConfig, bounded, with deskew also left open to the sequence."""
+
+    max_range: float = Field(100.0, gt=0, description="Points farther from the sensor are dropped (m).")
+    min_range: float = Field(
+        0.0, ge=0, description="Points nearer to the sensor are dropped (m); below max_range."
+    )
 
     deskew: bool | None = Field(  # type: ignore[assignment]
         None,
@@ -36,6 +48,45 @@ class OdometryData(DataConfig):
         "scans are motion-distorted (SimTown from version 7), off otherwise (KITTI odometry's scans come "
         "motion-compensated). A run that differs from the sequence's need is named ...-deskew / "
         "...-no-deskew.",
+    )
+
+    @model_validator(mode="after")
+    def _ranges_ordered(self) -> OdometryData:
+        if self.min_range >= self.max_range:
+            raise ValueError(f"min_range ({self.min_range} m) must be below max_range ({self.max_range} m)")
+        return self
+
+
+class OdometryMapping(MappingConfig):
+    """KISS-ICP's MappingConfig, bounded."""
+
+    voxel_size: float | None = Field(
+        None, gt=0, description="Voxel size of the local map (m). null: max_range / 100."
+    )
+    max_points_per_voxel: int = Field(20, ge=1, description="Points kept per voxel of the local map.")
+
+
+class OdometryRegistration(RegistrationConfig):
+    """KISS-ICP's RegistrationConfig, bounded."""
+
+    max_num_iterations: int = Field(500, ge=1, description="ICP iterations per scan at most.")
+    convergence_criterion: float = Field(
+        0.0001, gt=0, description="ICP stops when its correction is smaller than this."
+    )
+    max_num_threads: int = Field(0, ge=0, description="Threads of KISS-ICP's registration (0: all cores).")
+
+
+class OdometryAdaptiveThreshold(AdaptiveThresholdConfig):
+    """KISS-ICP's AdaptiveThresholdConfig, bounded."""
+
+    fixed_threshold: float | None = Field(
+        None, gt=0, description="Correspondence distance threshold (m). null: adaptive."
+    )
+    initial_threshold: float = Field(
+        2.0, gt=0, description="The adaptive threshold before the motion is known (m)."
+    )
+    min_motion_th: float = Field(
+        0.1, ge=0, description="Motions below this do not update the adaptive threshold (m)."
     )
 
 
@@ -92,7 +143,11 @@ class OdometryConfig(KISSConfig):
         "checked by its own Params model.",
     )
     data: OdometryData = Field(default_factory=OdometryData)
-    registration: RegistrationConfig = Field(default_factory=lambda: RegistrationConfig(max_num_threads=1))
+    registration: OdometryRegistration = Field(
+        default_factory=lambda: OdometryRegistration(max_num_threads=1)
+    )
+    mapping: OdometryMapping = Field(default_factory=OdometryMapping)
+    adaptive_threshold: OdometryAdaptiveThreshold = Field(default_factory=OdometryAdaptiveThreshold)
 
     @field_validator("backend")
     @classmethod
