@@ -19,7 +19,7 @@ for i in $(seq 1 "$N"); do
         eval "pid_$who=$!"
     done
     wait "$pid_a"; ra=$?; wait "$pid_b"; rb=$?
-    run=$out/00/pure-dynamic
+    run=$(ls -d "$out"/00/pure-dynamic-???????? 2>/dev/null | head -n 1)
     missing=$(for f in $FILES; do [ -f "$run/$f" ] || printf '%s ' "$f"; done)
     stray=$(find "$out/00" -maxdepth 1 -name '.*partial-*' -o -maxdepth 1 -name '.*old-*' | wc -l)
     [ -n "$missing" ] && incomplete=$((incomplete + 1))

@@ -129,7 +129,10 @@ class RunMetrics(BaseModel):
     """metrics.json: the scores of a run (None where the sequence has no ground truth)."""
 
     sequence: str
-    run: str = Field(description="run name: preprocessor and options")
+    run: str = Field(
+        description="run name, its folder's: preprocessor and options, then the hash of the config "
+        "(rundir.config_tag)"
+    )
     backend: str = Field("kiss-icp", description="the odometry backend (slam.odometry.backend)")
     frames: int
     seconds: float = Field(
@@ -195,8 +198,8 @@ def run_name(
     motion_distorted: bool = False,
     static_scans: bool = False,
 ) -> str:
-    """The run directory's name: preprocessor and options, '-static-scans' on the static counterparts, the
-    odometry backend unless it is kiss-icp,
+    """The readable start of the run directory's name (the config's hash follows it): preprocessor and
+    options, '-static-scans' on the static counterparts, the odometry backend unless it is kiss-icp,
     '-odometry' without loop closure, '-no-deskew' / '-deskew' where deskewing differs from what the scans
     need (`motion_distorted`), '-first<N>'."""
     settings = preprocessor.settings()
@@ -213,6 +216,30 @@ def run_name(
     if frames is not None:
         parts.append(f"first{frames}")
     return "-".join(parts)
+
+
+# The parts of config.json's "run" a run's folder name does not hash (run_identity): the sequence read
+# (OUT/SEQ names it, and the traffic variants of one drive share a run name: a grid finds its cells' runs by
+# it), the frames (the readable name says -first<N>), and what a finished run is recomputed for in its own
+# folder (a new code revision; a new backend version, like the package versions). "map" is hashed apart.
+UNHASHED_PARTS = ("sequence", "sequence_metadata", "frames", "revision", "odometry_backend", "map")
+
+
+def run_identity(config: RunConfig, run_config: dict[str, Any]) -> dict[str, Any]:
+    """What a run's folder name hashes (rundir.config_tag): what its numbers depend on, config.json's "run"
+    (`run_config`) but UNHASHED_PARTS, with where the sequence is read from (the reader, topic and
+    ground-truth file) and the map's settings whether the map is made or not (a run without one reuses the
+    finished run that has it)."""
+    identity = {key: value for key, value in run_config.items() if key not in UNHASHED_PARTS}
+    map_settings = config.map.model_dump(mode="json", exclude={"enabled"})
+    return identity | {
+        "source": {
+            "dataset": config.dataset,
+            "topic": config.topic,
+            "poses": None if config.poses is None else str(config.poses.resolve()),
+        },
+        "map": {**map_settings, "dynamic_classes": config.preprocess.dynamic_classes},
+    }
 
 
 def study_name(study: str, config: RunConfig, seeds: Sequence[int] | None) -> str:
@@ -438,7 +465,6 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     if slam.odometry.data.deskew is None:
         slam = slam.model_copy(deep=True)
         slam.odometry.data.deskew = sequence.motion_distorted
-    name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
     run_config = {
         "sequence": sequence.seq,
         "data_root": str(data_root(config.data).resolve()),
@@ -446,6 +472,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         "frames": n,
         **({"static_scans": True} if config.static_scans else {}),
         "preprocessor": preprocessor.settings(),
+        "chamfer_frames": config.chamfer_frames,
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
         # closures to judge): it stays reusable when they change; nor on the parameters of other backends.
         "slam": {
@@ -470,6 +497,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         # Revision 1 is not written: the runs made before revisions existed stay reusable.
         **({"revision": revision} if (revision := preprocessor.revision()) > 1 else {}),
     }
+    readable = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
+    name = f"{readable}-{rundir.config_tag(run_identity(config, run_config))}"
     # What `--config` reads back to repeat this run: the config with every default the sequence decided
     # filled in, and the data root and poses file it was read from.
     resolved = config.model_copy(

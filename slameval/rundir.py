@@ -20,6 +20,11 @@
         ape-distance.png       APE of SLAM and odometry along the distance travelled (when scored)
         kitti-segments.png     KITTI's translation / rotation errors per segment length (when scored)
 
+NAME is readable, preprocessor and options (detect-delete-gt-movable-odometry-first100), then a hash of
+everything else the numbers depend on (`config_tag` of slameval.evaluate.run_identity: the SLAM, map and
+returns settings, the data root, a plugin preprocessor's source ...): detect-delete-gt-movable-odometry-
+first100-3f9c0a12. Runs of different configs never share a folder.
+
 A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
 OUT/SEQ/NAME's lock (scanio.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
 interrupted run leaves only a .partial folder, which the next run of the same name removes. A
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import hashlib
 import json
 import subprocess
 from collections.abc import Mapping, Sequence
@@ -96,6 +102,13 @@ def source_revision() -> str | None:
     except (OSError, subprocess.CalledProcessError):
         return None
     return commit + ("+dirty" if dirty else "")
+
+
+def config_tag(identity: Mapping[str, Any]) -> str:
+    """The first 8 hex digits of the SHA-256 of `identity`'s canonical JSON (sorted keys, no spaces): the end
+    of a run's folder name, so that runs of different configs never share a folder."""
+    canonical = json.dumps(identity, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()[:8]
 
 
 def run_dir_path(out: Path, seq: str, name: str) -> Path:

@@ -26,6 +26,21 @@ def semantickitti_frames() -> Path:
     return SEMANTICKITTI_FRAMES
 
 
+@pytest.fixture(scope="session")
+def run_folder():
+    """run_folder(out, seq, readable) -> OUT/SEQ/READABLE-<config hash>, the one run folder of that readable
+    name (asserted to be the only one)."""
+    import re
+
+    def find(out: Path, seq: str, readable: str) -> Path:
+        pattern = re.compile(re.escape(readable) + r"-[0-9a-f]{8}")
+        found = [p for p in (Path(out) / seq).iterdir() if pattern.fullmatch(p.name)]
+        assert len(found) == 1, (readable, sorted(p.name for p in (Path(out) / seq).iterdir()))
+        return found[0]
+
+    return find
+
+
 def _in_process(prog: str, main, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
     """run(*args) -> (exit code, stdout, stderr) of the console script `prog` (entry point `main`), in this
     process."""

@@ -39,14 +39,14 @@ def readme_example() -> str:
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
-def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys, run_folder) -> None:
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
     exec(compile(readme_example(), "README.md", "exec"), namespace)
     outcome, table = namespace["outcome"], namespace["table"]
     assert re.fullmatch(r"ATE \d+\.\d{3} m, run folder \S+\n", capsys.readouterr().out)
     assert 0.0 < outcome.metrics.slam.ate_m < 1.0 and outcome.metrics.frames == 40
-    assert (tmp_path / "runs/05/detect-delete-gt-movable/metrics.json").is_file()
+    assert (run_folder(tmp_path / "runs", "05", "detect-delete-gt-movable") / "metrics.json").is_file()
     assert [c.label for c in table.cells] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
     assert table.markdown.read_text().count("\n") >= 3
     assert (tmp_path / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -81,7 +81,9 @@ def scan(n: int = 200) -> Scan:
     return Scan(points, np.zeros(n, np.float32))
 
 
-def test_preprocessor_from_a_module_path(kitti_head: Path, tmp_path: Path, monkeypatch, cli) -> None:
+def test_preprocessor_from_a_module_path(
+    kitti_head: Path, tmp_path: Path, monkeypatch, cli, run_folder
+) -> None:
     (tmp_path / "plugin_mod.py").write_text(PLUGIN)
     monkeypatch.syspath_prepend(str(tmp_path))
     config = PreprocessConfig(name="plugin_mod:FarCut")
@@ -94,8 +96,9 @@ def test_preprocessor_from_a_module_path(kitti_head: Path, tmp_path: Path, monke
         "run", "--preproc", "plugin_mod:FarCut", "--data", str(kitti_head), "--seq", "00", "--out", str(out)
     )
     assert code == 0 and "ATE" in stdout
-    metrics = json.loads((out / "00/far-cut/metrics.json").read_text())
-    assert metrics["run"] == "far-cut" and metrics["slam"]["ate_m"] > 0
+    run = run_folder(out, "00", "far-cut")
+    metrics = json.loads((run / "metrics.json").read_text())
+    assert metrics["run"] == run.name and metrics["slam"]["ate_m"] > 0
 
 
 @pytest.mark.parametrize(

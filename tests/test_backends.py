@@ -200,7 +200,7 @@ def readme_backend_example() -> str:
     return section.split("```python\n", 1)[1].split("```", 1)[0]
 
 
-def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_drive, tmp_path):
+def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_drive, tmp_path, run_folder):
     site = tmp_path / "site"
     info = site / "my_odometry-1.0.dist-info"
     info.mkdir(parents=True)
@@ -224,7 +224,8 @@ def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_dri
     base += ["--no-loop-closure", "--no-map", "--out", str(tmp_path / "runs"), "--backend", "stand-still"]
     done = subprocess.run(base, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    poses = read_pose_file(tmp_path / "runs/05/pure-dynamic-static-scans-stand-still-odometry/poses_tum.txt")
+    run = run_folder(tmp_path / "runs", "05", "pure-dynamic-static-scans-stand-still-odometry")
+    poses = read_pose_file(run / "poses_tum.txt")
     assert np.allclose(poses.poses, np.eye(4))
     refused = subprocess.run(
         [*base, "--set", "slam.odometry.options={offset: 1}"], capture_output=True, text=True, env=env
@@ -235,7 +236,7 @@ def test_the_readme_s_backend_runs_installed_and_from_the_python_path(static_dri
     by_path = [*base[:-1], "my_odometry:StandStill", "--set", "slam.odometry.options={offset_m: 2.5}"]
     done = subprocess.run(by_path, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr
-    run = tmp_path / "runs/05/pure-dynamic-static-scans-my_odometry.StandStill-odometry"
+    run = run_folder(tmp_path / "runs", "05", "pure-dynamic-static-scans-my_odometry.StandStill-odometry")
     assert np.allclose(read_pose_file(run / "poses_tum.txt").poses[:, 2, 3], 0.0)  # relative to the first
     version = json.loads((run / "config.json").read_text())["run"]["odometry_backend"]["version"]
     assert version.startswith("my_odometry:StandStill ") and len(version.split()[1]) == 12
@@ -273,7 +274,9 @@ def test_each_backend_on_real_kitti_scans_with_poses(tmp_path, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-def test_each_backend_runs_on_a_folder_of_real_scans_without_poses(kitti_head, tmp_path, cli, backend):
+def test_each_backend_runs_on_a_folder_of_real_scans_without_poses(
+    kitti_head, tmp_path, cli, backend, run_folder
+):
     folder = kitti_head.parent / "kitti-raw-pcd-22" / "pcd"
     if not folder.is_dir():
         pytest.skip(f"real KITTI raw scans not found at {folder}")
@@ -282,6 +285,6 @@ def test_each_backend_runs_on_a_folder_of_real_scans_without_poses(kitti_head, t
     )
     assert code == 0, err
     name = "pure-dynamic-first6" if backend == "kiss-icp" else f"pure-dynamic-{backend}-first6"
-    poses = read_pose_file(tmp_path / "pcd" / name / "poses_tum.txt").poses
+    poses = read_pose_file(run_folder(tmp_path, "pcd", name) / "poses_tum.txt").poses
     # the car drives forward along +x, about 0.8 m per scan (KISS-ICP: 16.9 m over all 22)
     assert len(poses) == 6 and 2.0 < poses[-1][0, 3] < 8.0

@@ -6,6 +6,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -366,7 +367,9 @@ def test_a_failed_write_publishes_nothing(
     out = tmp_path / "out"
     code, err = cli(monkeypatch, capsys, "run", "--data", str(kitti_head), "--seq", "00", "--out", str(out))
     line = one_error_line(err)
-    assert code == 2 and f"{out / '00' / 'pure-dynamic'}: cannot write the run (No space left" in line
+    assert code == 2 and re.search(
+        rf"{out / '00' / 'pure-dynamic'}-\w{{8}}: cannot write the run \(No space left", line
+    )
     assert [p.name for p in (out / "00").iterdir()] == []  # neither a run nor its staging folder
 
 

@@ -86,14 +86,16 @@ def slameval_run(data: Path, out: Path) -> subprocess.Popen[str]:
     return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
-def test_two_identical_runs_started_together_publish_one_complete_run(kitti_head, tmp_path) -> None:
+def test_two_identical_runs_started_together_publish_one_complete_run(
+    kitti_head, tmp_path, run_folder
+) -> None:
     out = tmp_path / "runs"
     racers = [slameval_run(kitti_head, out) for _ in range(2)]
     results = [(racer.wait(timeout=120), " ".join(racer.stderr.read().split())) for racer in racers]
     assert [code for code, _ in results] == [0, 0], results
     # One computed the run; the other waited for it (or came after it) and reused it.
     assert sorted("reused the finished run" in err for _, err in results) == [False, True], results
-    run = out / "00" / "pure-dynamic-first6"
+    run = run_folder(out, "00", "pure-dynamic-first6")
     assert rundir.is_complete(run, rundir.run_files(ground_truth=True))
     assert stray_temp_folders(run.parent) == []
 

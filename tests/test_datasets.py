@@ -297,7 +297,7 @@ def test_bad_input_is_one_input_error_naming_the_file(tmp_path: Path, kitti_head
     assert message in str(error.value) and "\n" not in str(error.value)
 
 
-def test_run_on_a_folder_without_labels_or_poses(tmp_path: Path, kitti_head: Path, cli) -> None:
+def test_run_on_a_folder_without_labels_or_poses(tmp_path: Path, kitti_head: Path, cli, run_folder) -> None:
     """No labels: --seg gt fails before the work, naming the folder; no poses: written, not scored."""
     folder = tmp_path / "head"
     folder.mkdir()
@@ -310,11 +310,13 @@ def test_run_on_a_folder_without_labels_or_poses(tmp_path: Path, kitti_head: Pat
     assert f"{folder}: sequence head has no labels, which detect-delete --seg gt needs" in err
     code, _, err = cli("run", "--data", str(folder), "--out", str(out), "--no-loop-closure")
     assert code == 0 and "no score possible" in err
-    metrics = json.loads((out / "head" / "pure-dynamic-odometry" / METRICS_FILE).read_text())
+    metrics = json.loads((run_folder(out, "head", "pure-dynamic-odometry") / METRICS_FILE).read_text())
     assert metrics["slam"] is None and metrics["frames"] == 3
 
 
-def test_the_same_scans_as_kitti_ply_folder_and_bag_give_the_same_ate(tmp_path: Path, kitti_head: Path, cli):
+def test_the_same_scans_as_kitti_ply_folder_and_bag_give_the_same_ate(
+    tmp_path: Path, kitti_head: Path, cli, run_folder
+):
     """The acceptance check: the real KITTI frames, their LiDAR poses written as a KITTI poses file beside a
     PLY folder and as a TUM file beside a ROS1 bag: the same points (float32), the same ground truth, the
     same ATE."""
@@ -334,11 +336,11 @@ def test_the_same_scans_as_kitti_ply_folder_and_bag_give_the_same_ate(tmp_path: 
     for seq, args in sources.items():
         code, _, err = cli("run", *args, "--out", str(out))
         assert code == 0, err
-        metrics = json.loads((out / seq / "pure-dynamic" / METRICS_FILE).read_text())
+        metrics = json.loads((run_folder(out, seq, "pure-dynamic") / METRICS_FILE).read_text())
         ate[seq] = metrics["slam"]["ate_m"]
     print(f"ATE (m): {ate}")
     # config.json names the source (data, poses) absolutely: it repeats the run, here reusing it
-    code, _, err = cli("run", "--config", str(out / "drive" / "pure-dynamic" / "config.json"))
+    code, _, err = cli("run", "--config", str(run_folder(out, "drive", "pure-dynamic") / "config.json"))
     assert code == 0 and "reused the finished run" in err
     assert ate["ply"] == pytest.approx(ate["00"], abs=1e-6)
     assert ate["drive"] == pytest.approx(ate["00"], abs=1e-6)

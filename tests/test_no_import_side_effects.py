@@ -4,6 +4,7 @@ knows every built-in preprocessor (the sweeps' corruptions included) without the
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -47,4 +48,4 @@ print(evaluate(config).metrics.run)
 """
     result = _python(code)
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "gaussian-noise-0.01-0-first3"
+    assert re.fullmatch(r"gaussian-noise-0\.01-0-first3-[0-9a-f]{8}", result.stdout.strip())

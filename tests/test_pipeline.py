@@ -74,12 +74,14 @@ def finished_runs(out: Path) -> list[Path]:
     return [p.parent for p in out.rglob(METRICS_FILE)]
 
 
-def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+def test_run_on_real_kitti_writes_a_complete_scored_run(
+    kitti_head, tmp_path, monkeypatch, capsys, run_folder
+) -> None:
     out = tmp_path / "runs"
     base = ["run", "--seq", "00", "--data", str(kitti_head), "--out", str(out)]
     code, stdout, _ = slameval(monkeypatch, capsys, *base)
     assert code == 0
-    run = out / "00" / "pure-dynamic"
+    run = run_folder(out, "00", "pure-dynamic")
     assert all((run / name).is_file() for name in RUN_FILES)
     assert "ATE (m)" in stdout
     scores = json.loads((run / METRICS_FILE).read_text())
@@ -115,18 +117,18 @@ def test_run_on_real_kitti_writes_a_complete_scored_run(kitti_head, tmp_path, mo
     assert code == 0 and "reused" in err and (run / METRICS_FILE).stat().st_mtime_ns == stamp
     code, _, _ = slameval(monkeypatch, capsys, *base, "--frames", "3", "--no-loop-closure")
     assert code == 0
-    short = json.loads((out / "00" / "pure-dynamic-odometry-first3" / METRICS_FILE).read_text())
+    short = json.loads((run_folder(out, "00", "pure-dynamic-odometry-first3") / METRICS_FILE).read_text())
     assert short["frames"] == 3 and short["closures_accepted"] == 0
 
 
 def test_reuse_needs_every_file_and_the_installed_package_versions(
-    kitti_head, tmp_path, monkeypatch, capsys
+    kitti_head, tmp_path, monkeypatch, capsys, run_folder
 ) -> None:
     out = tmp_path / "runs"
     args = ["run", "--seq", "00", "--data", str(kitti_head), "--out", str(out), "--frames", "3"]
     args.append("--no-loop-closure")
     assert slameval(monkeypatch, capsys, *args)[0] == 0
-    run = out / "00" / "pure-dynamic-odometry-first3"
+    run = run_folder(out, "00", "pure-dynamic-odometry-first3")
     config = json.loads((run / CONFIG_FILE).read_text())
     installed = metadata.version("torch")
     assert config["versions"]["torch"] == installed
@@ -153,6 +155,30 @@ def test_reuse_needs_every_file_and_the_installed_package_versions(
     code, _, err = slameval(monkeypatch, capsys, *args)
     assert code == 0 and "reused" in err and (run / APE_PLOT_FILE).is_file()
     assert (run / METRICS_FILE).stat().st_mtime_ns == stamp
+
+
+def test_runs_of_different_settings_never_share_a_folder(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+    out = tmp_path / "runs"
+    args = ["run", "--seq", "00", "--data", str(kitti_head), "--out", str(out), "--frames", "3"]
+    args.append("--no-loop-closure")
+    for max_range in (80, 100, 80):
+        code, _, err = slameval(
+            monkeypatch, capsys, *args, "--set", f"slam.odometry.data.max_range={max_range}"
+        )
+        assert code == 0, err
+    assert "reused the finished run" in err  # 80 m again
+    runs = sorted(finished_runs(out))
+    assert len(runs) == 2 and all(r.name.startswith("pure-dynamic-odometry-first3-") for r in runs)
+    recorded = [json.loads((r / CONFIG_FILE).read_text())["config"]["slam"]["odometry"] for r in runs]
+    assert {c["data"]["max_range"] for c in recorded} == {80.0, 100.0}
+    # A config file's field counts as --set's does; one the run does not depend on (loop closure is off)
+    # finds the finished run; the Chamfer sample, which config.json's "run" did not record, is another run.
+    file = tmp_path / "run.yaml"
+    file.write_text("slam:\n  odometry:\n    data:\n      max_range: 80\n  loops:\n    map_distance: 30\n")
+    code, _, err = slameval(monkeypatch, capsys, *args, "--config", str(file))
+    assert code == 0 and "reused the finished run" in err
+    code, _, err = slameval(monkeypatch, capsys, *args, "--config", str(file), "--set", "chamfer_frames=3")
+    assert code == 0 and "reused" not in err and len(finished_runs(out)) == 3
 
 
 def test_detect_delete_removes_the_chosen_dynamic_classes() -> None:
@@ -196,7 +222,9 @@ def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys)
     assert code == 0 and {p: (p / METRICS_FILE).stat().st_mtime_ns for p in stamps} == stamps
 
 
-def test_a_sequence_without_poses_runs_but_is_not_scored(kitti_head, tmp_path, monkeypatch, capsys) -> None:
+def test_a_sequence_without_poses_runs_but_is_not_scored(
+    kitti_head, tmp_path, monkeypatch, capsys, run_folder
+) -> None:
     data = copy_root(kitti_head, tmp_path)
     poses_file(data, "00").unlink()
     out = tmp_path / "runs"
@@ -205,10 +233,11 @@ def test_a_sequence_without_poses_runs_but_is_not_scored(kitti_head, tmp_path, m
     )
     assert code == 0
     assert "no score possible" in err
-    scores = json.loads((out / "00" / "pure-dynamic-first3" / METRICS_FILE).read_text())
+    run = run_folder(out, "00", "pure-dynamic-first3")
+    scores = json.loads((run / METRICS_FILE).read_text())
     assert scores["slam"] is None and "no ground-truth poses" in scores["no_score_reason"]
     assert scores["gt_returns"] is None and scores["returns_closed"] is None
-    assert (out / "00" / "pure-dynamic-first3" / "poses_tum.txt").is_file()
+    assert (run / "poses_tum.txt").is_file()
 
 
 def drop_last_pose(root: Path) -> None:
