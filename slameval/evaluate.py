@@ -31,7 +31,13 @@ from slameval.dynamic_scores import RemovalScores, RemovalTally, SegmentationTal
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
+from slameval.preprocess import (
+    PreprocessConfig,
+    Preprocessor,
+    Segmenting,
+    make_preprocessor,
+    plugin_source,
+)
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
@@ -472,6 +478,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         "frames": n,
         **({"static_scans": True} if config.static_scans else {}),
         "preprocessor": preprocessor.settings(),
+        **({"preprocessor_source": source} if (source := plugin_source(preprocessor)) is not None else {}),
         "chamfer_frames": config.chamfer_frames,
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
         # closures to judge): it stays reusable when they change; nor on the parameters of other backends.

@@ -11,8 +11,10 @@ once this module is loaded.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
+import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from importlib.metadata import EntryPoint, entry_points
@@ -187,6 +189,42 @@ def preprocessor_class(name: str) -> type[Preprocessor]:
         f"unknown preprocessor {name!r}; available: {', '.join(preprocessor_names())}, or "
         "'package.module:Class' (a slameval.preprocess.Preprocessor subclass)"
     )
+
+
+def plugin_source(preprocessor: Preprocessor) -> str | None:
+    """What a user's preprocessor is built from, for its runs' identity (an edited one is recomputed, never
+    reused stale): the first 12 hex digits of a SHA-256 over its class's module file and, for one an
+    installed package declares (entry point), that distribution's name, version and Python files. None for
+    a built-in one (its revision() says when its output changed). InputError when the source is unreadable."""
+    cls = type(preprocessor)
+    if cls.__module__ == __name__:
+        return None
+    plugin = _plugins().get(preprocessor.config.name)
+    return _source_digest(cls, None if plugin is None else plugin.name)
+
+
+@functools.cache
+def _source_digest(cls: type[Preprocessor], entry_point: str | None) -> str:
+    # Cached per class: a process runs the code it imported, whatever the file holds by the next run.
+    digest = hashlib.sha256()
+    try:
+        digest.update(Path(inspect.getsourcefile(cls) or "").read_bytes())
+    except (TypeError, OSError):
+        try:  # a class without a file of its own (a notebook's cell) has its source in linecache
+            digest.update(inspect.getsource(cls).encode())
+        except (TypeError, OSError) as err:
+            raise InputError(
+                f"preprocessor {cls.name!r}: cannot read its source ({err}), which its runs' identity "
+                "needs; define it in a module file"
+            ) from None
+    dist = None if entry_point is None else _plugins()[entry_point].dist
+    if dist is not None:
+        digest.update(f"{dist.name} {dist.version}".encode())
+        for file in sorted(dist.files or (), key=str):
+            path = Path(str(dist.locate_file(file)))
+            if file.suffix == ".py" and path.is_file():
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
 
 
 def preprocessor_names(include_corruptions: bool = False) -> list[str]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,13 @@ import pytest
 import slameval
 from configtree import ConfigError
 from scanio.scan import Scan
-from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_label, preprocessor_names
+from slameval.preprocess import (
+    PreprocessConfig,
+    make_preprocessor,
+    plugin_source,
+    preprocessor_label,
+    preprocessor_names,
+)
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -100,6 +107,23 @@ def test_preprocessor_from_a_module_path(
     metrics = json.loads((run / "metrics.json").read_text())
     assert metrics["run"] == run.name and metrics["slam"]["ate_m"] > 0
 
+    # The plugin's source edited (10 m -> 20 m), as a new process imports it: a run of its own, not the
+    # stale one reused; the old source again finds its finished run.
+    args = ("run", "--preproc", "plugin_mod:FarCut", "--data", str(kitti_head), "--seq", "00")
+    (tmp_path / "plugin_mod.py").write_text(PLUGIN.replace("< 10.0", "< 20.0"))
+    monkeypatch.delitem(sys.modules, "plugin_mod")
+    code, _, err = cli(*args, "--out", str(out))
+    assert code == 0 and "reused" not in err
+    edited = [p for p in (out / "00").iterdir() if p != run]
+    assert len(edited) == 1 and edited[0].name.startswith("far-cut-")
+    assert json.loads((edited[0] / "metrics.json").read_text())["slam"]["ate_m"] != metrics["slam"]["ate_m"]
+    (tmp_path / "plugin_mod.py").write_text(PLUGIN)
+    monkeypatch.delitem(sys.modules, "plugin_mod")
+    stamp = (run / "metrics.json").stat().st_mtime_ns
+    code, _, err = cli(*args, "--out", str(out))
+    assert code == 0 and "reused the finished run" in err
+    assert (run / "metrics.json").stat().st_mtime_ns == stamp and len(list((out / "00").iterdir())) == 2
+
 
 @pytest.mark.parametrize(
     ("name", "message"),
@@ -134,4 +158,13 @@ def test_preprocessor_from_an_installed_entry_point(tmp_path: Path, monkeypatch)
     monkeypatch.syspath_prepend(str(tmp_path))
     assert preprocessor_names()[-1] == "far-cut-ep"
     s = scan()
-    assert len(make_preprocessor(PreprocessConfig(name="far-cut-ep"))(s)) < len(s)
+    installed = make_preprocessor(PreprocessConfig(name="far-cut-ep"))
+    assert len(installed(s)) < len(s)
+    # its runs' identity holds its source and its distribution's (by path: the module file alone)
+    by_path = make_preprocessor(PreprocessConfig(name="plugin_ep:FarCut"))
+    assert type(by_path) is type(installed)
+    assert re.fullmatch(r"[0-9a-f]{12}", plugin_source(installed)) and re.fullmatch(
+        r"[0-9a-f]{12}", plugin_source(by_path)
+    )
+    assert plugin_source(installed) != plugin_source(by_path)
+    assert plugin_source(make_preprocessor(PreprocessConfig())) is None
