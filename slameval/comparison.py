@@ -33,7 +33,7 @@ from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from slameval import rundir
 from slameval.data.dynamism import Dynamism, sequence_dynamism
-from slameval.data.simtown import traffic_variant
+from slameval.data.simtown import TrafficSeeds, traffic_variant
 from slameval.evaluate import (
     RunConfig,
     RunMetrics,
@@ -68,7 +68,7 @@ class CompareConfig(PreprocessorRows):
     seqs: list[str] = Field(
         default_factory=lambda: ["05"], description="Sequence ids, one or several (KITTI or SimTown ids)."
     )
-    traffic_seeds: list[int] | None = Field(
+    traffic_seeds: TrafficSeeds = Field(
         None,
         description="Traffic seeds: each sequence is run once per seed K on its SimTown variant "
         "<id>[-<scenario>][-<density>]-t<K> (the same drive through other moving traffic; 0 is the sequence "

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Annotated
 
-from pydantic import BaseModel, Field
+from pydantic import AfterValidator, BaseModel, Field
 
 from scanio.atomic_files import staged_dir
 from scanio.errors import InputError
@@ -41,7 +42,13 @@ from slameval.comparison import (
     trial_sequences,
     with_reference,
 )
-from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_density, variant_id
+from slameval.data.simtown import (
+    TRAFFIC_DENSITIES,
+    non_negative_seeds,
+    split_variant,
+    traffic_density,
+    variant_id,
+)
 from slameval.evaluate import RunConfig, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
@@ -70,7 +77,7 @@ class DynamismSweepConfig(PreprocessorRows):
         + " moving cars and pedestrians per 100 m of road, or numbers. none (nothing moving) is always run: "
         "each preprocessor's reference.",
     )
-    traffic_seeds: list[int] = Field(
+    traffic_seeds: Annotated[list[int], AfterValidator(non_negative_seeds)] = Field(
         default_factory=lambda: [0, 1, 2],
         min_length=1,
         description="Traffic seeds: each density runs once per seed K on <seq>-<density>[-t<K>].",

@@ -62,7 +62,7 @@ class PreprocessConfig(BaseModel):
         le=1.0,
         description="Corruption static-subsample: fraction of static points kept, [0, 1].",
     )
-    corruption_seed: int = Field(0, description="Seed of the corruptions' random numbers.")
+    corruption_seed: int = Field(0, ge=0, description="Seed of the corruptions' random numbers.")
     weights: Path | None = Field(
         None,
         description="DSLR autoencoder weights file for dslr and dslr-seg (what `dslr train adv` writes). "

@@ -39,7 +39,7 @@ from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval import rundir
-from slameval.data.simtown import traffic_variant
+from slameval.data.simtown import TrafficSeeds, traffic_variant
 from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, study_name
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
@@ -113,10 +113,11 @@ class SweepConfig(BaseModel):
     )
     seed: int = Field(
         0,
+        ge=0,
         description="Seed of the corruptions (a trial with traffic seed K uses seed + K) and of the Chamfer "
         "frame sample.",
     )
-    traffic_seeds: list[int] | None = Field(
+    traffic_seeds: TrafficSeeds = Field(
         None,
         description="Traffic seeds of each level's trials: each level runs once per seed K on the sequence's "
         "SimTown variant through other moving traffic. null: one trial on the sequence itself.",

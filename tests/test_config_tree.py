@@ -81,6 +81,10 @@ def test_file_then_flags_then_set(tmp_path: Path) -> None:
             "slam:\n  odometry:\n    adaptive_threshold:\n      initial_threshold: -1\n",
             "slam.odometry.adaptive_threshold.initial_threshold: Input should be greater than 0",
         ),
+        (
+            "preprocess:\n  corruption_seed: -1\n",
+            "preprocess.corruption_seed: Input should be greater than or equal to 0",
+        ),
         ("slam: [\n", "not valid YAML (line 2"),
         ("- 1\n- 2\n", "holds a list, not a mapping"),
     ],
@@ -94,6 +98,17 @@ def test_a_bad_file_is_one_line_naming_the_file_and_the_field(
         build_tree(RunConfig, TreeSources(file=file))
     assert str(error.value).startswith(f"{file}: ") and message in str(error.value)
     assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("model", [CompareConfig, SweepConfig, DynamismSweepConfig], ids=lambda m: m.__name__)
+def test_a_negative_traffic_seed_is_refused_with_the_tree(model: type[BaseModel], tmp_path: Path) -> None:
+    file = tmp_path / "grid.yaml"
+    file.write_text("traffic_seeds: [0, -1]\n")
+    with pytest.raises(ConfigError) as error:
+        build_tree(model, TreeSources(file=file))
+    assert str(error.value) == (
+        f"{file}: traffic_seeds: Value error, traffic seeds are 0 (the sequence itself) or more, not -1"
+    )
 
 
 def test_a_bad_set_names_the_set() -> None:

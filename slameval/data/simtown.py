@@ -29,10 +29,10 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, Field
+from pydantic import AfterValidator, BaseModel, Field
 from scipy.spatial.transform import Rotation
 
 from scanio.errors import InputError
@@ -306,6 +306,18 @@ def traffic_variant(seq: str, traffic_seed: int) -> str:
     if density is not None and traffic_density(density) == 0:
         traffic_seed = 0
     return variant_id(base, density, traffic_seed, scenario)
+
+
+def non_negative_seeds(seeds: list[int] | None) -> list[int] | None:
+    """`seeds` when none is negative (a grid's traffic_seeds, checked with the config, before any sequence is
+    generated); ValueError otherwise."""
+    if seeds is not None and min(seeds, default=0) < 0:
+        raise ValueError(f"traffic seeds are 0 (the sequence itself) or more, not {min(seeds)}")
+    return seeds
+
+
+# A grid's traffic seeds (compare, srt-sweep): None, or seeds 0 or more.
+TrafficSeeds = Annotated[list[int] | None, AfterValidator(non_negative_seeds)]
 
 
 def is_builtin(seq: str) -> bool:
