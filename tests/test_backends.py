@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -63,7 +64,7 @@ def test_each_backend_gives_one_pose_per_scan_near_the_ground_truth(static_drive
     if backend == "kiss-icp":
         assert "odometry_backend" not in recorded and "backend" not in recorded["slam"]["odometry"]
     else:
-        assert outcome.path.name.endswith(f"static-scans-{backend}-odometry")
+        assert re.fullmatch(rf"pure-dynamic-static-scans-{backend}-odometry-[0-9a-f]{{8}}", outcome.path.name)
         assert recorded["odometry_backend"]["name"] == backend
         assert recorded["odometry_backend"]["version"].startswith("evalio 0.6")
         # only the chosen backend's parameters are what the run depends on
