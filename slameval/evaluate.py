@@ -229,22 +229,23 @@ def run_name(
 # it), the frames (the readable name says -first<N>), and what a finished run is recomputed for in its own
 # folder (a new code revision; a new backend version, like the package versions). "map" is hashed apart.
 UNHASHED_PARTS = ("sequence", "sequence_metadata", "frames", "revision", "odometry_backend", "map")
+# The RunConfig fields config.json's "run" holds as what the run uses of them (the preprocessor's settings,
+# the chosen backend's parameters ...) or that change no number (where the run goes, whether to recompute).
+# run_identity hashes every other field as it is: one added to RunConfig later included.
+RECORDED_FIELDS = {"seq", "data", "frames", "preprocess", "slam", "map", "returns", "out", "force"}
 
 
-def run_identity(config: RunConfig, run_config: dict[str, Any]) -> dict[str, Any]:
+def run_identity(resolved: RunConfig, run_config: dict[str, Any]) -> dict[str, Any]:
     """What a run's folder name hashes (rundir.config_tag): what its numbers depend on, config.json's "run"
-    (`run_config`) but UNHASHED_PARTS, with where the sequence is read from (the reader, topic and
-    ground-truth file) and the map's settings whether the map is made or not (a run without one reuses the
-    finished run that has it)."""
+    (`run_config`) but UNHASHED_PARTS, the fields of `resolved` (the config with the sequence's defaults
+    and absolute paths) but RECORDED_FIELDS (the reader, topic, ground-truth file, Chamfer sample ...), and
+    the map's settings whether the map is made or not (a run without one reuses the finished run that has
+    it)."""
     identity = {key: value for key, value in run_config.items() if key not in UNHASHED_PARTS}
-    map_settings = config.map.model_dump(mode="json", exclude={"enabled"})
+    map_settings = resolved.map.model_dump(mode="json", exclude={"enabled"})
     return identity | {
-        "source": {
-            "dataset": config.dataset,
-            "topic": config.topic,
-            "poses": None if config.poses is None else str(config.poses.resolve()),
-        },
-        "map": {**map_settings, "dynamic_classes": config.preprocess.dynamic_classes},
+        "config": resolved.model_dump(mode="json", exclude=RECORDED_FIELDS),
+        "map": {**map_settings, "dynamic_classes": resolved.preprocess.dynamic_classes},
     }
 
 
@@ -504,8 +505,6 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         # Revision 1 is not written: the runs made before revisions existed stay reusable.
         **({"revision": revision} if (revision := preprocessor.revision()) > 1 else {}),
     }
-    readable = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
-    name = f"{readable}-{rundir.config_tag(run_identity(config, run_config))}"
     # What `--config` reads back to repeat this run: the config with every default the sequence decided
     # filled in, and the data root and poses file it was read from.
     resolved = config.model_copy(
@@ -516,6 +515,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             "slam": slam,
         }
     )
+    readable = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
+    name = f"{readable}-{rundir.config_tag(run_identity(resolved, run_config))}"
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.

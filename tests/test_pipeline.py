@@ -19,6 +19,7 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence, KittiSequenceWriter, poses_file
 from scanio.scan import Scan
 from slameval.cli import main
+from slameval.evaluate import RunConfig, run_identity
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
 from slameval.rundir import (
     APE_PLOT_FILE,
@@ -179,6 +180,15 @@ def test_runs_of_different_settings_never_share_a_folder(kitti_head, tmp_path, m
     assert code == 0 and "reused the finished run" in err
     code, _, err = slameval(monkeypatch, capsys, *args, "--config", str(file), "--set", "chamfer_frames=3")
     assert code == 0 and "reused" not in err and len(finished_runs(out)) == 3
+
+
+def test_a_field_added_to_the_run_config_is_in_the_run_identity() -> None:
+    class WithRate(RunConfig):
+        rate_hz: float = 10.0
+
+    assert run_identity(WithRate(rate_hz=5.0), {}) != run_identity(WithRate(), {})
+    # where the run goes and whether it is recomputed are not
+    assert run_identity(RunConfig(out=Path("elsewhere"), force=True), {}) == run_identity(RunConfig(), {})
 
 
 def test_detect_delete_removes_the_chosen_dynamic_classes() -> None:
