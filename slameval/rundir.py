@@ -22,8 +22,8 @@
 
 NAME is readable, preprocessor and options (detect-delete-gt-movable-odometry-first100), then a hash of
 everything else the numbers depend on (`config_tag` of slameval.evaluate.run_identity: the SLAM, map and
-returns settings, the data root, a plugin preprocessor's source, every other config field ...): detect-delete-gt-movable-odometry-
-first100-3f9c0a12. Runs of different configs never share a folder.
+returns settings, the data root, a plugin preprocessor's source, every other config field ...):
+detect-delete-gt-movable-odometry-first100-3f9c0a12. Runs of different configs never share a folder.
 
 A run is written into OUT/SEQ/.NAME.partial-*/ and renamed to OUT/SEQ/NAME only when complete, under
 OUT/SEQ/NAME's lock (scanio.atomic_files.staged_dir): concurrent runs of one NAME take turns, and an
