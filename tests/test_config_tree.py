@@ -82,6 +82,14 @@ def test_file_then_flags_then_set(tmp_path: Path) -> None:
             "slam.odometry.adaptive_threshold.initial_threshold: Input should be greater than 0",
         ),
         (
+            "slam:\n  loops:\n    map_closures:\n      density_map_resolution: 0\n",
+            "slam.loops.map_closures.density_map_resolution: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  loops:\n    map_closures:\n      density_threshold: 1.5\n",
+            "slam.loops.map_closures.density_threshold: Input should be less than or equal to 1",
+        ),
+        (
             "preprocess:\n  corruption_seed: -1\n",
             "preprocess.corruption_seed: Input should be greater than or equal to 0",
         ),

@@ -44,6 +44,22 @@ from slameval.slam.seeding import seeded_ransac
 CandidateSource = Literal["proximity", "map-closures"]
 
 
+class BoundedMapClosuresConfig(MapClosuresConfig):
+    """MapClosures' own MapClosuresConfig, its fields and defaults, bounded (it declares none: a resolution
+    of 0 or a negative threshold would run and fail, or find nothing, deep in the run)."""
+
+    density_map_resolution: float = Field(
+        0.5, gt=0, description="Density-image cell size, also the local maps' voxel size (m)."
+    )
+    density_threshold: float = Field(
+        0.05, ge=0, le=1, description="Density-image cells below this share of the densest are left out."
+    )
+    hamming_distance_threshold: int = Field(
+        50, ge=0, le=256, description="ORB descriptors match at most this many bits apart (of 256)."
+    )
+    inliers_threshold: int = Field(5, ge=1, description="RANSAC inliers a candidate needs.")
+
+
 class LoopClosureConfig(BaseModel):
     """Loop-closure detection (local maps; proximity and MapClosures candidates), verification (ICP
     fitness, voxel and structure overlap) and the scan-to-scan constraints."""
@@ -78,8 +94,8 @@ class LoopClosureConfig(BaseModel):
     map_max_range: float = Field(
         100.0, gt=0, description="Points farther than this from the map's anchor are dropped (m)."
     )
-    map_closures: MapClosuresConfig = Field(
-        default_factory=MapClosuresConfig,
+    map_closures: BoundedMapClosuresConfig = Field(
+        default_factory=BoundedMapClosuresConfig,
         description="MapClosures' own configuration (map_closures.config.MapClosuresConfig): density-image "
         "cell size (m, also the local maps' voxel size), density threshold, ORB descriptor Hamming distance "
         "(bits), and inliers_threshold, the RANSAC inliers (density-image keypoints) a candidate needs.",
