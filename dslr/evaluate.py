@@ -27,7 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, NonNegativeFloat
 from scipy.stats import spearmanr
 from torch import nn
 
@@ -54,7 +54,7 @@ class EvalConfig(BaseModel):
     seg_threshold: float = Field(
         0.5, gt=0, lt=1, description="U-Net probability above which a cell is dynamic"
     )
-    noise_levels_m: tuple[float, ...] = Field(
+    noise_levels_m: tuple[NonNegativeFloat, ...] = Field(
         (0.0, 0.02, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0),
         description="Gaussian sigmas (m) for the LQI-vs-noise check",
     )

@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import Literal
 
 import torch
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, PositiveInt
 from torch import nn
 
 
@@ -40,7 +40,7 @@ class DiscriminatorConfig(BaseModel):
     """Pair discriminator DI: an MLP on two concatenated latents, the paper's 320-160-80-40-20-1."""
 
     latent_dim: int = Field(160, ge=1, description="size of one latent vector (input is twice this)")
-    hidden: tuple[int, ...] = Field((160, 80, 40, 20), description="hidden layer widths")
+    hidden: tuple[PositiveInt, ...] = Field((160, 80, 40, 20), description="hidden layer widths")
 
 
 class UNetConfig(BaseModel):

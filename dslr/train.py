@@ -34,7 +34,7 @@ from pathlib import Path
 
 import torch
 import torch.nn.functional as F
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, PositiveFloat
 from torch import nn
 
 from dslr.augment import SegAugmentConfig, augment
@@ -139,8 +139,9 @@ class TrainConfig(BaseModel):
     mmd_lambda: float = Field(
         0.01, ge=0, description="Weight of the MMD^2 term of the uda stage (paper: 0.01)."
     )
-    mmd_bandwidths: tuple[float, ...] = Field(
+    mmd_bandwidths: tuple[PositiveFloat, ...] = Field(
         (0.25, 1.0, 4.0),
+        min_length=1,
         description="Gaussian kernel widths, multiples of the median squared latent distance",
     )
     seed: int = Field(0, description="Seeds initialisation and batch sampling.")

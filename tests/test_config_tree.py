@@ -201,6 +201,16 @@ def test_dslr_train_reads_its_tree(tmp_path: Path, monkeypatch, capsys) -> None:
     assert exit_info.value.code == 2 and err.startswith(f"dslr: error: {file}: steps.ae: Input should be")
 
 
+def test_dslr_train_refuses_values_out_of_range() -> None:
+    for text, message in (
+        ("mmd_bandwidths=[0.5, 0]", "mmd_bandwidths.1: Input should be greater than 0"),
+        ("discriminator.hidden=[16, 0]", "discriminator.hidden.1: Input should be greater than 0"),
+    ):
+        with pytest.raises(ConfigError) as error:
+            build_tree(TrainConfig, TreeSources(sets=[text]))
+        assert str(error.value) == f"--set {text}: {message}"
+
+
 def test_flag_help_keeps_bracketed_defaults_that_rich_markup_would_drop() -> None:
     from typer.testing import CliRunner
 
