@@ -90,6 +90,10 @@ def test_file_then_flags_then_set(tmp_path: Path) -> None:
             "slam.loops.map_closures.density_threshold: Input should be less than or equal to 1",
         ),
         (
+            "slam:\n  odometry:\n    genz_icp:\n      voxel_size: -0.3\n",
+            "slam.odometry.genz_icp.voxel_size: Input should be greater than or equal to 0",
+        ),
+        (
             "preprocess:\n  corruption_seed: -1\n",
             "preprocess.corruption_seed: Input should be greater than or equal to 0",
         ),

@@ -80,7 +80,10 @@ def _params_model(name: str) -> type[BaseModel]:
                 " null: decided per sequence (on for a motion-distorted sequence; CT-ICP: CONTINUOUS "
                 "there, NONE on instantaneous scans)."
             )
-        fields[key] = (kind, Field(default, description=help_text))
+        # evalio declares no bounds; a size, distance, count or threshold it sets positive is never
+        # negative (those it sets to 0 or -1 may mean off or unlimited, and are left open)
+        positive = type(evalio_default) in (int, float) and evalio_default > 0
+        fields[key] = (kind, Field(default, ge=0 if positive else None, description=help_text))
     title = f"{PIPELINES[name]}Params"
     return create_model(title, __config__=ConfigDict(extra="forbid"), __module__=__name__, **fields)
 
