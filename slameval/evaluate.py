@@ -31,13 +31,7 @@ from slameval.dynamic_scores import RemovalScores, RemovalTally, SegmentationTal
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.preprocess import (
-    PreprocessConfig,
-    Preprocessor,
-    Segmenting,
-    make_preprocessor,
-    plugin_source,
-)
+from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor, plugin_source
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
