@@ -223,22 +223,22 @@ def run_name(
 # it), the frames (the readable name says -first<N>), and what a finished run is recomputed for in its own
 # folder (a new code revision; a new backend version, like the package versions). "map" is hashed apart.
 UNHASHED_PARTS = ("sequence", "sequence_metadata", "frames", "revision", "odometry_backend", "map")
-# The RunConfig fields config.json's "run" holds as what the run uses of them (the preprocessor's settings,
-# the chosen backend's parameters ...) or that change no number (where the run goes, whether to recompute).
-# run_identity hashes every other field as it is: one added to RunConfig later included.
-RECORDED_FIELDS = {"seq", "data", "frames", "preprocess", "slam", "map", "returns", "out", "force"}
+# The RunConfig fields run_identity does not hash as they are: config.json's "run" holds what the run uses of
+# them (the preprocessor's settings, the chosen backend's parameters ...), or they change no number (where
+# the run goes, whether to recompute). Every other field is hashed as it is, one added later included.
+UNHASHED_FIELDS = {"seq", "data", "frames", "preprocess", "slam", "map", "returns", "out", "force"}
 
 
 def run_identity(resolved: RunConfig, run_config: dict[str, Any]) -> dict[str, Any]:
     """What a run's folder name hashes (rundir.config_tag): what its numbers depend on, config.json's "run"
     (`run_config`) but UNHASHED_PARTS, the fields of `resolved` (the config with the sequence's defaults
-    and absolute paths) but RECORDED_FIELDS (the reader, topic, ground-truth file, Chamfer sample ...), and
+    and absolute paths) but UNHASHED_FIELDS (the reader, topic, ground-truth file, Chamfer sample ...), and
     the map's settings whether the map is made or not (a run without one reuses the finished run that has
     it)."""
     identity = {key: value for key, value in run_config.items() if key not in UNHASHED_PARTS}
     map_settings = resolved.map.model_dump(mode="json", exclude={"enabled"})
     return identity | {
-        "config": resolved.model_dump(mode="json", exclude=RECORDED_FIELDS),
+        "config": resolved.model_dump(mode="json", exclude=UNHASHED_FIELDS),
         "map": {**map_settings, "dynamic_classes": resolved.preprocess.dynamic_classes},
     }
 
