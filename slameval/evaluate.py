@@ -31,7 +31,7 @@ from slameval.dynamic_scores import RemovalScores, RemovalTally, SegmentationTal
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
+from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor, plugin_source
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.run_figures import left_out_figures, run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
@@ -138,7 +138,10 @@ class RunMetrics(BaseModel):
     """metrics.json: the scores of a run (None where the sequence has no ground truth)."""
 
     sequence: str
-    run: str = Field(description="run name: preprocessor and options")
+    run: str = Field(
+        description="run name, its folder's: preprocessor and options, then the hash of the config "
+        "(rundir.config_tag)"
+    )
     backend: str = Field("kiss-icp", description="the odometry backend (slam.odometry.backend)")
     frames: int
     seconds: float = Field(
@@ -209,8 +212,8 @@ def run_name(
     motion_distorted: bool = False,
     static_scans: bool = False,
 ) -> str:
-    """The run directory's name: preprocessor and options, '-static-scans' on the static counterparts, the
-    odometry backend unless it is kiss-icp,
+    """The readable start of the run directory's name (the config's hash follows it): preprocessor and
+    options, '-static-scans' on the static counterparts, the odometry backend unless it is kiss-icp,
     '-odometry' without loop closure, '-no-deskew' / '-deskew' where deskewing differs from what the scans
     need (`motion_distorted`), '-first<N>'."""
     settings = preprocessor.settings()
@@ -227,6 +230,31 @@ def run_name(
     if frames is not None:
         parts.append(f"first{frames}")
     return "-".join(parts)
+
+
+# The parts of config.json's "run" a run's folder name does not hash (run_identity): the sequence read
+# (OUT/SEQ names it, and the traffic variants of one drive share a run name: a grid finds its cells' runs by
+# it), the frames (the readable name says -first<N>), and what a finished run is recomputed for in its own
+# folder (a new code revision; a new backend version, like the package versions). "map" is hashed apart.
+UNHASHED_PARTS = ("sequence", "sequence_metadata", "frames", "revision", "odometry_backend", "map")
+# The RunConfig fields run_identity does not hash as they are: config.json's "run" holds what the run uses of
+# them (the preprocessor's settings, the chosen backend's parameters ...), or they change no number (where
+# the run goes, whether to recompute). Every other field is hashed as it is, one added later included.
+UNHASHED_FIELDS = {"seq", "data", "frames", "preprocess", "slam", "map", "returns", "out", "force"}
+
+
+def run_identity(resolved: RunConfig, run_config: dict[str, Any]) -> dict[str, Any]:
+    """What a run's folder name hashes (rundir.config_tag): what its numbers depend on, config.json's "run"
+    (`run_config`) but UNHASHED_PARTS, the fields of `resolved` (the config with the sequence's defaults
+    and absolute paths) but UNHASHED_FIELDS (the reader, topic, ground-truth file, Chamfer sample ...), and
+    the map's settings whether the map is made or not (a run without one reuses the finished run that has
+    it)."""
+    identity = {key: value for key, value in run_config.items() if key not in UNHASHED_PARTS}
+    map_settings = resolved.map.model_dump(mode="json", exclude={"enabled"})
+    return identity | {
+        "config": resolved.model_dump(mode="json", exclude=UNHASHED_FIELDS),
+        "map": {**map_settings, "dynamic_classes": resolved.preprocess.dynamic_classes},
+    }
 
 
 def study_name(study: str, config: RunConfig, seeds: Sequence[int] | None) -> str:
@@ -453,7 +481,6 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
     if slam.odometry.data.deskew is None:
         slam = slam.model_copy(deep=True)
         slam.odometry.data.deskew = sequence.motion_distorted
-    name = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
     layout = sensor_layout(sequence, slam.odometry, config.rate_hz)
     run_config = {
         "sequence": sequence.seq,
@@ -465,6 +492,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         "rate_hz": layout.rate_hz,
         **({"static_scans": True} if config.static_scans else {}),
         "preprocessor": preprocessor.settings(),
+        **({"preprocessor_source": source} if (source := plugin_source(preprocessor)) is not None else {}),
+        "chamfer_frames": config.chamfer_frames,
         # An odometry-only run depends on neither the loop-closure settings nor the returns' (it has no
         # closures to judge): it stays reusable when they change; nor on the parameters of other backends.
         "slam": {
@@ -499,6 +528,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             "slam": slam,
         }
     )
+    readable = run_name(preprocessor, slam, config.frames, sequence.motion_distorted, config.static_scans)
+    name = f"{readable}-{rundir.config_tag(run_identity(resolved, run_config))}"
     path = rundir.run_dir_path(config.out, sequence.seq, name)
     files = rundir.run_files(name, ground_truth=sequence.poses is not None, cleaned_map=config.map.enabled)
     # Held from the reuse check to the publication: an identical run started meanwhile waits, then reuses.

@@ -65,6 +65,38 @@ def test_file_then_flags_then_set(tmp_path: Path) -> None:
             "slam.odometry.mapping.voxl_size: no such field",
         ),
         ("frames: 1\n", "frames: Input should be greater than or equal to 2"),
+        (
+            "slam:\n  odometry:\n    data:\n      max_range: -80\n",
+            "slam.odometry.data.max_range: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  odometry:\n    data:\n      min_range: 120\n",
+            "slam.odometry.data: Value error, min_range (120.0 m) must be below max_range (100.0 m)",
+        ),
+        (
+            "slam:\n  odometry:\n    mapping:\n      voxel_size: 0\n",
+            "slam.odometry.mapping.voxel_size: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  odometry:\n    adaptive_threshold:\n      initial_threshold: -1\n",
+            "slam.odometry.adaptive_threshold.initial_threshold: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  loops:\n    map_closures:\n      density_map_resolution: 0\n",
+            "slam.loops.map_closures.density_map_resolution: Input should be greater than 0",
+        ),
+        (
+            "slam:\n  loops:\n    map_closures:\n      density_threshold: 1.5\n",
+            "slam.loops.map_closures.density_threshold: Input should be less than or equal to 1",
+        ),
+        (
+            "slam:\n  odometry:\n    genz_icp:\n      voxel_size: -0.3\n",
+            "slam.odometry.genz_icp.voxel_size: Input should be greater than or equal to 0",
+        ),
+        (
+            "preprocess:\n  corruption_seed: -1\n",
+            "preprocess.corruption_seed: Input should be greater than or equal to 0",
+        ),
         ("slam: [\n", "not valid YAML (line 2"),
         ("- 1\n- 2\n", "holds a list, not a mapping"),
     ],
@@ -78,6 +110,17 @@ def test_a_bad_file_is_one_line_naming_the_file_and_the_field(
         build_tree(RunConfig, TreeSources(file=file))
     assert str(error.value).startswith(f"{file}: ") and message in str(error.value)
     assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("model", [CompareConfig, SweepConfig, DynamismSweepConfig], ids=lambda m: m.__name__)
+def test_a_negative_traffic_seed_is_refused_with_the_tree(model: type[BaseModel], tmp_path: Path) -> None:
+    file = tmp_path / "grid.yaml"
+    file.write_text("traffic_seeds: [0, -1]\n")
+    with pytest.raises(ConfigError) as error:
+        build_tree(model, TreeSources(file=file))
+    assert str(error.value) == (
+        f"{file}: traffic_seeds: Value error, traffic seeds are 0 (the sequence itself) or more, not -1"
+    )
 
 
 def test_a_bad_set_names_the_set() -> None:
@@ -106,6 +149,14 @@ def test_cli_errors_exit_2_in_one_line(cli, tmp_path: Path) -> None:
         assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     code, _, err = cli("run", "--set", "slam.graph.robust_kernel=tukey")
     assert code == 2 and "slam.graph.robust_kernel: Input should be" in err
+    # a value out of range is refused with the tree, before any scan is read
+    out = tmp_path / "runs"
+    code, _, err = cli("run", "--out", str(out), "--set", "slam.odometry.data.max_range=-80")
+    assert err == (
+        "slameval: error: --set slam.odometry.data.max_range=-80: slam.odometry.data.max_range: Input should "
+        "be greater than 0\n"
+    )
+    assert code == 2 and not out.exists()
 
 
 def test_config_dump_writes_a_tree_run_reads(cli, tmp_path: Path) -> None:
@@ -152,6 +203,16 @@ def test_dslr_train_reads_its_tree(tmp_path: Path, monkeypatch, capsys) -> None:
         main()
     err = capsys.readouterr().err
     assert exit_info.value.code == 2 and err.startswith(f"dslr: error: {file}: steps.ae: Input should be")
+
+
+def test_dslr_train_refuses_values_out_of_range() -> None:
+    for text, message in (
+        ("mmd_bandwidths=[0.5, 0]", "mmd_bandwidths.1: Input should be greater than 0"),
+        ("discriminator.hidden=[16, 0]", "discriminator.hidden.1: Input should be greater than 0"),
+    ):
+        with pytest.raises(ConfigError) as error:
+            build_tree(TrainConfig, TreeSources(sets=[text]))
+        assert str(error.value) == f"--set {text}: {message}"
 
 
 def test_flag_help_keeps_bracketed_defaults_that_rich_markup_would_drop() -> None:
