@@ -156,6 +156,15 @@ def _validated(model: type[Model], data: dict[str, Any], where: str) -> Model:
         raise ConfigError(f"{where}: {path}: {first['msg']}") from None
 
 
+def _known_validated(model: type[Model], data: dict[str, Any], where: str) -> Model:
+    """`data` validated as `model`, after refusing a key that names no field: a misspelt option, nested or
+    in a list item, would otherwise keep its default without a word."""
+    unknown = next(unknown_fields(model, data), None)
+    if unknown is not None:
+        raise ConfigError(f"{where}: {unknown}: no such field (`config dump` lists them)")
+    return _validated(model, data, where)
+
+
 def parse_set(text: str, model: type[BaseModel]) -> tuple[str, Any]:
     """(dotted path, value) of a `--set PATH=VALUE` text; ConfigError naming it when malformed, when PATH is
     no field of `model` or VALUE no YAML."""
@@ -186,15 +195,12 @@ def build_tree(model: type[Model], sources: TreeSources, recorded_key: str | Non
         data = read_document(sources.file)
         if recorded_key is not None and isinstance(data.get(recorded_key), dict):
             data = data[recorded_key]
-        unknown = next(unknown_fields(model, data), None)
-        if unknown is not None:
-            raise ConfigError(f"{where}: {unknown}: no such field (`config dump` lists them)")
-    tree = _validated(model, data, where)
+    tree = _known_validated(model, data, where)
     for label, path, value in sources.flags:
         _put(data, path, value)
-        tree = _validated(model, data, label)
+        tree = _known_validated(model, data, label)
     for text in sources.sets:
         path, value = parse_set(text, model)
         _put(data, path, value)
-        tree = _validated(model, data, f"--set {text}")
+        tree = _known_validated(model, data, f"--set {text}")
     return tree

@@ -45,8 +45,9 @@ def _dotted(fields: Mapping[str, Any], prefix: str = "") -> Iterator[tuple[str, 
 
 def config_tree(model: type[Tree], config: Tree | str | Path | None = None, **fields: Any) -> Tree:
     """The tree `model` from `config` (an instance, a YAML / JSON file, or None: the defaults) with `fields`
-    on top; configtree.ConfigError (one line: where, the field, the problem) for a field that does not fit."""
-    sources = TreeSources(flags=[(f"{path}=", path, value) for path, value in _dotted(fields)])
+    on top; configtree.ConfigError (one line: where, the field, the problem) for a field that does not fit or
+    that is no field of the tree, as `--config` and `--set` refuse them."""
+    sources = TreeSources(flags=[(f"{path}={value!r}", path, value) for path, value in _dotted(fields)])
     if isinstance(config, BaseModel):
         sources.document = config.model_dump(mode="json")
     elif config is not None:

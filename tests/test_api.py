@@ -71,8 +71,34 @@ def test_keywords_nest_like_the_yaml_and_files_load(tmp_path: Path) -> None:
     again = slameval.config_tree(slameval.RunConfig, path, frames=12)
     assert again.model_copy(update={"frames": None}) == tree and again.frames == 12
     assert slameval.config_tree(slameval.RunConfig, tree) == tree
-    with pytest.raises(ConfigError, match="frames=: frames: Input should be greater than or equal to 2"):
+    with pytest.raises(ConfigError, match="frames=1: frames: Input should be greater than or equal to 2"):
         slameval.config_tree(slameval.RunConfig, frames=1)
+
+
+MISSPELT = [
+    ({"bogus": 1}, "bogus=1: bogus"),
+    ({"slam": {"loops": {"enabeld": False}}}, "slam.loops.enabeld=False: slam.loops.enabeld"),
+    ({"slam.odometry.data.max_rang": 80}, "slam.odometry.data.max_rang=80: slam.odometry.data.max_rang"),
+]
+
+
+def test_unknown_and_misspelt_fields_are_refused_as_the_command_line_refuses_them(
+    tmp_path: Path, cli
+) -> None:
+    refused = ": no such field (`config dump` lists them)"
+    for fields, where in MISSPELT:
+        with pytest.raises(ConfigError, match=re.escape(where + refused)):
+            slameval.config_tree(slameval.RunConfig, **fields)
+    with pytest.raises(ConfigError, match=re.escape("run.bogus=1: run.bogus" + refused)):
+        slameval.config_tree(slameval.CompareConfig, run={"bogus": 1})
+    # the command line's message for the same field, in a file or in a group given to --set
+    (tmp_path / "run.yaml").write_text("slam:\n  loops:\n    enabeld: false\n")
+    code, _, err = cli("run", "--config", str(tmp_path / "run.yaml"), "--out", str(tmp_path))
+    assert code == 2 and f"slam.loops.enabeld{refused}" in err
+    code, _, err = cli("run", "--set", "slam.loops={enabeld: false}", "--out", str(tmp_path))
+    assert code == 2 and f"slam.loops.enabeld{refused}" in err
+    with pytest.raises(ConfigError, match=re.escape("bogus=1: bogus" + refused)):
+        slameval.run(out=tmp_path, bogus=1)  # before any work
 
 
 def scan(n: int = 200) -> Scan:
