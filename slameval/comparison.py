@@ -43,7 +43,7 @@ from slameval.evaluate import (
     open_run_sequence,
     run_frames,
 )
-from slameval.executors import CellFailure, ExecutorConfig, run_cells
+from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
@@ -537,6 +537,7 @@ class Trial(BaseModel):
     preprocessor: int = Field(description="the index of its preprocessor, the reference 0")
     label: str
     dynamism: Dynamism | None
+    frames: int = Field(description="the frames it runs")
     cost: float = Field(
         description="expected time: frames x the preprocessor's relative cost (Preprocessor.relative_cost)"
     )
@@ -576,6 +577,7 @@ def plan_trials(
                     preprocessor=index,
                     label=preprocessor_label(preprocess),
                     dynamism=shares,
+                    frames=frames,
                     cost=frames * preprocessor_class(preprocess.name).relative_cost(preprocess),
                 )
             )
@@ -632,13 +634,14 @@ def grid_trials(
     own; plan_trials: every sequence opened first) on `executor` (None: the local default), the longest
     expected first, and summarise each sequence's trials on each backend in its cells (sequence-major). A
     failed run is a row with its error and fails its cell; the others go on. `progress` hears of sequences
-    generated and of the runs done."""
+    generated, of the runs done and of the frames done across the grid."""
     groups = [(seq, with_backend(base, backend)) for seq in seqs for backend in (backends or [None])]
     plans = [plan_trials(seq, preprocessors, run, seeds, progress, skip_unlabelled) for seq, run in groups]
     trials = [trial for planned, _ in plans for trial in planned]
     cells = [(trial.config,) for trial in trials]
-    costs = [trial.cost for trial in trials]
-    outcomes = iter(run_cells(evaluate, cells, executor or ExecutorConfig(), progress=progress, costs=costs))
+    costs, frames = [trial.cost for trial in trials], [trial.frames for trial in trials]
+    executor = executor or ExecutorConfig()
+    outcomes = iter(run_cells(evaluate, cells, executor, progress=progress, costs=costs, frames=frames))
     return [
         sequence_trials(seq, seeds, [(t, trial_row(t, next(outcomes))) for t in planned], skipped)
         for (seq, _), (planned, skipped) in zip(groups, plans, strict=True)
@@ -750,8 +753,9 @@ def compare_runs(
 
 def run_comparison(config: CompareConfig, progress: Progress | None = None) -> Comparison:
     """The comparison `config` describes (what `slameval compare` and `slameval.compare` run): its sequences
-    and traffic seeds once each, its rows, unlabelled sequences skipped for `all`, on its executor."""
-    return compare_runs(
+    and traffic seeds once each, its rows, unlabelled sequences skipped for `all`, on its executor.
+    CellsFailed (the tables written) when every run failed: there is nothing to compare."""
+    comparison = compare_runs(
         list(dict.fromkeys(config.seqs)),
         config.variants(config.run.preprocess),
         config.run,
@@ -761,3 +765,6 @@ def run_comparison(config: CompareConfig, progress: Progress | None = None) -> C
         executor=config.executor,
         backends=list(dict.fromkeys(config.backends)) if config.backends else None,
     )
+    if comparison.rows and len(comparison.failures) == len(comparison.rows):
+        raise CellsFailed(comparison.failures, len(comparison.rows))
+    return comparison

@@ -40,7 +40,7 @@ from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval import rundir
 from slameval.data.simtown import traffic_variant
-from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, study_name
+from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, run_frames, study_name
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
@@ -272,11 +272,13 @@ def mean_corruption_chamfer(
     return float(np.mean(distances))
 
 
-def run_trial(config: SweepConfig, level: float, traffic_seed: int | None) -> SweepPoint:
+def run_trial(
+    config: SweepConfig, level: float, traffic_seed: int | None, progress: Progress | None = None
+) -> SweepPoint:
     """Run (or reuse) one trial of a sweep level and score it; in noise mode also measure its Chamfer
-    distance."""
+    distance. `progress` hears of the run's frames."""
     run_config = level_run_config(config, level, traffic_seed)
-    outcome = evaluate(run_config)
+    outcome = evaluate(run_config, progress)
     slam, odometry = outcome.metrics.slam, outcome.metrics.odometry
     if slam is None or odometry is None:
         raise InputError(f"{outcome.path}: the run has no scores ({outcome.metrics.no_score_reason})")
@@ -449,9 +451,11 @@ def run_sweep(
     """
     levels = sweep_levels(config)
     require_writable_folder(config.run.out, "--out")
+    frames: dict[int | None, int] = {}  # the frames of each traffic seed's trials
     for seed in trial_seeds(config):  # every trial's sequence checked (or generated) before the work
         trial = config.run.model_copy(update={"seq": trial_sequence(config, seed)})
         sequence = open_run_sequence(trial, progress)
+        frames[seed] = run_frames(trial, sequence)
         if sequence.poses is None:
             raise InputError(
                 f"{sequence.path}: sequence {sequence.seq} has no ground-truth poses; a sweep needs ATE"
@@ -469,7 +473,8 @@ def run_sweep(
             report(outcome)
 
     cells = [(portable, *trial) for trial in trials]
-    outcomes = run_cells(run_trial, cells, config.executor, finished, progress)
+    trial_frames = [frames[seed] for _, seed in trials]
+    outcomes = run_cells(run_trial, cells, config.executor, finished, progress, frames=trial_frames)
     failed = [
         f"{trial_text(config, *trial)}: {outcome.error}"
         for trial, outcome in zip(trials, outcomes, strict=True)

@@ -3,8 +3,12 @@ from a module path and from an installed package's entry point."""
 
 from __future__ import annotations
 
+import csv
 import json
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -39,16 +43,20 @@ def readme_example() -> str:
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
-def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
-    monkeypatch.chdir(tmp_path)
-    namespace: dict = {}
-    exec(compile(readme_example(), "README.md", "exec"), namespace)
-    outcome, table = namespace["outcome"], namespace["table"]
-    assert re.fullmatch(r"ATE \d+\.\d{3} m, run folder \S+\n", capsys.readouterr().out)
-    assert 0.0 < outcome.metrics.slam.ate_m < 1.0 and outcome.metrics.frames == 40
-    assert (tmp_path / "runs/05/detect-delete-gt-movable/metrics.json").is_file()
-    assert [c.label for c in table.cells] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
-    assert table.markdown.read_text().count("\n") >= 3
+def test_readme_example_runs_as_a_script(tmp_path: Path) -> None:
+    (tmp_path / "example.py").write_text(readme_example())
+    env = {**os.environ, "PYTHONPATH": str(README.parent)}
+    done = subprocess.run(
+        [sys.executable, "example.py"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900
+    )
+    assert done.returncode == 0, done.stderr
+    # printed once: the workers compare spawns import the script without running it
+    match = re.fullmatch(r"ATE (\d+\.\d{3}) m, run folder (runs/05/detect-delete\S*)\n", done.stdout)
+    assert match and 0.0 < float(match[1]) < 1.0
+    assert json.loads((tmp_path / match[2] / "metrics.json").read_text())["frames"] == 40
+    with open(tmp_path / "runs/compare.csv", newline="") as f:
+        assert [cell["label"] for cell in csv.DictReader(f)] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
+    assert (tmp_path / "runs/compare.md").read_text().count("\n") >= 3
     assert (tmp_path / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Detect &amp; Delete (GT-Seg)" in (tmp_path / "report.html").read_text()
 

@@ -7,6 +7,7 @@ import csv
 import os
 import shutil
 import signal
+import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -14,9 +15,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from scanio.progress import Progress
 from slameval import executors
 from slameval.comparison import CompareConfig, run_comparison
-from slameval.executors import CellFailure, ExecutorConfig, run_cells, start_order
+from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells, start_order
 from slameval.preprocess import PreprocessConfig, preprocessor_class
 from slameval.rundir import METRICS_FILE
 
@@ -105,7 +107,9 @@ def test_a_grid_expects_network_preprocessors_to_take_longest() -> None:
 def test_a_worker_that_dies_fails_its_cell_and_the_grid_goes_on() -> None:
     cells = [(4,), ("crash",), (2,), (1,), (5,)]
     results = run_cells(reciprocal, cells, ExecutorConfig(jobs=2))
-    assert isinstance(results[1], CellFailure) and "a worker process died" in results[1].error
+    assert (
+        isinstance(results[1], CellFailure) and "a worker process died (SIGKILL: killed)" in results[1].error
+    )
     # a cell running beside the crash is failed with it (which one crashed is unknown); later ones run
     for value, result in zip([0.25, None, 0.5, 1.0, 0.2], results, strict=True):
         died = isinstance(result, CellFailure) and "worker process died" in result.error
@@ -140,9 +144,10 @@ def test_a_run_on_a_bad_scan_fails_alone_and_compare_exits_1(simtown_root, tmp_p
     code, stdout, err = cli(*args, "--data", str(data), "--out", str(out), "--no-loop-closure", "--jobs", "2")
     assert code == 1, err
     assert "2 of 4 runs failed" in err and "Traceback" not in err
-    assert (out / "compare.md").read_text() == stdout
-    assert "**2 of 4 runs failed**" in stdout and "- 05-t1 Pure-Dynamic: " in stdout
-    assert "000003.bin: NaN/inf coordinates" in stdout
+    markdown = (out / "compare.md").read_text()
+    assert "**2 of 4 runs failed**" in markdown and "- 05-t1 Pure-Dynamic [kiss-icp]: " in markdown
+    assert "000003.bin: NaN/inf coordinates" in markdown and "000003.bin: NaN/inf coordinates" in err
+    assert stdout.count("failed (1 of 1 runs)") == 2
     cells = read_csv(out / "compare.csv")
     assert [(c["sequence"], c["verdict"]) for c in cells] == [
         ("05", "reference"),
@@ -188,3 +193,69 @@ def test_a_sweep_with_a_failed_trial_finishes_the_others_writes_no_sweep_and_exi
     assert "sigma_m 0.3, traffic seed 1: " in err
     assert not list(out.glob("05/sweep-*"))
     assert len(list(out.glob(f"05/*/{METRICS_FILE}"))) == 2  # the traffic seed 0 trials, reused by a rerun
+
+
+UNGUARDED = """
+import slameval
+
+run = {{"data": {data!r}, "frames": 3, "slam": {{"loops": {{"enabled": False}}}}}}
+slameval.compare(seqs=["05"], preprocessors=["detect-delete"], run=run, executor={{"jobs": 2}})
+print("compared")
+"""
+
+
+def test_a_script_without_the_main_guard_fails_every_run_naming_the_spawn_error(simtown_root, tmp_path):
+    (tmp_path / "unguarded.py").write_text(UNGUARDED.format(data=str(simtown_root)))
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    done = subprocess.run(
+        [sys.executable, "unguarded.py"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900
+    )
+    assert done.returncode == 1 and "compared" not in done.stdout
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("slameval.executors.CellsFailed: 2 of 2 runs failed: 05 Pure-Dynamic")
+    assert (
+        "a worker process died as it started: RuntimeError: An attempt has been made to start a new process "
+        "before the current process has finished its bootstrapping phase. (each worker imports the script"
+    ) in last
+    assert "native code" not in last and 'if __name__ == "__main__":' in last
+
+
+def test_a_grid_whose_every_run_failed_raises(simtown_root, tmp_path) -> None:
+    data = tmp_path / "data"
+    shutil.copytree(simtown_root, data)
+    poison(data / "sequences" / "05" / "velodyne" / "000001.bin")
+    config = CompareConfig(
+        seqs=["05"],
+        preprocessors=["detect-delete"],
+        executor={"jobs": 1},
+        run={"data": data, "frames": 3, "out": tmp_path / "runs", "slam": {"loops": {"enabled": False}}},
+    )
+    with pytest.raises(CellsFailed, match="2 of 2 runs failed: 05 Pure-Dynamic .*000001.bin") as raised:
+        run_comparison(config)
+    assert raised.value.lines()[0] == "all 2 runs failed"
+    assert "**2 of 2 runs failed**" in (tmp_path / "runs/compare.md").read_text()  # the tables still say so
+
+
+def frames_of(n: int, progress: Progress) -> int:
+    """A cell of n frames, each reported as it is done."""
+    for done in range(1, n + 1):
+        progress("05 pure-dynamic", done, n)
+    return n
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_progress_hears_the_frames_done_inside_the_cells(jobs: int) -> None:
+    heard: list[tuple[int, int | None]] = []
+
+    def record(task: str, done: int, total: int | None, status: str = "") -> None:
+        if task == "frames":
+            heard.append((done, total))
+
+    cells = [(3,), (5,), (2,)]
+    results = run_cells(frames_of, cells, ExecutorConfig(jobs=jobs), progress=record, frames=[3, 5, 2])
+    assert results == [3, 5, 2]
+    assert heard[0] == (0, 10) and heard[-1] == (10, 10) and {total for _, total in heard} == {10}
+    done = [d for d, _ in heard]
+    assert done == sorted(done)
+    # counts within a cell, not only whole cells (0 3 5 2 and their sums)
+    assert set(done) - {0, 2, 3, 5, 7, 8, 10}
