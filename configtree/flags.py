@@ -215,3 +215,15 @@ class MultiValueCommand(TyperCommand):
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         return super().parse_args(ctx, spread_multi_values(args, self.multi_value_options))
+
+
+def version_option(text: str) -> Any:
+    """An eager `--version` option for a command group's callback: prints `text` ("slameval 0.1.0") and
+    exits before any command runs."""
+
+    def show(value: bool) -> None:
+        if value:
+            print(text)
+            raise typer.Exit()
+
+    return typer.Option("--version", help="Print the version and exit.", is_eager=True, callback=show)

@@ -18,6 +18,8 @@ from rich.console import Console
 from rich.table import Table
 
 from configtree import ConfigError, FieldFlag, MultiValueCommand, tree_command
+from configtree.flags import version_option
+from dslr import __version__
 from dslr.data import (
     DataConfig,
     SequenceImages,
@@ -52,6 +54,12 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+@app.callback()
+def _root(version: Annotated[bool, version_option(f"dslr {__version__}")] = False) -> None:
+    pass
+
 
 TRAIN_IDS = [f"train{k:02d}" for k in range(6)]
 # --STAGE-steps flag name -> StageSteps field.

@@ -15,6 +15,7 @@ from rich.progress import (
     TaskID,
     TextColumn,
     TimeElapsedColumn,
+    TimeRemainingColumn,
 )
 from rich.progress import Progress as RichProgress
 from rich.text import Text
@@ -37,8 +38,9 @@ class _RateColumn(ProgressColumn):
 
 class ProgressBars:
     """A `Progress` that draws a rich bar per task (added on its first report) on `console` (default
-    stderr) within its `with` block: task, bar, done/total, rate, elapsed time, status. Nothing is drawn
-    until the first report, so a block that reports nothing leaves the terminal as it was."""
+    stderr) within its `with` block: task, bar, done/total, rate, elapsed time, time left (from the recent
+    rate), status. Nothing is drawn until the first report, so a block that reports nothing leaves the
+    terminal as it was."""
 
     def __init__(self, console: Console | None = None) -> None:
         columns = (
@@ -47,6 +49,7 @@ class ProgressBars:
             MofNCompleteColumn(),
             _RateColumn(),
             TimeElapsedColumn(),
+            TimeRemainingColumn(),
             TextColumn("{task.fields[status]}"),
         )
         self._bars = RichProgress(*columns, console=console or Console(stderr=True))

@@ -511,7 +511,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         recorder = MapRecorder(config.map, preprocessor, gt, sequence.has_labels)
         scans: Iterable[Scan] = preprocessed_scans(sequence, preprocessor, n, recorder.observe)
         if progress is not None:
-            scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
+            scans = _reporting(scans, n, f"{sequence.seq} {preprocessor.name}", progress)
         layout = sensor_layout(sequence, slam.odometry)
         with staged_dir(path) as staging:
             start = time.perf_counter()

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import pytest
+from rich.console import Console
+from rich.table import Table
 
+from slameval.cli.compare import terminal_table
 from slameval.comparison import (
     CELL_COLUMNS,
     REFERENCE_VERDICT,
@@ -81,6 +85,29 @@ def test_cells_carry_n_spread_interval_and_verdict() -> None:
     assert row["n"] == 8 and row["traffic_seeds"] == "0 1 2 3 4 5 6 7" and row["ate_ratio_ci_high"] < 1
 
 
+def printed(table: Table, width: int = 80) -> list[str]:
+    out = io.StringIO()
+    Console(file=out, width=width, color_system=None).print(table)
+    return out.getvalue().splitlines()
+
+
+def test_the_terminal_table_is_the_essentials_in_80_columns() -> None:
+    seeds = list(range(8))
+    reference = [trial(k, 0.04 + 0.005 * k, "pure-dynamic") for k in seeds]
+    halved = [trial(k, (0.02 + 0.0025 * k) * (1.05 if k % 2 else 0.95)) for k in seeds]
+    cells = [summarise("05", seeds, reference, None), summarise("05", seeds, halved, reference)]
+    lines = printed(terminal_table(cells))
+    headers = [h.strip() for h in lines[0].split("  ") if h.strip()]
+    assert headers == ["seq", "preprocessor", "N", "ATE (m)", "ratio [95% CI]", "verdict"]
+    assert len(lines) == 4  # header, rule, a row a line: nothing wrapped in 80 columns
+    paired = cells[1].versus_reference
+    low, high = paired.ratio_ci
+    assert f"{paired.ratio:.2f} [{low:.2f}, {high:.2f}]" in lines[3] and lines[3].rstrip().endswith("better")
+    assert "0.029 ± 0.007" in lines[3] and "DSLR-Seg (GT-Seg)" in lines[3]
+    other = cells[1].model_copy(update={"backend": "mad-icp"})
+    assert "backend" in printed(terminal_table([*cells, other]))[0]  # only with several backends
+
+
 def test_one_trial_is_no_decision() -> None:
     reference = [trial(0, 0.04, "pure-dynamic")]
     cell = summarise("05", None, [trial(0, 0.02)], reference)
@@ -95,8 +122,7 @@ def test_compare_over_two_traffic_seeds_end_to_end(simtown_root, tmp_path, cli) 
     args += ["--data", str(simtown_root), "--out", str(out), "--no-loop-closure"]
     code, stdout, err = cli(*args)
     assert code == 0, err
-    assert (out / "compare.md").read_text() == stdout
-    assert "N = 2 traffic seeds (0 1)" in stdout
+    assert "N = 2 traffic seeds (0 1)" in (out / "compare.md").read_text()
     cells = read_csv(out / "compare.csv")
     assert list(cells[0]) == list(CELL_COLUMNS)
     assert [c["label"] for c in cells] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]  # reference added

@@ -173,14 +173,17 @@ def test_compare_table_and_figures(labelled_root, tmp_path, monkeypatch, capsys)
     code, stdout, _ = slameval(monkeypatch, capsys, *args)
     assert code == 0
     table = (out / "compare.md").read_text()
-    assert table == stdout
     lines = table.splitlines()
+    # the terminal's table is the essentials, the file's every column
+    assert "RPE" in lines[0] and "RPE" not in stdout and "ratio [95% CI]" in stdout
+    printed = [line for line in stdout.splitlines() if "Pure-Dynamic" in line or "Detect" in line]
+    assert "reference" in printed[0] and "no decision (1 trial)" in printed[1]
     assert len(lines) == 6 and "| Pure-Dynamic | 1 |" in lines[2] and lines[2].endswith("| reference |")
     assert "| Detect & Delete (GT-Seg) | 1 |" in lines[3] and lines[3].endswith("| no decision (1 trial) |")
     assert lines[5].startswith("N = 1: one run per cell")
     assert (out / "compare.csv").read_text().count("\n") == 3
     csv_lines = (out / "compare-runs.csv").read_text().splitlines()
-    assert csv_lines[0].startswith("sequence,traffic_seed,run,label,frames,ate_m")
+    assert csv_lines[0].startswith("sequence,traffic_seed,backend,run,label,frames,ate_m")
     assert len(csv_lines) == 3 and "pure-dynamic-odometry-first4" in csv_lines[1]
     assert "detect-delete-gt-movable-odometry-first4" in csv_lines[2]
     # The made-up labels put a few percent of the points on a parked and a moving "car".
@@ -265,3 +268,8 @@ def test_preprocessor_without_labels_in_a_scan_is_an_input_error() -> None:
     scan = Scan(np.zeros((2, 3), np.float32), np.zeros(2, np.float32))
     with pytest.raises(InputError, match="needs per-point labels"):
         make_preprocessor(PreprocessConfig(name="detect-delete"))(scan)
+
+
+def test_both_commands_print_their_version(cli, dslr_cli) -> None:
+    assert cli("--version") == (0, f"slameval {metadata.version('slameval')}\n", "")
+    assert dslr_cli("--version") == (0, f"dslr {metadata.version('slameval')}\n", "")

@@ -7,6 +7,7 @@ import io
 from rich.console import Console
 
 from scanio.progress import ProgressBars
+from slameval.evaluate import RunConfig, evaluate
 
 
 def _console() -> tuple[Console, io.StringIO]:
@@ -30,3 +31,20 @@ def test_bars_that_hear_nothing_draw_nothing() -> None:
     with ProgressBars(console):
         pass
     assert out.getvalue() == ""
+
+
+def test_a_runs_bar_is_labelled_sequence_and_preprocessor_and_keeps_its_width_in_80_columns(
+    simtown_root, tmp_path
+) -> None:
+    tasks: set[str] = set()
+    fields = {"seq": "05", "data": simtown_root, "out": tmp_path, "frames": 3}
+    fields |= {"preprocess": {"name": "detect-delete"}, "slam": {"loops": {"enabled": False}}}
+    config = RunConfig.model_validate(fields)
+    evaluate(config, lambda task, done, total, status="": tasks.add(task))
+    assert tasks == {"05 detect-delete"}  # not the run's name, detect-delete-gt-movable-odometry-first3
+    bars = ProgressBars(Console(file=io.StringIO()))
+    bars("05 detect-delete", 3, 3)  # a full bar: its width in "━"
+    out = io.StringIO()
+    Console(file=out, width=80, color_system=None).print(bars._bars.get_renderable())
+    [line] = out.getvalue().splitlines()
+    assert line.startswith("05 detect-delete ") and line.count("━") >= 30 and "3/3" in line

@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import importlib
 import sys
+from typing import Annotated
 
 import typer
 
 from configtree import ConfigError
+from configtree.flags import version_option
 from scanio.errors import InputError
+from slameval import __version__
 from slameval.executors import CellsFailed
 from slameval.slam.backend import BackendFailure
 
@@ -23,7 +26,7 @@ app = typer.Typer(
 
 
 @app.callback()
-def _root() -> None:
+def _root(version: Annotated[bool, version_option(f"slameval {__version__}")] = False) -> None:
     # A callback keeps `slameval COMMAND` a command group even while only one command is registered.
     pass
 
