@@ -83,7 +83,9 @@ def compare(
     config: CompareConfig | str | Path | None = None, progress: Progress | None = None, **fields: Any
 ) -> Comparison:
     """Every sequence (x traffic seed) through every preprocessor (as `slameval compare`): the table's cells
-    (mean, sd, paired verdicts), every trial, and the Markdown / CSV files and figures written."""
+    (mean, sd, paired verdicts), every trial (a failed one with its error), and the Markdown / CSV files and
+    figures written; slameval.executors.CellsFailed when every run failed. Its runs go to worker processes,
+    which import the calling script: in a script, call it under `if __name__ == "__main__":`."""
     return run_comparison(config_tree(CompareConfig, config, **fields), progress)
 
 
