@@ -258,3 +258,15 @@ class MultiValueCommand(TyperCommand):
         named = set(self.multi_value_options)
         names = tuple(name for p in self.params if named & set(p.opts) for name in p.opts)
         return super().parse_args(ctx, spread_multi_values(args, names))
+
+
+def version_option(text: str) -> Any:
+    """An eager `--version` option for a command group's callback: prints `text` ("slameval 0.1.0") and
+    exits before any command runs."""
+
+    def show(value: bool) -> None:
+        if value:
+            print(text)
+            raise typer.Exit()
+
+    return typer.Option("--version", help="Print the version and exit.", is_eager=True, callback=show)

@@ -3,8 +3,11 @@ from a module path and from an installed package's entry point."""
 
 from __future__ import annotations
 
+import csv
 import json
+import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -46,16 +49,20 @@ def readme_example() -> str:
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
-def test_readme_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys, run_folder) -> None:
-    monkeypatch.chdir(tmp_path)
-    namespace: dict = {}
-    exec(compile(readme_example(), "README.md", "exec"), namespace)
-    outcome, table = namespace["outcome"], namespace["table"]
-    assert re.fullmatch(r"ATE \d+\.\d{3} m, run folder \S+\n", capsys.readouterr().out)
-    assert 0.0 < outcome.metrics.slam.ate_m < 1.0 and outcome.metrics.frames == 40
-    assert (run_folder(tmp_path / "runs", "05", "detect-delete-gt-movable") / "metrics.json").is_file()
-    assert [c.label for c in table.cells] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
-    assert table.markdown.read_text().count("\n") >= 3
+def test_readme_example_runs_as_a_script(tmp_path: Path) -> None:
+    (tmp_path / "example.py").write_text(readme_example())
+    env = {**os.environ, "PYTHONPATH": str(README.parent)}
+    done = subprocess.run(
+        [sys.executable, "example.py"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900
+    )
+    assert done.returncode == 0, done.stderr
+    # printed once: the workers compare spawns import the script without running it
+    match = re.fullmatch(r"ATE (\d+\.\d{3}) m, run folder (runs/05/detect-delete\S*)\n", done.stdout)
+    assert match and 0.0 < float(match[1]) < 1.0
+    assert json.loads((tmp_path / match[2] / "metrics.json").read_text())["frames"] == 40
+    with open(tmp_path / "runs/compare.csv", newline="") as f:
+        assert [cell["label"] for cell in csv.DictReader(f)] == ["Pure-Dynamic", "Detect & Delete (GT-Seg)"]
+    assert (tmp_path / "runs/compare.md").read_text().count("\n") >= 3
     assert (tmp_path / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Detect &amp; Delete (GT-Seg)" in (tmp_path / "report.html").read_text()
 
@@ -78,8 +85,34 @@ def test_keywords_nest_like_the_yaml_and_files_load(tmp_path: Path) -> None:
     again = slameval.config_tree(slameval.RunConfig, path, frames=12)
     assert again.model_copy(update={"frames": None}) == tree and again.frames == 12
     assert slameval.config_tree(slameval.RunConfig, tree) == tree
-    with pytest.raises(ConfigError, match="frames=: frames: Input should be greater than or equal to 2"):
+    with pytest.raises(ConfigError, match="frames=1: frames: Input should be greater than or equal to 2"):
         slameval.config_tree(slameval.RunConfig, frames=1)
+
+
+MISSPELT = [
+    ({"bogus": 1}, "bogus=1: bogus"),
+    ({"slam": {"loops": {"enabeld": False}}}, "slam.loops.enabeld=False: slam.loops.enabeld"),
+    ({"slam.odometry.data.max_rang": 80}, "slam.odometry.data.max_rang=80: slam.odometry.data.max_rang"),
+]
+
+
+def test_unknown_and_misspelt_fields_are_refused_as_the_command_line_refuses_them(
+    tmp_path: Path, cli
+) -> None:
+    refused = ": no such field (`config dump` lists them)"
+    for fields, where in MISSPELT:
+        with pytest.raises(ConfigError, match=re.escape(where + refused)):
+            slameval.config_tree(slameval.RunConfig, **fields)
+    with pytest.raises(ConfigError, match=re.escape("run.bogus=1: run.bogus" + refused)):
+        slameval.config_tree(slameval.CompareConfig, run={"bogus": 1})
+    # the command line's message for the same field, in a file or in a group given to --set
+    (tmp_path / "run.yaml").write_text("slam:\n  loops:\n    enabeld: false\n")
+    code, _, err = cli("run", "--config", str(tmp_path / "run.yaml"), "--out", str(tmp_path))
+    assert code == 2 and f"slam.loops.enabeld{refused}" in err
+    code, _, err = cli("run", "--set", "slam.loops={enabeld: false}", "--out", str(tmp_path))
+    assert code == 2 and f"slam.loops.enabeld{refused}" in err
+    with pytest.raises(ConfigError, match=re.escape("bogus=1: bogus" + refused)):
+        slameval.run(out=tmp_path, bogus=1)  # before any work
 
 
 def scan(n: int = 200) -> Scan:
