@@ -10,8 +10,6 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 Reduction = Literal["sum", "mean"]
 
@@ -29,6 +27,8 @@ def nearest_distances(source: np.ndarray, target: np.ndarray) -> np.ndarray:
     """(N,) Euclidean distance from each source point to its nearest target point (same units)."""
     source = _as_points(source, "source")
     target = _as_points(target, "target")
+    from scipy.spatial import cKDTree  # SciPy where distances are computed: importers need none of it
+
     distances, _ = cKDTree(target).query(source, k=1, workers=-1)
     return distances
 
@@ -85,6 +85,8 @@ def earth_movers_distance(
     a_sample = a[np.random.default_rng(seed).choice(len(a), size=k, replace=False)]
     b_sample = b[np.random.default_rng(seed).choice(len(b), size=k, replace=False)]
     cost = np.linalg.norm(a_sample[:, None, :] - b_sample[None, :, :], axis=2)
+    from scipy.optimize import linear_sum_assignment
+
     rows, cols = linear_sum_assignment(cost)
     total = float(cost[rows, cols].sum())
     return total if reduction == "sum" else total / k

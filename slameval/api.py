@@ -11,9 +11,8 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
-from matplotlib.figure import Figure
 from pydantic import BaseModel
 
 from configtree import TreeSources, build_tree
@@ -28,7 +27,9 @@ from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.report import ReportConfig, write_report
-from slameval.run_figures import run_dir_figures
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 Tree = TypeVar("Tree", bound=BaseModel)
 
@@ -99,6 +100,8 @@ def run_figure(run: RunOutcome | str | Path, name: str = rundir.PLOT_FILE) -> Fi
     """A finished run's figure `name` as its run folder holds it (rundir.PLOT_FILE: the aligned trajectory
     coloured by APE, with the loop closures; APE_PLOT_FILE: APE along the drive; SEGMENTS_PLOT_FILE: KITTI's
     segment errors), as a matplotlib Figure; `run` is a RunOutcome or a run folder."""
+    from slameval.run_figures import run_dir_figures  # matplotlib is imported where figures are drawn
+
     path = Path(run.path if isinstance(run, RunOutcome) else run)
     figures = run_dir_figures(path)
     if name not in figures:

@@ -19,7 +19,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import open3d as o3d
 from pydantic import BaseModel, Field
 
 _AXIS_BITS = 20  # 60 bits per key: slameval.dynamic_scores adds two bits of its own
@@ -151,6 +150,8 @@ class ChunkedMap:
 
 def write_ply(path: Path, points: np.ndarray) -> None:
     """A binary PLY file of `points` (M, 3) float32, by Open3D (CloudCompare, Open3D, MeshLab read it)."""
+    import open3d as o3d
+
     cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(np.ascontiguousarray(points, np.float32)))
     if not o3d.t.io.write_point_cloud(str(path), cloud, write_ascii=False):
         raise OSError(f"Open3D could not write {path}")

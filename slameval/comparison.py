@@ -47,7 +47,6 @@ from slameval.executors import CellFailure, ExecutorConfig, run_cells
 from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
-from slameval.plots import anchored, ape_distance_figure, compare_figure, save_figure, spread_figure
 from slameval.preprocess import (
     ALL,
     PreprocessConfig,
@@ -656,6 +655,9 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
     with ground truth OUT/RUNSEQ/compare-ape.png, each run's APE along the distance travelled (the names
     carry the backend unless it is kiss-icp: figure_name; `rows` are of one backend). Runs are named by
     their labels ('DSLR-Seg (GT-Seg)')."""
+    # matplotlib is imported where figures are drawn
+    from slameval.plots import anchored, ape_distance_figure, compare_figure, save_figure
+
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
@@ -686,6 +688,8 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
 def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     """OUT/SEQ/compare-ate.png: each preprocessor's ATE over the seeds, its ratio to the reference and its
     verdict; None (nothing drawn) without ground truth or with a failed run."""
+    from slameval.plots import save_figure, spread_figure
+
     if any(row.ate_m is None for row in trials.rows):
         return None
     cells = trials.cells

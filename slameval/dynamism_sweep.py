@@ -46,7 +46,6 @@ from slameval.evaluate import RunConfig, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
-from slameval.plots import dynamism_figure, save_figure
 from slameval.preprocess import PreprocessorRows
 from slameval.sweeps import first_crossing
 
@@ -231,6 +230,8 @@ def sweep_folder(config: DynamismSweepConfig) -> Path:
 
 
 def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
+    from slameval.plots import dynamism_figure, save_figure  # matplotlib is imported where figures are drawn
+
     config, levels = result.config, result.levels
     (folder / MARKDOWN_FILE).write_text(markdown_report(result))
     method = method_text()

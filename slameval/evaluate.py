@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from evo.tools import file_interface
 from pydantic import BaseModel, Field
 
 from scanio.atomic_files import destination_lock, staged_dir
@@ -33,7 +32,6 @@ from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error
 from slameval.output_folder import require_writable_folder
 from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
 from slameval.reconstruction_error import sample_frames, static_chamfer
-from slameval.run_figures import run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
 from slameval.slam.loops import CandidateSource
 from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
@@ -387,6 +385,10 @@ def _write_run(
     config: RunConfig,
     cleaned_map: ChunkedMap,
 ) -> None:
+    from evo.tools import file_interface  # evo and matplotlib are imported where a run is written
+
+    from slameval.run_figures import run_figures, write_run_figures
+
     n = metrics.frames
     stamps = sequence.times[:n] if sequence.times is not None else np.arange(n, dtype=np.float64)
     if gt is not None:
@@ -493,6 +495,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             changes = rundir.version_changes(recorded)
             if not changes and recorded["run"].get("revision", 1) == revision:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
+                from slameval.run_figures import write_missing_figures
+
                 try:
                     write_missing_figures(path)
                 except InputError as err:  # an older run's files: its scores stay reusable without them

@@ -15,9 +15,8 @@ running alone while the other workers idle:
   machine for the grid and ended with it (its processes die with the driver, kill -9 included). Ray is the
   optional extra `pip install 'slameval[ray]'`, imported only here.
 
-Every cell runs on one thread (torch, Open3D, BLAS; KISS-ICP and the verification ICP already do), whichever
-executor: N workers fill N cores without oversubscribing them, and a cell's numbers do not depend on the
-executor or on `jobs` (torch's sums differ at 1e-9 m in ATE between 1 and 2 threads).
+Every cell runs on one thread (torch, Open3D, BLAS: slameval.threads; KISS-ICP and the verification ICP
+already do), whichever executor: N workers fill N cores without oversubscribing them.
 
 A cell that raises is a CellFailure with the error in one line; a worker process that dies (a crash in
 native code, a kill) fails the cells it and the pool's other workers were running. The other cells go on.
@@ -32,20 +31,17 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
 from multiprocessing import get_context
 from typing import Any, Literal
 
-import open3d as o3d
-import torch
 from pydantic import BaseModel, Field
-from threadpoolctl import threadpool_limits
 
 from scanio.errors import InputError
 from scanio.progress import Progress
+from slameval.threads import limited_threads
 
 ExecutorKind = Literal["local", "ray"]
 RAY_INSTALL = "pip install 'slameval[ray]'"
@@ -109,24 +105,9 @@ def failure(err: BaseException) -> CellFailure:
     return CellFailure(error=f"{type(err).__name__}: {text}" if text else type(err).__name__)
 
 
-@contextmanager
-def one_thread() -> Iterator[None]:
-    """Within the block torch, Open3D and BLAS (OpenBLAS in NumPy and SciPy) use one thread in this process;
-    then as many as before (KISS-ICP's come from its config)."""
-    torch_threads, open3d_threads = torch.get_num_threads(), o3d.utility.get_max_threads()
-    torch.set_num_threads(1)
-    o3d.utility.set_max_threads(1)
-    try:
-        with threadpool_limits(1):
-            yield
-    finally:
-        torch.set_num_threads(torch_threads)
-        o3d.utility.set_max_threads(open3d_threads)
-
-
 def run_cell(function: Callable[..., Any], args: tuple[Any, ...]) -> Any:
     """function(*args) on one thread, or its CellFailure when it raises."""
-    with one_thread():
+    with limited_threads(1):
         try:
             return function(*args)
         except Exception as err:

@@ -18,19 +18,21 @@ write, for `evo_res`), computed as above.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-from evo.core import geometry, lie_algebra, metrics
-from evo.core.result import Result
-from evo.core.trajectory import PosePath3D, PoseTrajectory3D
-from kiss_icp.metrics import sequence_error
 from pydantic import BaseModel, Field
 
 from scanio.kitti import path_length
 
+if TYPE_CHECKING:  # evo is imported where it computes: the commands that score nothing start without it
+    from evo.core import metrics
+    from evo.core.result import Result
+    from evo.core.trajectory import PosePath3D, PoseTrajectory3D
+
 # evo's Umeyama refuses a covariance of rank < 2 (a perfectly straight or a motionless trajectory).
 ALIGNMENT_UMEYAMA = "umeyama"
 ALIGNMENT_DEGENERATE = "degenerate"
-_RPE_TRANSLATION = metrics.PoseRelation.translation_part
 
 
 class TrajectoryMetrics(BaseModel):
@@ -64,6 +66,8 @@ def nearest_rotations(poses: np.ndarray) -> np.ndarray:
 
 
 def _path(poses: np.ndarray) -> PosePath3D:
+    from evo.core.trajectory import PosePath3D
+
     return PosePath3D(poses_se3=list(nearest_rotations(poses)))
 
 
@@ -94,11 +98,15 @@ def degenerate_alignment(ref_xyz: np.ndarray, est_xyz: np.ndarray) -> np.ndarray
     cov = (ref_xyz - mean_ref).T @ (est_xyz - mean_est) / len(ref_xyz)
     u, d, vt = np.linalg.svd(cov)
     rotation = np.eye(3) if d[0] <= 1e-12 else _rotation_between(vt[0], u[:, 0])
+    from evo.core import lie_algebra
+
     return lie_algebra.se3(rotation, mean_ref - rotation @ mean_est)
 
 
 def align_se3(ref: PosePath3D, est: PosePath3D) -> str:
     """Align `est` onto `ref` in place with SE(3) Umeyama (evo); returns which alignment was used."""
+    from evo.core import geometry
+
     try:
         est.align(ref, correct_scale=False)
     except geometry.GeometryException:
@@ -108,6 +116,8 @@ def align_se3(ref: PosePath3D, est: PosePath3D) -> str:
 
 
 def _ape(ref: PosePath3D, est: PosePath3D) -> metrics.APE:
+    from evo.core import metrics
+
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, est))
     return ape
@@ -192,17 +202,23 @@ def segment_errors_by_length(
 
 
 def _rpe(ref: PosePath3D, est: PosePath3D, relation: metrics.PoseRelation) -> metrics.RPE:
+    from evo.core import metrics
+
     rpe = metrics.RPE(relation, delta=1, delta_unit=metrics.Unit.frames, all_pairs=False)
     rpe.process_data((ref, est))
     return rpe
 
 
 def _rpe_rmse(ref: PosePath3D, est: PosePath3D, relation: metrics.PoseRelation) -> float:
+    from evo.core import metrics
+
     return float(_rpe(ref, est, relation).get_statistic(metrics.StatisticsType.rmse))
 
 
 def kitti_segment_errors(gt: np.ndarray, est: np.ndarray) -> tuple[float | None, float | None]:
     """KITTI segment errors (t_err percent, r_err deg/100 m), or (None, None) below 100 m of path."""
+    from kiss_icp.metrics import sequence_error
+
     t_err_pct, r_err_deg_per_m = sequence_error(np.asarray(gt, np.float64), np.asarray(est, np.float64))
     if not (np.isfinite(t_err_pct) and np.isfinite(r_err_deg_per_m)):
         return None, None
@@ -224,6 +240,8 @@ def relative_pose_error(
 
 def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
     """Score an estimated trajectory `est` (n,4,4) against ground truth `gt` (n,4,4), both in one frame."""
+    from evo.core import metrics
+
     gt, est = np.asarray(gt, np.float64), np.asarray(est, np.float64)
     if gt.shape != est.shape or gt.ndim != 3 or gt.shape[1:] != (4, 4):
         raise ValueError(f"need two (n,4,4) pose arrays of equal length, got {gt.shape} and {est.shape}")
@@ -243,7 +261,7 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
         path_length_m=path_length(gt),
         ate_m=aligned.ate_m,
         drift_m=drift,
-        rpe_trans_m=_rpe_rmse(ref, unaligned, _RPE_TRANSLATION),
+        rpe_trans_m=_rpe_rmse(ref, unaligned, metrics.PoseRelation.translation_part),
         rpe_rot_deg=_rpe_rmse(ref, unaligned, metrics.PoseRelation.rotation_angle_deg),
         kitti_t_err_pct=t_err,
         kitti_r_err_deg_per_100m=r_err,
@@ -252,6 +270,8 @@ def trajectory_metrics(gt: np.ndarray, est: np.ndarray) -> TrajectoryMetrics:
 
 
 def _trajectory(poses: np.ndarray, stamps: np.ndarray) -> PoseTrajectory3D:
+    from evo.core.trajectory import PoseTrajectory3D
+
     return PoseTrajectory3D(
         poses_se3=list(nearest_rotations(poses)), timestamps=np.asarray(stamps, np.float64)
     )
@@ -277,6 +297,8 @@ def evo_results(gt: np.ndarray, est: np.ndarray, stamps: np.ndarray, name: str) 
     translation between consecutive frames (its rmse is rpe_trans_m), each with both trajectories (the
     estimate aligned for the APE) and the time axes evo_res reads. `stamps` (n,) seconds; `name` labels the
     estimate (evo_res needs it unique among the results it compares)."""
+    from evo.core import metrics
+
     stamps = np.asarray(stamps, np.float64)
     ref = _trajectory(gt, stamps)
     aligned = _trajectory(est, stamps)
@@ -288,7 +310,7 @@ def evo_results(gt: np.ndarray, est: np.ndarray, stamps: np.ndarray, name: str) 
     ape.add_trajectory(name, aligned)
 
     unaligned = _trajectory(est, stamps)
-    rpe = _rpe(ref, unaligned, _RPE_TRANSLATION).get_result("ground truth", name)
+    rpe = _rpe(ref, unaligned, metrics.PoseRelation.translation_part).get_result("ground truth", name)
     rpe.add_trajectory("ground truth", ref)
     rpe.add_trajectory(name, unaligned)
     return _with_time_axes(ape, stamps, ref, aligned), _with_time_axes(rpe, stamps, ref, unaligned)

@@ -23,7 +23,6 @@ from collections.abc import Sequence
 
 import numpy as np
 from pydantic import BaseModel, Field
-from scipy.stats import wilcoxon
 
 LEVEL = 0.95
 RESAMPLES = 10_000
@@ -77,6 +76,8 @@ def wilcoxon_p(candidate: Sequence[float] | np.ndarray, reference: Sequence[floa
     c, r = np.asarray(candidate, dtype=np.float64), np.asarray(reference, dtype=np.float64)
     if np.all(c == r):
         return 1.0
+    from scipy.stats import wilcoxon  # half a second to import: only where a p is computed
+
     return float(wilcoxon(c, r).pvalue)
 
 

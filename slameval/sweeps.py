@@ -44,7 +44,6 @@ from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequ
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
-from slameval.plots import save_figure, sweep_figure
 from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.reconstruction_error import sample_frames
 
@@ -400,6 +399,8 @@ def _crossing_label(config: SweepConfig, threshold: Threshold) -> str | None:
 
 
 def _write_outputs(folder: Path, result: SweepResult) -> None:
+    from slameval.plots import save_figure, sweep_figure  # matplotlib is imported where figures are drawn
+
     config, levels, threshold = result.config, result.levels, result.threshold
     _write_levels_csv(folder / CSV_FILE, levels, config)
     _write_trials_csv(folder / TRIALS_FILE, result.points, config)

@@ -13,8 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from evo.core.trajectory import PoseTrajectory3D
-from evo.tools import file_interface
 
 from scanio.errors import InputError
 from scanio.kitti import lidar_to_camera, write_poses
@@ -27,6 +25,9 @@ def write_kitti_trajectory(path: Path, poses_lidar: np.ndarray, tr: np.ndarray) 
 
 def write_tum_trajectory(path: Path, poses: np.ndarray, stamps: np.ndarray) -> None:
     """Write poses (n,4,4) with timestamps (n,) seconds as a TUM trajectory (through evo's writer)."""
+    from evo.core.trajectory import PoseTrajectory3D
+    from evo.tools import file_interface
+
     poses = np.asarray(poses, np.float64)
     trajectory = PoseTrajectory3D(poses_se3=list(poses), timestamps=np.asarray(stamps, np.float64))
     file_interface.write_tum_trajectory_file(str(path), trajectory)
@@ -34,6 +35,8 @@ def write_tum_trajectory(path: Path, poses: np.ndarray, stamps: np.ndarray) -> N
 
 def read_tum_trajectory(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Poses (n,4,4) and timestamps (n,) seconds from a TUM trajectory file; InputError if unreadable."""
+    from evo.tools import file_interface
+
     try:
         trajectory = file_interface.read_tum_trajectory_file(str(path))
     except (OSError, file_interface.FileInterfaceException) as err:

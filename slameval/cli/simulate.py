@@ -18,7 +18,6 @@ from scanio.progress import ProgressBars
 from scanio.scan import SENSOR_PRESETS
 from slameval.cli.app import app
 from slameval.cli.options import DataOption, FramesOption, SeqOption, SlamevalCommand
-from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.location import data_root
 from slameval.data.simtown import SCENARIOS, builtin_config, variant_id
@@ -183,6 +182,9 @@ def render(
     """Bird's-eye pictures: OUT/SEQ_scanNNNNNN.png (one scan coloured by class) and OUT/SEQ_route.png (the
     static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
     Without --data, a missing built-in SimTown id is generated first into the default data root."""
+    # matplotlib is imported where figures are drawn
+    from slameval.data.birdseye import route_birdseye, scan_birdseye
+
     require_writable_folder(out, "--out")
     with ProgressBars() as progress:
         sequence = open_sequence(seq, data, progress)

@@ -16,12 +16,16 @@ noise.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import open3d as o3d
 from pydantic import BaseModel, Field
 
 from scanio.scan import Scan, sweep_times
 from slameval.data.town import Mesh
+
+if TYPE_CHECKING:  # Open3D is imported where a scene is cast: reading sequences needs none of it
+    import open3d as o3d
 
 
 def _hdl64_elevations() -> list[float]:
@@ -83,6 +87,8 @@ def ray_directions(config: LidarConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _scene(mesh: Mesh) -> o3d.t.geometry.RaycastingScene:
+    import open3d as o3d
+
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.core.Tensor(mesh.vertices), o3d.core.Tensor(mesh.triangles))
     return scene
@@ -140,6 +146,8 @@ class Lidar:
         shifted by its `slice_offsets` (traffic.swept_mesh), or None. Labels come from the hit triangles;
         intensity = reflectivity x (0.35 + 0.65 |cos incidence|) + noise.
         """
+        import open3d as o3d
+
         cfg = self.config
         n = len(self.directions)
         beams, columns = len(cfg.elevations_deg), cfg.azimuth_steps

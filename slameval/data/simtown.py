@@ -33,7 +33,6 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
-from scipy.spatial.transform import Rotation
 
 from scanio.errors import InputError
 from scanio.kitti import KittiSequenceWriter
@@ -497,6 +496,8 @@ def ego_poses(
     the path; pitch and roll follow the ground under the car plus the body's response to acceleration
     (0.4 deg per m/s^2, nose up when speeding up, leaning out of turns) and a small suspension sway (0.15 deg,
     1 cm at 1-2 Hz); the sensor `mount_height_m` above the ground."""
+    from scipy.spatial.transform import Rotation  # SciPy where poses are made: reading needs none of it
+
     cum = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))]
     xy = np.c_[np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])]
     tangent = np.gradient(path, axis=0)
@@ -528,6 +529,8 @@ def sweep_poses(poses: np.ndarray, frame: int, column_times: np.ndarray | None) 
     frame index frame - 1 + tau, between poses[frame - 1] and poses[frame] (translation linear, rotation
     along the geodesic; before frame 0 the first pose). Instantaneous scans (column_times None): poses[frame]
     (4, 4) itself."""
+    from scipy.spatial.transform import Rotation
+
     if column_times is None:
         return poses[frame]
     at = np.clip(frame - 1 + column_times, 0.0, len(poses) - 1.0)

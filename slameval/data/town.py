@@ -11,11 +11,13 @@ objects, kept apart (`Town.parked`) so that the static scene is "the town withou
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydantic import BaseModel
-from scipy.ndimage import gaussian_filter1d
-from scipy.spatial import cKDTree
+
+if TYPE_CHECKING:  # SciPy is imported where a town is built: reading sequences needs none of it
+    from scipy.spatial import cKDTree
 
 # SemanticKITTI classes used by SimTown.
 CAR, PERSON, MOVING_CAR, MOVING_PERSON = 10, 30, 252, 254
@@ -432,6 +434,8 @@ def generate_town(style: TownStyle, seed: int) -> Town:
         phases=rng.uniform(0, 2 * np.pi, 4),
         roughness_m=style.roughness_m,
     )
+    from scipy.spatial import cKDTree
+
     dense = np.concatenate([_densify(r, 0.5) for r in roads])
     streets = cKDTree(dense)
     lo = nodes.min(axis=0) - style.margin_m
@@ -747,6 +751,8 @@ def smooth_path(path: np.ndarray, closed: bool, step_m: float = 1.0, sigma_m: fl
     dense = _densify(path, step_m)
     if closed:
         dense = dense[:-1]
+    from scipy.ndimage import gaussian_filter1d
+
     return gaussian_filter1d(dense, sigma_m / step_m, axis=0, mode="wrap" if closed else "nearest")
 
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import gtsam
 import numpy as np
 from pydantic import BaseModel, Field
+
+if TYPE_CHECKING:  # gtsam is imported where a graph is optimised: the config tree needs none of it
+    import gtsam
 
 
 class PoseGraphConfig(BaseModel):
@@ -48,15 +50,21 @@ class PoseGraphConfig(BaseModel):
 
 
 def _pose3(matrix: np.ndarray) -> gtsam.Pose3:
+    import gtsam
+
     return gtsam.Pose3(np.asarray(matrix, dtype=np.float64))
 
 
 def _diagonal(sigma_translation: float, sigma_rotation: float) -> gtsam.noiseModel.Diagonal:
+    import gtsam
+
     # GTSAM orders Pose3 tangent vectors as (rotation, translation).
     return gtsam.noiseModel.Diagonal.Sigmas(np.array([sigma_rotation] * 3 + [sigma_translation] * 3))
 
 
 def _loop_noise(config: PoseGraphConfig) -> gtsam.noiseModel.Base:
+    import gtsam
+
     base = _diagonal(config.loop_sigma_translation, config.loop_sigma_rotation)
     k = config.kernel_parameter
     estimators = {
@@ -84,6 +92,8 @@ def optimize_pose_graph(
     poses = np.asarray(odometry_poses, dtype=np.float64)
     if len(loop_edges) == 0 or len(poses) < 2:
         return poses.copy()
+    import gtsam
+
     graph = gtsam.NonlinearFactorGraph()
     initial = gtsam.Values()
     graph.add(gtsam.PriorFactorPose3(0, _pose3(poses[0]), gtsam.noiseModel.Isotropic.Sigma(6, 1e-6)))

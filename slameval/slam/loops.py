@@ -30,16 +30,16 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-import open3d as o3d
 from map_closures.config import MapClosuresConfig
-from map_closures.map_closures import MapClosures
-from map_closures.voxel_map import VoxelMap
 from pydantic import BaseModel, Field
 
 from slameval.slam.seeding import seeded_ransac
+
+if TYPE_CHECKING:  # Open3D is imported where it computes: the config tree needs none of it
+    import open3d as o3d
 
 CandidateSource = Literal["proximity", "map-closures"]
 
@@ -214,6 +214,8 @@ class LocalMap:
 
 
 def _cloud(points: np.ndarray) -> o3d.geometry.PointCloud:
+    import open3d as o3d
+
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
 
 
@@ -243,6 +245,8 @@ def voxel_overlap(points_a: np.ndarray, points_b: np.ndarray, voxel_size: float)
 def structure_points(points: np.ndarray, voxel_size: float, max_normal_z: float) -> np.ndarray:
     """The points of an (N, 3) cloud voxelised at voxel_size (m, z up) whose local normal (fitted to the
     neighbours within 3 voxels) has a vertical component below max_normal_z: (S, 3), a subset."""
+    import open3d as o3d
+
     cloud = _cloud(points)
     cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel_size, max_nn=20))
     return points[np.abs(np.asarray(cloud.normals)[:, 2]) < max_normal_z]
@@ -251,6 +255,8 @@ def structure_points(points: np.ndarray, voxel_size: float, max_normal_z: float)
 @contextmanager
 def open3d_threads(count: int) -> Iterator[None]:
     """Within the block Open3D (process-wide) uses at most `count` threads; 0: as many as it likes."""
+    import open3d as o3d
+
     previous = o3d.utility.get_max_threads()
     o3d.utility.set_max_threads(count)
     try:
@@ -283,6 +289,8 @@ def register(
 
     initial: 4x4 guess of T_target<-source.
     """
+    import open3d as o3d
+
     with open3d_threads(num_threads):
         target_cloud = _cloud(target)
         target_cloud.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=3 * voxel_size, max_nn=20))
@@ -407,6 +415,9 @@ class LoopDetector:
     """
 
     def __init__(self, config: LoopClosureConfig) -> None:
+        from map_closures.map_closures import MapClosures
+        from map_closures.voxel_map import VoxelMap
+
         self.config = config
         self._closures = MapClosures(config.map_closures)
         self.maps: list[LocalMap] = []

@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 from kiss_icp.config import KISSConfig
 from kiss_icp.config.config import DataConfig, RegistrationConfig
-from kiss_icp.kiss_icp import KissICP
 from pydantic import BaseModel, Field, field_validator
 
 from scanio.scan import Scan, sweep_times
@@ -164,6 +163,8 @@ class KissIcpOdometry(OdometryBackend):
                 f"num_threads={threads}: KISS-ICP runs with num_threads={first} in this process "
                 "(it keeps the first value a process uses); use a new process"
             )
+        from kiss_icp.kiss_icp import KissICP  # its compiled core, imported by a run, not the config tree
+
         self.config = config
         self.deskew = bool(config.data.deskew)
         self._kiss = KissICP(kiss_config(config, self.deskew))

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, Field
-from scipy.spatial import cKDTree
 
 
 class ReturnsConfig(BaseModel):
@@ -68,6 +67,8 @@ def travelled(positions: np.ndarray) -> np.ndarray:
 
 def _earliest_visits(positions: np.ndarray, distance: np.ndarray, config: ReturnsConfig) -> np.ndarray:
     """Per frame, the earliest frame within `radius` at least `min_travel` back; -1 where there is none."""
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(positions)
     earliest = np.full(len(positions), -1)
     for i, near in enumerate(tree.query_ball_point(positions, config.radius)):

@@ -19,8 +19,6 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cache
 
-from map_closures.pybind import map_closures_pybind
-
 from slameval.errors import warn
 
 _SEED_SYMBOL = b"_ZNSt13random_device9_M_getvalEv"
@@ -58,6 +56,8 @@ def seed_slot_address() -> int | None:
     """Address of map-closures' GOT slot for random_device::_M_getval in this process (None if not found)."""
     if os.uname().machine != "x86_64":
         return None
+    from map_closures.pybind import map_closures_pybind
+
     library = os.path.realpath(map_closures_pybind.__file__)
     offset = _got_offset(library, _SEED_SYMBOL)
     if offset is None:
