@@ -9,6 +9,8 @@ pair (config dict, state_dict) so that it loads with ``torch.load(..., weights_o
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Literal
 
 import torch
@@ -60,6 +62,24 @@ class UNetConfig(BaseModel):
         "beams for hdl64, the paper's); all = every beam, so points above and below the window are marked "
         "too (on real KITTI scans 20-70 % of the movable points lie outside the window rows)",
     )
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """torch on one intra-op thread within the block, then as many as before: for the layers whose kernels
+    sum in an order that depends on the thread count, so that a network's output does not. Found by
+    comparing every layer's output at 1 and 2 threads: oneDNN's transposed convolutions pick their blocking
+    by the thread count (2e-7 network units apart), and ATen computes a 1 x 1 convolution (the U-Net's head)
+    with its own kernel on one thread and with oneDNN's on more (1.4e-6 apart)."""
+    threads = torch.get_num_threads()
+    if threads == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
 
 
 def _layer_strides(config: AutoencoderConfig) -> list[tuple[int, int]]:
@@ -203,7 +223,8 @@ class UNet(nn.Module):
         y = skips.pop()
         for i in range(self.config.levels - 1, -1, -1):
             y = self.merge[i](torch.cat([self.up[i](y), skips.pop()], dim=1))
-        return self.head(y).squeeze(1)
+        with one_thread():
+            return self.head(y).squeeze(1)
 
 
 ARCHITECTURES: dict[str, tuple[type[nn.Module], type[BaseModel]]] = {

@@ -24,9 +24,12 @@ Without oneDNN (a torch built without it) it returns the model itself.
 from __future__ import annotations
 
 import copy
+from contextlib import nullcontext
 
 import torch
 from torch import nn
+
+from dslr.models import one_thread
 
 Convolution = nn.Conv2d | nn.ConvTranspose2d
 ACTIVATIONS = (nn.ReLU, nn.LeakyReLU)
@@ -109,16 +112,18 @@ class PackedConvolution(nn.Module):
         # oneDNN's kernels write channels-last (NHWC) outputs and read them fastest: keep that layout inside
         if not x.is_contiguous(memory_format=torch.channels_last):
             x = x.contiguous(memory_format=torch.channels_last)
-        weight, g = self._packed_weight(tuple(x.shape)), self.geometry
-        if self.transposed:
-            return torch.ops.mkldnn._convolution_transpose_pointwise(
-                x, weight, self.bias, g["padding"], g["output_padding"], g["stride"], g["dilation"],
-                g["groups"], self.attr, self.scalars, None,
+        # oneDNN blocks a transposed convolution by the thread count: packed and run on one thread
+        with one_thread() if self.transposed else nullcontext():
+            weight, g = self._packed_weight(tuple(x.shape)), self.geometry
+            if self.transposed:
+                return torch.ops.mkldnn._convolution_transpose_pointwise(
+                    x, weight, self.bias, g["padding"], g["output_padding"], g["stride"], g["dilation"],
+                    g["groups"], self.attr, self.scalars, None,
+                )  # fmt: skip
+            return torch.ops.mkldnn._convolution_pointwise(
+                x, weight, self.bias, g["padding"], g["stride"], g["dilation"], g["groups"], self.attr,
+                self.scalars, None,
             )  # fmt: skip
-        return torch.ops.mkldnn._convolution_pointwise(
-            x, weight, self.bias, g["padding"], g["stride"], g["dilation"], g["groups"], self.attr,
-            self.scalars, None,
-        )  # fmt: skip
 
 
 def _packed_sequence(layers: list[nn.Module]) -> list[nn.Module]:

@@ -37,6 +37,7 @@ from slameval.slam.loops import CandidateSource
 from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.slam.seeding import ransac_is_seeded
+from slameval.threads import limited_threads
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
 
@@ -86,6 +87,13 @@ class RunConfig(BaseModel):
     )
     chamfer_frames: int = Field(
         10, ge=0, description="Frames sampled (seeded) for the Chamfer distance to the static ground truth."
+    )
+    threads: int = Field(
+        1,
+        ge=1,
+        description="Threads of torch (the networks), Open3D and BLAS within the run, as in a grid's cells "
+        "(KISS-ICP's and the verification ICP's are their own settings). On a loaded machine the networks "
+        "ran 3-5x faster on one thread than on every core; the outputs are the same whatever the count.",
     )
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
     slam: SlamConfig = Field(default_factory=SlamConfig)
@@ -517,7 +525,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         if progress is not None:
             scans = _reporting(scans, n, f"{sequence.seq} {name}", progress)
         layout = sensor_layout(sequence, slam.odometry)
-        with staged_dir(path) as staging:
+        with limited_threads(config.threads), staged_dir(path) as staging:
             start = time.perf_counter()
             result = run_slam(
                 scans, slam, recorder.registered, layout=layout, stamps=scan_stamps(sequence, n, layout)

@@ -18,6 +18,8 @@ import numpy as np
 import open3d as o3d
 import psutil
 import pytest
+import torch
+from threadpoolctl import threadpool_info
 
 from scanio.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from scanio.kitti import KittiSequence
@@ -27,6 +29,7 @@ from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.loops import register
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
+from slameval.threads import limited_threads
 
 FILES_PER_WRITER = 20
 
@@ -237,6 +240,35 @@ def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> 
     # KISS-ICP keeps a process's first thread count: asking for another is an error, not silently ignored.
     with pytest.raises(ValueError, match="num_threads=0: KISS-ICP runs with num_threads=1"):
         KissIcpOdometry(OdometryConfig(registration={"max_num_threads": 0}))
+
+
+def test_a_run_writes_the_same_bytes_on_one_and_two_threads(simtown_root, tmp_path) -> None:
+    """dslr-seg with the U-Net: torch's networks (and Open3D, BLAS) on RunConfig.threads, recorded in
+    config.json; the poses and the map do not depend on it (they differed by 8e-8 m)."""
+    runs = []
+    for threads in (1, 2):
+        config = RunConfig(
+            seq="05",
+            data=simtown_root,
+            out=tmp_path / f"threads-{threads}",
+            frames=6,
+            chamfer_frames=2,
+            threads=threads,
+            preprocess={"name": "dslr-seg", "seg": "model"},
+            slam={"loops": {"enabled": False}},
+        )
+        runs.append(evaluate(config).path)
+        assert rundir.read_json(runs[-1] / rundir.CONFIG_FILE)["config"]["threads"] == threads
+    for name in (*rundir.trajectory_files("poses"), rundir.MAP_FILE):
+        assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
+
+
+def test_the_thread_limit_holds_within_its_block() -> None:
+    before = torch.get_num_threads(), o3d.utility.get_max_threads()
+    with limited_threads(1):
+        assert (torch.get_num_threads(), o3d.utility.get_max_threads()) == (1, 1)
+        assert {pool["num_threads"] for pool in threadpool_info()} == {1}
+    assert (torch.get_num_threads(), o3d.utility.get_max_threads()) == before
 
 
 def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:

@@ -139,3 +139,23 @@ def test_a_packed_network_refuses_to_be_trained_through() -> None:
     packed = packed_for_inference(Autoencoder(AutoencoderConfig(rows=16, cols=128, base_channels=4)).eval())
     with pytest.raises(RuntimeError, match="for inference"):
         packed(torch.randn(1, 3, 16, 128, requires_grad=True))
+
+
+def test_the_networks_give_the_same_bits_on_one_and_two_threads(simtown_root) -> None:
+    """Each thread count packs its own copy (oneDNN's choices are made when a primitive is made)."""
+    image = _window(simtown_root)
+    unet = load_model("seg")
+    padded = torch.nn.functional.pad(image, (0, 0, 0, 8), mode="replicate")  # 40 rows -> 48 for 4 levels
+    threads = torch.get_num_threads()
+    outputs = []
+    try:
+        for count in (1, 2):
+            torch.set_num_threads(count)
+            autoencoder = packed_for_inference(load_model("dslr", packed=False))
+            with torch.inference_mode():
+                outputs.append((autoencoder(image), unet(padded)))
+    finally:
+        torch.set_num_threads(threads)
+    (one_ae, one_unet), (two_ae, two_unet) = outputs
+    assert torch.equal(one_ae, two_ae) and torch.equal(one_unet, two_unet)
+    assert torch.get_num_threads() == threads
