@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import AbstractContextManager
@@ -473,9 +474,16 @@ class KittiSequenceWriter:
     A scan's files are written behind, on one thread, while the caller makes the next scan (at most one
     scan is pending; its error is raised by the next `add` or on exit): an added scan's arrays must not
     change.
+
+    `keep`: the first `keep` frames of the sequence NN already published are carried over (their files hard
+    links, or copies where the file system has none; their poses and times as written) and `add` goes on
+    after them: a sequence is extended without writing its first frames again, and published as a whole
+    the same way.
     """
 
-    def __init__(self, root: Path, seq: str | int, Tr: np.ndarray, metadata: dict | None = None) -> None:
+    def __init__(
+        self, root: Path, seq: str | int, Tr: np.ndarray, metadata: dict | None = None, keep: int = 0
+    ) -> None:
         self.root = Path(root)
         self.seq = normalize_sequence_id(seq)
         self.Tr = np.asarray(Tr, dtype=np.float64)
@@ -483,6 +491,8 @@ class KittiSequenceWriter:
             raise ValueError(f"Tr must be (4, 4), got {self.Tr.shape}")
         self.metadata = metadata
         self.path = sequence_dir(self.root, self.seq)
+        self.keep = keep
+        self._kept_poses = np.empty((0, 4, 4))  # camera frame, as the poses file holds them
         self._poses: list[np.ndarray] = []
         self._times: list[float] = []
         self._parts: dict[str, bool] | None = None  # which sub-folders every scan writes into
@@ -492,11 +502,36 @@ class KittiSequenceWriter:
         self._pending: Future[None] | None = None
 
     def __enter__(self) -> KittiSequenceWriter:
+        staging = staged_dir(self.path)
+        tmp = staging.__enter__()
+        try:
+            (tmp / SCAN_DIR).mkdir()
+            if self.keep:
+                self._carry_over(tmp)
+        except BaseException as err:
+            staging.__exit__(type(err), err, err.__traceback__)  # the staged folder vanishes
+            raise
+        self._staging, self._tmp = staging, tmp
         self._io = ThreadPoolExecutor(1, thread_name_prefix="kitti-writer")
-        self._staging = staged_dir(self.path)
-        self._tmp = self._staging.__enter__()
-        (self._tmp / SCAN_DIR).mkdir()
         return self
+
+    def _carry_over(self, tmp: Path) -> None:
+        """The first `keep` frames of the published sequence into the staged folder."""
+        self._kept_poses = read_poses(poses_file(self.root, self.seq))[: self.keep]
+        self._times = [float(t) for t in read_times(self.path / TIMES_FILE)[: self.keep]]
+        if len(self._kept_poses) < self.keep or len(self._times) < self.keep:
+            raise ValueError(f"sequence {self.seq} holds fewer than the {self.keep} frames to keep")
+        folders = (SCAN_DIR, label_dir_name(SCAN_DIR), STATIC_SCAN_DIR, label_dir_name(STATIC_SCAN_DIR))
+        self._parts = {name: (self.path / name).is_dir() for name in folders[1:]}
+        for folder in (f for f in folders if f == SCAN_DIR or self._parts[f]):
+            (tmp / folder).mkdir(exist_ok=True)
+            suffix = ".bin" if folder.startswith(SCAN_DIR) else ".label"
+            for i in range(self.keep):
+                name = f"{frame_name(i)}{suffix}"
+                try:
+                    os.link(self.path / folder / name, tmp / folder / name)
+                except OSError:
+                    shutil.copyfile(self.path / folder / name, tmp / folder / name)
 
     def _wait(self) -> None:
         pending, self._pending = self._pending, None
@@ -522,7 +557,7 @@ class KittiSequenceWriter:
                     (self._tmp / name).mkdir()
         elif parts != self._parts:
             raise ValueError(f"scan parts {parts} differ from the first scan's {self._parts}")
-        name = frame_name(len(self._poses))
+        name = frame_name(self.keep + len(self._poses))
         writes = [(scan, SCAN_DIR)] + ([(static_scan, STATIC_SCAN_DIR)] if static_scan is not None else [])
         for part, _ in writes:
             if part.labels is not None and len(part.labels) != len(part):
@@ -567,13 +602,14 @@ class KittiSequenceWriter:
 
     def _finish(self, tmp: Path) -> None:
         """Write what needs every scan (calib, times, metadata) into the staged folder and the poses file."""
-        if not self._poses:
+        if not self._poses and not self.keep:
             raise ValueError(f"no scans were added to sequence {self.seq}")
         write_calib(tmp / CALIB_FILE, self.Tr)
         write_times(tmp / TIMES_FILE, np.array(self._times))
         if self.metadata is not None:
             _atomic_write(tmp / METADATA_FILE, (json.dumps(self.metadata, indent=2) + "\n").encode())
-        write_poses(poses_file(self.root, self.seq), lidar_to_camera(np.stack(self._poses), self.Tr))
+        added = lidar_to_camera(np.stack(self._poses), self.Tr) if self._poses else np.empty((0, 4, 4))
+        write_poses(poses_file(self.root, self.seq), np.concatenate([self._kept_poses, added]))
 
 
 # --- a summary of a sequence (what `slameval info` prints) -------------------------------------------------

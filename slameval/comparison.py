@@ -39,6 +39,7 @@ from slameval.evaluate import (
     RunMetrics,
     RunOutcome,
     absolute_paths,
+    check_names,
     evaluate,
     open_run_sequence,
     run_frames,
@@ -633,6 +634,8 @@ def grid_trials(
     failed run is a row with its error and fails its cell; the others go on. `progress` hears of sequences
     generated and of the runs done."""
     groups = [(seq, with_backend(base, backend)) for seq in seqs for backend in (backends or [None])]
+    for _, run in groups:  # every name before the first sequence is opened (or generated)
+        check_names(run, preprocessors)
     plans = [plan_trials(seq, preprocessors, run, seeds, progress, skip_unlabelled) for seq, run in groups]
     trials = [trial for planned, _ in plans for trial in planned]
     cells = [(trial.config,) for trial in trials]

@@ -42,7 +42,7 @@ from slameval.comparison import (
     with_reference,
 )
 from slameval.data.simtown import TRAFFIC_DENSITIES, split_variant, traffic_density, variant_id
-from slameval.evaluate import RunConfig, open_run_sequence, study_name
+from slameval.evaluate import RunConfig, check_names, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
@@ -284,12 +284,13 @@ def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = 
     run = config.run
     require_writable_folder(run.out, "--out")
     densities = sweep_densities(config.densities)
+    preprocessors = with_reference(config.variants(config.run.preprocess))
+    check_names(run, preprocessors)
     for density in densities:
         for _, sid in trial_sequences(density_sequence(config.run.seq, density), config.traffic_seeds):
             sequence = open_run_sequence(run.model_copy(update={"seq": sid}), progress)
             if sequence.poses is None or not sequence.has_labels:
                 raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
-    preprocessors = with_reference(config.variants(config.run.preprocess))
     seqs = [density_sequence(config.run.seq, density) for density in densities]
     grid = grid_trials(seqs, preprocessors, run, config.traffic_seeds, config.executor, progress)
     rows = [row for trials in grid for row in trials.rows]

@@ -30,11 +30,18 @@ from slameval.dynamic_scores import RemovalScores, RemovalTally, SegmentationTal
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor
+from slameval.preprocess import (
+    PreprocessConfig,
+    Preprocessor,
+    Segmenting,
+    make_preprocessor,
+    preprocessor_class,
+)
 from slameval.reconstruction_error import sample_frames, static_chamfer
 from slameval.slam import SlamConfig, SlamResult, run_slam
+from slameval.slam.backend import BUILT_IN
 from slameval.slam.loops import CandidateSource
-from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
+from slameval.slam.registry import backend_version, installed_backend, scan_stamps, sensor_layout
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.slam.seeding import ransac_is_seeded
 from slameval.threads import limited_threads
@@ -244,11 +251,29 @@ def _reporting(scans: Iterable[Scan], total: int, task: str, progress: Progress)
         progress(task, done, total)
 
 
+def check_names(config: RunConfig, preprocessors: Iterable[PreprocessConfig] = ()) -> None:
+    """InputError for a preprocessor (`config`'s and `preprocessors`) or an odometry backend that is not
+    known or does not import: checked before any work, a SimTown sequence generated on first use
+    included."""
+    for preprocess in (config.preprocess, *preprocessors):
+        preprocessor_class(preprocess.name)
+    if config.slam.odometry.backend not in BUILT_IN:
+        installed_backend(config.slam.odometry.backend)
+
+
 def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> ScanSequence:
     """The sequence `config` reads (its seq, data, dataset, poses and topic; slameval.data.sources), or its
-    static counterparts with `config.static_scans` (InputError when it has none)."""
+    static counterparts with `config.static_scans` (InputError when it has none); its first `config.frames`
+    frames, when SimTown generates it. Its preprocessor and backend are checked first (check_names)."""
+    check_names(config)
     sequence = open_sequence(
-        config.seq, config.data, progress, dataset=config.dataset, poses=config.poses, topic=config.topic
+        config.seq,
+        config.data,
+        progress,
+        dataset=config.dataset,
+        poses=config.poses,
+        topic=config.topic,
+        frames=config.frames,
     )
     if not config.static_scans:
         return sequence

@@ -277,6 +277,32 @@ def test_generation_into_the_default_root_refuses_foreign_content(
 @pytest.mark.parametrize(
     ("args", "problem"),
     [
+        (["run", "--preproc", "nosuch"], "unknown preprocessor 'nosuch'"),
+        (["run", "--backend", "nosuch:Odometry"], "odometry backend 'nosuch:Odometry'"),
+        (["compare", "--backend", "nosuch:Odometry"], "odometry backend 'nosuch:Odometry'"),
+        (["dynamism-sweep", "--preproc", "nosuch", "--traffic", "none"], "unknown preprocessor 'nosuch'"),
+    ],
+)
+def test_a_bad_name_is_refused_before_a_missing_sequence_is_generated(
+    args: list[str],
+    problem: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    def generate(*_args: object, **_kwargs: object) -> None:
+        raise AssertionError("SimTown generated a sequence before the arguments were checked")
+
+    monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
+    monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path / "data"))
+    code, err = cli(monkeypatch, capsys, *args, "--seq", "07", "--out", str(tmp_path / "runs"))
+    assert code == 2 and problem in one_error_line(err)
+    assert not (tmp_path / "data" / "sequences").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "problem"),
+    [
         (["run", "--out", "{file}"], "--out {file}: cannot write there ({file} is not a folder)"),
         (["render", "--out", "{file}"], "--out {file}: cannot write there ({file} is not a folder)"),
         (["run", "--out", "{file}/sub"], "--out {file}/sub: cannot write there ({file} is not a folder)"),

@@ -24,7 +24,7 @@ from threadpoolctl import threadpool_info
 from scanio.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from scanio.kitti import KittiSequence
 from slameval import rundir
-from slameval.data.simtown import builtin_config, generate_sequence
+from slameval.data.simtown import generate_sequence
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.loops import register
@@ -284,7 +284,6 @@ def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:
 def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, monkeypatch) -> None:
     """The second reader waits for the first one's generation, then reads it (no second generation
     replacing the folder under the first)."""
-    short = lambda seq, **kw: builtin_config(seq, **{**kw, "frames": 3})  # noqa: E731
     generated: list[str] = []
 
     def generate(config, root, progress):
@@ -292,11 +291,12 @@ def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, mo
         time.sleep(0.5)  # the other reader arrives while this one writes
         return generate_sequence(config, root, progress)
 
-    monkeypatch.setattr("slameval.data.sources.builtin_config", short)
     monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
     monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path))
     lengths: list[int] = []
-    readers = [threading.Thread(target=lambda: lengths.append(len(open_sequence("05")))) for _ in range(2)]
+    readers = [
+        threading.Thread(target=lambda: lengths.append(len(open_sequence("05", frames=3)))) for _ in range(2)
+    ]
     for reader in readers:
         reader.start()
     for reader in readers:

@@ -482,3 +482,32 @@ def test_moving_objects_are_copied_only_into_the_slices_that_see_them() -> None:
     moving = np.isin(semantic_class(a.labels), list(MOVING_CLASSES))
     assert moving.sum() > 1000
     assert np.array_equal(a.points, b.points) and np.array_equal(a.labels, b.labels)
+
+
+def _files(seq_dir: Path, root: Path, seq: str) -> dict[str, bytes]:
+    """Every file of a sequence folder (relative name -> bytes) and its poses file."""
+    files = {str(p.relative_to(seq_dir)): p.read_bytes() for p in seq_dir.rglob("*") if p.is_file()}
+    return {**files, "poses": (root / "poses" / f"{seq}.txt").read_bytes()}
+
+
+def test_a_run_generates_only_its_frames_and_a_longer_run_extends_them_to_the_whole_bytes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run of the first frames of a missing sequence generates only those; a run of more extends it
+    (the first frames kept, not cast again) to exactly the files of the longer sequence generated at once."""
+    from slameval.evaluate import RunConfig, open_run_sequence
+
+    root = tmp_path / "default"
+    monkeypatch.setenv("SLAMEVAL_DATA", str(root))
+    assert len(open_run_sequence(RunConfig(seq="05", frames=3))) == 3
+    first = root / "sequences" / "05" / "velodyne" / "000000.bin"
+    first_inode = first.stat().st_ino
+    assert len(open_run_sequence(RunConfig(seq="05", frames=2))) == 3  # holds enough: read as it is
+    assert first.stat().st_ino == first_inode
+    assert len(open_run_sequence(RunConfig(seq="05", frames=6))) == 6
+    assert first.stat().st_ino == first_inode  # carried over, not written again
+    whole = tmp_path / "whole"
+    generate_sequence(builtin_config("05", frames=6), whole)
+    extended = _files(root / "sequences" / "05", root, "05")
+    assert extended == _files(whole / "sequences" / "05", whole, "05")
+    assert not list((root / "sequences").glob(".*"))  # no staged or moved-aside folder left behind

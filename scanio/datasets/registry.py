@@ -20,12 +20,14 @@ from scanio.progress import Progress
 class SourceRequest:
     """What the command line says about a source: `path` (--data; None: the default root), `seq` (the
     sequence inside a KITTI root; a single-sequence source ignores it), `poses` (--poses: a KITTI or TUM
-    poses file of LiDAR poses) and `topic` (--topic: a bag's PointCloud2 topic)."""
+    poses file of LiDAR poses), `topic` (--topic: a bag's PointCloud2 topic) and `frames` (the first
+    frames the command reads, None: all; what a reader that generates its scans writes)."""
 
     path: Path | None
     seq: str
     poses: Path | None = None
     topic: str | None = None
+    frames: int | None = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ LiDAR's (see slameval.data.lidar) and its pose is the sensor's at the end of the
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 from typing import Literal
@@ -35,7 +36,15 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from scanio.errors import InputError
-from scanio.kitti import KittiSequenceWriter
+from scanio.kitti import (
+    METADATA_FILE,
+    SCAN_DIR,
+    KittiSequenceWriter,
+    frame_name,
+    label_dir_name,
+    read_labels,
+    sequence_dir,
+)
 from scanio.progress import Progress
 from slameval.data.dynamism import dynamism
 from slameval.data.lidar import Lidar, LidarConfig, lidar_preset
@@ -589,6 +598,29 @@ def _metadata(config: SimTownConfig, seq: str, frames: int, town_from_world: np.
     }
 
 
+def sequence_metadata(seq_dir: Path) -> dict:
+    """A sequence folder's metadata.json ({} if it has none or it is unreadable)."""
+    try:
+        meta = json.loads((seq_dir / METADATA_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+    return meta if isinstance(meta, dict) else {}
+
+
+def written_frames(root: Path, seq: str, config: SimTownConfig) -> int:
+    """How many first frames of sequence `seq` of `config` this SimTown version has written under root: the
+    frames of a sequence it generated from `config` with another `frames` (a shorter run of the same drive,
+    byte for byte its start); 0 when there is none."""
+    meta = sequence_metadata(sequence_dir(root, seq))
+    if (meta.get("generator"), meta.get("generator_version")) != (GENERATOR, GENERATOR_VERSION):
+        return 0
+    written, wanted = meta.get("config"), config.model_dump(mode="json")
+    if not isinstance(written, dict) or {**written, "frames": None} != {**wanted, "frames": None}:
+        return 0
+    frames = meta.get("frames")
+    return frames if isinstance(frames, int) and frames > 0 else 0
+
+
 def traffic_at_density(traffic: TrafficConfig, density: float | None, town: Town) -> TrafficConfig:
     """`traffic` with its car and pedestrian counts set to `density` movers per 100 m of the town's roads
     (in `traffic`'s ratio of cars to pedestrians); `traffic` itself for density None."""
@@ -600,10 +632,14 @@ def traffic_at_density(traffic: TrafficConfig, density: float | None, town: Town
     return traffic.model_copy(update={"cars": cars, "pedestrians": movers - cars})
 
 
-def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | None = None) -> list[str]:
+def generate_sequence(
+    config: SimTownConfig, root: Path, progress: Progress | None = None, extend: bool = True
+) -> list[str]:
     """Write the sequence `config.seq` (and its static run if config.static_run) under `root` in the KITTI
     layout; `progress` hears of each frame written, as task "SimTown <seq>" (frames of both runs). Returns
-    the sequence ids written."""
+    the sequence ids written. The frames an earlier, shorter generation of the same drive wrote there
+    (written_frames) are kept and not cast again (`extend` False: every frame is): the sequence is
+    extended, to the same bytes as one generated whole."""
     town = generate_town(config.style, config.seed)
     path = route_centreline(town, config.route)
     lane = lane_offset(path, config.traffic.lane_offset_m)
@@ -660,12 +696,22 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         static_poses = ego_poses(town, static_lane, s_static, config.sensor.mount_height_m, rate, rng)
         static_poses = static_poses[: config.frames]
     poses = poses[: config.frames]
-    total = len(poses) + (0 if static_poses is None else len(static_poses))
+    sid = static_run_id(config.seq)
+    kept = min(written_frames(root, config.seq, config), len(poses)) if extend else 0
+    kept_static = 0
+    if static_poses is not None and extend:
+        kept_static = min(written_frames(root, sid, config), len(static_poses))
+    total = len(poses) - kept + (0 if static_poses is None else len(static_poses) - kept_static)
     done = 0
-    meta_extra = {"static_run": static_run_id(config.seq) if config.static_run else None}
-    labels: list[np.ndarray] = []
+    meta_extra = {"static_run": sid if config.static_run else None}
+    labels_dir = sequence_dir(root, config.seq) / label_dir_name(SCAN_DIR)
+    labels = [read_labels(labels_dir / f"{frame_name(k)}.label") for k in range(kept)]
     with KittiSequenceWriter(
-        root, config.seq, KITTI_TR, _metadata(config, config.seq, len(poses), town_from_world, **meta_extra)
+        root,
+        config.seq,
+        KITTI_TR,
+        _metadata(config, config.seq, len(poses), town_from_world, **meta_extra),
+        keep=kept,
     ) as writer:
         n_parked = len(town.parked.objects)
         parked = Movers(
@@ -674,7 +720,7 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
             town.parked.yaws[None],
             np.zeros((1, n_parked), bool),
         )
-        for k in range(len(poses)):
+        for k in range(kept, len(poses)):
             mesh = swept_mesh(
                 [parked, *movers],
                 k - 1 + lidar.slice_times,
@@ -694,14 +740,14 @@ def generate_sequence(config: SimTownConfig, root: Path, progress: Progress | No
         writer.metadata["dynamism"] = dynamism(labels).model_dump()  # written as the sequence is published
     written = [config.seq]
     if static_poses is not None:
-        sid = static_run_id(config.seq)
         with KittiSequenceWriter(
             root,
             sid,
             KITTI_TR,
             _metadata(config, sid, len(static_poses), town_from_world, static_run_of=config.seq),
+            keep=kept_static,
         ) as writer:
-            for k in range(len(static_poses)):
+            for k in range(kept_static, len(static_poses)):
                 rng = np.random.default_rng([config.seed, 6, k])
                 _, static = lidar.scan(sweep_poses(static_poses, k, lidar.column_times), None, rng)
                 writer.add(static, world_from_town @ static_poses[k], k / rate)

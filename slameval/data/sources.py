@@ -3,13 +3,12 @@ scanio's KITTI, folder and bag readers), picked by --data or named by --dataset.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from scanio.atomic_files import destination_lock
 from scanio.datasets import FILE_READERS, DatasetReader, DatasetRegistry, ScanSequence, SourceRequest
 from scanio.errors import InputError
-from scanio.kitti import METADATA_FILE, KittiSequence, normalize_sequence_id, sequence_dir
+from scanio.kitti import KittiSequence, normalize_sequence_id, sequence_dir
 from scanio.progress import Progress
 from slameval.data.location import data_root
 from slameval.data.simtown import (
@@ -20,30 +19,34 @@ from slameval.data.simtown import (
     builtin_config,
     generate_sequence,
     is_builtin,
+    sequence_metadata,
     static_run_id,
 )
 from slameval.errors import warn
 from slameval.output_folder import require_writable_folder
 
 
-def _metadata_of(seq_dir: Path) -> dict:
-    """A sequence folder's metadata.json ({} if it has none or it is unreadable)."""
-    try:
-        meta = json.loads((seq_dir / METADATA_FILE).read_text())
-    except (OSError, ValueError):
-        return {}
-    return meta if isinstance(meta, dict) else {}
-
-
 def _generator_of(seq_dir: Path) -> tuple[str | None, str | None]:
     """(generator, generator_version) from a sequence folder's metadata.json, (None, None) if it has none."""
-    meta = _metadata_of(seq_dir)
+    meta = sequence_metadata(seq_dir)
     return meta.get("generator"), meta.get("generator_version")
+
+
+def holds_frames(seq_dir: Path, frames: int | None) -> bool:
+    """Whether a SimTown sequence folder holds the first `frames` frames of its drive (None: all of them):
+    it was generated whole, with at least that many frames, or up to the end of the drive."""
+    meta = sequence_metadata(seq_dir)
+    config = meta.get("config")
+    limit = config.get("frames") if isinstance(config, dict) else None
+    written = meta.get("frames")
+    if limit is None or not isinstance(written, int):
+        return True
+    return written < limit or (frames is not None and frames <= written)
 
 
 def written_from(root: Path, seq: str, config: SimTownConfig) -> bool:
     """Whether sequence `seq` under root was written by this SimTown version from exactly `config`."""
-    meta = _metadata_of(sequence_dir(root, seq))
+    meta = sequence_metadata(sequence_dir(root, seq))
     same_version = (meta.get("generator"), meta.get("generator_version")) == (GENERATOR, GENERATOR_VERSION)
     return same_version and meta.get("config") == config.model_dump(mode="json")
 
@@ -117,7 +120,8 @@ def open_simtown(request: SourceRequest, progress: Progress | None = None) -> Ki
     InputError (`slameval simulate --data` generates built-in ones there), and a built-in sequence written
     by another SimTown version is read as it is, with a warning. Without one (the default root,
     $SLAMEVAL_DATA or the per-user cache), a missing or outdated built-in SimTown id is generated there first
-    (reported to `progress`), if that root holds only what SimTown wrote. The static run "<id>_static" of a
+    (reported to `progress`), if that root holds only what SimTown wrote: its first `request.frames` frames
+    (None: all), extended later when more are asked for (holds_frames). The static run "<id>_static" of a
     built-in id is generated with its sequence."""
     seq, data = request.seq, request.path
     root = data_root(data)
@@ -128,7 +132,8 @@ def open_simtown(request: SourceRequest, progress: Progress | None = None) -> Ki
     seq_dir = sequence_dir(root, sid)
     if seq_dir.is_dir():
         generator, version = _generator_of(seq_dir)
-        if not is_builtin(base) or generator != GENERATOR or version == GENERATOR_VERSION:
+        current = version == GENERATOR_VERSION and (data is not None or holds_frames(seq_dir, request.frames))
+        if not is_builtin(base) or generator != GENERATOR or current:
             return KittiSequence(root, sid)
         if data is not None:
             warn(
@@ -158,8 +163,9 @@ def open_simtown(request: SourceRequest, progress: Progress | None = None) -> Ki
         raise InputError(f"no sequence {sid} under {root}, and {err}") from None
     # Two processes asking for the same missing sequence: the second waits, then reads what the first wrote.
     with destination_lock(sequence_dir(root, base)):
-        if _generator_of(seq_dir)[1] != GENERATOR_VERSION:
-            generate_sequence(builtin_config(base, static_run=True if base != sid else None), root, progress)
+        if _generator_of(seq_dir)[1] != GENERATOR_VERSION or not holds_frames(seq_dir, request.frames):
+            config = builtin_config(base, frames=request.frames, static_run=True if base != sid else None)
+            generate_sequence(config, root, progress)
     return KittiSequence(root, sid)
 
 
@@ -185,13 +191,15 @@ def open_sequence(
     dataset: str | None = None,
     poses: Path | None = None,
     topic: str | None = None,
+    frames: int | None = None,
 ) -> ScanSequence:
     """The sequence a run reads: from the reader named `dataset`, or from the first one that claims `data`
     (dataset_registry). `seq` chooses the sequence of a SimTown or KITTI root; a folder of scans or a bag is
     one sequence, named after itself, and ignores it. `poses` (a KITTI or TUM file of LiDAR poses) and
     `topic` (a bag's PointCloud2 topic) are for folders and bags; InputError for either elsewhere, for an
-    unknown dataset and for a path no reader claims."""
-    request = SourceRequest(path=data, seq=seq, poses=poses, topic=topic)
+    unknown dataset and for a path no reader claims. `frames`: the first frames the caller reads (None:
+    all), what a SimTown sequence generated on first use holds."""
+    request = SourceRequest(path=data, seq=seq, poses=poses, topic=topic, frames=frames)
     return dataset_registry().open(request, dataset, progress)[1]
 
 
@@ -207,4 +215,4 @@ def write_simtown(
     wanted = [config.seq] + ([static_run_id(config.seq)] if config.static_run else [])
     if not force and all(written_from(root, w, config) for w in wanted):
         return []
-    return generate_sequence(config, root, progress)
+    return generate_sequence(config, root, progress, extend=not force)
