@@ -15,9 +15,15 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from itertools import islice
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection
+from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, TypesysError, get_typestore
 
 from scanio.datasets.pointcloud2 import decode_points
 from scanio.datasets.poses_file import read_scan_poses
@@ -28,13 +34,10 @@ from scanio.kitti import MIN_SCAN_POINTS, normalize_sequence_id
 from scanio.progress import Progress
 from scanio.scan import Scan
 
-if TYPE_CHECKING:  # rosbags is imported where a bag is opened: the other readers need none of it
-    from rosbags.highlevel import AnyReader
-    from rosbags.interfaces import Connection
-
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 BAG_SUFFIXES = (".bag", ".mcap")
 ROS2_METADATA = "metadata.yaml"
+_BAG_ERRORS = (AnyReaderError, Ros1ReaderError, Ros2ReaderError, SerdeError, TypesysError, OSError, KeyError)
 
 
 def is_bag(path: Path | None) -> bool:
@@ -49,29 +52,14 @@ def is_bag(path: Path | None) -> bool:
 def _open_bag(bag: Path) -> Iterator[AnyReader]:
     """An open AnyReader of `bag` (ROS2 message definitions from the latest ROS2 release where the bag has
     none); InputError naming the bag when rosbags cannot read it."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.rosbag1 import ReaderError as Ros1ReaderError
-    from rosbags.rosbag2 import ReaderError as Ros2ReaderError
-    from rosbags.serde import SerdeError
-    from rosbags.typesys import Stores, TypesysError, get_typestore
-
-    bag_errors = (
-        AnyReaderError,
-        Ros1ReaderError,
-        Ros2ReaderError,
-        SerdeError,
-        TypesysError,
-        OSError,
-        KeyError,
-    )
     try:
         reader = AnyReader([bag], default_typestore=get_typestore(Stores.LATEST))
         reader.open()
-    except bag_errors as err:
+    except _BAG_ERRORS as err:
         raise InputError(f"{bag}: not a readable bag ({err})") from None
     try:
         yield reader
-    except bag_errors as err:
+    except _BAG_ERRORS as err:
         raise InputError(f"{bag}: cannot read the bag ({err})") from None
     finally:
         reader.close()
