@@ -6,7 +6,8 @@ in a fresh interpreter (the import time included), as a table of wall times (goa
 `info` reads the sequence --seq of the KITTI root --data; without --data it is left out. The times are wall
 times of whole processes, so other jobs on the machine show in them: the table gives the fastest of the
 repeats too, and a first row with the floor every command of this stack pays (an interpreter importing
-NumPy, pydantic and typer, nothing of slameval).
+NumPy, pydantic and typer, nothing of slameval). With PYTHONDONTWRITEBYTECODE set, every start compiles
+slameval's sources again (an installed package has its bytecode): unset it to time what users get.
 """
 
 from __future__ import annotations
