@@ -39,6 +39,7 @@ from slameval.evaluate import (
     RunMetrics,
     RunOutcome,
     absolute_paths,
+    check_names,
     evaluate,
     open_run_sequence,
     run_frames,
@@ -47,7 +48,6 @@ from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cel
 from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
-from slameval.plots import anchored, ape_distance_figure, compare_figure, save_figure, spread_figure
 from slameval.preprocess import (
     ALL,
     PreprocessConfig,
@@ -636,6 +636,8 @@ def grid_trials(
     failed run is a row with its error and fails its cell; the others go on. `progress` hears of sequences
     generated, of the runs done and of the frames done across the grid."""
     groups = [(seq, with_backend(base, backend)) for seq in seqs for backend in (backends or [None])]
+    for _, run in groups:  # every name before the first sequence is opened (or generated)
+        check_names(run, preprocessors)
     plans = [plan_trials(seq, preprocessors, run, seeds, progress, skip_unlabelled) for seq, run in groups]
     trials = [trial for planned, _ in plans for trial in planned]
     cells = [(trial.config,) for trial in trials]
@@ -659,6 +661,9 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
     with ground truth OUT/RUNSEQ/compare-ape.png, each run's APE along the distance travelled (the names
     carry the backend unless it is kiss-icp: figure_name; `rows` are of one backend). Runs are named by
     their labels ('DSLR-Seg (GT-Seg)')."""
+    # matplotlib is imported where figures are drawn
+    from slameval.plots import anchored, ape_distance_figure, compare_figure, save_figure
+
     figures = []
     for sid in dict.fromkeys(row.sequence for row in rows):
         runs = {row.label: rundir.run_dir_path(out, sid, row.run) for row in rows if row.sequence == sid}
@@ -692,6 +697,8 @@ def trajectory_figures(out: Path, rows: Sequence[CompareRow]) -> list[Path]:
 def ate_spread_figure(out: Path, trials: SequenceTrials) -> Path | None:
     """OUT/SEQ/compare-ate.png: each preprocessor's ATE over the seeds, its ratio to the reference and its
     verdict; None (nothing drawn) without ground truth or with a failed run."""
+    from slameval.plots import save_figure, spread_figure
+
     if any(row.ate_m is None for row in trials.rows):
         return None
     cells = trials.cells

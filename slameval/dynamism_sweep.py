@@ -49,11 +49,10 @@ from slameval.data.simtown import (
     traffic_density,
     variant_id,
 )
-from slameval.evaluate import RunConfig, open_run_sequence, study_name
+from slameval.evaluate import RunConfig, check_names, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
-from slameval.plots import dynamism_figure, save_figure
 from slameval.preprocess import PreprocessorRows
 from slameval.sweeps import first_crossing
 
@@ -238,6 +237,8 @@ def sweep_folder(config: DynamismSweepConfig) -> Path:
 
 
 def _write_outputs(folder: Path, result: DynamismSweepResult) -> None:
+    from slameval.plots import dynamism_figure, save_figure  # matplotlib is imported where figures are drawn
+
     config, levels = result.config, result.levels
     (folder / MARKDOWN_FILE).write_text(markdown_report(result))
     method = method_text()
@@ -290,12 +291,13 @@ def run_dynamism_sweep(config: DynamismSweepConfig, progress: Progress | None = 
     run = config.run
     require_writable_folder(run.out, "--out")
     densities = sweep_densities(config.densities)
+    preprocessors = with_reference(config.variants(config.run.preprocess))
+    check_names(run, preprocessors)
     for density in densities:
         for _, sid in trial_sequences(density_sequence(config.run.seq, density), config.traffic_seeds):
             sequence = open_run_sequence(run.model_copy(update={"seq": sid}), progress)
             if sequence.poses is None or not sequence.has_labels:
                 raise InputError(f"{sequence.path}: a dynamism sweep needs ground-truth poses and labels")
-    preprocessors = with_reference(config.variants(config.run.preprocess))
     seqs = [density_sequence(config.run.seq, density) for density in densities]
     grid = grid_trials(seqs, preprocessors, run, config.traffic_seeds, config.executor, progress)
     rows = [row for trials in grid for row in trials.rows]

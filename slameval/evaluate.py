@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from evo.tools import file_interface
 from pydantic import BaseModel, Field
 
 from scanio.atomic_files import destination_lock, staged_dir
@@ -31,14 +30,22 @@ from slameval.dynamic_scores import RemovalScores, RemovalTally, SegmentationTal
 from slameval.errors import warn
 from slameval.metrics import TrajectoryMetrics, evo_results, relative_pose_error, trajectory_metrics
 from slameval.output_folder import require_writable_folder
-from slameval.preprocess import PreprocessConfig, Preprocessor, Segmenting, make_preprocessor, plugin_source
+from slameval.preprocess import (
+    PreprocessConfig,
+    Preprocessor,
+    Segmenting,
+    make_preprocessor,
+    plugin_source,
+    preprocessor_class,
+)
 from slameval.reconstruction_error import sample_frames, static_chamfer
-from slameval.run_figures import left_out_figures, run_figures, write_missing_figures, write_run_figures
 from slameval.slam import SlamConfig, SlamResult, run_slam
+from slameval.slam.backend import BUILT_IN
 from slameval.slam.loops import CandidateSource
-from slameval.slam.registry import backend_version, scan_stamps, sensor_layout
+from slameval.slam.registry import backend_version, installed_backend, scan_stamps, sensor_layout
 from slameval.slam.returns import ReturnsConfig, closed_returns, closure_is_wrong, ground_truth_returns
 from slameval.slam.seeding import ransac_is_seeded
+from slameval.threads import limited_threads
 from slameval.trajectory_files import write_kitti_trajectory, write_tum_trajectory
 
 
@@ -97,6 +104,13 @@ class RunConfig(BaseModel):
     )
     chamfer_frames: int = Field(
         10, ge=0, description="Frames sampled (seeded) for the Chamfer distance to the static ground truth."
+    )
+    threads: int = Field(
+        1,
+        ge=1,
+        description="Threads of torch (the networks), Open3D and BLAS within the run, as in a grid's cells "
+        "(KISS-ICP's and the verification ICP's are their own settings). On a loaded machine the networks "
+        "ran 3-5x faster on one thread than on every core; the outputs are the same whatever the count.",
     )
     preprocess: PreprocessConfig = Field(default_factory=PreprocessConfig)
     slam: SlamConfig = Field(default_factory=SlamConfig)
@@ -239,8 +253,9 @@ def run_name(
 UNHASHED_PARTS = ("sequence", "sequence_metadata", "frames", "revision", "odometry_backend", "map")
 # The RunConfig fields run_identity does not hash as they are: config.json's "run" holds what the run uses of
 # them (the preprocessor's settings, the chosen backend's parameters ...), or they change no number (where
-# the run goes, whether to recompute). Every other field is hashed as it is, one added later included.
-UNHASHED_FIELDS = {"seq", "data", "frames", "preprocess", "slam", "map", "returns", "out", "force"}
+# the run goes, whether to recompute, the thread count: the outputs are the same whatever it is). Every other
+# field is hashed as it is, one added later included.
+UNHASHED_FIELDS = {"seq", "data", "frames", "preprocess", "slam", "map", "returns", "out", "force", "threads"}
 
 
 def run_identity(resolved: RunConfig, run_config: dict[str, Any]) -> dict[str, Any]:
@@ -280,11 +295,29 @@ def _reporting(scans: Iterable[Scan], total: int, task: str, progress: Progress)
         progress(task, done, total)
 
 
+def check_names(config: RunConfig, preprocessors: Iterable[PreprocessConfig] = ()) -> None:
+    """InputError for a preprocessor (`config`'s and `preprocessors`) or an odometry backend that is not
+    known or does not import: checked before any work, a SimTown sequence generated on first use
+    included."""
+    for preprocess in (config.preprocess, *preprocessors):
+        preprocessor_class(preprocess.name)
+    if config.slam.odometry.backend not in BUILT_IN:
+        installed_backend(config.slam.odometry.backend)
+
+
 def open_run_sequence(config: RunConfig, progress: Progress | None = None) -> ScanSequence:
     """The sequence `config` reads (its seq, data, dataset, poses and topic; slameval.data.sources), or its
-    static counterparts with `config.static_scans` (InputError when it has none)."""
+    static counterparts with `config.static_scans` (InputError when it has none); its first `config.frames`
+    frames, when SimTown generates it. Its preprocessor and backend are checked first (check_names)."""
+    check_names(config)
     sequence = open_sequence(
-        config.seq, config.data, progress, dataset=config.dataset, poses=config.poses, topic=config.topic
+        config.seq,
+        config.data,
+        progress,
+        dataset=config.dataset,
+        poses=config.poses,
+        topic=config.topic,
+        frames=config.frames,
     )
     if not config.static_scans:
         return sequence
@@ -430,6 +463,10 @@ def _write_run(
     config: RunConfig,
     cleaned_map: ChunkedMap,
 ) -> None:
+    from evo.tools import file_interface  # evo and matplotlib are imported where a run is written
+
+    from slameval.run_figures import run_figures, write_run_figures
+
     if gt is not None:
         results = evo_results(gt, result.poses, stamps, f"{metrics.sequence} {metrics.run}")
         for file, evo_result in zip((rundir.APE_RESULT_FILE, rundir.RPE_RESULT_FILE), results, strict=True):
@@ -543,6 +580,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             changes = rundir.version_changes(recorded)
             if not changes and recorded["run"].get("revision", 1) == revision:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
+                from slameval.run_figures import write_missing_figures
+
                 try:
                     write_missing_figures(path)
                 except InputError as err:  # an older run's files: its scores stay reusable without them
@@ -563,7 +602,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
         if progress is not None:
             scans = _reporting(scans, n, f"{sequence.seq} {preprocessor.name}", progress)
         stamps = scan_stamps(sequence, n, layout)
-        with staged_dir(path) as staging:
+        with limited_threads(config.threads), staged_dir(path) as staging:
             start = time.perf_counter()
             result = run_slam(scans, slam, recorder.registered, layout=layout, stamps=stamps)
             seconds = time.perf_counter() - start - recorder.seconds  # the run's own time, not the scoring's
@@ -573,6 +612,8 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             accepted = [c for c in closures if c.accepted]
             judged = gt is not None and slam.loops.enabled
             returns, closed = returns_closed(gt, closures, config.returns) if judged else (None, None)
+            from slameval.run_figures import left_out_figures  # matplotlib: imported where a run is scored
+
             metrics = RunMetrics(
                 sequence=sequence.seq,
                 run=name,

@@ -18,15 +18,18 @@ import numpy as np
 import open3d as o3d
 import psutil
 import pytest
+import torch
+from threadpoolctl import threadpool_info
 
 from scanio.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from scanio.kitti import KittiSequence
 from slameval import rundir
-from slameval.data.simtown import builtin_config, generate_sequence
+from slameval.data.simtown import generate_sequence
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.loops import register
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
+from slameval.threads import limited_threads
 
 FILES_PER_WRITER = 20
 
@@ -246,6 +249,35 @@ def test_two_identical_runs_write_byte_identical_poses(kitti_head, tmp_path) -> 
         KissIcpOdometry(OdometryConfig(registration={"max_num_threads": 0}))
 
 
+def test_a_run_writes_the_same_bytes_on_one_and_two_threads(simtown_root, tmp_path) -> None:
+    """dslr-seg with the U-Net: torch's networks (and Open3D, BLAS) on RunConfig.threads, recorded in
+    config.json; the poses and the map do not depend on it (they differed by 8e-8 m)."""
+    runs = []
+    for threads in (1, 2):
+        config = RunConfig(
+            seq="05",
+            data=simtown_root,
+            out=tmp_path / f"threads-{threads}",
+            frames=6,
+            chamfer_frames=2,
+            threads=threads,
+            preprocess={"name": "dslr-seg", "seg": "model"},
+            slam={"loops": {"enabled": False}},
+        )
+        runs.append(evaluate(config).path)
+        assert rundir.read_json(runs[-1] / rundir.CONFIG_FILE)["config"]["threads"] == threads
+    for name in (*rundir.trajectory_files("poses"), rundir.MAP_FILE):
+        assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
+
+
+def test_the_thread_limit_holds_within_its_block() -> None:
+    before = torch.get_num_threads(), o3d.utility.get_max_threads()
+    with limited_threads(1):
+        assert (torch.get_num_threads(), o3d.utility.get_max_threads()) == (1, 1)
+        assert {pool["num_threads"] for pool in threadpool_info()} == {1}
+    assert (torch.get_num_threads(), o3d.utility.get_max_threads()) == before
+
+
 def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:
     # On all cores, Open3D's ICP sums in a varying order: 5 tries on 2 cores gave 2 different results.
     sequence = KittiSequence(kitti_head, "00")
@@ -259,7 +291,6 @@ def test_verification_icp_on_one_thread_repeats_exactly(kitti_head) -> None:
 def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, monkeypatch) -> None:
     """The second reader waits for the first one's generation, then reads it (no second generation
     replacing the folder under the first)."""
-    short = lambda seq, **kw: builtin_config(seq, **{**kw, "frames": 3})  # noqa: E731
     generated: list[str] = []
 
     def generate(config, root, progress):
@@ -267,11 +298,12 @@ def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, mo
         time.sleep(0.5)  # the other reader arrives while this one writes
         return generate_sequence(config, root, progress)
 
-    monkeypatch.setattr("slameval.data.sources.builtin_config", short)
     monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
     monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path))
     lengths: list[int] = []
-    readers = [threading.Thread(target=lambda: lengths.append(len(open_sequence("05")))) for _ in range(2)]
+    readers = [
+        threading.Thread(target=lambda: lengths.append(len(open_sequence("05", frames=3)))) for _ in range(2)
+    ]
     for reader in readers:
         reader.start()
     for reader in readers:

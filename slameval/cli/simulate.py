@@ -25,7 +25,6 @@ from slameval.cli.options import (
     SlamevalCommand,
     data_path,
 )
-from slameval.data.birdseye import route_birdseye, scan_birdseye
 from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.location import data_root
 from slameval.data.simtown import SCENARIOS, builtin_config, variant_id
@@ -194,6 +193,9 @@ def render(
     static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
     Without --data, a missing built-in SimTown id is generated first into the default data root."""
     data = data_path(data, data_option)
+    # matplotlib is imported where figures are drawn
+    from slameval.data.birdseye import route_birdseye, scan_birdseye
+
     require_writable_folder(out, "--out")
     with ProgressBars() as progress:
         sequence = open_sequence(seq, data, progress)

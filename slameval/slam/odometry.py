@@ -13,7 +13,6 @@ from kiss_icp.config.config import (
     MappingConfig,
     RegistrationConfig,
 )
-from kiss_icp.kiss_icp import KissICP
 from pydantic import BaseModel, Field, field_validator, model_validator
 
 from scanio.scan import Scan, sweep_times
@@ -219,6 +218,8 @@ class KissIcpOdometry(OdometryBackend):
                 f"num_threads={threads}: KISS-ICP runs with num_threads={first} in this process "
                 "(it keeps the first value a process uses); use a new process"
             )
+        from kiss_icp.kiss_icp import KissICP  # its compiled core, imported by a run, not the config tree
+
         self.config = config
         self.deskew = bool(config.data.deskew)
         self._kiss = KissICP(kiss_config(config, self.deskew))
