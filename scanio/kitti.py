@@ -26,12 +26,14 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import AbstractContextManager
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from scanio.atomic_files import atomic_file, staged_dir
 from scanio.errors import InputError
+from scanio.plausibility import check_plausible
 from scanio.scan import SENSOR_PRESETS, Scan, unknown_sensor
 
 SCAN_DIR = "velodyne"
@@ -125,7 +127,8 @@ def _bin_point_count(path: Path, size: int) -> int:
 
 
 def read_bin(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """A KITTI .bin scan: points (N, 3) float32 metres in the LiDAR frame and intensity (N,) float32."""
+    """A KITTI .bin scan: points (N, 3) float32 metres in the LiDAR frame and intensity (N,) float32;
+    InputError naming the file for NaN/inf or values no LiDAR measures (scanio.plausibility)."""
     raw = _read_bytes(path, "scan")
     _bin_point_count(path, len(raw))
     data = np.frombuffer(raw, dtype="<f4").reshape(-1, 4)
@@ -133,6 +136,7 @@ def read_bin(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if not finite.all():
         bad = int(np.count_nonzero(~finite.all(axis=1)))
         raise InputError(f"{path}: NaN/inf coordinates or reflectance in {bad} of {len(data)} points")
+    check_plausible(data[:, :3], data[:, 3], str(path))
     return np.ascontiguousarray(data[:, :3], dtype=np.float32), np.ascontiguousarray(data[:, 3], np.float32)
 
 
@@ -318,9 +322,44 @@ def _checked_point_counts(scan_files: list[Path]) -> np.ndarray:
     return counts
 
 
+class SensorMetadata(BaseModel):
+    """metadata.json's "sensor" object: the fields readers use (slameval.slam.registry.sensor_layout, the
+    deskewing default), strictly typed: `"motion_distortion": "true"` is refused, not read as false."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+
+    preset: str | None = None
+    name: str | None = None
+    beams: int | None = Field(None, gt=0)
+    azimuth_steps: int | None = Field(None, gt=0)
+    rate_hz: float | None = Field(None, gt=0)
+    max_range_m: float | None = Field(None, gt=0)
+    motion_distortion: bool = False
+
+
+class SequenceMetadata(BaseModel):
+    """metadata.json: the fields readers use, strictly typed; any others are kept as written."""
+
+    model_config = ConfigDict(strict=True, extra="allow")
+
+    generator: str | None = None
+    generator_version: str | int | None = None
+    sensor: SensorMetadata | None = None
+
+    @field_validator("sensor", mode="before")
+    @classmethod
+    def _preset_name(cls, value: Any) -> Any:
+        """A preset name stands for {"preset": NAME}; anything but a name or an object is refused."""
+        if isinstance(value, str):
+            return {"preset": value}
+        if value is not None and not isinstance(value, dict):
+            raise ValueError("a sensor is a preset name or an object")
+        return value
+
+
 def read_metadata(seq_dir: Path) -> dict | None:
-    """A sequence folder's metadata.json as a dict, None when it has none; InputError naming the file when it
-    is unreadable, not JSON or not an object."""
+    """A sequence folder's metadata.json as a dict, None when it has none; InputError naming the file and the
+    field when it is unreadable, not JSON, not an object or a field is not of SequenceMetadata's type."""
     path = Path(seq_dir) / METADATA_FILE
     if not path.is_file():
         return None
@@ -330,7 +369,18 @@ def read_metadata(seq_dir: Path) -> dict | None:
         raise InputError(f"{path}: not valid JSON ({err.msg} at line {err.lineno})") from None
     if not isinstance(metadata, dict):
         raise InputError(f"{path}: not a JSON object")
+    try:
+        SequenceMetadata.model_validate(metadata)
+    except ValidationError as err:
+        raise InputError(f"{path}: {_first_problem(err)}") from None
     return metadata
+
+
+def _first_problem(err: ValidationError) -> str:
+    """'field: problem (got VALUE)' of a validation error's first problem."""
+    first = err.errors()[0]
+    problem = first["msg"].removeprefix("Value error, ")
+    return f"{'.'.join(map(str, first['loc']))}: {problem} (got {json.dumps(first['input'])})"
 
 
 def sensor_preset(metadata: dict | None, path: Path) -> str:

@@ -131,9 +131,12 @@ def corrupt_static_scan(root: Path) -> None:
     put_nan_into(seq_dir(root) / "velodyne_static/000001.bin")
 
 
-def unknown_sensor(root: Path) -> None:
-    path = seq_dir(root) / "metadata.json"
-    path.write_text(json.dumps({**json.loads(path.read_text()), "sensor": {"preset": "ouster128"}}))
+def sensor_metadata(sensor: object) -> Callable[[Path], None]:
+    def corrupt(root: Path) -> None:
+        path = seq_dir(root) / "metadata.json"
+        path.write_text(json.dumps({**json.loads(path.read_text()), "sensor": sensor}))
+
+    return corrupt
 
 
 CASES: dict[str, tuple[Callable[[Path], object], str, str]] = {
@@ -155,7 +158,27 @@ CASES: dict[str, tuple[Callable[[Path], object], str, str]] = {
     "zero-byte-scan": (truncate_scan(0), "velodyne/000001.bin", "0 points, too few for a scan"),
     "three-point-scan": (truncate_scan(3), "velodyne/000001.bin", "3 points, too few for a scan"),
     "static-scan": (corrupt_static_scan, "velodyne_static/000001.bin", "NaN/inf"),
-    "sensor-preset": (unknown_sensor, "metadata.json", "unknown sensor preset 'ouster128'"),
+    "sensor-preset": (
+        sensor_metadata({"preset": "ouster128"}),
+        "metadata.json",
+        "unknown sensor preset 'ouster128'",
+    ),
+    # a string for a bool once turned deskewing off silently
+    "metadata-type": (
+        sensor_metadata({"preset": "hdl64", "motion_distortion": "true"}),
+        "metadata.json",
+        'sensor.motion_distortion: Input should be a valid boolean (got "true")',
+    ),
+    "metadata-shape": (
+        sensor_metadata(["hdl64"]),
+        "metadata.json",
+        'sensor: a sensor is a preset name or an object (got ["hdl64"])',
+    ),
+    "metadata-number": (
+        sensor_metadata({"beams": 64.5}),
+        "metadata.json",
+        "sensor.beams: Input should be a valid integer (got 64.5)",
+    ),
     "bad-metadata": (
         lambda r: (seq_dir(r) / "metadata.json").write_text("{"),
         "metadata.json",

@@ -5,6 +5,7 @@ same real scans read as KITTI, as a PLY folder and from a bag."""
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -242,9 +243,51 @@ def write_garbage(path: Path) -> Path:
     return path
 
 
+def float64_frame(kitti_head: Path, folder: Path) -> Path:
+    """A copy of the real KITTI root with scan 3 written as float64 x y z r: still a whole number of float32
+    points (twice as many), so only its values show it (ATE 0.240 -> 1.293 m when it was read)."""
+    root = folder / "kitti"
+    shutil.copytree(kitti_head, root)
+    scan = root / "sequences/00/velodyne/000003.bin"
+    scan.write_bytes(np.fromfile(scan, dtype="<f4").astype("<f8").tobytes())
+    return root
+
+
+def cut_in_half(path: Path) -> Path:
+    raw = path.read_bytes()
+    path.write_bytes(raw[: len(raw) // 2])
+    return path
+
+
+def garbage_body(path: Path, header_end: bytes) -> Path:
+    """The file with its body (after the header line starting `header_end`) replaced by as many random
+    bytes."""
+    raw = path.read_bytes()
+    body = raw.index(b"\n", raw.index(header_end)) + 1
+    path.write_bytes(raw[:body] + np.random.default_rng(1).bytes(len(raw) - body))
+    return path
+
+
 def bad_sources(tmp_path: Path, kitti_head: Path) -> dict[str, tuple[dict, str]]:
     """Each bad input: the open_sequence arguments, and what its one-line error says."""
     scans, poses, times = drive(n=3)
+    far = [scans[0], Scan(scans[1].points.copy(), scans[1].intensity), scans[2]]
+    far[1].points[7] = [5000.0, 0.0, 1.0]  # 5 km from the sensor
+    negative = [scans[0], scans[1], Scan(scans[2].points, -scans[2].intensity)]
+    cut_ply = write_folder(tmp_path / "cut-ply", scans, ".ply")
+    cut_in_half(cut_ply / "scan_2.ply")
+    garbage_ply = write_folder(tmp_path / "garbage-ply", scans, ".ply")
+    garbage_body(garbage_ply / "scan_1.ply", b"end_header")
+    ascii_ply = tmp_path / "ascii-ply"
+    ascii_ply.mkdir()
+    for i, scan in enumerate(scans):
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(scan.points))
+        assert o3d.t.io.write_point_cloud(str(ascii_ply / f"{i}.ply"), cloud, write_ascii=True)
+    lines = (ascii_ply / "1.ply").read_text().splitlines(keepends=True)
+    lines[lines.index("end_header\n") + 6] = "0.5 1e3x 2\n"
+    (ascii_ply / "1.ply").write_text("".join(lines))
+    cut_pcd = write_folder(tmp_path / "cut-pcd", scans, ".pcd")
+    cut_in_half(cut_pcd / "scan_0.pcd")
     folder = write_folder(tmp_path / "pcd", scans, ".pcd")
     write_garbage(write_folder(tmp_path / "bad", scans, ".pcd") / "scan_1.pcd")
     few = write_folder(tmp_path / "few", [Scan(s.points[:50], s.intensity[:50]) for s in scans], ".ply")
@@ -268,6 +311,26 @@ def bad_sources(tmp_path: Path, kitti_head: Path) -> dict[str, tuple[dict, str]]
         "unreadable-bag": ({"data": write_garbage(tmp_path / "junk.bag")}, "junk.bag: not a readable bag"),
         "poses-for-kitti": ({"data": kitti_head, "poses": short}, "the kitti reader does not take it"),
         "topic-for-folder": ({"data": folder, "topic": TOPIC}, "the folder reader does not take it"),
+        "float64-bin": (
+            {"data": float64_frame(kitti_head, tmp_path)},
+            "000003.bin: 103719 of 248334 points lie beyond 1000 m of the sensor",
+        ),
+        "far-point": (
+            {"data": write_folder(tmp_path / "far", far, ".bin")},
+            "scan_1.bin: 1 of 300 points lie beyond 1000 m of the sensor (first: 5000 0 1)",
+        ),
+        "negative-intensity": (
+            {"data": write_folder(tmp_path / "negative", negative, ".pcd")},
+            "scan_2.pcd: 300 of 300 points have an intensity outside 0-65535",
+        ),
+        "ply-cut-in-half": (
+            {"data": cut_ply},
+            "scan_2.ply: cut short: its header declares 300 points of 16 bytes (4800 bytes of binary data), "
+            "the file holds 2316 bytes of them",
+        ),
+        "ply-garbage-body": ({"data": garbage_ply}, "scan_1.ply: 252 of 295 points lie beyond 1000 m"),
+        "ascii-ply-garbage": ({"data": ascii_ply}, "1.ply:14: expected a point of 3 numbers"),
+        "pcd-cut-in-half": ({"data": cut_pcd}, "scan_0.pcd: cut short: its header declares 300 points"),
     }
 
 
@@ -284,6 +347,13 @@ CASES = [
     "unreadable-bag",
     "poses-for-kitti",
     "topic-for-folder",
+    "float64-bin",
+    "far-point",
+    "negative-intensity",
+    "ply-cut-in-half",
+    "ply-garbage-body",
+    "ascii-ply-garbage",
+    "pcd-cut-in-half",
 ]
 
 

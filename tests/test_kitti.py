@@ -275,7 +275,12 @@ def test_read_bin_real_scan_size(kitti_head: Path) -> None:
 def test_file_round_trips_are_exact_on_awkward_values(tmp_path: Path) -> None:
     rng = np.random.default_rng(1)
     points = rng.normal(0, 50, size=(1000, 3)).astype(np.float32)
-    points[:4, 0] = [-0.0, np.float32(1e-38), np.finfo(np.float32).max, -np.finfo(np.float32).tiny]
+    points[:4, 0] = [
+        -0.0,
+        np.float32(1e-38),
+        np.float32(999.99994),
+        -np.finfo(np.float32).tiny,
+    ]  # 1 km: no LiDAR
     intensity = rng.uniform(0, 1, 1000).astype(np.float32)
     labels = rng.integers(0, 2**32, 1000, dtype=np.uint64).astype(np.uint32)
     write_bin(tmp_path / "a.bin", points, intensity)

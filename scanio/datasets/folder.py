@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from scanio.datasets.cloud_body import check_cloud_body
 from scanio.datasets.poses_file import read_scan_poses
 from scanio.datasets.registry import DatasetReader, SourceRequest
 from scanio.datasets.sequence import SingleSequence, finite_scan
@@ -53,12 +54,14 @@ def holds_scans(path: Path | None) -> bool:
 
 def read_point_cloud(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """A .ply or .pcd file's points (N, 3) float32 metres and intensity (N,) float32 (0 without an
-    `intensity` field); InputError naming the file when Open3D reads no points from it."""
+    `intensity` field); InputError naming the file when its body holds fewer points than its header declares
+    (scanio.datasets.cloud_body) or Open3D reads no points from it."""
     # Open3D takes about a second to import, and only PLY and PCD scans need it.
     import open3d as o3d
 
     if not path.is_file():
         raise InputError(f"{path}: missing scan")
+    check_cloud_body(path)
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         cloud = o3d.t.io.read_point_cloud(str(path))
     if "positions" not in cloud.point or len(cloud.point.positions) == 0:

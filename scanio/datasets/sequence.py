@@ -17,6 +17,7 @@ import numpy as np
 
 from scanio.errors import InputError
 from scanio.kitti import MIN_SCAN_POINTS
+from scanio.plausibility import check_plausible
 from scanio.scan import Scan
 
 
@@ -63,7 +64,8 @@ class ScanSequence(Protocol):
 def finite_scan(points: np.ndarray, intensity: np.ndarray, where: str) -> Scan:
     """A Scan of the points with finite coordinates (an organised cloud's no-return cells are NaN), points
     (N, 3) float32 metres and intensity (N,) float32 as stored; InputError naming `where` when fewer than
-    MIN_SCAN_POINTS remain (an empty or truncated scan gives odometry nothing to register)."""
+    MIN_SCAN_POINTS remain (an empty or truncated scan gives odometry nothing to register) or for values no
+    LiDAR measures (scanio.plausibility)."""
     finite = np.isfinite(points).all(axis=1)
     if int(finite.sum()) < MIN_SCAN_POINTS:
         raise InputError(
@@ -71,6 +73,7 @@ def finite_scan(points: np.ndarray, intensity: np.ndarray, where: str) -> Scan:
             "a scan needs (empty or truncated)"
         )
     intensity = np.nan_to_num(intensity[finite], nan=0.0, posinf=0.0, neginf=0.0)
+    check_plausible(points[finite], intensity, where)
     return Scan(
         points=np.ascontiguousarray(points[finite], dtype=np.float32),
         intensity=np.ascontiguousarray(intensity, dtype=np.float32),
