@@ -22,9 +22,11 @@ from typing import Any
 from pydantic import BaseModel, Field
 
 from scanio.atomic_files import atomic_file
+from scanio.errors import InputError
 from scanio.progress import Progress
 from slameval import __version__
 from slameval.comparison import AVERAGED, ROW_COLUMNS, CompareCell, interval_text, mean_sd_text
+from slameval.errors import warn
 from slameval.paired_stats import Spread
 from slameval.runs_folder import (
     ComparisonResult,
@@ -403,8 +405,17 @@ def report_html(found: RunsFolder, run_figures: bool = True, title: str | None =
 
 def write_report(config: ReportConfig, progress: Progress | None = None) -> Path:
     """Read config.runs_dir (read_runs_folder), write the page atomically to config.output_path() and
-    return that path; InputError when the folder is missing or holds no results."""
+    return that path. Each file or run left out is named on stderr too (a warning, with the reason);
+    InputError when the folder is missing, holds no results or none that could be read."""
     found = read_runs_folder(config.runs_dir, progress)
+    for skipped in found.skipped:
+        warn(f"left out of the report: {skipped}")
+    readable = (found.comparisons, found.srt_sweeps, found.dynamism_sweeps, found.reconstruction, found.runs)
+    if found.skipped and not any(readable):
+        raise InputError(
+            f"{config.runs_dir}: none of its results could be read ({len(found.skipped)} left out, named "
+            "above); no report written"
+        )
     path = config.output_path()
     with atomic_file(path) as tmp:
         tmp.write_text(report_html(found, config.run_figures), encoding="utf-8")

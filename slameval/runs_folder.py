@@ -13,7 +13,8 @@ left out):
 - reconstruction reports: any other JSON file with a `dslr eval --json` report's table (method -> scores);
 - every other PNG, as a figure of its own.
 
-A file that cannot be read as what its name says is left out, with the reason in `RunsFolder.skipped`.
+A file that cannot be read as what its name says, or a run folder whose metrics.json or config.json cannot,
+is left out, with the reason in `RunsFolder.skipped`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from scanio.progress import Progress
 from slameval import dynamism_sweep, rundir, sweeps
 from slameval.comparison import CompareCell, CompareRow
 from slameval.dynamism_sweep import Crossing, DensityLevel
+from slameval.evaluate import RunMetrics
 from slameval.sweeps import SweepLevel, Threshold
 
 COMPARE_CSV = "compare.csv"
@@ -175,13 +177,11 @@ def read_runs_folder(root: Path, progress: Progress | None = None) -> RunsFolder
         if progress is not None:
             progress(f"reading {root}", done, len(folders))
         relative = folder.relative_to(root)
-        if rundir.METRICS_FILE in names and rundir.CONFIG_FILE in names:
+        if rundir.METRICS_FILE in names:
             try:
-                metrics = rundir.read_json(folder / rundir.METRICS_FILE)
-                if not isinstance(metrics, dict):
-                    raise InputError(f"{folder / rundir.METRICS_FILE}: not a JSON object")
+                metrics = _run_metrics(folder, names)
             except InputError as err:
-                found.skipped.append(str(err))
+                skip(folder, str(err))
             else:
                 found.runs.append(
                     RunResult(folder=relative, metrics=flat_leaves(metrics), figures=figures(folder, names))
@@ -234,6 +234,29 @@ def read_runs_folder(root: Path, progress: Progress | None = None) -> RunsFolder
     if progress is not None:
         progress(f"reading {root}", len(folders), len(folders))
     return found
+
+
+def _run_metrics(folder: Path, names: list[str]) -> dict[str, Any]:
+    """The metrics.json of the run folder `folder` (holding the files `names`); InputError saying why it is
+    not a run's: no config.json beside it, either file not a JSON object, or metrics not RunMetrics'."""
+    if rundir.CONFIG_FILE not in names:
+        raise InputError(
+            f"no {rundir.CONFIG_FILE} beside {rundir.METRICS_FILE}, so not a run folder of slameval"
+        )
+    for name in (rundir.CONFIG_FILE, rundir.METRICS_FILE):
+        try:
+            content = rundir.read_json(folder / name)
+        except InputError as err:
+            raise InputError(f"{name}: {str(err).removeprefix(f'{folder / name}: ')}") from None
+        if not isinstance(content, dict):
+            raise InputError(f"{name}: not a JSON object")
+    try:
+        RunMetrics.model_validate(content)
+    except ValidationError as err:
+        raise InputError(
+            f"{rundir.METRICS_FILE}: not the metrics of a run of this slameval ({_why(err)})"
+        ) from None
+    return content
 
 
 def _srt_sweep(content: Any, folder: Path, figures: list[Figure]) -> SrtSweepResult:

@@ -19,6 +19,7 @@ from PIL import Image
 
 from slameval.comparison import CompareCell, CompareRow, markdown_table, summarise
 from slameval.dynamism_sweep import DensityLevel, crossing
+from slameval.evaluate import RunMetrics
 from slameval.report import report_html
 from slameval.runs_folder import ComparisonResult, DynamismSweepFiles, RunsFolder, read_runs_folder
 
@@ -252,3 +253,44 @@ def test_files_that_do_not_read_are_listed_not_fatal(runs_dir, tmp_path) -> None
     assert len(found.skipped) == 2
     assert any(s.startswith("extra/compare.csv: not a compare table") for s in found.skipped)
     assert "Files left out" in report_html(found)
+
+
+def test_unreadable_runs_are_named_on_the_page_and_on_stderr_and_none_readable_exits_2(tmp_path, cli) -> None:
+    """A run folder whose metrics.json is corrupt, is not RunMetrics' or has no config.json beside it."""
+    metrics = RunMetrics(
+        sequence="05", run="pure-dynamic", frames=6, seconds=1.0, frames_per_second=6.0, slam=None,
+        odometry=None, closures_accepted=0, closures_rejected=0, closures_wrong=None,
+    ).model_dump_json()  # fmt: skip
+    runs = tmp_path / "runs"
+
+    def run_folder(name: str, metrics: str, config: str | None = '{"run": {}}') -> None:
+        folder = runs / "05" / name
+        folder.mkdir(parents=True)
+        (folder / "metrics.json").write_text(metrics)
+        if config is not None:
+            (folder / "config.json").write_text(config)
+
+    run_folder("corrupt", '{"sequence": "05", ')
+    run_folder("schema", json.dumps({**json.loads(metrics), "frames": "six"}))
+    run_folder("no-config", metrics, config=None)
+    reasons = [
+        "05/corrupt: metrics.json: not a readable JSON file (Expecting property name",
+        "05/no-config: no config.json beside metrics.json, so not a run folder of slameval",
+        "05/schema: metrics.json: not the metrics of a run of this slameval (frames: Input should be a "
+        "valid integer",
+    ]
+    code, _, err = cli("report", str(runs))
+    lines = err.strip().splitlines()
+    assert code == 2 and "Traceback" not in err and not (runs / "report.html").exists()
+    assert lines[-1] == (
+        f"slameval: error: {runs}: none of its results could be read (3 left out, named above); "
+        "no report written"
+    )
+    prefix = "slameval: warning: left out of the report: "
+    warned = [line.removeprefix(prefix) for line in lines if line.startswith(prefix)]
+    assert len(warned) == 3 and all(any(w.startswith(r) for w in warned) for r in reasons), err
+    run_folder("good", metrics)
+    code, _, err = cli("report", str(runs))
+    page = (runs / "report.html").read_text()
+    assert code == 0 and err.count("slameval: warning: left out of the report: ") == 3
+    assert "Runs (1)" in page and all(html.escape(r, quote=True) in page for r in reasons)

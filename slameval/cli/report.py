@@ -38,9 +38,10 @@ def report(
 
     The page is self-contained (figures embedded, no network requests: open it anywhere, mail it);
     click a column header to sort a table. The data come from the machine-readable files (compare.csv,
-    compare-runs.csv, sweep.json, dynamism.json, metrics.json, *.png); a file that cannot be read is listed
-    at the end of the page. Written atomically to --output (default RUNS_DIR/report.html). A folder that is
-    missing or holds no results exits 2.
+    compare-runs.csv, sweep.json, dynamism.json, metrics.json, *.png); a file or run folder that cannot be
+    read is listed at the end of the page and on stderr, with the reason. Written atomically to --output
+    (default RUNS_DIR/report.html). A folder that is missing, holds no results or none that can be read
+    exits 2.
     """
     if runs_dir is not None:
         config = config.model_copy(update={"runs_dir": runs_dir})
