@@ -26,6 +26,9 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 PARTIAL_MARK = ".partial-"
 OLD_MARK = ".old-"  # a previous version moved aside while publishing
@@ -42,8 +45,9 @@ def usual_mode(path: Path, directory: bool) -> None:
     os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
-def make_parents(path: Path) -> None:
-    """Create the missing folders above `path`, but never a staging folder (`.<name>.partial-*`).
+def make_parents(path: Path) -> list[Path]:
+    """Create the missing folders above `path`, but never a staging folder (`.<name>.partial-*`); return
+    those it created, outermost first.
 
     A staging folder that is gone was removed under its writer: FileNotFoundError naming it, so the writer
     fails instead of filling a half-empty copy that would then be published. Folders are made one level at
@@ -56,8 +60,34 @@ def make_parents(path: Path) -> None:
             raise FileNotFoundError(errno.ENOENT, "staging folder removed while being written", str(folder))
         missing.append(folder)
         folder = folder.parent
+    made = []
     for folder in reversed(missing):
-        folder.mkdir(exist_ok=True)
+        with suppress(FileExistsError):
+            folder.mkdir()
+            made.append(folder)
+    return made
+
+
+def remove_empty(folders: list[Path]) -> None:
+    """Remove `folders` (outermost first, as make_parents returns them) from the innermost out, as long as
+    they are empty: a writer that published nothing leaves no empty folder it made behind."""
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (a result, or another writer's temp folder), or gone
+            return
+
+
+def _beside(path: Path, create: Callable[[], T]) -> T:
+    """create() a temp entry in `path`'s folder, made first if missing; made again if, in between, a writer
+    that had made it removed it empty (remove_empty)."""
+    while True:
+        make_parents(path)
+        try:
+            return create()
+        except FileNotFoundError:
+            if Path(path).parent.is_dir():
+                raise
 
 
 @contextmanager
@@ -66,8 +96,10 @@ def atomic_file(path: Path) -> Iterator[Path]:
 
     Missing parent folders are created (see make_parents: a vanished staging folder is an error)."""
     path = Path(path)
-    make_parents(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", suffix=path.suffix, dir=path.parent)
+    fd, tmp_name = _beside(
+        path,
+        lambda: tempfile.mkstemp(prefix=f".{path.name}{PARTIAL_MARK}", suffix=path.suffix, dir=path.parent),
+    )
     os.close(fd)
     tmp = Path(tmp_name)
     usual_mode(tmp, directory=False)
@@ -154,7 +186,7 @@ def destination_lock(path: Path, on_wait: Callable[[], None] | None = None) -> I
     decide under the lock whether the finished `path` is what it needs before staging a new one.
     """
     path = Path(path)
-    make_parents(path)
+    made = make_parents(path)
     lock = str(lock_file(path))
     held: dict[str, int] = _held.__dict__.setdefault("locks", {})
     if lock in held:
@@ -164,6 +196,7 @@ def destination_lock(path: Path, on_wait: Callable[[], None] | None = None) -> I
     try:
         yield
     finally:
+        remove_empty(made)
         fd = held.pop(lock)
         with suppress(FileNotFoundError):
             os.unlink(lock)
@@ -184,7 +217,9 @@ def staged_dir(path: Path) -> Iterator[Path]:
         for mark in (PARTIAL_MARK, OLD_MARK):
             for stale in path.parent.glob(f".{glob.escape(path.name)}{mark}*"):
                 shutil.rmtree(stale, ignore_errors=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
+        tmp = Path(
+            _beside(path, lambda: tempfile.mkdtemp(prefix=f".{path.name}{PARTIAL_MARK}", dir=path.parent))
+        )
         usual_mode(tmp, directory=True)
         try:
             yield tmp

@@ -7,14 +7,17 @@ import errno
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from scanio.atomic_files import PARTIAL_MARK
 from scanio.kitti import KittiSequenceWriter, write_bin, write_labels
 from scanio.scan import Scan
 from slameval.cli import main
@@ -390,7 +393,42 @@ def test_a_failed_write_publishes_nothing(
     code, err = cli(monkeypatch, capsys, "run", "--data", str(kitti_head), "--seq", "00", "--out", str(out))
     line = one_error_line(err)
     assert code == 2 and f"{out / '00' / 'pure-dynamic'}: cannot write the run (No space left" in line
-    assert [p.name for p in (out / "00").iterdir()] == []  # neither a run nor its staging folder
+    assert not out.exists()  # neither a run, its staging folder nor an empty OUT/00 it made
+
+
+def test_an_error_exit_leaves_no_folder_it_made(
+    root: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    put_nan(root)  # in frame 2: found when the run reads it
+    out = tmp_path / "out"
+    (out / "05").mkdir(parents=True)  # the user's: kept
+    args = ["run", "--data", str(root), "--seq", "04", "--out", str(out), "--no-loop-closure"]
+    code, err = cli(monkeypatch, capsys, *args)
+    assert code == 2 and "velodyne/000002.bin: NaN/inf" in one_error_line(err)
+    assert [p.name for p in out.iterdir()] == ["05"]
+
+
+def test_ctrl_c_says_what_it_interrupted_and_publishes_nothing(tmp_path: Path) -> None:
+    """The real entry point, interrupted while its run is being written: one line, exit 130, no OUT/SEQ."""
+    rng = np.random.default_rng(0)
+    with KittiSequenceWriter(tmp_path / "data", "04", TR) as writer:
+        for i in range(300):
+            scan = Scan(rng.uniform(-20, 20, (2000, 3)).astype(np.float32), np.zeros(2000, np.float32))
+            writer.add(scan, np.eye(4), 0.1 * i)
+    out = tmp_path / "out"
+    args = ["--data", str(tmp_path / "data"), "--seq", "04", "--out", str(out), "--no-loop-closure"]
+    command = [sys.executable, "-m", "slameval", "run", *args]
+    with subprocess.Popen(command, stderr=subprocess.PIPE, text=True) as run:
+        while run.poll() is None and not any(PARTIAL_MARK in p.name for p in out.glob("04/.*")):
+            time.sleep(0.05)
+        run.send_signal(signal.SIGINT)
+        err = run.communicate(timeout=120)[1]
+    assert run.returncode == 130 and "Traceback" not in err
+    assert err.strip().splitlines()[-1] == (
+        f"slameval: interrupted: `slameval run {' '.join(args)}` stopped before it finished; nothing "
+        "unfinished was published"
+    )
+    assert not out.exists()
 
 
 def test_a_scan_the_preprocessor_empties_names_its_file_and_frame(

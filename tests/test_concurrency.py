@@ -8,6 +8,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -50,6 +51,27 @@ def assert_one_writer_s_complete_folder(destination: Path) -> None:
     assert sorted(contents) == sorted(f"{i}.txt" for i in range(FILES_PER_WRITER))
     assert len(set(contents.values())) == 1, "the published folder mixes writers"
     assert stray_temp_folders(destination.parent) == []
+
+
+def test_a_writer_that_publishes_nothing_removes_the_empty_folders_it_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError), staged_dir(out / "05" / "run"):
+        raise RuntimeError("the run failed")
+    assert not out.exists()
+    # Another writer removes OUT/05, empty, after this one made it and before its temp folder: made again.
+    real = tempfile.mkdtemp
+
+    def after_removal(*args: object, **kwargs: object) -> str:
+        monkeypatch.setattr(tempfile, "mkdtemp", real)
+        Path(str(kwargs["dir"])).rmdir()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tempfile, "mkdtemp", after_removal)
+    with staged_dir(out / "05" / "run") as staging:
+        (staging / "poses.txt").write_text("1")
+    assert (out / "05" / "run" / "poses.txt").read_text() == "1"
 
 
 def test_concurrent_staged_writers_take_turns_in_threads_and_processes(tmp_path: Path) -> None:

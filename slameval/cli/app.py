@@ -1,9 +1,10 @@
 """The typer app and the entry point that turns InputError, ConfigError (and OSError) into one line on stderr,
-exit 2, and failed runs of a grid (CellsFailed) into their list, exit 1."""
+exit 2, failed runs of a grid (CellsFailed) into their list, exit 1, and a Ctrl-C into one line, exit 130."""
 
 from __future__ import annotations
 
 import importlib
+import shlex
 import sys
 
 import typer
@@ -64,3 +65,19 @@ def main() -> None:
         where = f"{err.filename}: " if err.filename else ""
         print(f"slameval: error: {where}{err.strerror or err}", file=sys.stderr)
         sys.exit(InputError.exit_code)
+    except SystemExit as done:  # typer ends a Ctrl-C with exit 130 and not a word
+        if interrupted(done):
+            print(
+                f"slameval: interrupted: `{shlex.join(['slameval', *sys.argv[1:]])}` stopped before it "
+                "finished; nothing unfinished was published",
+                file=sys.stderr,
+            )
+        raise
+
+
+def interrupted(err: BaseException) -> bool:
+    """Whether `err` was raised while handling a KeyboardInterrupt (Ctrl-C), directly or further down."""
+    cause: BaseException | None = err
+    while cause is not None and not isinstance(cause, KeyboardInterrupt):
+        cause = cause.__cause__ or cause.__context__
+    return cause is not None
