@@ -9,7 +9,8 @@ writers runs under the lock, so it never removes a live one. The lock is an floc
 destination's absolute path in a per-user folder (`lock_file`), so the destination's folder holds nothing but
 results and temp folders; writers of one user take turns. The kernel drops an flock when its holder dies (kill
 -9 included): a crash leaves a stale temp folder (removed by the next writer) and lock file (reused), never a
-held lock. A released lock's file is removed.
+held lock. A released lock's file is removed, and so are the folders above the destination that taking the
+lock created, when nothing was published into them (a failed run leaves no empty OUT/SEQ/).
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def make_parents(path: Path) -> list[Path]:
     return made
 
 
-def remove_empty(folders: list[Path]) -> None:
+def _remove_empty(folders: list[Path]) -> None:
     """Remove `folders` (outermost first, as make_parents returns them) from the innermost out, as long as
     they are empty: a writer that published nothing leaves no empty folder it made behind."""
     for folder in reversed(folders):
@@ -80,7 +81,7 @@ def remove_empty(folders: list[Path]) -> None:
 
 def _beside(path: Path, create: Callable[[], T]) -> T:
     """create() a temp entry in `path`'s folder, made first if missing; made again if, in between, a writer
-    that had made it removed it empty (remove_empty)."""
+    that had made it removed it empty (_remove_empty)."""
     while True:
         make_parents(path)
         try:
@@ -196,7 +197,7 @@ def destination_lock(path: Path, on_wait: Callable[[], None] | None = None) -> I
     try:
         yield
     finally:
-        remove_empty(made)
+        _remove_empty(made)
         fd = held.pop(lock)
         with suppress(FileNotFoundError):
             os.unlink(lock)
