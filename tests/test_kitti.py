@@ -203,7 +203,7 @@ def test_writer_failure_leaves_nothing(real: KittiSequence, tmp_path: Path) -> N
         with KittiSequenceWriter(tmp_path, "07", real.Tr) as writer:
             writer.add(real[0], real.poses[0], 0.0)
             raise RuntimeError("simulated crash")
-    assert list((tmp_path / "sequences").iterdir()) == []
+    assert not (tmp_path / "sequences").exists()  # nor the folder the writer made for it
     assert not (tmp_path / "poses").exists()
 
 
@@ -225,7 +225,7 @@ def test_failed_background_write_is_raised_and_publishes_nothing(
             for k in range(3):
                 writer.add(real[k], real.poses[k], 0.1 * k)
     assert calls == ["000000.bin", "000001.bin"]  # the error stops the writing at the next scan
-    assert list((tmp_path / "sequences").iterdir()) == []
+    assert not (tmp_path / "sequences").exists()  # nor the folder the writer made for it
     assert not (tmp_path / "poses").exists()
 
 
@@ -252,7 +252,7 @@ def test_writer_rejects_inconsistent_scans(real: KittiSequence, tmp_path: Path) 
     with pytest.raises(ValueError, match="no scans were added"):
         with KittiSequenceWriter(tmp_path, "01", real.Tr):
             pass
-    assert list((tmp_path / "sequences").iterdir()) == []
+    assert not (tmp_path / "sequences").exists()
 
 
 def test_summary_of_real_sequence(real: KittiSequence) -> None:
