@@ -49,8 +49,8 @@ def _register_commands() -> None:
 
 def main() -> None:
     """Console-script entry point."""
-    _register_commands()
     try:
+        _register_commands()
         app()
     except (InputError, ConfigError) as err:
         print(f"slameval: error: {err}", file=sys.stderr)
@@ -65,14 +65,15 @@ def main() -> None:
         where = f"{err.filename}: " if err.filename else ""
         print(f"slameval: error: {where}{err.strerror or err}", file=sys.stderr)
         sys.exit(InputError.exit_code)
-    except SystemExit as done:  # typer ends a Ctrl-C with exit 130 and not a word
-        if interrupted(done):
-            print(
-                f"slameval: interrupted: `{shlex.join(['slameval', *sys.argv[1:]])}` stopped before it "
-                "finished; nothing unfinished was published",
-                file=sys.stderr,
-            )
-        raise
+    except (KeyboardInterrupt, SystemExit) as done:  # typer ends a Ctrl-C with exit 130 and not a word
+        if not interrupted(done):
+            raise
+        print(
+            f"slameval: interrupted: `{shlex.join(['slameval', *sys.argv[1:]])}` stopped before it finished; "
+            "nothing unfinished was published",
+            file=sys.stderr,
+        )
+        sys.exit(130)
 
 
 def interrupted(err: BaseException) -> bool:
