@@ -23,7 +23,8 @@ def check_cloud_body(path: Path) -> None:
     """InputError naming the PLY or PCD file `path` when its body holds fewer points than its header
     declares, or (ASCII) lines that are not the declared numbers. A header it cannot parse is left to the
     reader (Open3D) to refuse."""
-    raw = Path(path).read_bytes()
+    path = Path(path)
+    raw = path.read_bytes()
     if path.suffix.lower() == ".ply":
         declared = _ply_layout(raw)
     else:
@@ -65,8 +66,8 @@ def _header(raw: bytes, last: bytes) -> tuple[list[list[str]], bytes] | None:
 def _ply_layout(raw: bytes) -> tuple[str, int, int, bytes, int] | None:
     """(ascii or binary, vertex count, bytes or numbers per vertex, body, header lines) of a PLY file whose
     vertex element comes first (as in every point cloud), None when the header does not say."""
-    header = _header(raw, b"end_header")
-    if header is None or not raw.startswith(b"ply"):
+    header = _header(raw, b"end_header") if raw.startswith(b"ply") else None
+    if header is None:
         return None
     lines, body = header
     formats = [words[1] for words in lines if len(words) > 1 and words[0] == "format"]
