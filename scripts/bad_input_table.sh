@@ -71,3 +71,21 @@ P
 row "DSLR on a scan with no point within 120 m" "$S" run --data far --seq 00 --out out --preproc dslr
 copy sensor && echo '{"sensor": {"preset": "ouster128"}}' > sensor/sequences/00/metadata.json
 row "unknown sensor preset in metadata.json" "$S" run --data sensor --seq 00 --out out --preproc dslr
+copy float64 && python3 -c "import numpy as np, sys; p=sys.argv[1]; np.fromfile(p, '<f4').astype('<f8').tofile(p)" \
+    float64/sequences/00/velodyne/000003.bin
+row "scan written as float64 (whole float32 points)" "$S" run --data float64 --seq 00 --out out
+copy fivekm && python3 -c "import numpy as np, sys; p=sys.argv[1]; d=np.fromfile(p, '<f4'); d[0]=5000; d.tofile(p)" \
+    fivekm/sequences/00/velodyne/000001.bin
+row "a point 5 km from the sensor" "$S" run --data fivekm --seq 00 --out out
+copy deskew && echo '{"sensor": {"preset": "hdl64", "motion_distortion": "true"}}' > deskew/sequences/00/metadata.json
+row "metadata.json field of the wrong type" "$S" run --data deskew --seq 00 --out out
+mkdir -p halfply && python3 - halfply/000000.ply "$H/sequences/00/velodyne/000000.bin" <<'P'
+import sys, numpy as np
+d = np.fromfile(sys.argv[2], "<f4").reshape(-1, 4)
+header = f"ply\nformat binary_little_endian 1.0\nelement vertex {len(d)}\n"
+header += "".join(f"property float {n}\n" for n in ("x", "y", "z", "intensity")) + "end_header\n"
+open(sys.argv[1], "wb").write(header.encode() + d.tobytes()[: d.nbytes // 2])
+P
+row "PLY scan cut in half" "$S" info --data halfply --check
+mkdir -p badruns/05/run && echo '{"sequence": ' > badruns/05/run/metrics.json && echo '{}' > badruns/05/run/config.json
+row "report: corrupt metrics.json only" "$S" report badruns
