@@ -291,3 +291,27 @@ def test_each_backend_runs_on_a_folder_of_real_scans_without_poses(
     poses = read_pose_file(trajectory_path(run_folder(tmp_path, "pcd", name), "poses", "tum")).poses
     # the car drives forward along +x, about 0.8 m per scan (KISS-ICP: 16.9 m over all 22)
     assert len(poses) == 6 and 2.0 < poses[-1][0, 3] < 8.0
+
+
+@pytest.mark.parametrize("motion_distortion", [False, True])
+def test_simtown_s_rings_are_recovered_exactly_from_its_scan_files(tmp_path, monkeypatch, motion_distortion):
+    """The scan files (KITTI .bin) hold no ring; the backends' organised grids take each point's row from
+    the point order, as on real KITTI scans: on SimTown it is each point's true beam (measured 2026-12-22:
+    every point of 05-overtaking's first five scans, swept and instantaneous)."""
+    from dslr.range_image import RangeImageConfig, infer_rings
+    from scanio.kitti import KittiSequenceWriter
+
+    config = RangeImageConfig.for_sensor("hdl64").all_rows()
+    written = []
+    add = KittiSequenceWriter.add
+    monkeypatch.setattr(
+        KittiSequenceWriter,
+        "add",
+        lambda self, scan, *a, **k: (written.append(scan), add(self, scan, *a, **k))[1],
+    )
+    generate_sequence(
+        builtin_config("05-overtaking", frames=2, motion_distortion=motion_distortion), tmp_path
+    )
+    assert written and all(scan.rings is not None for scan in written)
+    for scan in written:
+        np.testing.assert_array_equal(infer_rings(scan.points, config), scan.rings)
