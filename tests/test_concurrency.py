@@ -288,7 +288,8 @@ def test_a_run_writes_the_same_bytes_on_one_and_two_threads(simtown_root, tmp_pa
         )
         runs.append(evaluate(config).path)
         assert rundir.read_json(runs[-1] / rundir.CONFIG_FILE)["config"]["threads"] == threads
-    for name in (*rundir.trajectory_files("poses"), rundir.MAP_FILE):
+    assert runs[0].name == runs[1].name  # the thread count is not part of the run's identity
+    for name in (*rundir.trajectory_files(runs[0].name, "poses"), rundir.MAP_FILE):
         assert (runs[0] / name).read_bytes() == (runs[1] / name).read_bytes(), name
 
 
