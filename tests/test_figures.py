@@ -209,7 +209,8 @@ def test_the_comparison_overlays_the_ape_under_readable_names(drive, tmp_path, m
             CompareRow.model_validate(row | {"frames": 400, "loop_closures": 0, "backend": "kiss-icp"})
         )
     drawn: dict[str, Figure] = {}
-    monkeypatch.setattr("slameval.comparison.save_figure", lambda fig, path: drawn.setdefault(path.name, fig))
+    # comparison imports save_figure from slameval.plots where it draws
+    monkeypatch.setattr("slameval.plots.save_figure", lambda fig, path: drawn.setdefault(path.name, fig))
     paths = trajectory_figures(tmp_path, rows)
     assert [p.name for p in paths] == ["compare.png", "compare-ape.png"]
     legend = [t.get_text() for t in drawn["compare-ape.png"].axes[0].get_legend().get_texts()]

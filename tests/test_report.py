@@ -166,7 +166,7 @@ def test_the_report_of_a_comparison_and_a_sweep_in_headless_chromium(runs_dir, t
         "ATE ratio [95% CI]",
         "verdict",
     ]
-    assert [(r[1][0], r[2][0], r[3][0]) for r in rows] == [
+    assert [(r[2][0], r[3][0], r[4][0]) for r in rows] == [
         ("Pure-Dynamic", "2", "0 1"),
         ("Detect & Delete (GT-Seg)", "2", "0 1"),
     ]
