@@ -7,6 +7,8 @@ azimuth bins, the masks (B, R, C) bool (dynamic cells):
 - rotate: the scan turned about the sensor's z axis by a whole number of columns (x, y rotated, the columns
   rolled), so no heading or street layout is tied to an image position;
 - range noise: each cell moved along its ray by Gaussian noise (metres), as a real sensor's range error;
+- beam dropout: a beam (row) missing, its cells given the row above's values and labels, as the hole filling
+  gives a real scan's missing or sparse beams;
 - clutter: static blobs in front of the scene (vegetation, fences, poles, which SimTown draws smooth and
   sparse): a patch of cells brought nearer, to a depth with rough per-cell variation; occluded dynamic
   cells become static (what hides a car is not the car).
@@ -34,6 +36,9 @@ class SegAugmentConfig(BaseModel):
     )
     clutter_rough_m: tuple[float, float] = Field(
         (0.05, 0.6), description="sd range of a blob's per-cell depth variation, metres (uniform)"
+    )
+    beam_dropout: float = Field(
+        0.0, ge=0, lt=1, description="chance that each beam (row but the top one) of an image is missing"
     )
     max_range_m: float = Field(120.0, gt=0, description="the images' normalisation constant, metres")
 
@@ -68,6 +73,12 @@ def augment(
             x[b, 0], x[b, 1] = cos * px - sin * py, sin * px + cos * py
             x[b] = torch.roll(x[b], shift, dims=-1)
             m[b] = torch.roll(m[b], shift, dims=-1)
+    if config.beam_dropout > 0:
+        # top to bottom, so that a run of missing beams all take the last beam above them
+        for row in range(1, rows):
+            drop = torch.rand(batch, generator=gen) < config.beam_dropout
+            x[drop, :, row] = x[drop, :, row - 1]
+            m[drop, row] = m[drop, row - 1]
     distance = x.norm(dim=1, keepdim=True).clamp_min(1e-6)
     if config.range_noise_m > 0:
         noise = torch.randn(distance.shape, generator=gen) * (config.range_noise_m / config.max_range_m)

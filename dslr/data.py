@@ -220,6 +220,45 @@ def load_sequence(root: Path, seq: str, config: DataConfig, cache_dir: Path | No
     return images
 
 
+@dataclass
+class LabelledImages:
+    """The U-Net's images of real labelled scans (no static counterpart): images (N, 3, R, C) float32 network
+    units of every beam, masks (N, R, C) bool their movable cells; index k = frames[k]."""
+
+    seq: str
+    frames: np.ndarray
+    images: np.ndarray
+    masks: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def load_labelled_sequence(root: Path, seq: str, config: DataConfig) -> LabelledImages:
+    """Every beam's range image and movable cells of the labelled scans ROOT/sequences/SEQ (velodyne/ and
+    labels/, e.g. SemanticKITTI), each scan's rings inferred as the U-Net's inference infers them
+    (dslr.infer.segment: scan order, else elevation), so training and use see the same images."""
+    seq_dir = Path(root) / "sequences" / seq
+    if not seq_dir.is_dir():
+        raise InputError(f"{seq_dir}: no such sequence directory")
+    if not (seq_dir / "labels").is_dir():
+        raise InputError(f"{seq_dir / 'labels'}: no such folder (real training scans need their labels)")
+    sensor = config.sensor or sensor_preset(read_metadata(seq_dir), seq_dir / METADATA_FILE)
+    ri = RangeImageConfig.for_sensor(sensor).all_rows()  # type: ignore[arg-type]
+    frames = _frame_list(seq_dir, config)
+    images, masks = [], []
+    for name in frames:
+        points = read_bin(seq_dir / "velodyne" / f"{name}.bin")[0]
+        labels = read_labels(seq_dir / "labels" / f"{name}.label", len(points))
+        try:
+            image, _ = scan_image(points, ri)
+        except RangeImageError as err:
+            raise InputError(f"{seq_dir / 'velodyne' / name}.bin: {err}") from None
+        images.append(image)
+        masks.append(dynamic_cells(points, labels, ri))
+    return LabelledImages(seq, np.array([int(f) for f in frames]), np.stack(images), np.stack(masks))
+
+
 def concat_sequences(sequences: list[SequenceImages]) -> SequenceImages:
     """The frames of several sequences as one (seq = their ids joined by '+'); all share one sensor."""
     if not sequences:
@@ -280,7 +319,8 @@ class TrainingSet:
     dynamic_mask[k] (N, R, C) float its dynamic cells; target_dynamic (M, 3, R, C) unpaired target-domain
     dynamic scans for DSLR-UDA (or None); sources names the sequences; seg_dynamic (N, 3, R', C) and
     seg_mask (N, R', C) the U-Net's images and masks of the same frames when it sees other rows (or None:
-    dynamic and dynamic_mask)."""
+    dynamic and dynamic_mask); real_images (K, 3, R', C) and real_masks (K, R', C) float real labelled scans
+    for the U-Net (or None)."""
 
     dynamic: torch.Tensor
     static: torch.Tensor
@@ -289,6 +329,8 @@ class TrainingSet:
     sources: dict[str, list[str]] = field(default_factory=dict)
     seg_dynamic: torch.Tensor | None = None
     seg_mask: torch.Tensor | None = None
+    real_images: torch.Tensor | None = None
+    real_masks: torch.Tensor | None = None
 
     @classmethod
     def from_sequences(
@@ -296,9 +338,11 @@ class TrainingSet:
         train: list[SequenceImages],
         target: list[SequenceImages] | None = None,
         seg: list[SequenceImages] | None = None,
+        real: list[LabelledImages] | None = None,
     ) -> TrainingSet:
         """Concatenate sequences' frames into one set (all must share the window size). `seg`: the U-Net's
-        images of the same frames where it sees other rows than the autoencoder (DataConfig.rows)."""
+        images of the same frames where it sees other rows than the autoencoder (DataConfig.rows); `real`:
+        real labelled scans for the U-Net."""
         if not train:
             raise InputError("no training sequences given")
         target_images = torch.from_numpy(np.concatenate([t.dynamic for t in target])) if target else None
@@ -309,9 +353,12 @@ class TrainingSet:
             target_dynamic=target_images,
             seg_dynamic=torch.from_numpy(np.concatenate([s.dynamic for s in seg])) if seg else None,
             seg_mask=torch.from_numpy(np.concatenate([s.dynamic_mask for s in seg])).float() if seg else None,
+            real_images=torch.from_numpy(np.concatenate([r.images for r in real])) if real else None,
+            real_masks=torch.from_numpy(np.concatenate([r.masks for r in real])).float() if real else None,
             sources={
                 "train": [f"{s.seq} ({len(s)} frames, {s.version})" for s in train],
                 "target": [f"{t.seq} ({len(t)} frames, {t.version})" for t in target or []],
+                **({"real": [f"{r.seq} ({len(r)} frames)" for r in real]} if real else {}),
             },
         )
 
@@ -320,6 +367,12 @@ class TrainingSet:
         if self.seg_dynamic is not None and self.seg_mask is not None:
             return self.seg_dynamic, self.seg_mask
         return self.dynamic, self.dynamic_mask
+
+    def real_segmentation(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The real labelled images (K, 3, R, C) and movable-cell masks (K, R, C) float, or None."""
+        if self.real_images is None or self.real_masks is None:
+            return None
+        return self.real_images, self.real_masks
 
     def describe(self) -> dict:
         """Sizes and sources, for logs and model cards."""

@@ -101,8 +101,29 @@ class StageSteps(BaseModel):
     lqi: int = Field(500, ge=0, description="Steps of the lqi stage.")
 
 
+class RealLabelsConfig(BaseModel):
+    """Real labelled scans the seg stage trains on besides SimTown's (dslr.data.load_labelled_sequence)."""
+
+    data: Path | None = Field(
+        None,
+        description="Root of real labelled scans in the KITTI layout (sequences/NN/velodyne, labels), e.g. "
+        "../shared/data/semantickitti-mini; None: SimTown only.",
+    )
+    seq: tuple[str, ...] = Field((), description="Its training sequences (never the ones measured on).")
+    fraction: float = Field(
+        0.5, ge=0, le=1, description="Share of each batch drawn from the real scans (1: real scans only)."
+    )
+
+
 class SegStageConfig(BaseModel):
     """How the seg stage trains the U-Net, besides its architecture (`unet`) and step count."""
+
+    real: RealLabelsConfig = Field(default_factory=RealLabelsConfig, description="Real labelled scans.")
+    init: Path | None = Field(
+        None,
+        description="A seg.pt to start from instead of a fresh U-Net (pre-training, e.g. on SimTown, then "
+        "fine-tuning at optimizer.finetune_lr / finetune_beta1); None: a fresh U-Net at optimizer.lr.",
+    )
 
     pos_weight_max: float = Field(
         1.0,
@@ -417,21 +438,40 @@ def refine_pairs(static: torch.Tensor, dynamic: torch.Tensor, dynamic_mask: torc
     return mask * static + (1 - mask) * dynamic
 
 
+def _initial_unet(config: TrainConfig) -> UNet:
+    """A fresh U-Net, or the one in `seg.init` (its own architecture; WeightsError naming a bad file)."""
+    if config.seg.init is None:
+        return UNet(config.unet)
+    path = Path(config.seg.init)
+    return network_from_weights(read_weights(path), "unet", path)
+
+
 def train_segmenter(
-    dynamic: torch.Tensor, dynamic_mask: torch.Tensor, config: TrainConfig, ctx: RunContext
+    dynamic: torch.Tensor,
+    dynamic_mask: torch.Tensor,
+    config: TrainConfig,
+    ctx: RunContext,
+    real: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> UNet:
     """The seg stage: a U-Net (N, 3, R, C) -> (N, R, C) logits, BCE against `dynamic_mask` (1 = dynamic cell),
     positives weighted by the negative/positive ratio of the training set (at most `seg.pos_weight_max`),
-    each batch changed by `seg.augment`."""
+    each batch changed by `seg.augment`. `real`: real labelled images and masks of the same shape, a share
+    `seg.real.fraction` of each batch drawn from them."""
     _seeded(config, 4)
-    unet = UNet(config.unet).train()
+    unet = _initial_unet(config).train()
     target = dynamic_mask.float()
     positive = float(target.mean())
     pos_weight = torch.tensor(min(config.seg.pos_weight_max, (1 - positive) / max(positive, 1e-6)))
+    n_real = 0 if real is None else round(config.seg.real.fraction * config.batch_size)
 
     def step(gen: torch.Generator) -> tuple[torch.Tensor, dict[str, float]]:
-        idx = _batch(len(dynamic), config.batch_size, gen)
-        images, masks = augment(dynamic[idx], target[idx] > 0.5, config.seg.augment, gen)
+        idx = _batch(len(dynamic), config.batch_size - n_real, gen)
+        images, masks = dynamic[idx], target[idx] > 0.5
+        if n_real:
+            real_idx = _batch(len(real[0]), n_real, gen)
+            images = torch.cat([images, real[0][real_idx]])
+            masks = torch.cat([masks, real[1][real_idx] > 0.5])
+        images, masks = augment(images, masks, config.seg.augment, gen)
         crop = config.seg.crop_cols
         if crop is not None and crop < images.shape[-1]:
             left = int(torch.randint(0, images.shape[-1] - crop + 1, (1,), generator=gen))
@@ -442,7 +482,9 @@ def train_segmenter(
         iou = (pred & masks).sum() / (pred | masks).sum().clamp_min(1)
         return loss, {"bce": loss.item(), "iou": iou.item()}
 
-    _optimise("seg", {"unet": unet}, list(unet.parameters()), step, config.steps.seg, config, ctx)
+    params = list(unet.parameters())
+    finetune = config.seg.init is not None
+    _optimise("seg", {"unet": unet}, params, step, config.steps.seg, config, ctx, finetune=finetune)
     return unet.eval()
 
 
@@ -498,7 +540,7 @@ def run_stage(stage: str, data: TrainingSet, config: TrainConfig, ctx: RunContex
         )
         nets = {"autoencoder": (g2, "autoencoder")}
     elif stage == "seg":
-        nets = {"unet": (train_segmenter(*data.segmentation(), config, ctx), "unet")}
+        nets = {"unet": (train_segmenter(*data.segmentation(), config, ctx, data.real_segmentation()), "unet")}
     else:
         model = _train_lqi(data.static, config, ctx)
         if ctx.run_dir is not None:
