@@ -25,6 +25,7 @@ from dslr.data import (
     SequenceImages,
     TrainingSet,
     concat_sequences,
+    load_labelled_sequence,
     load_sequence,
     read_json_object,
 )
@@ -119,7 +120,7 @@ def _data_root(data: Path | None) -> Path:
 class DslrCommand(MultiValueCommand):
     """A command whose --seq, --uda-seq and --set take several space-separated values (as slameval's)."""
 
-    multi_value_options = ("--seq", "--uda-seq", "--set", "--stages")
+    multi_value_options = ("--seq", "--uda-seq", "--real-seq", "--set", "--stages")
 
 
 def _check_output_file(path: Path, option: str) -> None:
@@ -170,6 +171,8 @@ TRAIN_FLAGS = (
     FieldFlag("--alpha", "alpha"),
     FieldFlag("--mmd-lambda", "mmd_lambda"),
     *(FieldFlag(f"--{stage}-steps", f"steps.{field}") for stage, field in STEP_FLAG_STAGES.items()),
+    FieldFlag("--real-data", "seg.real.data"),
+    FieldFlag("--real-seq", "seg.real.seq"),
     FieldFlag("--seed", "seed"),
     FieldFlag("--threads", "threads"),
     FieldFlag("--checkpoint-every", "checkpoint_every"),
@@ -228,7 +231,13 @@ def train(
     if stage in ("seg", "all") and config.unet.rows == "all":
         seg_config = data_config.model_copy(update={"rows": "all"})
         seg_images = _load(root, list(dict.fromkeys(seq)), seg_config, cache)
-    training = TrainingSet.from_sequences(train_images, target, seg_images)
+    real = None
+    if stage in ("seg", "all") and config.seg.real.seq:
+        if config.seg.real.data is None:
+            raise OptionError("--real-seq needs --real-data (seg.real.data): the folder holding them")
+        real_config = DataConfig(sensor=train_images[0].sensor)
+        real = [load_labelled_sequence(config.seg.real.data, s, real_config) for s in config.seg.real.seq]
+    training = TrainingSet.from_sequences(train_images, target, seg_images, real)
     Console(stderr=True).print(f"training {stage} on {training.describe()}")
     with ProgressBars() if progress else nullcontext() as bars:
         run_stage(stage, training, config, RunContext(run_dir, bars))

@@ -109,7 +109,7 @@ class RealLabelsConfig(BaseModel):
         description="Root of real labelled scans in the KITTI layout (sequences/NN/velodyne, labels), e.g. "
         "../shared/data/semantickitti-mini; None: SimTown only.",
     )
-    seq: tuple[str, ...] = Field((), description="Its training sequences (never the ones measured on).")
+    seq: list[str] = Field([], description="Its training sequences (never the ones measured on).")
     fraction: float = Field(
         0.5, ge=0, le=1, description="Share of each batch drawn from the real scans (1: real scans only)."
     )
@@ -540,7 +540,8 @@ def run_stage(stage: str, data: TrainingSet, config: TrainConfig, ctx: RunContex
         )
         nets = {"autoencoder": (g2, "autoencoder")}
     elif stage == "seg":
-        nets = {"unet": (train_segmenter(*data.segmentation(), config, ctx, data.real_segmentation()), "unet")}
+        unet = train_segmenter(*data.segmentation(), config, ctx, data.real_segmentation())
+        nets = {"unet": (unet, "unet")}
     else:
         model = _train_lqi(data.static, config, ctx)
         if ctx.run_dir is not None:

@@ -8,6 +8,7 @@ import pytest
 
 KITTI_HEAD = Path(__file__).resolve().parents[2] / "shared/data/kitti-00-head"
 SEMANTICKITTI_FRAMES = Path(__file__).resolve().parents[2] / "shared/data/semantickitti-frames"
+SEMANTICKITTI_MINI = Path(__file__).resolve().parents[2] / "shared/data/semantickitti-mini"
 
 
 @pytest.fixture(scope="session")
@@ -24,6 +25,15 @@ def semantickitti_frames() -> Path:
     if not (SEMANTICKITTI_FRAMES / "sequences/08/labels").is_dir():
         pytest.skip(f"real SemanticKITTI frames not found at {SEMANTICKITTI_FRAMES}")
     return SEMANTICKITTI_FRAMES
+
+
+@pytest.fixture(scope="session")
+def semantickitti_mini() -> Path:
+    """KITTI root with real HDL-64 scans and SemanticKITTI labels: training sequences 01-10 but 04 and 08
+    (5 frames each), measure-only 00 and 08 (10 frames each)."""
+    if not (SEMANTICKITTI_MINI / "sequences/01/labels").is_dir():
+        pytest.skip(f"real SemanticKITTI sequences not found at {SEMANTICKITTI_MINI}")
+    return SEMANTICKITTI_MINI
 
 
 @pytest.fixture(scope="session")

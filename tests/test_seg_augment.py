@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from dslr.augment import SegAugmentConfig, augment
-from dslr.infer import segment
+from dslr.infer import segment, window_image
 from dslr.models import UNet, UNetConfig, model_state
 from dslr.range_image import RangeImageConfig
 from scanio.kitti import KittiSequence
@@ -123,3 +123,37 @@ def test_segment_image_pads_images_its_levels_do_not_divide() -> None:
     padded = torch.cat([image, image[..., -1:, :].expand(1, 3, 8, 512)], dim=-2)
     with torch.no_grad():
         assert torch.equal(cells, (torch.sigmoid(unet(padded)) > 0.5)[..., :40, :])
+
+
+def test_beam_dropout_gives_a_missing_beam_the_values_and_labels_of_the_beam_above() -> None:
+    gen = torch.Generator().manual_seed(0)
+    images = torch.randn(4, 3, 16, 32)
+    masks = torch.rand(4, 16, 32) < 0.3
+    config = SegAugmentConfig(range_noise_m=0.0, clutter_max=0, beam_dropout=0.5)
+    x, m = augment(images, masks, config, gen)
+    kept = [(b, r) for b in range(4) for r in range(16) if torch.equal(x[b, :, r], images[b, :, r])]
+    assert 10 < len(kept) < 54  # about half of the 60 droppable rows, and every top row
+    for b in range(4):
+        for r in range(1, 16):
+            if (b, r) not in kept:  # a dropped row repeats the row above as it is after the augmentation
+                assert torch.equal(x[b, :, r], x[b, :, r - 1]) and torch.equal(m[b, r], m[b, r - 1])
+    assert all((b, 0) in kept for b in range(4))
+
+
+def test_real_labelled_scans_become_the_images_the_unet_sees_at_inference(semantickitti_mini: Path) -> None:
+    from dslr.data import DataConfig, load_labelled_sequence
+    from scanio.kitti import KittiSequence
+    from scanio.scan import dynamic_mask
+
+    images = load_labelled_sequence(semantickitti_mini, "07", DataConfig())
+    assert images.images.shape == (5, 3, 64, 512) and images.masks.shape == (5, 64, 512)
+    # the masks, read back per point through the inference's projection, are the labels' movable points
+    config = RangeImageConfig.for_sensor("hdl64").all_rows()
+    hit = union = 0
+    for k, frame in enumerate(images.frames):
+        scan = KittiSequence(semantickitti_mini, "07")[int(frame)]
+        win = window_image(scan.points, None, config)
+        marked = win.point_mask(images.masks[k].ravel())
+        movable = dynamic_mask(scan.labels, "movable")
+        hit, union = hit + (marked & movable).sum(), union + (marked | movable).sum()
+    assert hit / union > 0.8  # measured 0.90 over the training sequences (cells shared with other points)

@@ -10,10 +10,12 @@ import torch
 from dslr.augment import SegAugmentConfig
 from dslr.data import SequenceImages, TrainingSet
 from dslr.evaluate import EvalConfig, evaluate
+from dslr.infer import network_from_weights, read_weights
 from dslr.models import Autoencoder, AutoencoderConfig, PairDiscriminator, UNetConfig
 from dslr.range_image import RangeImageConfig
 from dslr.train import (
     OptimizerConfig,
+    RealLabelsConfig,
     RunContext,
     SegStageConfig,
     StageSteps,
@@ -247,6 +249,45 @@ def test_the_seg_stage_trains_on_its_own_images_when_given() -> None:
     assert images.shape[2] == 8 and torch.equal(masks, taller.dynamic_mask[:, :8])
     assert data.describe()["seg_image_shape"] == [3, 8, COLS]
     assert TrainingSet(pairs.dynamic, pairs.static, pairs.dynamic_mask).segmentation()[0] is pairs.dynamic
+
+
+def _mean_probability(unet: torch.nn.Module, images: torch.Tensor) -> float:
+    with torch.no_grad():
+        return float(torch.sigmoid(unet(images)).mean())
+
+
+def test_the_real_fraction_of_each_batch_comes_from_the_real_scans(pairs) -> None:
+    # SimTown's masks say nothing is dynamic, the "real" ones that everything is: what the U-Net learns
+    # shows where its batches came from
+    everything = torch.ones_like(pairs.dynamic_mask)
+    simtown = TrainingSet(pairs.dynamic, pairs.static, torch.zeros_like(pairs.dynamic_mask),
+                          real_images=pairs.dynamic, real_masks=everything)  # fmt: skip
+    config = _tiny_config(seg=150)
+    probability = {}
+    for fraction in (0.0, 1.0):
+        seg = config.seg.model_copy(
+            update={"real": RealLabelsConfig(fraction=fraction), "pos_weight_max": 1.0}
+        )
+        unet = run_stage("seg", simtown, config.model_copy(update={"seg": seg}), RunContext(None))["unet"]
+        probability[fraction] = _mean_probability(unet, pairs.dynamic)
+    # measured 0.83 and 0.33 at 150 steps (0.74 and 0.44 at 80): they part as the steps go on
+    assert probability[1.0] > 0.6 and probability[0.0] < 0.45
+    assert "real" not in simtown.describe()  # the set was built by hand, without named real sequences
+
+
+def test_the_seg_stage_fine_tunes_the_unet_it_is_given(pairs, tmp_path) -> None:
+    first = tmp_path / "first"
+    run_stage("seg", pairs, _tiny_config(seg=60), RunContext(first))
+    pretrained = read_weights(first / "seg.pt")
+    unet = network_from_weights(pretrained, "unet", first / "seg.pt")
+    config = _tiny_config(seg=0)
+    tuned = config.model_copy(update={"seg": config.seg.model_copy(update={"init": first / "seg.pt"})})
+    again = run_stage("seg", pairs, tuned, RunContext(None))["unet"]
+    with torch.no_grad():
+        assert torch.equal(again(pairs.dynamic), unet(pairs.dynamic))  # zero steps: the given U-Net itself
+    fresh = run_stage("seg", pairs, config, RunContext(None))["unet"]
+    with torch.no_grad():
+        assert not torch.allclose(fresh(pairs.dynamic), unet(pairs.dynamic))
 
 
 def test_refined_pairs_take_only_the_dynamic_cells_from_the_static_scan() -> None:
