@@ -4,5 +4,5 @@ __version__ = "0.1.0"
 
 # Raised by a fix that changes what the inference returns for the same weights and scan: slameval records it
 # with every run that uses a network and recomputes the runs an older revision made
-# (docs/results/revisions.md).
+# (docs/results/revisions/).
 INFERENCE_REVISION = 3

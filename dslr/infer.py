@@ -18,7 +18,7 @@ float32 metres in the sensor frame; outputs too.
 
 `on_rays` (default True): a reconstructed cell's point is put on the mean ray of the input points in that cell
 (the cell's centre ray where it has none) at the range the network gives, instead of the decoder's own
-x, y, z, which blurs directions between neighbouring cells (docs/results/why-the-defaults.md).
+x, y, z, which blurs directions between neighbouring cells (docs/results/why-the-defaults/).
 `on_rays=False` gives the paper's network output.
 """
 

@@ -6,7 +6,7 @@ pool of each feature map (100 values), two fully connected layers of 800 units (
 As in CNN-IQA, which the paper adapts, the network scores patches and an image's score is the mean over its
 non-overlapping full-height patches of `patch_cols` columns (32: 16 patches of a 40 x 512 window; trailing
 columns that do not fill a patch are ignored): global pooling over the whole image lets depth edges swamp
-the noise (docs/results/why-the-defaults.md).
+the noise (docs/results/why-the-defaults/).
 
 Training (`train_lqi`): clean normalised range images (network units = metres / max_range, e.g. the
 `range_image.normalise`d 40 x 512 window with holes filled); each step draws a noise level

@@ -11,7 +11,7 @@ forward pass takes 3.9-4.4 ms. The outputs are not bit-identical to the eager ne
 and oneDNN's inference kernels sum in another order): 3.6e-7 network units at most on a window, 43 um
 after denormalising, as large as the difference between torch's own scalar and AVX-512 kernels
 (ATEN_CPU_CAPABILITY); the inference revision that changed it is recorded in runs
-(dslr.INFERENCE_REVISION, docs/results/revisions.md).
+(dslr.INFERENCE_REVISION, docs/results/revisions/).
 
 `packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
 `.config` work as before) whose packable convolutions are `PackedConvolution`, activations channels-last

@@ -18,7 +18,7 @@ bool `mask` (rows, cols) marking the cells that received at least one point.
   (Caccia et al. also mask points within 2.6 m). For the 16-beam VLP-16 the window is its 8 beams below the
   horizon (rows 8..15, -1 to -15 deg), for the same reason: with all 16 rows the autoencoders' error lay
   in the 8 beams above the horizon (facades and trees at 15-30 m, 87 % of the static cells' error; the
-  beams below -4 deg were reconstructed as well as the HDL-64's window, docs/results/vlp16-window.md).
+  beams below -4 deg were reconstructed as well as the HDL-64's window, docs/results/vlp16-window/).
 - Network units (`normalise`): metres / max_range (the official code divides by 120 m), channels first
   (..., 3, rows, cols), so every coordinate of a point within max_range lies in [-1, 1].
 - Holes (`fill_holes`): an empty cell takes the x, y, z of the nearest non-empty cell in the image (Euclidean

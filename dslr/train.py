@@ -67,7 +67,7 @@ class OptimizerConfig(BaseModel):
     """Adam. The paper's appendix: lr 6e-4, beta1 0.1, weight decay 1e-5, kept for the stages that fine-tune a
     trained network (disc, adv, dslr++, uda). Networks trained from scratch (ae, chcp-ae, seg) use lr 2e-3 and
     beta1 0.5, which learn faster in our step budget, about 600 times smaller than the paper's 600 epochs
-    (docs/results/why-the-defaults.md)."""
+    (docs/results/why-the-defaults/)."""
 
     lr: float = Field(
         2e-3, gt=0, description="Adam learning rate of the stages trained from scratch (ae, chcp-ae, seg)."
@@ -145,7 +145,7 @@ class TrainConfig(BaseModel):
         description="Gaussian kernel widths, multiples of the median squared latent distance",
     )
     seed: int = Field(0, description="Seeds initialisation and batch sampling.")
-    # one thread: more contend for a small machine's cores (docs/results/why-the-defaults.md)
+    # one thread: more contend for a small machine's cores (docs/results/why-the-defaults/)
     threads: int = Field(1, ge=1, description="torch CPU threads.")
     checkpoint_every: int = Field(100, ge=1, description="Steps between checkpoints (resume points).")
     log_every: int = Field(10, ge=1, description="steps between log.csv rows")

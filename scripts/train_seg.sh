@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The one command that trains the shipped U-Net (dslr/weights/seg.pt) from SimTown training sequences only,
 # with the seg stage's defaults (dslr.train.TrainConfig: a 4-level U-Net of every beam, random 128-column crops,
-# unweighted BCE, static clutter and range noise; docs/results/seg-real-kitti.md says why):
+# unweighted BCE, static clutter and range noise; docs/results/seg-real-kitti/ says why):
 #   1. generates train00-train05 (first 160 frames each, with their static counterparts) with
 #      `slameval simulate` into the data root ($SLAMEVAL_DATA or the per-user cache); existing ones are reused;
 #   2. trains the seg stage into runs/seg-weights/ on every second frame (one torch thread; an interrupted

@@ -78,7 +78,7 @@ class PreprocessConfig(BaseModel):
         description="dslr-seg output: range-image = the paper's mask * reconstruction + (1 - mask) * input "
         "on the network window (40 x 512 for hdl64, 8 x 512 for vlp16; rows outside it keep their "
         "points); full-resolution = every static input point kept, reconstructed points added only in the "
-        "dynamic cells (docs/results/why-the-defaults.md).",
+        "dynamic cells (docs/results/why-the-defaults/).",
     )
     on_rays: bool = Field(
         True,

@@ -74,7 +74,7 @@ def test_run_dslr_seg_model_on_each_sensor(sensor_root, tmp_path, monkeypatch, c
 
 def test_shipped_unet_on_real_semantickitti_frames(semantickitti_frames: Path) -> None:
     """The movable points of five real labelled KITTI scans (00 frames 0-2, 08 frames 720 and 1500), never
-    trained on: measured pooled IoU 0.33 with precision 0.88 (docs/results/seg-real-kitti.md); the previous
+    trained on: measured pooled IoU 0.33 with precision 0.88 (docs/results/seg-real-kitti/); the previous
     window U-Net scored 0.26 with precision 0.31, marking twice the labels' share."""
     tp = marked = movable = 0
     for seq in ("00", "08"):

@@ -26,7 +26,7 @@ class PoseGraphConfig(BaseModel):
         ge=0,
         description="The first this many odometry edges get startup_sigma_scale times the sigmas: KISS-ICP's "
         "first registrations, against a map of one or a few scans, are unreliable, and loop closures may "
-        "correct them (docs/results/why-the-defaults.md).",
+        "correct them (docs/results/why-the-defaults/).",
     )
     startup_sigma_scale: float = Field(100.0, ge=1, description="Sigma factor of the startup odometry edges.")
     loop_sigma_translation: float = Field(

@@ -17,7 +17,7 @@ after alignment are high enough. The structure overlap is the voxel overlap of t
 along the street or turned 180 degrees still shares most of its road surface, so its ICP fitness and voxel
 overlap can stay as high as a correct alignment's; its structure overlap cannot. It is no proof: where
 buildings stand in one plane along the street, walls shifted along it still meet walls. The ICP's RMSE
-separates nothing and is recorded, not tested (the numbers: docs/results/why-the-defaults.md). The
+separates nothing and is recorded, not tested (the numbers: docs/results/why-the-defaults/). The
 constraints themselves are then measured scan to scan: each map keeps a voxelised
 copy of one scan every keyscan_distance metres, and where the two drives meet, one pair of those scans every
 closure_spacing metres is registered directly. The odometry's error inside a map (e.g. KISS-ICP's slow
@@ -89,7 +89,7 @@ class LoopClosureConfig(BaseModel):
         50.0,
         gt=0,
         description="A local map is completed every this many metres of travel (m). kiss-slam uses 100 m "
-        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (docs/results/why-the-defaults.md).",
+        "for KITTI's km-long loops; SimTown's 300-600 m laps need 50 m (docs/results/why-the-defaults/).",
     )
     map_max_range: float = Field(
         100.0, gt=0, description="Points farther than this from the map's anchor are dropped (m)."

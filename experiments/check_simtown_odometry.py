@@ -3,7 +3,7 @@
 ground truth, side by side (acceptance of the world itself: at most 1% final error of path length on 05's
 static scans; of a scenario: its scans' ATE against its static scans' ATE).
 
-    .venv/bin/python scripts/check_simtown_odometry.py [--seq 05 05-platoon ...] [--frames N] [--data DIR]
+    .venv/bin/python experiments/check_simtown_odometry.py [--seq 05 05-platoon ...] [--frames N] [--data DIR]
         [--deskew auto|on|off ...]
 
 Prints one row per sequence: frames, path length (m), MD% (moving points), and for the static scans and the

@@ -8,7 +8,7 @@ Prints, for the shipped U-Net and for three adaptations, the pooled IoU / precis
 classes on the five labelled frames of ../shared/data/semantickitti-frames, each frame's IoU, the share of
 points marked (the labels': 2.71 %) and the share marked on the sixteen frames of kitti-00-16.
 
-    .venv/bin/python scripts/seg_adabn.py [--data ../shared/data]
+    .venv/bin/python experiments/seg_adabn.py [--data ../shared/data]
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Where the autoencoders' reconstruction error comes from: per-cell errors by kind of cell, and pictures.
 
-    .venv/bin/python scripts/reconstruction_cells.py [--data ROOT] [--seq 05 00] [--frames 30] [--stride 10]
-        [--weights-dir DIR] [--floor AE.pt ...] [--out docs/results/reconstruction-cells]
+    .venv/bin/python experiments/reconstruction_cells.py [--data ROOT] [--seq 05 00] [--frames 30]
+        [--stride 10] [--weights-dir DIR] [--floor AE.pt ...] [--out docs/results/reconstruction/cells]
 
 On held-out SimTown frames (the dynamic scan's network window and its static counterpart, as `dslr eval`
 reads them), each method's output is compared with the static scan cell by cell: the squared distance (m^2)
@@ -177,7 +177,7 @@ def main() -> None:
     parser.add_argument(
         "--floor", type=Path, nargs="*", default=[], help="more autoencoder files to run static -> static"
     )
-    parser.add_argument("--out", type=Path, default=Path("docs/results/reconstruction-cells"))
+    parser.add_argument("--out", type=Path, default=Path("docs/results/reconstruction/cells"))
     args = parser.parse_args()
     torch.set_num_threads(1)
 

@@ -1,7 +1,7 @@
 """How many points each DSLR-Seg composition returns on the scans of a KITTI-layout root (default: the five
 real SemanticKITTI frames), with GT-Seg and with Model-Seg:
 
-    .venv/bin/python scripts/points_kept.py --data ../shared/data/semantickitti-frames --seq 00 08
+    .venv/bin/python experiments/points_kept.py --data ../shared/data/semantickitti-frames --seq 00 08
 """
 
 from __future__ import annotations
