@@ -1,8 +1,9 @@
 """The README's examples as a user copies them. The command blocks marked `<!-- readme-test: run -->` run for
-real (the first run: SimTown 05's first 100 scans); every other block's `slameval` / `dslr` lines must name
-commands that exist, with flags those commands have (each command's --help), and the scripts they name must
-exist; every Python block compiles (tests/test_api.py and tests/test_backends.py run the two that are
-programs); every relative link of the README, experiments/ and the studies resolves, anchors included."""
+real (the first run: SimTown 05's first 100 scans); every other block's `slameval` / `dslr` lines, and the
+studies' (docs/results/*/README.md), must name commands that exist, with flags those commands have (each
+command's --help), and the scripts they name must exist; every Python block compiles (tests/test_api.py and
+tests/test_backends.py run the two that are programs); every relative link of the README, experiments/ and
+the studies resolves, anchors included."""
 
 from __future__ import annotations
 
@@ -99,14 +100,19 @@ def help_text(cli: str, path: tuple[str, ...]) -> str:
     module, function = console_scripts()[cli].split(":")
     main = getattr(importlib.import_module(module), function)
     out = io.StringIO()
-    argv = sys.argv
+    argv, columns = sys.argv, os.environ.get("COLUMNS")
     sys.argv = [cli, *path, "--help"]
+    os.environ["COLUMNS"] = "400"  # rich cuts long option names short to fit a narrow terminal
     try:
         with contextlib.redirect_stdout(out), pytest.raises(SystemExit):
             main()
     finally:
         sys.argv = argv
-    return out.getvalue()
+        if columns is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = columns
+    return re.sub(r"\x1b\[[\d;]*m", "", out.getvalue())  # without colours, where a terminal is forced
 
 
 def subcommands(cli: str, path: tuple[str, ...]) -> set[str]:
@@ -141,20 +147,31 @@ def readme_blocks() -> list[Block]:
     return code_blocks(README.read_text())
 
 
-def test_the_readme_s_command_lines_name_commands_and_flags_that_exist() -> None:
+def checked_command_lines(md: Path) -> int:
+    """Checks every shell block of a Markdown file: the scripts it names exist, its `slameval` / `dslr` lines
+    parse (check_command). Returns how many such lines it checked."""
     clis = set(console_scripts())
     checked = 0
-    for block in readme_blocks():
+    for block in code_blocks(md.read_text()):
         if block.language != "shell":
             continue
         for words in shell_commands(block):
             for word in words:
                 if re.match(r"(scripts|experiments)/[\w.-]+$", word):
-                    assert (ROOT / word).is_file(), f"README line {block.line}: {word} does not exist"
+                    assert (ROOT / word).is_file(), f"{md.name} line {block.line}: {word} does not exist"
             if Path(words[0]).name in clis:
                 check_command(words)
                 checked += 1
-    assert checked >= 30  # the README's 38 command lines: a parser change cannot skip them all unseen
+    return checked
+
+
+def test_the_readme_s_command_lines_name_commands_and_flags_that_exist() -> None:
+    assert checked_command_lines(README) >= 30  # 38 now: a parser change cannot skip them all unseen
+
+
+def test_the_studies_command_lines_name_commands_and_flags_that_exist() -> None:
+    studies = sorted((ROOT / "docs/results").glob("*/README.md"))
+    assert sum(checked_command_lines(md) for md in studies) >= 20  # 29 now
 
 
 def test_the_check_refuses_an_unknown_command_and_a_renamed_flag() -> None:
