@@ -13,13 +13,16 @@ torch runs on one thread and KISS-ICP on its default one, so the CPU time is one
 - kiss-icp alone:  read each scan, `KissICP.register_frame`, nothing else;
 - run <preproc>:   `slameval.evaluate.evaluate` on the first `--frames` frames, all of `slameval run` but
                    the Chamfer scoring; its time against the first --preproc (goal: dslr-seg <= 1.3x
-                   pure-dynamic);
+                   pure-dynamic; detect-delete:model, Detect & Delete with the U-Net, <= 1.5x: NAME:model
+                   is a preprocessor with Model-Seg);
 - networks:        the DSLR autoencoder (as the preprocessors load it, packed: dslr.packed; and the same
-                   weights as the eager torch network, revision 2's, for the ratio) and the U-Net on one
-                   40 x 512 window image;
-- preprocessors:   dslr-seg (GT-Seg, the default composition), dslr-seg (Model-Seg), dslr and the
-                   points -> window-image projection alone, per scan on `--scans` scans read beforehand
-                   (goal: dslr-seg GT-Seg <= 10 ms on one core);
+                   weights as the eager torch network, revision 2's, for the ratio) on one 40 x 512 window
+                   image, the U-Net on the image of the rows it sees (every beam: 64 x 512), and the U-Net
+                   on a scan (`dslr.infer.segment`: projection, network, a mark per point);
+- preprocessors:   dslr-seg (GT-Seg, the default composition), dslr-seg (Model-Seg), dslr, detect-delete
+                   (Model-Seg) and the points -> window-image projection alone, per scan on `--scans` scans
+                   read beforehand (goal: dslr-seg GT-Seg <= 10 ms on one core); with `--data` a real KITTI
+                   root (../shared/data/kitti-00-16 --seq 00), these are real 125k-point scans;
 - chamfer:         `dslr.metrics.chamfer_distance` of a scan against its static counterpart;
 - memory:          peak RSS and the tracemalloc peak of `run` on two lengths, each in a fresh process (flat:
                    scans are streamed), and this process's peak RSS;
@@ -55,7 +58,7 @@ from bench_simulate import bench as bench_simulate
 from rich.console import Console
 from rich.table import Table
 
-from dslr.infer import load_model, reconstruct_image, segment_image, window_image
+from dslr.infer import load_model, reconstruct_image, segment, segment_image, window_image
 from dslr.metrics import chamfer_distance
 from dslr.range_image import RangeImageConfig
 from scanio.atomic_files import atomic_file
@@ -118,7 +121,8 @@ def kiss_icp_alone(seq: str, data: Path | None, n: int) -> dict[str, float]:
 def run_pipeline(seq: str, data: Path | None, n: int, out: Path, preproc: str) -> dict[str, float]:
     """One forced `run` of the first n frames, end to end (files and figure included), no Chamfer scoring."""
     clock = Clock()
-    preprocess = PreprocessConfig(name=preproc)
+    name, _, seg = preproc.partition(":")
+    preprocess = PreprocessConfig(name=name, seg=seg or "gt")
     evaluate(
         RunConfig(seq=seq, data=data, out=out, frames=n, force=True, chamfer_frames=0, preprocess=preprocess)
     )
@@ -157,11 +161,15 @@ def dslr_rows(seq: str, data: Path | None, n_scans: int) -> dict[str, dict[str, 
     config = RangeImageConfig.for_sensor("hdl64")
     images = [window_image(scan.points, scan.rings, config).image for scan in scans]
     autoencoder, unet = load_model("dslr"), load_model("seg")
+    unet_config = config.all_rows() if unet.config.rows == "all" else config
+    unet_images = [window_image(scan.points, scan.rings, unet_config).image for scan in scans]
+    rows_seen = f"{unet_config.window_rows} x {unet_config.cols}"
     eager = load_model("dslr", packed=False)
     rows = {
         "network: DSLR autoencoder": per_item(lambda image: reconstruct_image(autoencoder, image), images),
         EAGER_AUTOENCODER: per_item(lambda image: reconstruct_image(eager, image), images),
-        "network: U-Net (Model-Seg)": per_item(lambda image: segment_image(unet, image), images),
+        f"network: U-Net (Model-Seg), {rows_seen}": per_item(lambda im: segment_image(unet, im), unet_images),
+        "U-Net on a scan: points -> marks": per_item(lambda scan: segment(scan.points, scan.rings), scans),
         "projection: points -> window image": per_item(
             lambda scan: window_image(scan.points, scan.rings, config), scans
         ),
@@ -170,7 +178,10 @@ def dslr_rows(seq: str, data: Path | None, n_scans: int) -> dict[str, dict[str, 
         ("preprocessor: dslr-seg (GT-Seg)", {"name": "dslr-seg", "seg": "gt"}),
         ("preprocessor: dslr-seg (Model-Seg)", {"name": "dslr-seg", "seg": "model"}),
         ("preprocessor: dslr", {"name": "dslr"}),
+        ("preprocessor: detect-delete (Model-Seg)", {"name": "detect-delete", "seg": "model"}),
     ):
+        if settings.get("seg") == "gt" and scans[0].labels is None:
+            continue  # GT-Seg needs labels (real KITTI odometry scans have none)
         rows[label] = per_item(make_preprocessor(PreprocessConfig(**settings)), scans)
     static = sequence.static()
     if static is not None:
@@ -248,7 +259,10 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=200, help="frames for the pipeline runs (default 200)")
     parser.add_argument("--scans", type=int, default=40, help="scans for the per-scan rows (default 40)")
     parser.add_argument(
-        "--preproc", nargs="+", default=["pure-dynamic", "dslr-seg"], help="pipelines to time (first: base)"
+        "--preproc",
+        nargs="+",
+        default=["pure-dynamic", "dslr-seg"],
+        help="pipelines to time (first: base); NAME:model for Model-Seg (detect-delete:model)",
     )
     parser.add_argument(
         "--simulate-frames", type=int, default=100, help="SimTown frames (default 100; 0: skip)"
@@ -285,6 +299,8 @@ def main() -> None:
     pipeline = {}
     with tempfile.TemporaryDirectory() as out:
         for preproc in args.preproc:
+            # untimed first: imports, the networks' loading and the readers' caches are paid once per process
+            run_pipeline(args.seq, args.data, min(n, 3), Path(out) / "warm-up", preproc)
             pipeline[f"run {preproc}"] = run_pipeline(args.seq, args.data, n, Path(out), preproc)
     speed.update(pipeline)
     speed.update(dslr_rows(args.seq, args.data, args.scans))

@@ -305,7 +305,7 @@ class Segmenting(Preprocessor):
         if mask is None:
             from dslr.infer import segment
 
-            mask = _dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
+            mask = dslr_call(segment, scan.points, scan.rings, self.sensor, weights=self.config.seg_weights)
             self._segmented = (scan, mask)
         return mask
 
@@ -351,7 +351,7 @@ def _ray_setting(config: PreprocessConfig) -> dict[str, str]:
     return {"points": "on-rays" if config.on_rays else "network-xyz"}
 
 
-def _dslr_call(function: Any, *args: Any, **kwargs: Any) -> Any:
+def dslr_call(function: Any, *args: Any, **kwargs: Any) -> Any:
     """Call a dslr.infer function; its ValueErrors (bad weights, a scan too small) become InputErrors."""
     try:
         return function(*args, **kwargs)
@@ -407,7 +407,7 @@ class Dslr(Preprocessor):
     def __call__(self, scan: Scan) -> Scan:
         from dslr.infer import reconstruct
 
-        points = _dslr_call(
+        points = dslr_call(
             reconstruct,
             scan.points,
             scan.rings,
@@ -458,12 +458,12 @@ class DslrSeg(Segmenting):
             "on_rays": self.config.on_rays,
         }
         if self.config.composition == "range-image":
-            dynamic, points = _dslr_call(
+            dynamic, points = dslr_call(
                 reconstruct_seg, scan.points, scan.rings, self.sensor, given, outer_rows=True, **network
             )
             out = _reconstructed_scan(points)
         else:
-            dynamic, added = _dslr_call(
+            dynamic, added = dslr_call(
                 inpaint_dynamic, scan.points, scan.rings, self.sensor, given, **network
             )
             out = _reconstructed_scan(added, kept=scan.select(~dynamic))

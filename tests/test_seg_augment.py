@@ -157,3 +157,22 @@ def test_real_labelled_scans_become_the_images_the_unet_sees_at_inference(semant
         movable = dynamic_mask(scan.labels, "movable")
         hit, union = hit + (marked & movable).sum(), union + (marked | movable).sum()
     assert hit / union > 0.8  # measured 0.90 over the training sequences (cells shared with other points)
+
+
+def test_render_colours_a_real_scan_by_what_the_unet_marks(semantickitti_frames: Path, tmp_path: Path) -> None:
+    from PIL import Image
+    from typer.testing import CliRunner
+
+    from slameval.cli.app import _register_commands, app
+
+    _register_commands()
+    out = tmp_path / "pics"
+    args = ["render", str(semantickitti_frames), "-s", "08", "--frame", "1", "--seg", "model", "-o", str(out)]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "no route map" in result.output  # the frames have no poses: the scan is drawn all the same
+    with Image.open(out / "08_unet000001.png") as img:
+        pixels = np.asarray(img.convert("RGB")).reshape(-1, 3).astype(int)
+    # marked movable points red, movable ones it missed blue (tab10's colours)
+    for colour in ((214, 39, 40), (31, 120, 180)):
+        assert (np.abs(pixels - colour).sum(axis=1) < 30).sum() > 50, colour

@@ -8,6 +8,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Annotated
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -15,7 +16,7 @@ from rich.table import Table
 from scanio.errors import InputError
 from scanio.kitti import KittiSequence, sequence_dir
 from scanio.progress import ProgressBars
-from scanio.scan import SENSOR_PRESETS
+from scanio.scan import SENSOR_PRESETS, Scan, dynamic_mask
 from slameval.cli.app import app
 from slameval.cli.options import (
     DataArgument,
@@ -30,6 +31,7 @@ from slameval.data.location import data_root
 from slameval.data.simtown import SCENARIOS, builtin_config, variant_id
 from slameval.data.sources import open_sequence, write_simtown
 from slameval.output_folder import require_writable_folder
+from slameval.preprocess import PreprocessConfig, dslr_call
 
 Sensor = Enum("Sensor", {name: name for name in SENSOR_PRESETS}, type=str)
 
@@ -175,6 +177,21 @@ def simulate(
         Console().print(dynamism_table(rows))
 
 
+class RenderColours(str, Enum):
+    CLASS = "class"
+    MODEL = "model"
+
+
+def unet_marks(scan: Scan, sensor: str, weights: Path | None) -> tuple[np.ndarray, np.ndarray | None]:
+    """What the U-Net (`weights`, else the shipped one for `sensor`) marks dynamic in a scan, (N,) bool, and
+    the labels' movable points (N,) bool, None without labels."""
+    from dslr.infer import segment
+
+    marked = dslr_call(segment, scan.points, scan.rings, sensor, weights=weights)
+    movable = None if scan.labels is None else dynamic_mask(scan.labels, "movable")
+    return marked, movable
+
+
 @app.command()
 def render(
     data: DataArgument = None,
@@ -188,13 +205,26 @@ def render(
     every: Annotated[
         int, typer.Option("--every", min=1, help="Route map: place every N-th scan on the map.")
     ] = 10,
+    seg: Annotated[
+        RenderColours,
+        typer.Option(
+            "--seg",
+            help="Colour the scan by: class = its labels (intensity without labels); model = what the U-Net "
+            "marks dynamic (against the labels' movable points when it has labels), OUT/SEQ_unetNNNNNN.png.",
+        ),
+    ] = RenderColours.CLASS,
+    seg_weights: Annotated[
+        Path | None,
+        typer.Option("--seg-weights", help=PreprocessConfig.model_fields["seg_weights"].description),
+    ] = None,
 ) -> None:
-    """Bird's-eye pictures: OUT/SEQ_scanNNNNNN.png (one scan coloured by class) and OUT/SEQ_route.png (the
-    static counterparts, or the scans, of every N-th frame at their poses, and the route drawn over them).
-    Without --data, a missing built-in SimTown id is generated first into the default data root."""
+    """Bird's-eye pictures: OUT/SEQ_scanNNNNNN.png (one scan coloured by class, or OUT/SEQ_unetNNNNNN.png by
+    what the U-Net marks, --seg model) and OUT/SEQ_route.png (the static counterparts, or the scans, of every
+    N-th frame at their poses, and the route drawn over them; none for a source without poses). Without
+    --data, a missing built-in SimTown id is generated first into the default data root."""
     data = data_path(data, data_option)
-    # matplotlib is imported where figures are drawn
-    from slameval.data.birdseye import route_birdseye, scan_birdseye
+    # matplotlib and torch are imported where they are used
+    from slameval.data.birdseye import marks_birdseye, route_birdseye, scan_birdseye
 
     require_writable_folder(out, "--out")
     with ProgressBars() as progress:
@@ -203,10 +233,18 @@ def render(
         raise InputError(
             f"--frame {frame}: sequence {sequence.seq} has {len(sequence)} scans (0-{len(sequence) - 1})"
         )
+    title = f"sequence {sequence.seq}, scan {frame}"
+    scan = sequence[frame]
+    if seg is RenderColours.MODEL:
+        scan_png = Path(out) / f"{sequence.seq}_unet{frame:06d}.png"
+        marks_birdseye(scan, *unet_marks(scan, sequence.sensor_preset, seg_weights), scan_png, extent, title)
+    else:
+        scan_png = Path(out) / f"{sequence.seq}_scan{frame:06d}.png"
+        scan_birdseye(scan, scan_png, extent_m=extent, title=title)
+    print(scan_png)
     if sequence.poses is None:
-        raise InputError(f"{sequence.path}: no poses, so no route map")
-    scan_png = Path(out) / f"{sequence.seq}_scan{frame:06d}.png"
-    scan_birdseye(sequence[frame], scan_png, extent_m=extent, title=f"sequence {sequence.seq}, scan {frame}")
+        print(f"no route map: {sequence.path} has no poses")
+        return
     static = sequence.static() or sequence
     idx = list(range(0, len(sequence), every))
     route_png = Path(out) / f"{sequence.seq}_route.png"
@@ -217,5 +255,4 @@ def render(
         route_png,
         title=f"sequence {sequence.seq}: route over the map of every {every}th scan",
     )
-    print(scan_png)
     print(route_png)

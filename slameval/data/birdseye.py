@@ -1,4 +1,5 @@
-"""Bird's-eye PNGs: one scan coloured by semantic class, and the whole route over a map built from the scans.
+"""Bird's-eye PNGs: one scan coloured by semantic class (or by what a segmentation marks), and the whole route
+over a map built from the scans.
 
 Both are top views (x right, y up), metres. The route map accumulates every k-th scan at its ground-truth
 pose (the world frame of the sequence's poses), keeps the highest point per 0.4 m cell, so that buildings,
@@ -97,4 +98,54 @@ def route_birdseye(
     labelled = [semantic_class(scan.labels) for scan in scans if scan.labels is not None]
     classes = np.unique(np.concatenate(labelled)) if labelled else np.array([], dtype=np.uint32)
     _legend(ax, [line, start, *_class_handles(classes)])
+    _save(fig, out)
+
+
+# what a segmentation's marks are against the labels: (name, RGB 0-1), drawn in this order (the marks last)
+MARK_COLOURS = {
+    "unmarked": ("not marked", (0.75, 0.75, 0.75)),
+    "missed": ("movable, not marked", (0.12, 0.47, 0.71)),
+    "wrong": ("marked, not movable", (1.0, 0.5, 0.05)),
+    "marked": ("marked", (0.84, 0.15, 0.16)),
+    "hit": ("marked, movable", (0.84, 0.15, 0.16)),
+}
+
+
+def marks_birdseye(
+    scan: Scan,
+    marked: np.ndarray,
+    movable: np.ndarray | None,
+    out: Path,
+    extent_m: float = 60.0,
+    title: str = "",
+) -> None:
+    """Write a PNG top view of one scan (sensor frame, +-extent_m metres) coloured by `marked` (N,) bool,
+    what a segmentation calls dynamic; with `movable` (N,) bool, the labels' movable points, marks that are
+    right, wrong and missed in their own colours, each with its point count in the legend."""
+    pts = scan.points
+    keep = (np.abs(pts[:, 0]) < extent_m) & (np.abs(pts[:, 1]) < extent_m)
+    if movable is None:
+        kinds = {"unmarked": ~marked, "marked": marked}
+    else:
+        kinds = {"unmarked": ~marked & ~movable, "missed": ~marked & movable,
+                 "wrong": marked & ~movable, "hit": marked & movable}  # fmt: skip
+    fig = Figure(figsize=(8, 7))
+    ax = fig.add_subplot()
+    handles = []
+    for kind, where in kinds.items():
+        name, colour = MARK_COLOURS[kind]
+        xy = pts[keep & where]
+        ax.scatter(xy[:, 0], xy[:, 1], color=colour, s=0.3 if kind == "unmarked" else 1.0, linewidths=0)
+        handles.append(Patch(color=colour, label=f"{name}: {int(where.sum()):,}"))
+    _legend(ax, handles)
+    ax.plot([0], [0], marker="^", color="black", markersize=6)
+    ax.set_xlim(-extent_m, extent_m)
+    ax.set_ylim(-extent_m, extent_m)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m, forward)")
+    ax.set_ylabel("y (m, left)")
+    if movable is not None:
+        iou = (marked & movable).sum() / max(int((marked | movable).sum()), 1)
+        title = f"{title}: marked {marked.mean():.1%} of the points, IoU {iou:.2f} with the movable ones"
+    ax.set_title(title)
     _save(fig, out)
