@@ -13,7 +13,7 @@ drive and backend), with loop closure (or --no-loop-closure: odometry alone), th
 backend, scenario and trajectory (the backend's odometry, and the pose graph with loop closure): ATE and
 drift on the scans (mean ± sd over the seeds) and on the static counterparts, and their ratios scans /
 static: geometric mean over the seeds with a 95 % percentile-bootstrap interval over them
-(slameval.paired_stats, the scenario table's method). Writes OUT/calibration.md and OUT/calibration.csv
+(slameval.grids.paired_stats, the scenario table's method). Writes OUT/calibration.md and OUT/calibration.csv
 (atomically) and prints the table.
 """
 
@@ -31,8 +31,8 @@ from slameval import rundir
 from slameval.data.simtown import builtin_config, traffic_variant
 from slameval.data.sources import write_simtown
 from slameval.evaluate import RunConfig, RunOutcome, absolute_paths, evaluate
-from slameval.executors import CellFailure, ExecutorConfig, run_cells
-from slameval.paired_stats import RESAMPLES, RNG_SEED, min_bootstrap_pairs, paired_comparison, spread
+from slameval.grids.executors import CellFailure, ExecutorConfig, run_cells
+from slameval.grids.paired_stats import RESAMPLES, RNG_SEED, min_bootstrap_pairs, paired_comparison, spread
 
 # Seconds per scan relative to KISS-ICP's, about (scripts/bench_backends.py): the longest runs start first.
 RELATIVE_COST = {"kiss-icp": 1.0, "genz-icp": 1.5, "mad-icp": 2.0, "ct-icp": 5.0, "form": 9.0, "loam": 15.0}

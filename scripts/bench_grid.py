@@ -2,7 +2,7 @@
 
 The grid: sequences x preprocessors (default SimTown 05 and 00, their first 100 frames, x pure-dynamic,
 detect-delete, dslr and dslr-seg with GT-Seg: 8 runs, loop closure on), run by
-`slameval.comparison.run_comparison` into a fresh output folder per executor, so that every run is
+`slameval.grids.compare.run_comparison` into a fresh output folder per executor, so that every run is
 computed: local with 1 job (the runs one after another in this process), local with --jobs worker
 processes, and Ray on a local instance (started and ended by the grid: its start-up counts). Each run is on
 one thread whichever executor (slameval.executors). Prints one row per executor: wall seconds, the speed-up
@@ -36,9 +36,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.data.sources import written_from
+from slameval.grids.compare import CompareConfig, Comparison, run_comparison
 from slameval.rundir import run_dir_path
 
 PREPROCESSORS = ("pure-dynamic", "detect-delete", "dslr", "dslr-seg")

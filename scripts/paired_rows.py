@@ -7,7 +7,7 @@
 Reads the per-run CSVs (compare-runs.csv) named, pairs the candidate's and the reference's runs by
 sequence and traffic seed, and prints per sequence and over all pairs the ATE ratio (geometric mean) and
 difference with their 95 % percentile-bootstrap intervals, the Wilcoxon signed-rank p and the verdict,
-with the rule `slameval compare` uses (slameval.paired_stats).
+with the rule `slameval compare` uses (slameval.grids.paired_stats).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import csv
 import sys
 from pathlib import Path
 
-from slameval.paired_stats import method_text, paired_comparison
+from slameval.grids.paired_stats import method_text, paired_comparison
 
 
 def read_runs(paths: list[Path], label: str, run: str) -> dict[tuple[str, str], float]:

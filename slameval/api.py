@@ -21,11 +21,11 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence
 from scanio.progress import Progress
 from slameval import rundir
-from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.location import data_root
 from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
+from slameval.grids.compare import CompareConfig, Comparison, run_comparison
 from slameval.report import ReportConfig, write_report
 
 if TYPE_CHECKING:
@@ -85,8 +85,8 @@ def compare(
 ) -> Comparison:
     """Every sequence (x traffic seed) through every preprocessor (as `slameval compare`): the table's cells
     (mean, sd, paired verdicts), every trial (a failed one with its error), and the Markdown / CSV files and
-    figures written; slameval.executors.CellsFailed when every run failed. Its runs go to worker processes,
-    which import the calling script: in a script, call it under `if __name__ == "__main__":`."""
+    figures written; slameval.grids.executors.CellsFailed when every run failed. Its runs go to worker
+    processes, which import the calling script: in a script, call it under `if __name__ == "__main__":`."""
     return run_comparison(config_tree(CompareConfig, config, **fields), progress)
 
 

@@ -465,7 +465,7 @@ def _write_run(
 ) -> None:
     from evo.tools import file_interface  # evo and matplotlib are imported where a run is written
 
-    from slameval.run_figures import run_figures, write_run_figures
+    from slameval.figures.run_figures import run_figures, write_run_figures
 
     if gt is not None:
         results = evo_results(gt, result.poses, stamps, f"{metrics.sequence} {metrics.run}")
@@ -580,7 +580,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             changes = rundir.version_changes(recorded)
             if not changes and recorded["run"].get("revision", 1) == revision:
                 metrics = RunMetrics.model_validate(rundir.read_json(path / rundir.METRICS_FILE))
-                from slameval.run_figures import write_missing_figures
+                from slameval.figures.run_figures import write_missing_figures
 
                 try:
                     write_missing_figures(path)
@@ -612,7 +612,7 @@ def evaluate(config: RunConfig, progress: Progress | None = None) -> RunOutcome:
             accepted = [c for c in closures if c.accepted]
             judged = gt is not None and slam.loops.enabled
             returns, closed = returns_closed(gt, closures, config.returns) if judged else (None, None)
-            from slameval.run_figures import left_out_figures  # matplotlib: imported where a run is scored
+            from slameval.figures.run_figures import left_out_figures  # matplotlib: where a run is scored
 
             metrics = RunMetrics(
                 sequence=sequence.seq,

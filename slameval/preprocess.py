@@ -125,7 +125,7 @@ class Preprocessor:
     @classmethod
     def relative_cost(cls, config: PreprocessConfig) -> float:
         """A run's expected time per frame with `config` against Pure-Dynamic's (1.0): a grid starts its
-        longest runs first (slameval.executors). Each network pass per scan adds NETWORK_PASS_COST."""
+        longest runs first (slameval.grids.executors). Each network pass per scan adds NETWORK_PASS_COST."""
         return 1.0
 
     @property
@@ -475,7 +475,7 @@ class DslrSeg(Segmenting):
 ALL = "all"
 
 
-# --- corruptions: degrade scans on purpose, for the sweeps (slameval.sweeps) -------------------------------
+# --- corruptions: degrade scans on purpose, for the sweeps (slameval.grids.srt_sweep) ----------------------
 # In the same registry, so each sweep point is an ordinary, resumable run directory, but with
 # `corruption = True`, which keeps them out of `preprocessor_names()` and `--preproc all`. Each owns one numpy
 # Generator seeded with `config.corruption_seed` and draws from it scan after scan, so a run (which feeds the

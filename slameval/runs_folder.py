@@ -30,16 +30,18 @@ from pydantic import BaseModel, Field, ValidationError
 
 from scanio.errors import InputError
 from scanio.progress import Progress
-from slameval import dynamism_sweep, rundir, sweeps
-from slameval.comparison import CompareCell, CompareRow
-from slameval.dynamism_sweep import Crossing, DensityLevel
+from slameval import rundir
 from slameval.evaluate import RunMetrics
-from slameval.sweeps import SweepLevel, Threshold
+from slameval.grids import dynamism_sweep, srt_sweep
+from slameval.grids.cells import CompareCell
+from slameval.grids.dynamism_sweep import Crossing, DensityLevel
+from slameval.grids.rows import CompareRow
+from slameval.grids.srt_sweep import SweepLevel, Threshold
 
 COMPARE_CSV = "compare.csv"
 COMPARE_RUNS_CSV = "compare-runs.csv"
 # Known result files; any other JSON file is tried as a `dslr eval --json` report.
-RESULT_JSON = {rundir.METRICS_FILE, rundir.CONFIG_FILE, sweeps.JSON_FILE, dynamism_sweep.JSON_FILE}
+RESULT_JSON = {rundir.METRICS_FILE, rundir.CONFIG_FILE, srt_sweep.JSON_FILE, dynamism_sweep.JSON_FILE}
 # Trial columns of compare-runs.csv files written before their rename, by their present name.
 RENAMED_ROW_COLUMNS = {"preprocessor": "run"}
 
@@ -215,14 +217,14 @@ def read_runs_folder(root: Path, progress: Progress | None = None) -> RunsFolder
                 report = _reconstruction_report(folder / name, root)
                 if report is not None:
                     found.reconstruction.append(report)
-        for name, read in ((sweeps.JSON_FILE, _srt_sweep), (dynamism_sweep.JSON_FILE, _dynamism_sweep)):
+        for name, read in ((srt_sweep.JSON_FILE, _srt_sweep), (dynamism_sweep.JSON_FILE, _dynamism_sweep)):
             if name in names:
                 try:
                     content = read(rundir.read_json(folder / name), relative, figures(folder, names))
                 except (InputError, KeyError, TypeError, ValidationError) as err:
                     skip(folder / name, f"not a sweep of this slameval ({_why(err)})")
                 else:
-                    getattr(found, "srt_sweeps" if name == sweeps.JSON_FILE else "dynamism_sweeps").append(
+                    getattr(found, "srt_sweeps" if name == srt_sweep.JSON_FILE else "dynamism_sweeps").append(
                         content
                     )
     found.figures = [

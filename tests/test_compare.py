@@ -11,16 +11,11 @@ from rich.console import Console
 from rich.table import Table
 
 from slameval.cli.compare import terminal_table
-from slameval.comparison import (
-    CELL_COLUMNS,
-    REFERENCE_VERDICT,
-    CompareRow,
-    markdown_table,
-    summarise,
-    table_sequence,
-    trial_sequences,
-    with_reference,
-)
+from slameval.grids.cells import CELL_COLUMNS, REFERENCE_VERDICT
+from slameval.grids.compare_table import markdown_table
+from slameval.grids.rows import CompareRow
+from slameval.grids.summary import summarise
+from slameval.grids.trials import table_sequence, trial_sequences, with_reference
 from slameval.preprocess import PreprocessConfig, preprocessor_label
 from slameval.rundir import METRICS_FILE
 

@@ -14,11 +14,11 @@ from pydantic import BaseModel
 from configtree import ConfigError, TreeSources, build_tree, dump_yaml
 from configtree.flags import field_help
 from dslr.train import TrainConfig
-from slameval.comparison import CompareConfig
-from slameval.dynamism_sweep import DynamismSweepConfig
 from slameval.evaluate import RunConfig
+from slameval.grids.compare import CompareConfig
+from slameval.grids.dynamism_sweep import DynamismSweepConfig
+from slameval.grids.srt_sweep import SweepConfig
 from slameval.rundir import CONFIG_FILE, METRICS_FILE
-from slameval.sweeps import SweepConfig
 
 TREES = [RunConfig, CompareConfig, SweepConfig, DynamismSweepConfig, TrainConfig]
 

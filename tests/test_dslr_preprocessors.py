@@ -12,8 +12,8 @@ from dslr.models import Autoencoder, AutoencoderConfig, UNet, UNetConfig, model_
 from scanio.kitti import KittiSequence
 from scanio.scan import dynamic_mask
 from slameval.cli import main
-from slameval.comparison import compare_runs
 from slameval.evaluate import RunConfig
+from slameval.grids.compare import compare_runs
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocess_variants
 from slameval.slam import LoopClosureConfig, SlamConfig
 

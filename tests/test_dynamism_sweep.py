@@ -9,9 +9,8 @@ import matplotlib.image
 import pytest
 
 from scanio.errors import InputError
-from slameval.comparison import CompareRow, summarise
 from slameval.data.simtown import builtin_config, generate_sequence
-from slameval.dynamism_sweep import (
+from slameval.grids.dynamism_sweep import (
     CSV_FILE,
     TRIALS_FILE,
     DensityLevel,
@@ -20,6 +19,8 @@ from slameval.dynamism_sweep import (
     density_sequence,
     sweep_densities,
 )
+from slameval.grids.rows import CompareRow
+from slameval.grids.summary import summarise
 
 
 def test_densities_start_at_none_and_grow() -> None:

@@ -16,9 +16,9 @@ import pytest
 import torch
 
 from scanio.progress import Progress
-from slameval import executors
-from slameval.comparison import CompareConfig, run_comparison
-from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells, start_order
+from slameval.grids import executors
+from slameval.grids.compare import CompareConfig, run_comparison
+from slameval.grids.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells, start_order
 from slameval.preprocess import PreprocessConfig, preprocessor_class
 from slameval.rundir import METRICS_FILE
 
@@ -212,7 +212,7 @@ def test_a_script_without_the_main_guard_fails_every_run_naming_the_spawn_error(
     )
     assert done.returncode == 1 and "compared" not in done.stdout
     last = done.stderr.strip().splitlines()[-1]
-    assert last.startswith("slameval.executors.CellsFailed: 2 of 2 runs failed: 05 Pure-Dynamic")
+    assert last.startswith("slameval.grids.executors.CellsFailed: 2 of 2 runs failed: 05 Pure-Dynamic")
     assert (
         "a worker process died as it started: RuntimeError: An attempt has been made to start a new process "
         "before the current process has finished its bootstrapping phase. (each worker imports the script"

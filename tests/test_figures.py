@@ -13,7 +13,6 @@ from matplotlib.figure import Figure
 from scanio.errors import InputError
 from scanio.scan import Scan
 from slameval import rundir
-from slameval.comparison import CompareRow, trajectory_figures
 from slameval.data import birdseye
 from slameval.data.class_colours import (
     CLASS_COLOURS,
@@ -23,14 +22,16 @@ from slameval.data.class_colours import (
     delta_e_2000,
 )
 from slameval.evaluate import CLOSURE_COLUMNS
+from slameval.figures.plots import spread_figure
+from slameval.figures.run_figures import left_out_figures, read_closures, run_figures, write_missing_figures
+from slameval.grids.compare_figures import trajectory_figures
+from slameval.grids.rows import CompareRow
 from slameval.metrics import (
     aligned_trajectory,
     kitti_segment_errors,
     segment_errors_by_length,
     trajectory_metrics,
 )
-from slameval.plots import spread_figure
-from slameval.run_figures import left_out_figures, read_closures, run_figures, write_missing_figures
 from slameval.trajectory_files import write_tum_trajectory
 
 
@@ -209,8 +210,10 @@ def test_the_comparison_overlays_the_ape_under_readable_names(drive, tmp_path, m
             CompareRow.model_validate(row | {"frames": 400, "loop_closures": 0, "backend": "kiss-icp"})
         )
     drawn: dict[str, Figure] = {}
-    # comparison imports save_figure from slameval.plots where it draws
-    monkeypatch.setattr("slameval.plots.save_figure", lambda fig, path: drawn.setdefault(path.name, fig))
+    # compare_figures imports save_figure from slameval.figures.plots where it draws
+    monkeypatch.setattr(
+        "slameval.figures.plots.save_figure", lambda fig, path: drawn.setdefault(path.name, fig)
+    )
     paths = trajectory_figures(tmp_path, rows)
     assert [p.name for p in paths] == ["compare.png", "compare-ape.png"]
     legend = [t.get_text() for t in drawn["compare-ape.png"].axes[0].get_legend().get_texts()]

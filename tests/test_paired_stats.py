@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.stats import wilcoxon
 
-from slameval.paired_stats import (
+from slameval.grids.paired_stats import (
     BETTER,
     UNDECIDED,
     WORSE,

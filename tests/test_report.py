@@ -17,9 +17,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from slameval.comparison import CompareCell, CompareRow, markdown_table, summarise
-from slameval.dynamism_sweep import DensityLevel, crossing
 from slameval.evaluate import RunMetrics
+from slameval.grids.cells import CompareCell
+from slameval.grids.compare_table import markdown_table
+from slameval.grids.dynamism_sweep import DensityLevel, crossing
+from slameval.grids.rows import CompareRow
+from slameval.grids.summary import summarise
 from slameval.report import report_html
 from slameval.runs_folder import ComparisonResult, DynamismSweepFiles, RunsFolder, read_runs_folder
 
@@ -88,7 +91,7 @@ def runs_dir(simtown_root: Path, tmp_path_factory: pytest.TempPathFactory) -> Pa
     odometry), a one-level noise sweep on it, and a `dslr eval --json`-shaped report."""
     from slameval.api import compare
     from slameval.evaluate import RunConfig
-    from slameval.sweeps import SweepConfig, run_sweep
+    from slameval.grids.srt_sweep import SweepConfig, run_sweep
 
     out = tmp_path_factory.mktemp("report") / "runs"
     run = {"data": simtown_root, "out": out, "frames": 6, "chamfer_frames": 2, "slam.loops.enabled": False}

@@ -15,15 +15,7 @@ from scanio.errors import InputError
 from scanio.scan import Scan
 from slameval.cli import main
 from slameval.evaluate import RunConfig
-from slameval.preprocess import (
-    GaussianNoise,
-    PreprocessConfig,
-    StaticSubsample,
-    make_preprocessor,
-    preprocessor_names,
-)
-from slameval.rundir import METRICS_FILE
-from slameval.sweeps import (
+from slameval.grids.srt_sweep import (
     CSV_FILE,
     JSON_FILE,
     PLOT_FILE,
@@ -37,6 +29,14 @@ from slameval.sweeps import (
     summarise_level,
     sweep_levels,
 )
+from slameval.preprocess import (
+    GaussianNoise,
+    PreprocessConfig,
+    StaticSubsample,
+    make_preprocessor,
+    preprocessor_names,
+)
+from slameval.rundir import METRICS_FILE
 
 ROAD, CAR, MOVING_CAR = 40, 10, 252
 

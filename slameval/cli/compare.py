@@ -18,8 +18,10 @@ from slameval.cli.options import (
     SEED_FLAGS,
     SlamevalCommand,
 )
-from slameval.comparison import CompareCell, CompareConfig, interval_text, mean_sd_text, run_comparison
-from slameval.executors import CellsFailed
+from slameval.grids.cells import CompareCell
+from slameval.grids.compare import CompareConfig, run_comparison
+from slameval.grids.compare_table import interval_text, mean_sd_text
+from slameval.grids.executors import CellsFailed
 
 COMPARE_FLAGS = (
     FieldFlag("--seq", "seqs", aliases=("-s",)),

@@ -11,11 +11,11 @@ from configtree import TreeSources, build_tree, dump_yaml
 from scanio.errors import InputError
 from slameval.cli.app import app
 from slameval.cli.options import SlamevalCommand
-from slameval.comparison import CompareConfig
-from slameval.dynamism_sweep import DynamismSweepConfig
 from slameval.evaluate import RunConfig
+from slameval.grids.compare import CompareConfig
+from slameval.grids.dynamism_sweep import DynamismSweepConfig
+from slameval.grids.srt_sweep import SweepConfig
 from slameval.report import ReportConfig
-from slameval.sweeps import SweepConfig
 
 TREES: dict[str, type[BaseModel]] = {
     "run": RunConfig,

@@ -8,7 +8,7 @@ from configtree import FieldFlag, prefixed, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS, SlamevalCommand
-from slameval.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
+from slameval.grids.dynamism_sweep import DynamismSweepConfig, markdown_report, run_dynamism_sweep
 
 DYNAMISM_FLAGS = (
     FieldFlag("--seq", "run.seq", aliases=("-s",)),

@@ -16,7 +16,7 @@ from scanio.progress import ProgressBars
 from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS
-from slameval.sweeps import (
+from slameval.grids.srt_sweep import (
     SweepConfig,
     SweepLevel,
     SweepPoint,
