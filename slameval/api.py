@@ -103,7 +103,7 @@ def run_figure(run: RunOutcome | str | Path, name: str = rundir.PLOT_FILE) -> Fi
     """A finished run's figure `name` as its run folder holds it (rundir.PLOT_FILE: the aligned trajectory
     coloured by APE, with the loop closures; APE_PLOT_FILE: APE along the drive; SEGMENTS_PLOT_FILE: KITTI's
     segment errors), as a matplotlib Figure; `run` is a RunOutcome or a run folder."""
-    from slameval.run_figures import run_dir_figures  # matplotlib is imported where figures are drawn
+    from slameval.figures.run_figures import run_dir_figures  # matplotlib: imported where figures are drawn
 
     path = Path(run.path if isinstance(run, RunOutcome) else run)
     figures = run_dir_figures(path)

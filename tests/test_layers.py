@@ -56,6 +56,14 @@ def test_no_module_imports_a_name_from_the_package_face() -> None:
     assert face == []
 
 
+def test_no_module_imports_an_old_module_path() -> None:
+    modules = _modules()
+    aliases = {name for name, path in modules.items() if "moved_module(" in path.read_text()}
+    assert {"slameval.comparison", "slameval.sweeps", "slameval.plots"} <= aliases
+    importers = {name: sorted(_imports(path, modules) & aliases) for name, path in modules.items()}
+    assert {name: found for name, found in importers.items() if found} == {}
+
+
 def test_the_layers_import_one_way() -> None:
     modules = _modules()
     edges: dict[str, set[str]] = {}

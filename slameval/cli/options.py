@@ -92,7 +92,7 @@ def _seed_range(n: int) -> list[int]:
     return list(range(n))
 
 
-# Where the runs of compare and the sweeps run (slameval.executors.ExecutorConfig, the tree's `executor`).
+# Where the runs of compare and the sweeps run (grids.executors.ExecutorConfig, the tree's `executor`).
 EXECUTOR_FLAGS: tuple[FieldFlag, ...] = tuple(
     prefixed(
         "executor",

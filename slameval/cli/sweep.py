@@ -16,16 +16,8 @@ from scanio.progress import ProgressBars
 from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS
-from slameval.grids.srt_sweep import (
-    SweepConfig,
-    SweepLevel,
-    SweepPoint,
-    SweepResult,
-    chamfer_column,
-    marks_from_dslr_report,
-    run_sweep,
-    trial_text,
-)
+from slameval.grids.srt_chamfer import chamfer_column, marks_from_dslr_report
+from slameval.grids.srt_sweep import SweepConfig, SweepLevel, SweepPoint, SweepResult, run_sweep, trial_text
 
 SWEEP_FLAGS = (
     FieldFlag("--seq", "run.seq", aliases=("-s",)),

@@ -25,24 +25,22 @@ threshold marked).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
-import numpy as np
 from pydantic import BaseModel, Field
 
-from dslr.metrics import Reduction, chamfer_distance
+from dslr.metrics import Reduction
 from scanio.errors import InputError
 from scanio.progress import Progress
-from scanio.scan import Scan
 from slameval.data.simtown import TrafficSeeds, traffic_variant
 from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, run_frames
 from slameval.grids.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
+from slameval.grids.srt_chamfer import chamfer_column, chamfer_label, mean_corruption_chamfer
 from slameval.grids.study_output import StudyFile, Table, study_document, study_folder, write_study
 from slameval.grids.summary import field_spreads, first_crossing
 from slameval.output_folder import require_writable_folder
-from slameval.preprocess import PreprocessConfig, make_preprocessor
 from slameval.reconstruction_error import sample_frames
 
 SweepMode = Literal["noise", "static-fraction"]
@@ -60,30 +58,6 @@ CSV_FILE = "sweep.csv"
 TRIALS_FILE = "sweep-trials.csv"
 JSON_FILE = "sweep.json"
 PLOT_FILE = "sweep.png"
-
-
-def chamfer_column(reduction: Reduction) -> str:
-    """The CSV column of the Chamfer distance, naming its convention (squared distances, m^2)."""
-    return f"chamfer_{reduction}_sq_m2"
-
-
-def chamfer_label(reduction: Reduction) -> str:
-    """The Chamfer convention in words, for axis labels and help texts."""
-    how = "mean" if reduction == "mean" else "sum"
-    return f"Chamfer distance, corrupted vs clean ({how} of squared NN distances, both directions added; m²)"
-
-
-def marks_from_dslr_report(report: Any, source: str) -> dict[str, float]:
-    """Method name -> mean Chamfer (m^2, convention "mean") from a `dslr eval --json` report's table.
-
-    Those Chamfers are between reconstructed and static network-window points (see dslr.evaluate): the same
-    convention as this sweep's default, on the window's cells instead of the raw points. `source` names the
-    file in the InputError raised for a report without a table of chamfer_m2 values.
-    """
-    try:
-        return {name: float(row["chamfer_m2"]) for name, row in report["table"].items()}
-    except (KeyError, TypeError, AttributeError, ValueError):
-        raise InputError(f"{source}: not a `dslr eval --json` report (no table of chamfer_m2)") from None
 
 
 class SweepConfig(BaseModel):
@@ -249,19 +223,6 @@ def level_run_config(config: SweepConfig, level: float, traffic_seed: int | None
     return config.run.model_copy(
         update={"seq": trial_sequence(config, traffic_seed), "preprocess": preprocess}
     )
-
-
-def mean_corruption_chamfer(
-    scans: Iterable[Scan], preprocess: PreprocessConfig, reduction: Reduction
-) -> float:
-    """Mean over `scans` of chamfer_distance(corrupted points, clean points, reduction, squared), in m^2.
-
-    The corruption is a fresh `make_preprocessor(preprocess)`, so its noise is drawn like a run's (same
-    distribution and seed) but is not the very noise the run's frames got.
-    """
-    corrupt = make_preprocessor(preprocess)
-    distances = [chamfer_distance(corrupt(scan).points, scan.points, reduction=reduction) for scan in scans]
-    return float(np.mean(distances))
 
 
 def run_trial(

@@ -24,7 +24,8 @@ from slameval.grids.cells import AVERAGED, CompareCell
 from slameval.grids.compare_table import interval_text
 from slameval.grids.paired_stats import Spread
 from slameval.grids.rows import ROW_COLUMNS
-from slameval.grids.srt_sweep import LEVEL_COLUMN, SCORES, SweepLevel, chamfer_label
+from slameval.grids.srt_chamfer import chamfer_label
+from slameval.grids.srt_sweep import LEVEL_COLUMN, SCORES, SweepLevel
 from slameval.output_folder import require_writable_folder
 from slameval.report.blocks import (
     CONTENT_POLICY,
