@@ -58,7 +58,7 @@ def test_no_module_imports_a_name_from_the_package_face() -> None:
 
 def test_no_module_imports_an_old_module_path() -> None:
     modules = _modules()
-    aliases = {name for name, path in modules.items() if "moved_module(" in path.read_text()}
+    aliases = {name for name, path in modules.items() if "__getattr__ = moved_module(" in path.read_text()}
     assert {"slameval.comparison", "slameval.sweeps", "slameval.plots"} <= aliases
     importers = {name: sorted(_imports(path, modules) & aliases) for name, path in modules.items()}
     assert {name: found for name, found in importers.items() if found} == {}
