@@ -122,3 +122,11 @@ def test_the_report_names_keep_their_module_path() -> None:
     from slameval.report.page import ReportConfig as page_config
 
     assert ReportConfig is page_config and callable(report_html) and callable(write_report)
+
+
+def test_the_grids_figures_and_report_modules_stay_short() -> None:
+    modules = _modules()
+    layered = [name for name in modules if name.split(".")[1:2] in (["grids"], ["figures"], ["report"])]
+    assert len(layered) > 15
+    long = {name: n for name in layered if (n := len(modules[name].read_text().splitlines())) > 450}
+    assert long == {}

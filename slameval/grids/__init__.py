@@ -6,5 +6,5 @@
 - rows, cells: the schemas of a trial and of a cell (mean and sd over the trials, versus the reference);
 - summary and paired_stats: the one summary of trials (spreads, the paired comparison, threshold crossings);
 - study_output: the one writer of a study's folder and files;
-- the studies: compare (with compare_table and compare_figures), srt_sweep, dynamism_sweep.
+- the studies: compare (with compare_table and compare_figures), srt_sweep (with srt_chamfer), dynamism_sweep.
 """
