@@ -159,7 +159,9 @@ def test_real_labelled_scans_become_the_images_the_unet_sees_at_inference(semant
     assert hit / union > 0.8  # measured 0.90 over the training sequences (cells shared with other points)
 
 
-def test_render_colours_a_real_scan_by_what_the_unet_marks(semantickitti_frames: Path, tmp_path: Path) -> None:
+def test_render_colours_a_real_scan_by_what_the_unet_marks(
+    semantickitti_frames: Path, tmp_path: Path
+) -> None:
     from PIL import Image
     from typer.testing import CliRunner
 
