@@ -216,6 +216,12 @@ def train(
         raise typer.BadParameter(f"{stage!r}; choose one of {', '.join(STAGES)} or all", param_hint="STAGE")
     _check_output_folder(run_dir, "--run-dir")
     check_run_dir(run_dir)
+    real = None
+    if stage in ("seg", "all") and config.seg.real.seq:
+        if config.seg.real.data is None:
+            raise OptionError("--real-seq needs --real-data (seg.real.data): the folder holding them")
+        # first: a few real scans, read in seconds, fail before the minutes SimTown's images can take
+        real = [load_labelled_sequence(config.seg.real.data, s, DataConfig()) for s in config.seg.real.seq]
     root = _data_root(data)
     cache = _cache_dir(cache)
     data_config = DataConfig(stride=stride, max_frames=frames)
@@ -231,12 +237,6 @@ def train(
     if stage in ("seg", "all") and config.unet.rows == "all":
         seg_config = data_config.model_copy(update={"rows": "all"})
         seg_images = _load(root, list(dict.fromkeys(seq)), seg_config, cache)
-    real = None
-    if stage in ("seg", "all") and config.seg.real.seq:
-        if config.seg.real.data is None:
-            raise OptionError("--real-seq needs --real-data (seg.real.data): the folder holding them")
-        real_config = DataConfig(sensor=train_images[0].sensor)
-        real = [load_labelled_sequence(config.seg.real.data, s, real_config) for s in config.seg.real.seq]
     training = TrainingSet.from_sequences(train_images, target, seg_images, real)
     Console(stderr=True).print(f"training {stage} on {training.describe()}")
     with ProgressBars() if progress else nullcontext() as bars:
@@ -514,11 +514,20 @@ def export(
         file = STAGE_FILES[stage]
         with atomic_file(out / file) as tmp:
             shutil.copyfile(run_dir / f"{stage}.pt", tmp)
+        real = meta["config"].get("seg", {}).get("real", {}) if stage == "seg" else {}
+        trained_on = "SimTown"
+        if real.get("seq"):
+            trained_on = f"SimTown and real labelled scans ({real['data']}: {', '.join(real['seq'])})"
         card = [
-            f"# {file}: the `{stage}` stage of DSLR (Kumar et al., AAAI 2021), trained on SimTown",
+            f"# {file}: the `{stage}` stage of DSLR (Kumar et al., AAAI 2021), trained on {trained_on}",
             "",
             f"- Training command: `{command}`",
             f"- Data: {json.dumps(meta['data'])}",
+            *(
+                [f"- Licence of the real training scans and labels: {real['licence']}"]
+                if real.get("licence")
+                else []
+            ),
             f"- Config: `{json.dumps(meta['config'])}`",
             f"- Load: `dslr.infer.load_model(name)` (torch.load(..., weights_only=True)); networks: "
             f"{', '.join(n for n, (f, _) in MODELS.items() if f == file)}",

@@ -113,6 +113,9 @@ class RealLabelsConfig(BaseModel):
     fraction: float = Field(
         0.5, ge=0, le=1, description="Share of each batch drawn from the real scans (1: real scans only)."
     )
+    licence: str | None = Field(
+        None, description="The real scans' and labels' licence, recorded in the weights' model card."
+    )
 
 
 class SegStageConfig(BaseModel):

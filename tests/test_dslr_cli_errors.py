@@ -484,6 +484,28 @@ def test_export_of_one_stage_copies_only_it_and_needs_only_its_file(
     assert_one_error(code, err, "--stages segg: not a stage with weights")
 
 
+def test_the_seg_card_names_the_real_training_scans_and_their_licence(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    run = tmp_path / "seg-run"
+    run.mkdir()
+    real = {"data": "../shared/data/semantickitti-mini", "seq": ["01", "02"], "licence": "CC BY-NC-SA 3.0"}
+    meta = {"data": {"pairs": 3}, "config": {"seed": 0, "seg": {"real": real}}}
+    torch.save({"models": {}, "meta": meta}, run / "seg.pt")
+    out = tmp_path / "w"
+    code, stdout, _ = run_dslr(
+        capsys, monkeypatch, "export", "--run-dir", str(run), "--out", str(out), "--stages", "seg"
+    )
+    assert code in (0, None), stdout
+    card = (out / "seg.md").read_text()
+    assert "trained on SimTown and real labelled scans (../shared/data/semantickitti-mini: 01, 02)" in card
+    assert "- Licence of the real training scans and labels: CC BY-NC-SA 3.0" in card
+    _stage_file(run / "seg.pt")  # SimTown alone: no licence line
+    run_dslr(capsys, monkeypatch, "export", "--run-dir", str(run), "--out", str(out), "--stages", "seg")
+    card = (out / "seg.md").read_text()
+    assert "trained on SimTown\n" in card and "Licence" not in card
+
+
 @pytest.mark.parametrize(
     ("option", "problem"),
     [("--out", "cannot write there"), ("--report", "not valid JSON"), ("--report-missing", "cannot read it")],
@@ -611,3 +633,20 @@ def test_train_run_dir_that_cannot_be_written_is_refused_before_loading(
     args = ["train", "ae", "--data", str(tmp_path / "no-such-root"), "--run-dir", str(blocker / "run")]
     code, _, err = run_dslr(capsys, monkeypatch, *args)
     assert_one_error(code, err, f"--run-dir {blocker / 'run'}", f"{blocker} is not a folder")
+
+
+@pytest.mark.parametrize(
+    ("extra", "problem"),
+    [
+        ([], "--real-seq needs --real-data (seg.real.data)"),
+        (["--real-data", "{tmp}"], "{tmp}/sequences/01: no such sequence directory"),
+    ],
+)
+def test_train_with_real_scans_it_cannot_read_is_refused_before_loading_simtown(
+    extra: list[str], problem: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:  # fmt: skip
+    extra = [e.replace("{tmp}", str(tmp_path)) for e in extra]
+    args = ["train", "seg", "--data", str(tmp_path / "no-such-root"), "--run-dir", str(tmp_path / "run")]
+    code, _, err = run_dslr(capsys, monkeypatch, *args, "--real-seq", "01", *extra)
+    assert_one_error(code, err, problem.replace("{tmp}", str(tmp_path)))
