@@ -5,9 +5,9 @@ detect-delete, dslr and dslr-seg with GT-Seg: 8 runs, loop closure on), run by
 `slameval.grids.compare.run_comparison` into a fresh output folder per executor, so that every run is
 computed: local with 1 job (the runs one after another in this process), local with --jobs worker
 processes, and Ray on a local instance (started and ended by the grid: its start-up counts). Each run is on
-one thread whichever executor (slameval.executors). Prints one row per executor: wall seconds, the speed-up
-against local 1 job, and whether every run's metrics (ATE, odometry ATE, drift, RPE, closures, Chamfer,
-S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Writes the numbers as
+one thread whichever executor (slameval.grids.executors). Prints one row per executor: wall seconds, the
+speed-up against local 1 job, and whether every run's metrics (ATE, odometry ATE, drift, RPE, closures,
+Chamfer, S/SD/MD%) equal local 1 job's exactly. Goal: >= 1.8x with 2 workers on 2 cores. Writes the numbers as
 JSON with --json.
 
 Two more columns tell the executor's losses from the machine's: "runs (s)", the runs' own times summed
@@ -17,7 +17,7 @@ measurements. On a shared virtual machine the runs' speed drifts by 20 % from on
 run may be slower beside another, sharing caches), which moves the wall-clock speed-up by as much; what
 this column lacks of the number of workers is the executor's own loss: the workers' start-up (importing
 torch, Open3D and the rest, about 5 s each), the driver's serial work and workers idle at the end. The grid
-starts its runs longest first (slameval.executors).
+starts its runs longest first (slameval.grids.executors).
 
 The sequences are generated once (only their first --frames frames) under --data, by default a folder in
 the system's temp folder.
