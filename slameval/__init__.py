@@ -8,12 +8,11 @@ The Python API (slameval.api), the same trees the commands read:
     print(outcome.metrics.slam.ate_m)
 """
 
-__version__ = "0.1.0"
-
 from slameval.api import compare, config_tree, report, run, run_figure, simulate
 from slameval.comparison import CompareConfig, Comparison
 from slameval.evaluate import RunConfig, RunMetrics, RunOutcome
 from slameval.preprocess import PreprocessConfig, Preprocessor
+from slameval.version import __version__
 
 __all__ = [
     "CompareConfig",
@@ -29,4 +28,5 @@ __all__ = [
     "run",
     "run_figure",
     "simulate",
+    "__version__",
 ]

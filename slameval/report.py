@@ -24,7 +24,6 @@ from pydantic import BaseModel, Field, field_validator
 from scanio.atomic_files import atomic_file
 from scanio.errors import InputError
 from scanio.progress import Progress
-from slameval import __version__
 from slameval.comparison import AVERAGED, ROW_COLUMNS, CompareCell, interval_text, mean_sd_text
 from slameval.errors import warn
 from slameval.output_folder import require_writable_folder
@@ -40,6 +39,7 @@ from slameval.runs_folder import (
     read_runs_folder,
 )
 from slameval.sweeps import LEVEL_COLUMN, SCORES, SweepLevel, chamfer_label
+from slameval.version import __version__
 
 REPORT_FILE = "report.html"
 # Figures are shown at this fraction of their pixel size: matplotlib's text stays readable, two square

@@ -13,9 +13,9 @@ import typer
 from configtree import ConfigError
 from configtree.flags import version_option
 from scanio.errors import InputError
-from slameval import __version__
 from slameval.executors import CellsFailed
 from slameval.slam.backend import BackendFailure
+from slameval.version import __version__
 
 app = typer.Typer(
     name="slameval",
