@@ -11,7 +11,7 @@ import numpy as np
 MOVABLE_CLASSES = frozenset({10, 11, 13, 15, 16, 18, 20, 30, 31, 32})
 MOVING_CLASSES = frozenset(range(252, 260))
 
-# The LiDAR presets a sequence's metadata.json may name: their beam geometry is slameval.data.lidar's, their
+# The LiDAR presets a sequence's metadata.json may name: their beam geometry is simtown.lidar's, their
 # range-image window dslr.range_image's, their shipped weights dslr.infer's.
 SENSOR_PRESETS: tuple[str, ...] = ("hdl64", "vlp16")
 

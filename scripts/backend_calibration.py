@@ -27,8 +27,8 @@ import numpy as np
 
 from scanio.atomic_files import atomic_file
 from scanio.progress import ProgressBars
+from simtown.catalogue import builtin_config, traffic_variant
 from slameval import rundir
-from slameval.data.simtown import builtin_config, traffic_variant
 from slameval.data.sources import write_simtown
 from slameval.evaluate import RunConfig, RunOutcome, absolute_paths, evaluate
 from slameval.executors import CellFailure, ExecutorConfig, run_cells

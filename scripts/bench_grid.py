@@ -36,9 +36,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
+from simtown.reader import written_from
 from slameval.comparison import CompareConfig, Comparison, run_comparison
-from slameval.data.simtown import builtin_config, generate_sequence
-from slameval.data.sources import written_from
 from slameval.rundir import run_dir_path
 
 PREPROCESSORS = ("pure-dynamic", "detect-delete", "dslr", "dslr-seg")

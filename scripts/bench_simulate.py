@@ -22,9 +22,10 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from slameval.data.lidar import Lidar
-from slameval.data.simtown import builtin_config, generate_sequence
-from slameval.data.town import generate_town
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
+from simtown.lidar import Lidar
+from simtown.town import generate_town
 
 
 def bench(seq: str, sensor: str, frames: int, motion_distortion: bool) -> dict[str, float]:

@@ -24,7 +24,7 @@ from rich.console import Console
 from rich.table import Table
 
 from scanio.kitti import KittiSequence, path_length
-from slameval.data.dynamism import sequence_dynamism
+from simtown.dynamism import sequence_dynamism
 from slameval.data.sources import open_sequence
 from slameval.metrics import TrajectoryMetrics, trajectory_metrics
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig

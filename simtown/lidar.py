@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from scanio.scan import Scan, sweep_times
-from slameval.data.town import Mesh
+from simtown.town import Mesh
 
 if TYPE_CHECKING:  # Open3D is imported where a scene is cast: reading sequences needs none of it
     import open3d as o3d

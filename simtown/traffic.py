@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel
 
-from slameval.data.town import (
+from simtown.town import (
     CAR,
     CAR_TRIANGLES,
     MOVING_CAR,

@@ -20,10 +20,10 @@ from scanio.datasets import ScanSequence
 from scanio.errors import InputError
 from scanio.kitti import KittiSequence
 from scanio.progress import Progress
+from simtown.catalogue import builtin_config
 from slameval import rundir
 from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.location import data_root
-from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
 from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.report import ReportConfig, write_report

@@ -2,7 +2,7 @@
 
 A trial is one run (slameval.evaluate, reused when finished) of one preprocessor on one sequence; with
 traffic seeds, the trials of a sequence are the same drive through other moving traffic (its SimTown
-variants, slameval.data.simtown.variant_id). Per cell: N, and the mean and sample sd over the trials of
+variants, simtown.catalogue.variant_id). Per cell: N, and the mean and sample sd over the trials of
 ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m) and rotation (deg), loop closures, the
 Chamfer distance to the static scene (m²), the cleaned map's SA / DA / AA (%, slameval.dynamic_scores), the
 U-Net's IoU (Model-Seg rows) and the sequence's S% / SD% / MD%; wrong closures are summed.
@@ -31,9 +31,9 @@ from pydantic import BaseModel, Field
 from scanio.atomic_files import atomic_file
 from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
+from simtown.catalogue import TrafficSeeds, traffic_variant
+from simtown.dynamism import Dynamism, sequence_dynamism
 from slameval import rundir
-from slameval.data.dynamism import Dynamism, sequence_dynamism
-from slameval.data.simtown import TrafficSeeds, traffic_variant
 from slameval.evaluate import (
     RunConfig,
     RunMetrics,

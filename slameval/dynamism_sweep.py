@@ -31,6 +31,13 @@ from scanio.atomic_files import staged_dir
 from scanio.errors import InputError
 from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
+from simtown.catalogue import (
+    TRAFFIC_DENSITIES,
+    non_negative_seeds,
+    split_variant,
+    traffic_density,
+    variant_id,
+)
 from slameval import rundir
 from slameval.comparison import (
     CELL_COLUMNS,
@@ -41,13 +48,6 @@ from slameval.comparison import (
     grid_trials,
     trial_sequences,
     with_reference,
-)
-from slameval.data.simtown import (
-    TRAFFIC_DENSITIES,
-    non_negative_seeds,
-    split_variant,
-    traffic_density,
-    variant_id,
 )
 from slameval.evaluate import RunConfig, check_names, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig

@@ -38,8 +38,8 @@ from scanio.errors import InputError
 from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from scanio.scan import Scan
+from simtown.catalogue import TrafficSeeds, traffic_variant
 from slameval import rundir
-from slameval.data.simtown import TrafficSeeds, traffic_variant
 from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, run_frames, study_name
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder

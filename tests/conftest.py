@@ -101,7 +101,8 @@ def labelled_kitti_head(kitti_head: Path, tmp_path_factory: pytest.TempPathFacto
 def simtown_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A data root with SimTown 05 and its traffic variant 05-t1 (the same drive, other moving traffic), the
     first 30 frames of each."""
-    from slameval.data.simtown import builtin_config, generate_sequence
+    from simtown.catalogue import builtin_config
+    from simtown.generator import generate_sequence
 
     root = tmp_path_factory.mktemp("simtown")
     for seq in ("05", "05-t1"):

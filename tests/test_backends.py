@@ -15,7 +15,8 @@ import pytest
 
 from configtree import ConfigError, TreeSources, build_tree
 from scanio.datasets.poses_file import read_pose_file
-from slameval.data.simtown import builtin_config, generate_sequence
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.rundir import trajectory_path
 from slameval.slam.backend import BackendFailure, SensorLayout, check_pose

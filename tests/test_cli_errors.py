@@ -320,7 +320,7 @@ def test_a_bad_name_is_refused_before_a_missing_sequence_is_generated(
     def generate(*_args: object, **_kwargs: object) -> None:
         raise AssertionError("SimTown generated a sequence before the arguments were checked")
 
-    monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
+    monkeypatch.setattr("simtown.reader.generate_sequence", generate)
     monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path / "data"))
     code, err = cli(monkeypatch, capsys, *args, "--seq", "07", "--out", str(tmp_path / "runs"))
     assert code == 2 and problem in one_error_line(err)

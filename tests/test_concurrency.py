@@ -24,8 +24,8 @@ from threadpoolctl import threadpool_info
 
 from scanio.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from scanio.kitti import KittiSequence
+from simtown.generator import generate_sequence
 from slameval import rundir
-from slameval.data.simtown import generate_sequence
 from slameval.data.sources import open_sequence
 from slameval.evaluate import RunConfig, evaluate
 from slameval.slam.loops import register
@@ -321,7 +321,7 @@ def test_two_readers_of_a_missing_builtin_sequence_generate_it_once(tmp_path, mo
         time.sleep(0.5)  # the other reader arrives while this one writes
         return generate_sequence(config, root, progress)
 
-    monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
+    monkeypatch.setattr("simtown.reader.generate_sequence", generate)
     monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path))
     lengths: list[int] = []
     readers = [

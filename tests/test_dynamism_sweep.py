@@ -9,8 +9,9 @@ import matplotlib.image
 import pytest
 
 from scanio.errors import InputError
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
 from slameval.comparison import CompareRow, summarise
-from slameval.data.simtown import builtin_config, generate_sequence
 from slameval.dynamism_sweep import (
     CSV_FILE,
     TRIALS_FILE,

@@ -169,7 +169,7 @@ def test_config_rejects_inconsistent_geometry() -> None:
 
 @pytest.mark.parametrize("sensor", ["hdl64", "vlp16"])
 def test_elevation_rings_are_exact_for_simtown_rays(sensor: str) -> None:
-    from slameval.data.lidar import lidar_preset, ray_directions  # tests may use slameval; dslr may not
+    from simtown.lidar import lidar_preset, ray_directions  # tests may use slameval; dslr may not
 
     lidar = lidar_preset(sensor)
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]

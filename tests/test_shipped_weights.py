@@ -14,8 +14,9 @@ from dslr.infer import load_model, segment, shipped_weights_dir
 from dslr.range_image import RangeImageConfig
 from scanio.kitti import KittiSequence
 from scanio.scan import dynamic_mask
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
 from slameval.cli import main
-from slameval.data.simtown import builtin_config, generate_sequence
 
 pytestmark = pytest.mark.torch
 

@@ -14,23 +14,23 @@ from typer.testing import CliRunner
 from scanio.errors import InputError
 from scanio.kitti import KittiSequence, path_length
 from scanio.scan import MOVABLE_CLASSES, MOVING_CLASSES, instance_id, semantic_class
-from slameval.cli.app import _register_commands, app
-from slameval.data.dynamism import dynamism, scan_shares, sequence_dynamism
-from slameval.data.lidar import Lidar, lidar_preset
-from slameval.data.simtown import (
+from simtown.catalogue import (
     BUILTIN_IDS,
     EVAL_IDS,
     GENERATOR_VERSION,
     TRAIN_IDS,
     UDA_IDS,
     builtin_config,
-    generate_sequence,
     is_builtin,
     static_run_id,
     variant_id,
 )
+from simtown.dynamism import dynamism, scan_shares, sequence_dynamism
+from simtown.generator import generate_sequence
+from simtown.lidar import Lidar, lidar_preset
+from simtown.town import CAR_TRIANGLES, Mesh, box_vertices
+from slameval.cli.app import _register_commands, app
 from slameval.data.sources import open_sequence
-from slameval.data.town import CAR_TRIANGLES, Mesh, box_vertices
 from slameval.metrics import kitti_segment_errors
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
@@ -194,16 +194,16 @@ def test_trucks_overtake_on_the_left(tmp_path: Path) -> None:
 def test_the_ego_waits_at_junctions_while_cross_traffic_passes() -> None:
     """05-junction: two stops of 15 s, each 14.5 m before a straight-through junction's centre, behind a
     queued car; cars cross in front (ahead, moving sideways) during the wait; then the ego creeps."""
-    from slameval.data.simtown import _speed_profile, junction_waits, route_centreline
-    from slameval.data.town import generate_town, lane_offset
-    from slameval.data.traffic import junction
+    from simtown.drive import junction_waits, route_centreline, speed_profile
+    from simtown.town import generate_town, lane_offset
+    from simtown.traffic import junction
 
     cfg = builtin_config("05-junction")
     town = generate_town(cfg.style, cfg.seed)
     lane = lane_offset(route_centreline(town, cfg.route), cfg.traffic.lane_offset_m)
     waits = junction_waits(town, cfg.route, lane, cfg.junction)
     assert len(waits) == 2 and waits[0][1] < waits[1][1]
-    s = _speed_profile(
+    s = speed_profile(
         lane,
         cfg.route,
         10.0,
@@ -226,20 +226,20 @@ def test_the_ego_waits_at_junctions_while_cross_traffic_passes() -> None:
         assert np.count_nonzero(near & cars.moving[k]) >= 1  # cross traffic in front while the ego waits
         after = np.flatnonzero(s > stop + 1.0)[:40]
         assert np.all(speed[after[5:]] < 1.6)  # creeping off at 1.5 m/s
-    assert len(s) > 1.3 * len(_speed_profile(lane, cfg.route, 10.0, np.random.default_rng([cfg.seed, 2])))
+    assert len(s) > 1.3 * len(speed_profile(lane, cfg.route, 10.0, np.random.default_rng([cfg.seed, 2])))
 
 
 def test_a_crowd_walks_along_the_street() -> None:
     """05-crowd: about 40 pedestrians per 100 m of the route, none within 2.5 m of the ego's path, a
     quarter standing."""
-    from slameval.data.simtown import _speed_profile, route_centreline
-    from slameval.data.town import generate_town, lane_offset
-    from slameval.data.traffic import crowd
+    from simtown.drive import route_centreline, speed_profile
+    from simtown.town import generate_town, lane_offset
+    from simtown.traffic import crowd
 
     cfg = builtin_config("05-crowd")
     town = generate_town(cfg.style, cfg.seed)
     lane = lane_offset(route_centreline(town, cfg.route), cfg.traffic.lane_offset_m)
-    s = _speed_profile(lane, cfg.route, 10.0, np.random.default_rng([cfg.seed, 2]))
+    s = speed_profile(lane, cfg.route, 10.0, np.random.default_rng([cfg.seed, 2]))
     times = np.arange(len(s)) / 10.0
     people = crowd(town, lane, s, times, cfg.crowd, np.random.default_rng(8), 1)
     length = float(np.linalg.norm(np.diff(lane, axis=0), axis=1).sum())
@@ -413,7 +413,7 @@ def test_the_sweep_distorts_as_kiss_icp_deskews() -> None:
     from kiss_icp.pybind import kiss_icp_pybind
 
     from scanio.scan import sweep_times
-    from slameval.data.simtown import sweep_poses
+    from simtown.drive import sweep_poses
 
     static, _ = _plane_world()
     config = lidar_preset("hdl64").model_copy(update={"dropout": 0.0, "range_noise_m": 0.0})
@@ -446,7 +446,7 @@ def test_the_sweep_distorts_as_kiss_icp_deskews() -> None:
 def test_moving_objects_are_copied_only_into_the_slices_that_see_them() -> None:
     """swept_mesh copies each mover into the slices of the sweep whose azimuths can see it; the scan is the
     one every mover copied into every slice gives, point for point."""
-    from slameval.data.traffic import Movers, _objects, swept_mesh
+    from simtown.traffic import Movers, _objects, swept_mesh
 
     static, _ = _plane_world()
     lidar = Lidar(lidar_preset("hdl64").model_copy(update={"dropout": 0.0}), static)

@@ -16,6 +16,8 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence, sequence_dir
 from scanio.progress import ProgressBars
 from scanio.scan import SENSOR_PRESETS
+from simtown.catalogue import SCENARIOS, builtin_config, variant_id
+from simtown.dynamism import Dynamism, sequence_dynamism
 from slameval.cli.app import app
 from slameval.cli.options import (
     DataArgument,
@@ -25,9 +27,7 @@ from slameval.cli.options import (
     SlamevalCommand,
     data_path,
 )
-from slameval.data.dynamism import Dynamism, sequence_dynamism
 from slameval.data.location import data_root
-from slameval.data.simtown import SCENARIOS, builtin_config, variant_id
 from slameval.data.sources import open_sequence, write_simtown
 from slameval.output_folder import require_writable_folder
 

@@ -1,0 +1,5 @@
+"""Moved: simtown.town (this alias warns DeprecationWarning)."""
+
+from slameval.moved import forward
+
+__getattr__ = forward(__name__, "simtown.town")

@@ -1,0 +1,86 @@
+"""The package's layers as its folders show them: a lower layer imports nothing of a higher one, the version
+comes from the installed metadata, and the module paths that moved still import, with a warning."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _imported(package: str) -> dict[str, set[str]]:
+    """For each module file of `package` (a folder under the repository root), every module it imports,
+    at its top or inside a function."""
+    found: dict[str, set[str]] = {}
+    for path in sorted((ROOT / package).rglob("*.py")):
+        names: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names.add(node.module)
+                names.update(f"{node.module}.{alias.name}" for alias in node.names)
+        found[str(path.relative_to(ROOT))] = names
+    return found
+
+
+def test_simtown_imports_scanio_and_itself_only() -> None:
+    for module, names in _imported("simtown").items():
+        ours = {name.split(".")[0] for name in names} & {"slameval", "dslr", "configtree"}
+        assert not ours, f"{module} imports {sorted(ours)}"
+
+
+def test_no_module_imports_the_package_face() -> None:
+    """slameval's __init__ (slameval.__version__, slameval.run ...) is for users: a module inside the
+    packages that imported a name from it, not a submodule, would run back up through every layer."""
+    submodules = {path.stem for path in (ROOT / "slameval").iterdir() if path.suffix in (".py", "")}
+    for package in ("slameval", "simtown", "dslr"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, ast.ImportFrom) and node.module == "slameval":
+                    face = {alias.name for alias in node.names} - submodules
+                    assert not face, f"{path.relative_to(ROOT)} imports {sorted(face)} from slameval's face"
+
+
+def test_the_version_is_the_installed_metadata_or_a_marker_without_it() -> None:
+    import importlib.metadata
+
+    import slameval
+    from slameval import version
+
+    assert slameval.__version__ == version.__version__ == importlib.metadata.version("slameval")
+    code = (
+        "import importlib.metadata as m\n"
+        "def missing(name): raise m.PackageNotFoundError(name)\n"
+        "m.version = missing\n"
+        "from slameval.version import __version__; print(__version__)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "0+unknown"
+
+
+MOVED = {
+    "slameval.data.simtown": ("simtown.catalogue", "builtin_config"),
+    "slameval.data.town": ("simtown.town", "generate_town"),
+    "slameval.data.traffic": ("simtown.traffic", "plan_traffic"),
+    "slameval.data.lidar": ("simtown.lidar", "Lidar"),
+    "slameval.data.dynamism": ("simtown.dynamism", "sequence_dynamism"),
+}
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
+def test_a_moved_module_path_still_imports_and_warns(old: str) -> None:
+    new, name = MOVED[old]
+    sys.modules.pop(old, None)
+    with pytest.warns(DeprecationWarning, match=rf"{old} moved to .*{new}"):
+        alias = importlib.import_module(old)
+    assert getattr(alias, name) is getattr(importlib.import_module(new), name)
+    with warnings.catch_warnings(), pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        alias.no_such_name  # noqa: B018
