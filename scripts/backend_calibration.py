@@ -28,11 +28,13 @@ import numpy as np
 from scanio.atomic_files import atomic_file
 from scanio.progress import ProgressBars
 from simtown.catalogue import builtin_config, traffic_variant
-from slameval import rundir
 from slameval.data.sources import write_simtown
-from slameval.evaluate import RunConfig, RunOutcome, absolute_paths, evaluate
 from slameval.executors import CellFailure, ExecutorConfig, run_cells
 from slameval.paired_stats import RESAMPLES, RNG_SEED, min_bootstrap_pairs, paired_comparison, spread
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig, absolute_paths
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.results import RunOutcome
 
 # Seconds per scan relative to KISS-ICP's, about (scripts/bench_backends.py): the longest runs start first.
 RELATIVE_COST = {"kiss-icp": 1.0, "genz-icp": 1.5, "mad-icp": 2.0, "ct-icp": 5.0, "form": 9.0, "loam": 15.0}

@@ -11,7 +11,7 @@ torch runs on one thread and KISS-ICP on its default one, so the CPU time is one
 - simulate:        SimTown generation of `--simulate-frames` hdl64 frames with the sweep, writing included
                    (bench_simulate.py compares presets and the instantaneous sensor);
 - kiss-icp alone:  read each scan, `KissICP.register_frame`, nothing else;
-- run <preproc>:   `slameval.evaluate.evaluate` on the first `--frames` frames, all of `slameval run` but
+- run <preproc>:   `slameval.single_run.evaluate` on the first `--frames` frames, all of `slameval run` but
                    the Chamfer scoring; its time against the first --preproc (goal: dslr-seg <= 1.3x
                    pure-dynamic);
 - networks:        the DSLR autoencoder (as the preprocessors load it, packed: dslr.packed; and the same
@@ -60,8 +60,9 @@ from dslr.metrics import chamfer_distance
 from dslr.range_image import RangeImageConfig
 from scanio.atomic_files import atomic_file
 from slameval.data.sources import open_sequence
-from slameval.evaluate import RunConfig, evaluate
 from slameval.preprocess import PreprocessConfig, make_preprocessor
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
 from slameval.slam import SlamConfig
 from slameval.slam.odometry import KissIcpOdometry
 

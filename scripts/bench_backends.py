@@ -21,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 from slameval.data.sources import open_sequence
-from slameval.evaluate import RunConfig
+from slameval.single_run.config import RunConfig
 from slameval.slam import SlamConfig
 from slameval.slam.evalio_pipelines import EvalioOdometry
 from slameval.slam.registry import make_odometry, scan_stamps, sensor_layout

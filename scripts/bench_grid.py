@@ -40,7 +40,7 @@ from simtown.catalogue import builtin_config
 from simtown.generator import generate_sequence
 from simtown.reader import written_from
 from slameval.comparison import CompareConfig, Comparison, run_comparison
-from slameval.rundir import run_dir_path
+from slameval.single_run.rundir import run_dir_path
 
 PREPROCESSORS = ("pure-dynamic", "detect-delete", "dslr", "dslr-seg")
 TARGET_SPEEDUP = 1.8

@@ -1,7 +1,7 @@
 """Benchmark the SLAM backend on one sequence: KISS-ICP alone, then the full SLAM (loops + pose graph).
 
 Prints one table row per run: frames/s (wall), CPU ms per frame (all threads), ATE (m, SE(3)-aligned RMSE
-via slameval.metrics), closures accepted and wrong among them (GT relative pose off by more than
+via slameval.scoring.metrics), closures accepted and wrong among them (GT relative pose off by more than
 ReturnsConfig's tolerances, 1 m / 3 deg), and the loop / graph time (s); then every closure with its
 candidate source and GT error, and the peak RSS.
 
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from scanio.kitti import KittiSequence
-from slameval.metrics import relative_pose_error, trajectory_metrics
+from slameval.scoring.metrics import relative_pose_error, trajectory_metrics
 from slameval.slam import SlamConfig, run_slam
 from slameval.slam.returns import ReturnsConfig, closure_is_wrong
 

@@ -26,7 +26,7 @@ from rich.table import Table
 from scanio.kitti import KittiSequence, path_length
 from simtown.dynamism import sequence_dynamism
 from slameval.data.sources import open_sequence
-from slameval.metrics import TrajectoryMetrics, trajectory_metrics
+from slameval.scoring.metrics import TrajectoryMetrics, trajectory_metrics
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
 

@@ -10,8 +10,9 @@ The Python API (slameval.api), the same trees the commands read:
 
 from slameval.api import compare, config_tree, report, run, run_figure, simulate
 from slameval.comparison import CompareConfig, Comparison
-from slameval.evaluate import RunConfig, RunMetrics, RunOutcome
 from slameval.preprocess import PreprocessConfig, Preprocessor
+from slameval.single_run.config import RunConfig
+from slameval.single_run.results import RunMetrics, RunOutcome
 from slameval.version import __version__
 
 __all__ = [

@@ -21,12 +21,14 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence
 from scanio.progress import Progress
 from simtown.catalogue import builtin_config
-from slameval import rundir
 from slameval.comparison import CompareConfig, Comparison, run_comparison
 from slameval.data.location import data_root
 from slameval.data.sources import write_simtown
-from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.report import ReportConfig, write_report
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.results import RunOutcome
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

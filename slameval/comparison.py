@@ -1,10 +1,12 @@
 """The SLAM comparison table: cells sequence x preprocessor, each over one or several traffic seeds.
 
-A trial is one run (slameval.evaluate, reused when finished) of one preprocessor on one sequence; with
+A trial is one run (slameval.single_run.evaluate, reused when finished) of one preprocessor on one
+sequence; with
 traffic seeds, the trials of a sequence are the same drive through other moving traffic (its SimTown
 variants, simtown.catalogue.variant_id). Per cell: N, and the mean and sample sd over the trials of
 ATE (m), ATE of odometry alone (m), drift (m), RPE translation (m) and rotation (deg), loop closures, the
-Chamfer distance to the static scene (m²), the cleaned map's SA / DA / AA (%, slameval.dynamic_scores), the
+Chamfer distance to the static scene (m²), the cleaned map's SA / DA / AA (%,
+slameval.scoring.dynamic_scores), the
 U-Net's IoU (Model-Seg rows) and the sequence's S% / SD% / MD%; wrong closures are summed.
 Every preprocessor is compared with Pure-Dynamic on the same seeds (slameval.paired_stats): ATE ratio and
 difference with bootstrap intervals, Wilcoxon p, and a verdict from the ratio interval. The trials run on
@@ -33,19 +35,7 @@ from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from simtown.catalogue import TrafficSeeds, traffic_variant
 from simtown.dynamism import Dynamism, sequence_dynamism
-from slameval import rundir
-from slameval.evaluate import (
-    RunConfig,
-    RunMetrics,
-    RunOutcome,
-    absolute_paths,
-    check_names,
-    evaluate,
-    open_run_sequence,
-    run_frames,
-)
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
-from slameval.metrics import aligned_trajectory, distance_travelled
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import PairedComparison, Spread, method_text, paired_comparison, spread
 from slameval.preprocess import (
@@ -56,7 +46,13 @@ from slameval.preprocess import (
     preprocessor_class,
     preprocessor_label,
 )
-from slameval.trajectory_files import read_tum_trajectory
+from slameval.scoring.metrics import aligned_trajectory, distance_travelled
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig, absolute_paths
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.inputs import check_names, open_run_sequence, run_frames
+from slameval.single_run.results import RunMetrics, RunOutcome
+from slameval.single_run.trajectory_files import read_tum_trajectory
 
 REFERENCE = "pure-dynamic"  # every preprocessor is compared with this one
 REFERENCE_VERDICT = "reference"

@@ -38,7 +38,6 @@ from simtown.catalogue import (
     traffic_density,
     variant_id,
 )
-from slameval import rundir
 from slameval.comparison import (
     CELL_COLUMNS,
     ROW_COLUMNS,
@@ -49,11 +48,14 @@ from slameval.comparison import (
     trial_sequences,
     with_reference,
 )
-from slameval.evaluate import RunConfig, check_names, open_run_sequence, study_name
 from slameval.executors import CellsFailed, ExecutorConfig
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import method_text
 from slameval.preprocess import PreprocessorRows
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig
+from slameval.single_run.inputs import check_names, open_run_sequence
+from slameval.single_run.naming import study_name
 from slameval.sweeps import first_crossing
 
 REFERENCE_DENSITY = "none"

@@ -3,8 +3,8 @@
 No pyplot and no evo.tools.plot: figures are rendered by Agg whatever backend the session has set, and
 written atomically (temp file + rename).
 Trajectories are drawn as the caller gives them: the run and comparison figures pass estimates SE(3)-aligned
-onto the ground truth as ATE scores them (slameval.metrics.aligned_trajectory), so what is drawn is what is
-scored.
+onto the ground truth as ATE scores them (slameval.scoring.metrics.aligned_trajectory), so what is drawn is
+what is scored.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from scanio.atomic_files import atomic_file
 from scanio.errors import InputError
-from slameval.metrics import SegmentErrors
+from slameval.scoring.metrics import SegmentErrors
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 # Loop closures on a trajectory: wrong (ground-truth error above the tolerances) -> colour, line style, name.

@@ -1,4 +1,4 @@
-"""The figures of one run directory (slameval.rundir): what the scores measure, drawn.
+"""The figures of one run directory (slameval.single_run.rundir): what the scores measure, drawn.
 
 - trajectory.png: the SLAM trajectory as ATE scores it (SE(3)-aligned onto the ground truth by
   metrics.aligned_trajectory, the alignment the metric itself uses), coloured by its APE, over the ground
@@ -20,13 +20,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from scanio.errors import InputError
-from slameval import rundir
-from slameval.metrics import (
-    KITTI_SEGMENT_LENGTHS_M,
-    aligned_trajectory,
-    distance_travelled,
-    segment_errors_by_length,
-)
 from slameval.plots import (
     anchored,
     ape_distance_figure,
@@ -34,7 +27,14 @@ from slameval.plots import (
     segment_errors_figure,
     trajectory_figure,
 )
-from slameval.trajectory_files import read_tum_trajectory
+from slameval.scoring.metrics import (
+    KITTI_SEGMENT_LENGTHS_M,
+    aligned_trajectory,
+    distance_travelled,
+    segment_errors_by_length,
+)
+from slameval.single_run import rundir
+from slameval.single_run.trajectory_files import read_tum_trajectory
 
 Closure = tuple[int, int, bool]  # (query frame, reference frame, wrong) of an accepted closure
 

@@ -8,8 +8,8 @@ left out):
   SEQ/compare.png);
 - SRT sweeps: a folder with sweep.json (`slameval srt-sweep`), and its PNGs (sweep.png);
 - dynamism sweeps: a folder with dynamism.json (`slameval dynamism-sweep`), and its PNGs (dynamism.png);
-- runs: a folder with metrics.json and config.json (slameval.rundir), its metrics flattened to dotted
-  names (slam.ate_m), and its PNGs (trajectory.png);
+- runs: a folder with metrics.json and config.json (slameval.single_run.rundir), its metrics flattened
+  to dotted names (slam.ate_m), and its PNGs (trajectory.png);
 - reconstruction reports: any other JSON file with a `dslr eval --json` report's table (method -> scores);
 - every other PNG, as a figure of its own.
 
@@ -30,10 +30,11 @@ from pydantic import BaseModel, Field, ValidationError
 
 from scanio.errors import InputError
 from scanio.progress import Progress
-from slameval import dynamism_sweep, rundir, sweeps
+from slameval import dynamism_sweep, sweeps
 from slameval.comparison import CompareCell, CompareRow
 from slameval.dynamism_sweep import Crossing, DensityLevel
-from slameval.evaluate import RunMetrics
+from slameval.single_run import rundir
+from slameval.single_run.results import RunMetrics
 from slameval.sweeps import SweepLevel, Threshold
 
 COMPARE_CSV = "compare.csv"

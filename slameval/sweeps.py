@@ -1,6 +1,7 @@
 """Corruption sweeps: how SLAM error grows as scans get worse, and where it crosses a threshold.
 
-Two modes, each a list of levels, each level one ordinary run (slameval.evaluate) per trial with a corruption
+Two modes, each a list of levels, each level one ordinary run (slameval.single_run.evaluate) per trial with a
+corruption
 preprocessor (slameval.preprocess), so finished points are reused and an interrupted sweep resumes. A
 trial is one traffic seed K (the sequence's SimTown variant through other moving traffic,
 simtown.traffic_variant) with corruption seed `seed` + K; without traffic seeds, one trial on the sequence
@@ -39,13 +40,16 @@ from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
 from scanio.scan import Scan
 from simtown.catalogue import TrafficSeeds, traffic_variant
-from slameval import rundir
-from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, run_frames, study_name
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.output_folder import require_writable_folder
 from slameval.paired_stats import spread
 from slameval.preprocess import PreprocessConfig, make_preprocessor
-from slameval.reconstruction_error import sample_frames
+from slameval.scoring.reconstruction_error import sample_frames
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig, absolute_paths
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.inputs import open_run_sequence, run_frames
+from slameval.single_run.naming import study_name
 
 SweepMode = Literal["noise", "static-fraction"]
 

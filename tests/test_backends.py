@@ -17,8 +17,9 @@ from configtree import ConfigError, TreeSources, build_tree
 from scanio.datasets.poses_file import read_pose_file
 from simtown.catalogue import builtin_config
 from simtown.generator import generate_sequence
-from slameval.evaluate import RunConfig, evaluate
-from slameval.rundir import trajectory_path
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.rundir import trajectory_path
 from slameval.slam.backend import BackendFailure, SensorLayout, check_pose
 from slameval.slam.evalio_pipelines import PARAMS, EvalioOdometry, organised_scan
 

@@ -13,7 +13,7 @@ import typer
 from typer.testing import CliRunner
 
 from configtree import MultiValueCommand
-from slameval.rundir import METRICS_FILE
+from slameval.single_run.rundir import METRICS_FILE
 
 # What each short name means, in every command that has it.
 SHORT_NAMES = {

@@ -415,7 +415,7 @@ def test_a_failed_write_publishes_nothing(
     def full_disk(*args: object) -> None:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr("slameval.evaluate.write_tum_trajectory", full_disk)
+    monkeypatch.setattr("slameval.single_run.evaluate.write_tum_trajectory", full_disk)
     out = tmp_path / "out"
     code, err = cli(monkeypatch, capsys, "run", "--data", str(kitti_head), "--seq", "00", "--out", str(out))
     line = one_error_line(err)

@@ -22,7 +22,7 @@ from slameval.comparison import (
     with_reference,
 )
 from slameval.preprocess import PreprocessConfig, preprocessor_label
-from slameval.rundir import METRICS_FILE
+from slameval.single_run.rundir import METRICS_FILE
 
 
 def trial(seed: int, ate: float, name: str = "dslr-seg-gt") -> CompareRow:

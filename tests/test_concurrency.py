@@ -25,9 +25,10 @@ from threadpoolctl import threadpool_info
 from scanio.atomic_files import PARTIAL_MARK, atomic_file, staged_dir
 from scanio.kitti import KittiSequence
 from simtown.generator import generate_sequence
-from slameval import rundir
 from slameval.data.sources import open_sequence
-from slameval.evaluate import RunConfig, evaluate
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
 from slameval.slam.loops import register
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 from slameval.threads import limited_threads

@@ -16,8 +16,8 @@ from configtree.flags import field_help
 from dslr.train import TrainConfig
 from slameval.comparison import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
-from slameval.evaluate import RunConfig
-from slameval.rundir import CONFIG_FILE, METRICS_FILE
+from slameval.single_run.config import RunConfig
+from slameval.single_run.rundir import CONFIG_FILE, METRICS_FILE
 from slameval.sweeps import SweepConfig
 
 TREES = [RunConfig, CompareConfig, SweepConfig, DynamismSweepConfig, TrainConfig]

@@ -23,8 +23,8 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence, write_bin, write_poses
 from scanio.scan import Scan
 from slameval.data.sources import dataset_registry, open_sequence
-from slameval.rundir import CONFIG_FILE, METRICS_FILE, trajectory_path
-from slameval.trajectory_files import write_tum_trajectory
+from slameval.single_run.rundir import CONFIG_FILE, METRICS_FILE, trajectory_path
+from slameval.single_run.trajectory_files import write_tum_trajectory
 
 TOPIC = "/velodyne_points"
 FLOAT32 = 7  # sensor_msgs/PointField

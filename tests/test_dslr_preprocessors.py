@@ -13,8 +13,8 @@ from scanio.kitti import KittiSequence
 from scanio.scan import dynamic_mask
 from slameval.cli import main
 from slameval.comparison import compare_runs
-from slameval.evaluate import RunConfig
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocess_variants
+from slameval.single_run.config import RunConfig
 from slameval.slam import LoopClosureConfig, SlamConfig
 
 pytestmark = pytest.mark.torch
@@ -85,7 +85,7 @@ def test_a_model_seg_run_segments_each_scan_once(
 ) -> None:
     """The run cleans each scan with the U-Net's mask and scores that same mask (its IoU): one U-Net pass."""
     import dslr.infer
-    from slameval.evaluate import evaluate
+    from slameval.single_run.evaluate import evaluate
 
     calls = []
     segment_image = dslr.infer.segment_image

@@ -20,7 +20,7 @@ from slameval import executors
 from slameval.comparison import CompareConfig, run_comparison
 from slameval.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells, start_order
 from slameval.preprocess import PreprocessConfig, preprocessor_class
-from slameval.rundir import METRICS_FILE
+from slameval.single_run.rundir import METRICS_FILE
 
 
 def reciprocal(x: float | str) -> tuple[float, int]:

@@ -12,7 +12,6 @@ from matplotlib.figure import Figure
 
 from scanio.errors import InputError
 from scanio.scan import Scan
-from slameval import rundir
 from slameval.comparison import CompareRow, trajectory_figures
 from slameval.data import birdseye
 from slameval.data.class_colours import (
@@ -22,16 +21,17 @@ from slameval.data.class_colours import (
     closest_pair,
     delta_e_2000,
 )
-from slameval.evaluate import CLOSURE_COLUMNS
-from slameval.metrics import (
+from slameval.plots import spread_figure
+from slameval.run_figures import left_out_figures, read_closures, run_figures, write_missing_figures
+from slameval.scoring.metrics import (
     aligned_trajectory,
     kitti_segment_errors,
     segment_errors_by_length,
     trajectory_metrics,
 )
-from slameval.plots import spread_figure
-from slameval.run_figures import left_out_figures, read_closures, run_figures, write_missing_figures
-from slameval.trajectory_files import write_tum_trajectory
+from slameval.single_run import rundir
+from slameval.single_run.results import CLOSURE_COLUMNS
+from slameval.single_run.trajectory_files import write_tum_trajectory
 
 
 def se3(yaw: float, xyz) -> np.ndarray:

@@ -17,12 +17,13 @@ import pytest
 
 from scanio.kitti import KittiSequence
 from scanio.scan import dynamic_mask
-from slameval import dynamic_scores
-from slameval.cleaned_map import ChunkedMap, MapConfig, transform, voxel_centroids, write_ply
-from slameval.dynamic_scores import RemovalTally, SegmentationTally, removal_scores
-from slameval.evaluate import RunConfig, evaluate
 from slameval.preprocess import PreprocessConfig
-from slameval.rundir import APE_RESULT_FILE, MAP_FILE, METRICS_FILE, RPE_RESULT_FILE
+from slameval.scoring import dynamic_scores
+from slameval.scoring.cleaned_map import ChunkedMap, MapConfig, transform, voxel_centroids, write_ply
+from slameval.scoring.dynamic_scores import RemovalTally, SegmentationTally, removal_scores
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.rundir import APE_RESULT_FILE, MAP_FILE, METRICS_FILE, RPE_RESULT_FILE
 
 VOXEL = 0.1
 
@@ -132,7 +133,7 @@ def test_chunked_map_is_placed_by_the_slam_poses_and_opens_in_open3d(tmp_path) -
 
 
 def run(root: Path, out: Path, name: str, seg: str = "gt") -> Path:
-    """One run on sequence 00 of `root` (slameval.evaluate, in this process); its run directory."""
+    """One run on sequence 00 of `root` (slameval.single_run.evaluate, in this process); its run directory."""
     config = RunConfig(seq="00", data=root, out=out, preprocess=PreprocessConfig(name=name, seg=seg))
     return evaluate(config).path
 

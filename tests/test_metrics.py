@@ -12,14 +12,18 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from slameval.metrics import (
+from slameval.scoring.metrics import (
     ALIGNMENT_DEGENERATE,
     ALIGNMENT_UMEYAMA,
     kitti_segment_errors,
     relative_pose_error,
     trajectory_metrics,
 )
-from slameval.trajectory_files import read_tum_trajectory, write_kitti_trajectory, write_tum_trajectory
+from slameval.single_run.trajectory_files import (
+    read_tum_trajectory,
+    write_kitti_trajectory,
+    write_tum_trajectory,
+)
 
 EVO_BIN = Path(sys.executable).parent
 

@@ -30,7 +30,7 @@ def test_importing_evaluate_runs_no_git_but_writing_a_run_does(tmp_path: Path) -
     fake_git.chmod(0o755)
     env = {**os.environ, "PATH": f"{bin_dir}{os.pathsep}{os.environ.get('PATH', '')}"}
 
-    imported = _python("import slameval.evaluate", env)
+    imported = _python("import slameval.single_run.evaluate", env)
     assert imported.returncode == 0, imported.stderr
     assert not marker.exists()
 
@@ -43,7 +43,8 @@ def test_importing_evaluate_runs_no_git_but_writing_a_run_does(tmp_path: Path) -
 def test_evaluate_with_a_corruption_from_a_fresh_interpreter(kitti_head: Path, tmp_path: Path) -> None:
     code = f"""
 from pathlib import Path
-from slameval.evaluate import RunConfig, evaluate
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
 from slameval.preprocess import PreprocessConfig
 noise = PreprocessConfig(name="gaussian-noise", noise_sigma_m=0.01)
 config = RunConfig(seq="00", data=Path({str(kitti_head)!r}), out=Path({str(tmp_path)!r}), frames=3,

@@ -19,9 +19,10 @@ from scanio.errors import InputError
 from scanio.kitti import KittiSequence, KittiSequenceWriter, poses_file
 from scanio.scan import Scan
 from slameval.cli import main
-from slameval.evaluate import RunConfig, run_identity
 from slameval.preprocess import PreprocessConfig, make_preprocessor, preprocessor_names
-from slameval.rundir import (
+from slameval.single_run.config import RunConfig
+from slameval.single_run.naming import run_identity
+from slameval.single_run.rundir import (
     APE_PLOT_FILE,
     CLOSURES_FILE,
     CONFIG_FILE,
@@ -329,3 +330,20 @@ def test_preprocessor_without_labels_in_a_scan_is_an_input_error() -> None:
 def test_both_commands_print_their_version(cli, dslr_cli) -> None:
     assert cli("--version") == (0, f"slameval {metadata.version('slameval')}\n", "")
     assert dslr_cli("--version") == (0, f"dslr {metadata.version('slameval')}\n", "")
+
+
+def test_a_run_is_planned_before_a_scan_is_read_then_reused(kitti_head: Path, tmp_path: Path) -> None:
+    """evaluate()'s steps one by one: the plan names the folder the run then writes; a finished run of the
+    plan is reused, a forced one is not, and neither reason nor outcome comes without a finished run."""
+    from slameval.single_run.evaluate import evaluate, plan_run, reuse_finished
+
+    config = RunConfig(seq="00", data=kitti_head, out=tmp_path, frames=3, chamfer_frames=0)
+    plan = plan_run(config)
+    assert plan.frames == 3 and plan.config.data == kitti_head.resolve()
+    assert plan.record["frames"] == 3 and plan.record["preprocessor"] == {"name": "pure-dynamic"}
+    assert not plan.path.exists() and reuse_finished(plan) == (None, None)
+    outcome = evaluate(config)
+    assert (outcome.path, outcome.metrics.run, outcome.reused) == (plan.path, plan.name, False)
+    reused, reason = reuse_finished(plan)
+    assert reused is not None and reused.reused and reused.metrics == outcome.metrics and reason is None
+    assert reuse_finished(plan_run(config.model_copy(update={"force": True}))) == (None, None)

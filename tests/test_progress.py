@@ -7,7 +7,8 @@ import io
 from rich.console import Console
 
 from scanio.progress import ProgressBars
-from slameval.evaluate import RunConfig, evaluate
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
 
 
 def _console() -> tuple[Console, io.StringIO]:

@@ -19,9 +19,9 @@ from PIL import Image
 
 from slameval.comparison import CompareCell, CompareRow, markdown_table, summarise
 from slameval.dynamism_sweep import DensityLevel, crossing
-from slameval.evaluate import RunMetrics
 from slameval.report import report_html
 from slameval.runs_folder import ComparisonResult, DynamismSweepFiles, RunsFolder, read_runs_folder
+from slameval.single_run.results import RunMetrics
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -87,7 +87,7 @@ def runs_dir(simtown_root: Path, tmp_path_factory: pytest.TempPathFactory) -> Pa
     """A real small comparison (05 over traffic seeds 0 1, Detect & Delete against Pure-Dynamic, 6 frames,
     odometry), a one-level noise sweep on it, and a `dslr eval --json`-shaped report."""
     from slameval.api import compare
-    from slameval.evaluate import RunConfig
+    from slameval.single_run.config import RunConfig
     from slameval.sweeps import SweepConfig, run_sweep
 
     out = tmp_path_factory.mktemp("report") / "runs"

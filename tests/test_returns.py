@@ -91,7 +91,7 @@ def test_grazing_a_visited_place_is_no_return() -> None:
 
 
 def test_only_a_correct_accepted_closure_closes_a_return() -> None:
-    from slameval.evaluate import ClosureRecord, returns_closed
+    from slameval.single_run.results import ClosureRecord, returns_closed
 
     gt = _laps(1.3)  # one return, from about frame 493 to the end
 

@@ -31,7 +31,7 @@ from simtown.lidar import Lidar, lidar_preset
 from simtown.town import CAR_TRIANGLES, Mesh, box_vertices
 from slameval.cli.app import _register_commands, app
 from slameval.data.sources import open_sequence
-from slameval.metrics import kitti_segment_errors
+from slameval.scoring.metrics import kitti_segment_errors
 from slameval.slam.odometry import KissIcpOdometry, OdometryConfig
 
 SHORT = 60  # frames of 05 generated once for the module (about 50 m of driving)
@@ -495,7 +495,8 @@ def test_a_run_generates_only_its_frames_and_a_longer_run_extends_them_to_the_wh
 ) -> None:
     """A run of the first frames of a missing sequence generates only those; a run of more extends it
     (the first frames kept, not cast again) to exactly the files of the longer sequence generated at once."""
-    from slameval.evaluate import RunConfig, open_run_sequence
+    from slameval.single_run.config import RunConfig
+    from slameval.single_run.inputs import open_run_sequence
 
     root = tmp_path / "default"
     monkeypatch.setenv("SLAMEVAL_DATA", str(root))

@@ -14,7 +14,6 @@ import pytest
 from scanio.errors import InputError
 from scanio.scan import Scan
 from slameval.cli import main
-from slameval.evaluate import RunConfig
 from slameval.preprocess import (
     GaussianNoise,
     PreprocessConfig,
@@ -22,7 +21,8 @@ from slameval.preprocess import (
     make_preprocessor,
     preprocessor_names,
 )
-from slameval.rundir import METRICS_FILE
+from slameval.single_run.config import RunConfig
+from slameval.single_run.rundir import METRICS_FILE
 from slameval.sweeps import (
     CSV_FILE,
     JSON_FILE,

@@ -13,8 +13,8 @@ from slameval.cli.app import app
 from slameval.cli.options import SlamevalCommand
 from slameval.comparison import CompareConfig
 from slameval.dynamism_sweep import DynamismSweepConfig
-from slameval.evaluate import RunConfig
 from slameval.report import ReportConfig
+from slameval.single_run.config import RunConfig
 from slameval.sweeps import SweepConfig
 
 TREES: dict[str, type[BaseModel]] = {

@@ -9,7 +9,7 @@ from typing import Annotated
 import typer
 
 from configtree import ConfigError, FieldFlag, MultiValueCommand, one_of, prefixed
-from slameval.evaluate import RunConfig
+from slameval.single_run.config import RunConfig
 
 # Short names mean the same in every command, kiss-icp's where it has one (-s sequence, -n n-scans, -c config,
 # -d dataloader, -t topic): -s --seq, -n --frames, -p --preproc, -o --out (a folder), -c --config, -d

@@ -9,8 +9,10 @@ from configtree import FieldFlag, MultiValueCommand, tree_command
 from scanio.progress import ProgressBars
 from slameval.cli.app import app
 from slameval.cli.options import RECONSTRUCTION_FLAGS, RUN_FLAGS
-from slameval.evaluate import RunConfig, RunOutcome, evaluate
-from slameval.metrics import TrajectoryMetrics
+from slameval.scoring.metrics import TrajectoryMetrics
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.results import RunOutcome
 
 RUN_COMMAND_FLAGS = (
     FieldFlag("--preproc", "preprocess.name", aliases=("-p",)),

@@ -13,9 +13,9 @@ from configtree import FieldFlag, MultiValueCommand, prefixed, tree_command
 from dslr.metrics import Reduction
 from scanio.errors import InputError
 from scanio.progress import ProgressBars
-from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS
+from slameval.single_run import rundir
 from slameval.sweeps import (
     SweepConfig,
     SweepLevel,

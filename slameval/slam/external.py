@@ -95,7 +95,7 @@ class ExternalOdometry(OdometryBackend):
         if self.config.scan_format == "bin":
             write_bin(path, scan.points, scan.intensity)
         else:
-            from slameval.cleaned_map import write_ply
+            from slameval.scoring.cleaned_map import write_ply
 
             write_ply(path, scan.points)
         self._stamps.append(float(stamp))
