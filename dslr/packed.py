@@ -2,22 +2,20 @@
 
 In eager PyTorch every convolution reorders its weights into oneDNN's blocked layout on each call, and
 batch norm and the activation after it are two more passes over the activations. For the DSLR autoencoder
-on one 40 x 512 window that is most of its time: the latent 5 x 16 convolution and its transpose (160 x 64 x
-5 x 16 weights) spend 1.9 ms of a 9.3 ms forward pass reordering weights, and two of the (3, 4)-kernel
-layers fall back to ATen's im2col path (2026-12-19, a 2-core AMD EPYC with AVX-512, one thread). Here each
-convolution (or transposed convolution) takes the batch norm that follows it folded into its weights and
-bias, fuses the ReLU / LeakyReLU after that, and holds its weights packed once per input shape: the same
-forward pass takes 3.9-4.4 ms. The outputs are not bit-identical to the eager network (the folded batch norm
-and oneDNN's inference kernels sum in another order): 3.6e-7 network units at most on a window, 43 um
-after denormalising, as large as the difference between torch's own scalar and AVX-512 kernels
-(ATEN_CPU_CAPABILITY); the inference revision that changed it is recorded in runs
-(dslr.INFERENCE_REVISION, docs/results/revisions.md).
+on one 40 x 512 window that is most of its time: the latent 5 x 16 convolution and its transpose reorder
+their 160 x 64 x 5 x 16 weights on every pass, and two of the (3, 4)-kernel layers fall back to ATen's
+im2col path. Here each convolution (or transposed convolution) takes the batch norm that follows it folded
+into its weights and bias, fuses the ReLU / LeakyReLU after that, and holds its weights packed once per
+input shape: the forward pass takes less than half the time (docs/results/revisions.md, revision 3: the
+timings). The outputs are not bit-identical to the eager network (the folded batch norm and oneDNN's
+inference kernels sum in another order), by about as much as torch's own scalar and AVX-512 kernels differ
+(ATEN_CPU_CAPABILITY); the inference revision that changed them is recorded in runs (dslr.INFERENCE_REVISION).
 
 `packed_for_inference(model)` returns a copy with the same classes, config and forward (so `.encoder` and
 `.config` work as before) whose packable convolutions are `PackedConvolution`, activations channels-last
 inside and the output row-major; it is a snapshot of the weights, for inference under torch.no_grad /
 inference_mode only. Only the autoencoders are loaded packed (dslr.infer): the U-Net's 3 x 3 convolutions
-already run through oneDNN in eager mode and gain nothing (22-24 ms on the 64 rows it sees, packed or not).
+already run through oneDNN in eager mode and gain nothing (docs/results/revisions.md).
 Without oneDNN (a torch built without it) it returns the model itself.
 """
 

@@ -93,10 +93,8 @@ class PreprocessConfig(BaseModel):
     )
 
 
-# A network pass per scan against a Pure-Dynamic run's time per frame, one rough figure for every network:
-# on SimTown 05 and 00 (100 frames, one worker, 2026-12-19, inference revision 2) DSLR's runs took
-# 1.65-1.9x Pure-Dynamic's time and DSLR-Seg GT-Seg's 1.3-1.45x (one autoencoder pass each). Only the order
-# of a grid's runs uses it.
+# A network pass per scan against a Pure-Dynamic run's time per frame, one rough figure for every network
+# (docs/results/revisions.md: the runs it comes from). Only the order of a grid's runs uses it.
 NETWORK_PASS_COST = 0.5
 
 

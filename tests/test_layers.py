@@ -1,10 +1,12 @@
 """The package's layers as its folders show them: a lower layer imports nothing of a higher one, the version
-comes from the installed metadata, and the module paths that moved still import, with a warning."""
+comes from the installed metadata, the module paths that moved still import, with a warning, and dated
+measurements live in docs/results, not in the code."""
 
 from __future__ import annotations
 
 import ast
 import importlib
+import re
 import subprocess
 import sys
 import warnings
@@ -16,10 +18,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _imported(package: str) -> dict[str, set[str]]:
-    """For each module file of `package` (a folder under the repository root), every module it imports,
-    at its top or inside a function."""
+    """For each module file of `package` (a folder under the repository root, or a module without its
+    .py), every module it imports, at its top or inside a function."""
     found: dict[str, set[str]] = {}
-    for path in sorted((ROOT / package).rglob("*.py")):
+    single = (ROOT / package).with_suffix(".py")
+    for path in [single] if single.is_file() else sorted((ROOT / package).rglob("*.py")):
         names: set[str] = set()
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
@@ -35,6 +38,17 @@ def test_simtown_imports_scanio_and_itself_only() -> None:
     for module, names in _imported("simtown").items():
         ours = {name.split(".")[0] for name in names} & {"slameval", "dslr", "configtree"}
         assert not ours, f"{module} imports {sorted(ours)}"
+
+
+# The layers below the one-trajectory run (slameval.single_run): none of them imports it.
+BELOW_THE_RUN = ("simtown", "slameval/data", "slameval/scoring", "slameval/slam", "slameval/preprocess")
+
+
+@pytest.mark.parametrize("layer", BELOW_THE_RUN)
+def test_the_layers_below_the_run_import_nothing_of_it(layer: str) -> None:
+    for module, names in _imported(layer).items():
+        up = sorted(name for name in names if name.startswith("slameval.single_run"))
+        assert not up, f"{module} imports {up}"
 
 
 def test_no_module_imports_the_package_face() -> None:
@@ -72,6 +86,13 @@ MOVED = {
     "slameval.data.traffic": ("simtown.traffic", "plan_traffic"),
     "slameval.data.lidar": ("simtown.lidar", "Lidar"),
     "slameval.data.dynamism": ("simtown.dynamism", "sequence_dynamism"),
+    "slameval.evaluate": ("slameval.single_run.evaluate", "evaluate"),
+    "slameval.rundir": ("slameval.single_run.rundir", "config_tag"),
+    "slameval.trajectory_files": ("slameval.single_run.trajectory_files", "write_tum_trajectory"),
+    "slameval.metrics": ("slameval.scoring.metrics", "trajectory_metrics"),
+    "slameval.dynamic_scores": ("slameval.scoring.dynamic_scores", "RemovalTally"),
+    "slameval.reconstruction_error": ("slameval.scoring.reconstruction_error", "static_chamfer"),
+    "slameval.cleaned_map": ("slameval.scoring.cleaned_map", "ChunkedMap"),
 }
 
 
@@ -84,3 +105,12 @@ def test_a_moved_module_path_still_imports_and_warns(old: str) -> None:
     assert getattr(alias, name) is getattr(importlib.import_module(new), name)
     with warnings.catch_warnings(), pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
         alias.no_such_name  # noqa: B018
+
+
+def test_no_dated_measurement_in_the_code() -> None:
+    """A timing with its date goes stale unseen in a comment: docs/results/revisions.md holds them."""
+    dated = re.compile(r"\b20[0-9]{2}-[01][0-9]-[0-3][0-9]\b")
+    for package in ("slameval", "simtown", "dslr", "scanio", "configtree"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            for number, line in enumerate(path.read_text().splitlines(), start=1):
+                assert not dated.search(line), f"{path.relative_to(ROOT)}:{number}: {line.strip()}"
