@@ -114,3 +114,9 @@ def test_no_dated_measurement_in_the_code() -> None:
         for path in sorted((ROOT / package).rglob("*.py")):
             for number, line in enumerate(path.read_text().splitlines(), start=1):
                 assert not dated.search(line), f"{path.relative_to(ROOT)}:{number}: {line.strip()}"
+
+
+def test_every_folder_of_modules_is_a_package_setuptools_installs() -> None:
+    for package in ("slameval", "simtown", "scanio", "configtree", "dslr"):
+        for folder in {path.parent for path in (ROOT / package).rglob("*.py")}:
+            assert (folder / "__init__.py").is_file(), f"{folder.relative_to(ROOT)} has no __init__.py"
