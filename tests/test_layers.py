@@ -120,3 +120,18 @@ def test_every_folder_of_modules_is_a_package_setuptools_installs() -> None:
     for package in ("slameval", "simtown", "scanio", "configtree", "dslr"):
         for folder in {path.parent for path in (ROOT / package).rglob("*.py")}:
             assert (folder / "__init__.py").is_file(), f"{folder.relative_to(ROOT)} has no __init__.py"
+
+
+# The modules of these layers over about 450 lines, each with the one concern that makes it long.
+LONG_MODULES = {
+    "simtown/town.py": "the town's static world: terrain, roads, buildings, trees and parked cars as meshes",
+    "simtown/traffic.py": "moving cars and pedestrians: their plans, the scenarios, their meshes per scan",
+    "slameval/slam/loops.py": "loop closure: the candidates (proximity, MapClosures) and their verification",
+}
+
+
+@pytest.mark.parametrize("layer", [*BELOW_THE_RUN, "slameval/single_run"])
+def test_a_module_over_450_lines_holds_one_named_concern(layer: str) -> None:
+    for module in _imported(layer):
+        lines = len((ROOT / module).read_text().splitlines())
+        assert lines <= 450 or module in LONG_MODULES, f"{module}: {lines} lines"
