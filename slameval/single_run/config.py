@@ -8,9 +8,7 @@ from pathlib import Path
 from pydantic import BaseModel, Field
 
 from slameval.data.location import data_root
-from slameval.preprocess import (
-    PreprocessConfig,
-)
+from slameval.preprocess import PreprocessConfig
 from slameval.scoring.cleaned_map import MapConfig
 from slameval.slam import SlamConfig
 from slameval.slam.returns import ReturnsConfig

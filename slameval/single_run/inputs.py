@@ -11,11 +11,7 @@ from scanio.kitti import MIN_SCAN_POINTS
 from scanio.progress import Progress
 from scanio.scan import Scan
 from slameval.data.sources import open_sequence
-from slameval.preprocess import (
-    PreprocessConfig,
-    Preprocessor,
-    preprocessor_class,
-)
+from slameval.preprocess import PreprocessConfig, Preprocessor, preprocessor_class
 from slameval.single_run.config import RunConfig
 from slameval.slam.backend import BUILT_IN
 from slameval.slam.registry import installed_backend

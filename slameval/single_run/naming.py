@@ -6,9 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from slameval.preprocess import (
-    Preprocessor,
-)
+from slameval.preprocess import Preprocessor
 from slameval.single_run.config import RunConfig
 from slameval.slam import SlamConfig
 

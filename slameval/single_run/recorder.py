@@ -7,10 +7,7 @@ import time
 import numpy as np
 
 from scanio.scan import Scan, dynamic_mask
-from slameval.preprocess import (
-    Preprocessor,
-    Segmenting,
-)
+from slameval.preprocess import Preprocessor, Segmenting
 from slameval.scoring.cleaned_map import ChunkedMap, MapConfig, transform, within_range
 from slameval.scoring.dynamic_scores import RemovalTally, SegmentationTally
 
