@@ -22,6 +22,7 @@ from scanio.datasets.pointcloud2 import decode_points
 from scanio.errors import InputError
 from scanio.kitti import KittiSequence, write_bin, write_poses
 from scanio.scan import Scan
+from simtown.reader import simtown_reader
 from slameval.data.sources import dataset_registry, open_sequence
 from slameval.single_run.rundir import CONFIG_FILE, METRICS_FILE, trajectory_path
 from slameval.single_run.trajectory_files import write_tum_trajectory
@@ -356,6 +357,23 @@ CASES = [
     "ascii-ply-garbage",
     "pcd-cut-in-half",
 ]
+
+
+def test_simtown_reads_the_root_and_warns_through_whoever_registers_its_reader(
+    simtown_root: Path, tmp_path: Path
+) -> None:
+    warned: list[str] = []
+    reader = simtown_reader(lambda: simtown_root, warned.append)
+    assert reader.name == "simtown" and reader.claims(None) and not reader.claims(Path(__file__))
+    sequence = reader.open(SourceRequest(path=None, seq="05", frames=30), None)
+    assert (sequence.root, sequence.seq, len(sequence), warned) == (simtown_root, "05", 30, [])
+    shutil.copytree(simtown_root / "sequences" / "05", tmp_path / "sequences" / "05")
+    shutil.copytree(simtown_root / "poses", tmp_path / "poses")
+    meta = tmp_path / "sequences" / "05" / "metadata.json"
+    meta.write_text(json.dumps({**json.loads(meta.read_text()), "generator_version": "6"}))
+    assert len(reader.open(SourceRequest(path=tmp_path, seq="05"), None)) == 30
+    assert len(warned) == 1 and "written by SimTown version 6" in warned[0]
+    assert dataset_registry().names == ("simtown", *(r.name for r in FILE_READERS))
 
 
 @pytest.mark.parametrize("case", CASES)
