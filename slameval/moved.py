@@ -12,9 +12,8 @@ from typing import Any
 def forward(old: str, *new: str) -> Callable[[str], Any]:
     """The module `__getattr__` of the alias `old`: a name is looked up in the modules `new`, in order.
     Warns that `old` is deprecated, naming `new`, when the alias is imported (it calls this then)."""
-    warnings.warn(
-        f"{old} moved to {' and '.join(new)}; import it from there", DeprecationWarning, stacklevel=3
-    )
+    # stacklevel 3: the line importing the alias (the import machinery's frames are skipped)
+    warnings.warn(f"{old} moved to {', '.join(new)}; import from there", DeprecationWarning, stacklevel=3)
     modules = [importlib.import_module(name) for name in new]
 
     def __getattr__(name: str) -> Any:
