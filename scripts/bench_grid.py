@@ -36,10 +36,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from slameval.data.simtown import builtin_config, generate_sequence
-from slameval.data.sources import written_from
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
+from simtown.reader import written_from
 from slameval.grids.compare import CompareConfig, Comparison, run_comparison
-from slameval.rundir import run_dir_path
+from slameval.single_run.rundir import run_dir_path
 
 PREPROCESSORS = ("pure-dynamic", "detect-delete", "dslr", "dslr-seg")
 TARGET_SPEEDUP = 1.8

@@ -20,13 +20,15 @@ from scanio.datasets import ScanSequence
 from scanio.errors import InputError
 from scanio.kitti import KittiSequence
 from scanio.progress import Progress
-from slameval import rundir
+from simtown.catalogue import builtin_config
 from slameval.data.location import data_root
-from slameval.data.simtown import builtin_config
 from slameval.data.sources import write_simtown
-from slameval.evaluate import RunConfig, RunOutcome, evaluate
 from slameval.grids.compare import CompareConfig, Comparison, run_comparison
 from slameval.report import ReportConfig, write_report
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.results import RunOutcome
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -103,7 +105,9 @@ def run_figure(run: RunOutcome | str | Path, name: str = rundir.PLOT_FILE) -> Fi
     """A finished run's figure `name` as its run folder holds it (rundir.PLOT_FILE: the aligned trajectory
     coloured by APE, with the loop closures; APE_PLOT_FILE: APE along the drive; SEGMENTS_PLOT_FILE: KITTI's
     segment errors), as a matplotlib Figure; `run` is a RunOutcome or a run folder."""
-    from slameval.figures.run_figures import run_dir_figures  # matplotlib: imported where figures are drawn
+    from slameval.single_run.run_figures import (
+        run_dir_figures,  # matplotlib: imported where figures are drawn
+    )
 
     path = Path(run.path if isinstance(run, RunOutcome) else run)
     figures = run_dir_figures(path)

@@ -320,7 +320,7 @@ def test_a_bad_name_is_refused_before_a_missing_sequence_is_generated(
     def generate(*_args: object, **_kwargs: object) -> None:
         raise AssertionError("SimTown generated a sequence before the arguments were checked")
 
-    monkeypatch.setattr("slameval.data.sources.generate_sequence", generate)
+    monkeypatch.setattr("simtown.reader.generate_sequence", generate)
     monkeypatch.setenv("SLAMEVAL_DATA", str(tmp_path / "data"))
     code, err = cli(monkeypatch, capsys, *args, "--seq", "07", "--out", str(tmp_path / "runs"))
     assert code == 2 and problem in one_error_line(err)
@@ -415,7 +415,7 @@ def test_a_failed_write_publishes_nothing(
     def full_disk(*args: object) -> None:
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr("slameval.evaluate.write_tum_trajectory", full_disk)
+    monkeypatch.setattr("slameval.single_run.evaluate.write_tum_trajectory", full_disk)
     out = tmp_path / "out"
     code, err = cli(monkeypatch, capsys, "run", "--data", str(kitti_head), "--seq", "00", "--out", str(out))
     line = one_error_line(err)

@@ -17,7 +17,7 @@ from slameval.grids.rows import CompareRow
 from slameval.grids.summary import summarise
 from slameval.grids.trials import table_sequence, trial_sequences, with_reference
 from slameval.preprocess import PreprocessConfig, preprocessor_label
-from slameval.rundir import METRICS_FILE
+from slameval.single_run.rundir import METRICS_FILE
 
 
 def trial(seed: int, ate: float, name: str = "dslr-seg-gt") -> CompareRow:

@@ -9,7 +9,8 @@ import matplotlib.image
 import pytest
 
 from scanio.errors import InputError
-from slameval.data.simtown import builtin_config, generate_sequence
+from simtown.catalogue import builtin_config
+from simtown.generator import generate_sequence
 from slameval.grids.dynamism_sweep import (
     CSV_FILE,
     TRIALS_FILE,

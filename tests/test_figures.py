@@ -12,7 +12,6 @@ from matplotlib.figure import Figure
 
 from scanio.errors import InputError
 from scanio.scan import Scan
-from slameval import rundir
 from slameval.data import birdseye
 from slameval.data.class_colours import (
     CLASS_COLOURS,
@@ -21,18 +20,24 @@ from slameval.data.class_colours import (
     closest_pair,
     delta_e_2000,
 )
-from slameval.evaluate import CLOSURE_COLUMNS
 from slameval.figures.plots import spread_figure
-from slameval.figures.run_figures import left_out_figures, read_closures, run_figures, write_missing_figures
 from slameval.grids.compare_figures import trajectory_figures
 from slameval.grids.rows import CompareRow
-from slameval.metrics import (
+from slameval.scoring.metrics import (
     aligned_trajectory,
     kitti_segment_errors,
     segment_errors_by_length,
     trajectory_metrics,
 )
-from slameval.trajectory_files import write_tum_trajectory
+from slameval.single_run import rundir
+from slameval.single_run.results import CLOSURE_COLUMNS
+from slameval.single_run.run_figures import (
+    left_out_figures,
+    read_closures,
+    run_figures,
+    write_missing_figures,
+)
+from slameval.single_run.trajectory_files import write_tum_trajectory
 
 
 def se3(yaw: float, xyz) -> np.ndarray:

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from slameval.evaluate import RunMetrics
 from slameval.grids.cells import CompareCell
 from slameval.grids.compare_table import markdown_table
 from slameval.grids.dynamism_sweep import DensityLevel, crossing
@@ -25,6 +24,7 @@ from slameval.grids.rows import CompareRow
 from slameval.grids.summary import summarise
 from slameval.report import report_html
 from slameval.runs_folder import ComparisonResult, DynamismSweepFiles, RunsFolder, read_runs_folder
+from slameval.single_run.results import RunMetrics
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -90,8 +90,8 @@ def runs_dir(simtown_root: Path, tmp_path_factory: pytest.TempPathFactory) -> Pa
     """A real small comparison (05 over traffic seeds 0 1, Detect & Delete against Pure-Dynamic, 6 frames,
     odometry), a one-level noise sweep on it, and a `dslr eval --json`-shaped report."""
     from slameval.api import compare
-    from slameval.evaluate import RunConfig
     from slameval.grids.srt_sweep import SweepConfig, run_sweep
+    from slameval.single_run.config import RunConfig
 
     out = tmp_path_factory.mktemp("report") / "runs"
     run = {"data": simtown_root, "out": out, "frames": 6, "chamfer_frames": 2, "slam.loops.enabled": False}

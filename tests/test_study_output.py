@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from slameval.evaluate import RunConfig
 from slameval.grids.study_output import Table, study_document, study_folder, write_study
+from slameval.single_run.config import RunConfig
 from slameval.slam import LoopClosureConfig, SlamConfig
 
 

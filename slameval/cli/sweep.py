@@ -13,11 +13,11 @@ from configtree import FieldFlag, MultiValueCommand, prefixed, tree_command
 from dslr.metrics import Reduction
 from scanio.errors import InputError
 from scanio.progress import ProgressBars
-from slameval import rundir
 from slameval.cli.app import app
 from slameval.cli.options import EXECUTOR_FLAGS, RUN_FLAGS, SEED_FLAGS
 from slameval.grids.srt_chamfer import chamfer_column, marks_from_dslr_report
 from slameval.grids.srt_sweep import SweepConfig, SweepLevel, SweepPoint, SweepResult, run_sweep, trial_text
+from slameval.single_run import rundir
 
 SWEEP_FLAGS = (
     FieldFlag("--seq", "run.seq", aliases=("-s",)),

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 
 from scanio.atomic_files import atomic_file
 from scanio.errors import InputError
-from slameval.metrics import SegmentErrors
+from slameval.scoring.metrics import SegmentErrors
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
 # Loop closures on a trajectory: wrong (ground-truth error above the tolerances) -> colour, line style, name.

@@ -28,8 +28,7 @@ from pathlib import Path
 from pydantic import BaseModel, Field
 
 from scanio.progress import Progress
-from slameval.data.simtown import TrafficSeeds
-from slameval.evaluate import RunConfig
+from simtown.catalogue import TrafficSeeds
 from slameval.grids.cells import CELL_COLUMNS, CompareCell
 from slameval.grids.compare_figures import ate_spread_figure, trajectory_figures
 from slameval.grids.compare_table import markdown_table
@@ -40,6 +39,7 @@ from slameval.grids.rows import ROW_COLUMNS, CompareRow, failure_text
 from slameval.grids.study_output import Table, write_study
 from slameval.output_folder import require_writable_folder
 from slameval.preprocess import ALL, PreprocessConfig, PreprocessorRows
+from slameval.single_run.config import RunConfig
 
 MARKDOWN_FILE = "compare.md"
 CSV_FILE = "compare.csv"

@@ -8,13 +8,13 @@ from pathlib import Path
 
 import numpy as np
 
-from slameval import rundir
 from slameval.grids.cells import REFERENCE_LABEL, CompareCell
 from slameval.grids.compare_table import interval_text
 from slameval.grids.grid import SequenceTrials
 from slameval.grids.rows import CompareRow
-from slameval.metrics import aligned_trajectory, distance_travelled
-from slameval.trajectory_files import read_tum_trajectory
+from slameval.scoring.metrics import aligned_trajectory, distance_travelled
+from slameval.single_run import rundir
+from slameval.single_run.trajectory_files import read_tum_trajectory
 
 
 def figure_name(stem: str, backend: str) -> str:

@@ -30,14 +30,13 @@ from pydantic import AfterValidator, BaseModel, Field
 from scanio.errors import InputError
 from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
-from slameval.data.simtown import (
+from simtown.catalogue import (
     TRAFFIC_DENSITIES,
     non_negative_seeds,
     split_variant,
     traffic_density,
     variant_id,
 )
-from slameval.evaluate import RunConfig, check_names, open_run_sequence
 from slameval.grids.cells import CELL_COLUMNS, CompareCell
 from slameval.grids.executors import CellsFailed, ExecutorConfig
 from slameval.grids.grid import grid_trials
@@ -48,6 +47,8 @@ from slameval.grids.summary import first_crossing
 from slameval.grids.trials import trial_sequences, with_reference
 from slameval.output_folder import require_writable_folder
 from slameval.preprocess import PreprocessorRows
+from slameval.single_run.config import RunConfig
+from slameval.single_run.inputs import check_names, open_run_sequence
 
 REFERENCE_DENSITY = "none"
 MD_FIELD = "moving_dynamic_pct"

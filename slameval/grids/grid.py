@@ -9,13 +9,16 @@ from collections.abc import Sequence
 from pydantic import BaseModel, Field
 
 from scanio.progress import Progress
-from slameval.evaluate import RunConfig, RunOutcome, check_names, evaluate
 from slameval.grids.cells import CompareCell
 from slameval.grids.executors import CellFailure, ExecutorConfig, run_cells
 from slameval.grids.rows import CompareRow, compare_row, failed_row
 from slameval.grids.summary import summarise
 from slameval.grids.trials import Trial, plan_trials, table_sequence, with_backend
 from slameval.preprocess import PreprocessConfig
+from slameval.single_run.config import RunConfig
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.inputs import check_names
+from slameval.single_run.results import RunOutcome
 
 
 class SequenceTrials(BaseModel):

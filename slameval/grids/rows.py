@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from slameval.data.dynamism import Dynamism
-from slameval.evaluate import RunMetrics
+from simtown.dynamism import Dynamism
+from slameval.single_run.results import RunMetrics
 
 
 class CompareRow(BaseModel):

@@ -34,14 +34,16 @@ from pydantic import BaseModel, Field
 from dslr.metrics import Reduction
 from scanio.errors import InputError
 from scanio.progress import Progress
-from slameval.data.simtown import TrafficSeeds, traffic_variant
-from slameval.evaluate import RunConfig, absolute_paths, evaluate, open_run_sequence, run_frames
+from simtown.catalogue import TrafficSeeds, traffic_variant
 from slameval.grids.executors import CellFailure, CellsFailed, ExecutorConfig, run_cells
 from slameval.grids.srt_chamfer import chamfer_column, chamfer_label, mean_corruption_chamfer
 from slameval.grids.study_output import StudyFile, Table, study_document, study_folder, write_study
 from slameval.grids.summary import field_spreads, first_crossing
 from slameval.output_folder import require_writable_folder
-from slameval.reconstruction_error import sample_frames
+from slameval.scoring.reconstruction_error import sample_frames
+from slameval.single_run.config import RunConfig, absolute_paths
+from slameval.single_run.evaluate import evaluate
+from slameval.single_run.inputs import open_run_sequence, run_frames
 
 SweepMode = Literal["noise", "static-fraction"]
 

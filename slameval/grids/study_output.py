@@ -13,8 +13,9 @@ from pydantic import BaseModel
 
 from scanio.atomic_files import atomic_file, staged_dir
 from scanio.kitti import normalize_sequence_id
-from slameval import rundir
-from slameval.evaluate import RunConfig, study_name
+from slameval.single_run import rundir
+from slameval.single_run.config import RunConfig
+from slameval.single_run.naming import study_name
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -11,9 +11,8 @@ from pydantic import BaseModel, Field
 
 from scanio.kitti import normalize_sequence_id
 from scanio.progress import Progress
-from slameval.data.dynamism import Dynamism, sequence_dynamism
-from slameval.data.simtown import traffic_variant
-from slameval.evaluate import RunConfig, absolute_paths, open_run_sequence, run_frames
+from simtown.catalogue import traffic_variant
+from simtown.dynamism import Dynamism, sequence_dynamism
 from slameval.grids.cells import REFERENCE
 from slameval.preprocess import (
     PreprocessConfig,
@@ -21,6 +20,8 @@ from slameval.preprocess import (
     preprocessor_class,
     preprocessor_label,
 )
+from slameval.single_run.config import RunConfig, absolute_paths
+from slameval.single_run.inputs import open_run_sequence, run_frames
 
 
 def trial_sequences(seq: str, seeds: Sequence[int] | None) -> list[tuple[int | None, str]]:

@@ -20,7 +20,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from scanio.errors import InputError
-from slameval import rundir
 from slameval.figures.plots import (
     anchored,
     ape_distance_figure,
@@ -28,13 +27,14 @@ from slameval.figures.plots import (
     segment_errors_figure,
     trajectory_figure,
 )
-from slameval.metrics import (
+from slameval.scoring.metrics import (
     KITTI_SEGMENT_LENGTHS_M,
     aligned_trajectory,
     distance_travelled,
     segment_errors_by_length,
 )
-from slameval.trajectory_files import read_tum_trajectory
+from slameval.single_run import rundir
+from slameval.single_run.trajectory_files import read_tum_trajectory
 
 Closure = tuple[int, int, bool]  # (query frame, reference frame, wrong) of an accepted closure
 
