@@ -49,7 +49,7 @@ PAPER_CARLA64 = {
 class EvalConfig(BaseModel):
     """How the table is computed."""
 
-    emd_points: int = Field(1024, ge=16, description="points per subsample for the EMD")
+    emd_points: int = Field(1024, ge=16, description="points per seeded subsample for the EMD")
     seed: int = Field(0, description="seeds the EMD subsamples and the LQI noise")
     seg_threshold: float = Field(
         0.5, gt=0, lt=1, description="U-Net probability above which a cell is dynamic"

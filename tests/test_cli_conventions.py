@@ -100,3 +100,12 @@ def test_several_values_follow_a_short_name_as_they_follow_its_long_one() -> Non
 
     result = CliRunner().invoke(app, ["-s", "00", "05", "--frames", "3", "-s", "07"])
     assert result.exit_code == 0 and result.output == "00 05 07 3\n", result.output
+
+
+def test_each_dslr_command_is_its_own_module_on_the_config_tree() -> None:
+    """dslr.cli.<command>.py per command; every command takes --config FILE and --set PATH=VALUE."""
+    every = {n: c for n, c in all_commands().items() if n.startswith("dslr ")}
+    assert sorted(every) == ["dslr eval", "dslr eval-seg", "dslr export", "dslr train"]
+    for name, command in every.items():
+        assert command.callback.__module__ == "dslr.cli." + name.removeprefix("dslr ").replace("-", "_")
+        assert {"--config", "--set"} <= {n for p in command.params for n in p.opts}, name

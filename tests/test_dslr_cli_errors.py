@@ -21,9 +21,13 @@ import numpy as np
 import pytest
 import torch
 
-import dslr.cli
+import dslr.cli.eval
+import dslr.cli.options
 import dslr.data
 import scanio.atomic_files
+import scanio.locations
+import slameval.data.location
+import slameval.output_folder
 from dslr.cli import main
 from dslr.infer import STAGE_FILES, WeightsError, load_model, read_weights
 from dslr.range_image import RangeImageConfig
@@ -134,7 +138,7 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def evaluate(*args: object, **kwargs: object) -> None:
         raise AssertionError("the evaluation started before the bad option was reported")
 
-    monkeypatch.setattr(dslr.cli, "evaluate", evaluate)
+    monkeypatch.setattr(dslr.cli.eval, "evaluate", evaluate)
 
 
 # --- where the cache goes, and read-only places ---
@@ -234,7 +238,7 @@ def test_json_write_failing_during_the_work_is_one_line(
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         yield path
 
-    monkeypatch.setattr(dslr.cli, "atomic_file", disk_full)
+    monkeypatch.setattr(dslr.cli.options, "atomic_file", disk_full)
     code, _, err = run_dslr(capsys, monkeypatch, *eval_args(root, "--json", str(target)))
     assert_one_error(code, err, str(target), "No space left on device")
 
@@ -320,6 +324,39 @@ def test_damaged_cache_file_is_recomputed(
     again = run_dslr(capsys, monkeypatch, *eval_args(root))
     assert again == first  # the same table, from recomputed images
     assert any("unreadable range-image cache file" in r.getMessage() for r in caplog.records)
+
+
+def test_dslr_and_slameval_share_one_copy_of_the_folder_rules() -> None:
+    """The data root and the writable-output checks: one copy, in scanio.locations (dslr imports no
+    slameval)."""
+    assert slameval.data.location.data_root is scanio.locations.data_root
+    assert slameval.output_folder.require_writable_folder is scanio.locations.require_writable_folder
+    dslr_sources = (Path(dslr.data.__file__).parent).rglob("*.py")
+    assert [p.name for p in dslr_sources if "platformdirs" in p.read_text()] == []
+
+
+def test_eval_and_export_read_their_trees(
+    root: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    no_work: None,
+) -> None:
+    """--set and --config as train's: a value out of range is one line; export's stages from a file."""
+    code, _, err = run_dslr(capsys, monkeypatch, *eval_args(root, "--set", "table.emd_points=8"))
+    assert_one_error(
+        code, err, "--set table.emd_points=8: table.emd_points: Input should be greater than or equal to 16"
+    )
+    run = tmp_path / "seg-run"
+    run.mkdir()
+    _stage_file(run / "seg.pt")
+    (tmp_path / "export.yaml").write_text(f"run_dir: {run}\nstages: [seg]\ncommand: dslr train seg\n")
+    out = tmp_path / "w"
+    args = ["export", "--config", str(tmp_path / "export.yaml"), "--out", str(out)]
+    code, stdout, _ = run_dslr(capsys, monkeypatch, *args)
+    assert code in (0, None), stdout
+    assert sorted(p.name for p in out.iterdir()) == ["seg.md", "seg.pt"]
+    assert "- Training command: `dslr train seg`" in (out / "seg.md").read_text()
 
 
 # --- bad data files ---

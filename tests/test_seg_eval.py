@@ -78,3 +78,23 @@ def test_eval_seg_missing_sequence_is_one_line(tmp_path: Path, dslr_cli) -> None
     code, _, err = dslr_cli("eval-seg", "--data", str(tmp_path), "--seq", "03")
     assert code == 2
     assert err.strip().count("\n") == 0 and "no sequence 03" in err and "Traceback" not in err
+
+
+@pytest.mark.torch
+def test_eval_seg_reads_its_tree_the_flags_over_the_file(
+    semantickitti_frames: Path, tmp_path: Path, dslr_cli
+) -> None:
+    config = tmp_path / "seg.yaml"
+    config.write_text(
+        f"data: {semantickitti_frames}\nseq: ['08']\nframes: 1\nthreshold: 0.9\nprogress: false\n"
+    )
+    out = tmp_path / "seg.json"
+    code, _, err = dslr_cli("eval-seg", "--config", str(config), "--threshold", "0.3", "--json", str(out))
+    assert code in (0, None), err
+    report = json.loads(out.read_text())
+    assert report["threshold"] == 0.3 and list(report["sequences"]["08"]["frames"]) == ["000000"]
+    code, _, err = dslr_cli("eval-seg", "--config", str(config), "--set", "threshold=2")
+    assert (code, err) == (
+        2,
+        "dslr: error: --set threshold=2: threshold: Input should be less than or equal to 1\n",
+    )

@@ -1,0 +1,3 @@
+from dslr.cli import main
+
+main()
