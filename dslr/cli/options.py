@@ -27,8 +27,8 @@ class OptionError(ValueError):
     """An option that does not fit the others or names nothing usable; the message names the option."""
 
 
-# The fields of the SimTown data `dslr train` and `dslr eval` read (a command's config declares its own
-# default where it differs: `frames: Frames = 30`).
+# Fields of the data the commands read (a command's config declares its own default where it differs:
+# `frames: Frames = 30`); DataRoot and CacheFolder are the SimTown root and cache of train and eval.
 DataRoot = Annotated[
     Path | None,
     Field(
