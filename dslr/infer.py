@@ -279,8 +279,9 @@ def _reconstruction(model: nn.Module, win: WindowImage, on_rays: np.ndarray | No
     return output if on_rays is None else win.on_rays(output, on_rays)
 
 
-def segment_image(unet: nn.Module, image: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
-    """(B, R, C) bool dynamic cells of images (B, 3, R, C): U-Net probability above `threshold`. Images whose
+def segment_image(unet: nn.Module, image: torch.Tensor, threshold: float | None = None) -> torch.Tensor:
+    """(B, R, C) bool dynamic cells of images (B, 3, R, C): U-Net probability above `threshold` (None: the
+    U-Net's own, UNetConfig.threshold). Images whose
     rows or columns its down-samplings do not divide are padded at the bottom and right by repeating the
     last row or column (e.g. the 40-row window for a 4-level U-Net of every beam), and cropped back."""
     rows, cols = image.shape[-2:]
@@ -289,7 +290,8 @@ def segment_image(unet: nn.Module, image: torch.Tensor, threshold: float = 0.5) 
     with torch.inference_mode():
         if pad_rows or pad_cols:
             image = torch.nn.functional.pad(image, (0, pad_cols, 0, pad_rows), mode="replicate")
-        return torch.sigmoid(unet(image))[..., :rows, :cols] > threshold
+        cut = unet.config.threshold if threshold is None else threshold
+        return torch.sigmoid(unet(image))[..., :rows, :cols] > cut
 
 
 def compose(reconstruction: torch.Tensor, image: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -332,9 +334,10 @@ def segment(
     rings: np.ndarray | None = None,
     sensor: str = "hdl64",
     weights: Path | None = None,
-    threshold: float = 0.5,
+    threshold: float | None = None,
 ) -> np.ndarray:
-    """(N,) bool: True for points the U-Net calls dynamic (outside the rows it sees, its config's `rows`:
+    """(N,) bool: True for points the U-Net calls dynamic (probability above `threshold`, None: the U-Net's
+    own) (outside the rows it sees, its config's `rows`:
     False)."""
     unet = load_model("seg", weights, sensor)
     config = RangeImageConfig.for_sensor(sensor)  # type: ignore[arg-type]
@@ -348,7 +351,7 @@ def _segmented_points(
     projection: Projection,
     config: RangeImageConfig,
     win: WindowImage | None,
-    threshold: float = 0.5,
+    threshold: float | None = None,
 ) -> np.ndarray:
     """The U-Net's (N,) bool mask per point of a scan (N, 3) float32 metres and its projection: on `win`
     (the scan in `config`'s network window, when given) if the U-Net sees those rows, else on the window of

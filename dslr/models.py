@@ -62,6 +62,13 @@ class UNetConfig(BaseModel):
         "beams for hdl64, the paper's); all = every beam, so points above and below the window are marked "
         "too (on real KITTI scans 20-70 % of the movable points lie outside the window rows)",
     )
+    threshold: float = Field(
+        0.5,
+        gt=0,
+        lt=1,
+        description="probability above which a cell is dynamic, part of the trained network (chosen on "
+        "held-out training sequences: scripts/select_seg.py)",
+    )
 
 
 @contextmanager

@@ -121,7 +121,7 @@ def score_sequence(
     sequence: KittiSequence,
     frames: list[int],
     weights: Path | None = None,
-    threshold: float = 0.5,
+    threshold: float | None = None,
     progress: Callable[[], None] | None = None,
 ) -> SequenceSegScores:
     """The U-Net (`weights`, else the shipped one for the sequence's sensor) on `frames` of `sequence`, each

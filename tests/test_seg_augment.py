@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from dslr.augment import SegAugmentConfig, augment
-from dslr.infer import segment, window_image
-from dslr.models import UNet, UNetConfig, model_state
+from dslr.infer import segment, segment_image, window_image
+from dslr.models import UNet, UNetConfig, model_from_state, model_state
 from dslr.range_image import RangeImageConfig
 from scanio.kitti import KittiSequence
 
@@ -178,3 +178,23 @@ def test_render_colours_a_real_scan_by_what_the_unet_marks(
     # marked movable points red, movable ones it missed blue (tab10's colours)
     for colour in ((214, 39, 40), (31, 120, 180)):
         assert (np.abs(pixels - colour).sum(axis=1) < 30).sum() > 50, colour
+
+
+def test_the_unet_cuts_at_its_own_threshold_unless_told_another() -> None:
+    torch.manual_seed(0)
+    image = torch.randn(1, 3, 16, 32)
+    low, high = (
+        UNet(UNetConfig(levels=2, threshold=0.2)).eval(),
+        UNet(UNetConfig(levels=2, threshold=0.8)).eval(),
+    )
+    high.load_state_dict(low.state_dict())
+    with torch.no_grad():
+        probability = torch.sigmoid(low(image))
+    assert torch.equal(segment_image(low, image), probability > 0.2)
+    assert torch.equal(segment_image(high, image), probability > 0.8)
+    assert torch.equal(segment_image(high, image, threshold=0.2), probability > 0.2)
+    # the threshold travels with the weights; weights saved before it existed cut at 0.5
+    state = model_state(high, "unet")
+    assert model_from_state(state).config.threshold == 0.8
+    del state["config"]["threshold"]
+    assert model_from_state(state).config.threshold == 0.5

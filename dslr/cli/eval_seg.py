@@ -13,6 +13,7 @@ from rich.table import Table
 from configtree import FieldFlag, tree_command
 from dslr.cli.app import app
 from dslr.cli.options import FRAMES_FLAG, SEQ_FLAG, DslrCommand, Frames, Stride, write_text
+from dslr.infer import load_model
 from dslr.seg_eval import SegScores, SequenceSegScores, pooled, score_sequence
 from scanio.kitti import KittiSequence
 from scanio.locations import data_root, require_writable_file
@@ -36,7 +37,12 @@ class SegEvalConfig(BaseModel):
     )
     frames: Frames = None
     stride: Stride = 1
-    threshold: float = Field(0.5, ge=0, le=1, description="U-Net probability above which a cell is dynamic.")
+    threshold: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="U-Net probability above which a cell is dynamic; null: the U-Net's own.",
+    )
     json_report: Path | None = Field(
         None, description="Also write the per-frame and pooled scores as JSON here."
     )
@@ -113,7 +119,8 @@ def eval_seg_command(config: SegEvalConfig) -> None:
     if config.json_report is not None:
         report = {
             "weights": str(config.weights or "shipped"),
-            "threshold": config.threshold,
+            "threshold": config.threshold
+            or load_model("seg", config.weights, sequences[0].sensor_preset).config.threshold,
             "sequences": {
                 r.seq: {
                     "frames": {f"{i:06d}": s.summary() for i, s in zip(r.frames, r.scores, strict=True)},
