@@ -442,11 +442,18 @@ def refine_pairs(static: torch.Tensor, dynamic: torch.Tensor, dynamic_mask: torc
 
 
 def _initial_unet(config: TrainConfig) -> UNet:
-    """A fresh U-Net, or the one in `seg.init` (its own architecture; WeightsError naming a bad file)."""
+    """A fresh U-Net of `unet`, or that U-Net holding the weights of `seg.init` (WeightsError naming the file
+    when it is bad or holds another architecture)."""
+    unet = UNet(config.unet)
     if config.seg.init is None:
-        return UNet(config.unet)
+        return unet
     path = Path(config.seg.init)
-    return network_from_weights(read_weights(path), "unet", path)
+    given = network_from_weights(read_weights(path), "unet", path)
+    try:
+        unet.load_state_dict(given.state_dict())
+    except RuntimeError:
+        raise WeightsError(f"{path}: its U-Net ({given.config}) is not the one `unet` configures") from None
+    return unet
 
 
 def train_segmenter(

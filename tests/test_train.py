@@ -10,7 +10,7 @@ import torch
 from dslr.augment import SegAugmentConfig
 from dslr.data import SequenceImages, TrainingSet
 from dslr.evaluate import EvalConfig, evaluate
-from dslr.infer import network_from_weights, read_weights
+from dslr.infer import WeightsError, network_from_weights, read_weights
 from dslr.models import Autoencoder, AutoencoderConfig, PairDiscriminator, UNetConfig
 from dslr.range_image import RangeImageConfig
 from dslr.train import (
@@ -288,6 +288,9 @@ def test_the_seg_stage_fine_tunes_the_unet_it_is_given(pairs, tmp_path) -> None:
     fresh = run_stage("seg", pairs, config, RunContext(None))["unet"]
     with torch.no_grad():
         assert not torch.allclose(fresh(pairs.dynamic), unet(pairs.dynamic))
+    wider = tuned.model_copy(update={"unet": tuned.unet.model_copy(update={"base_channels": 8})})
+    with pytest.raises(WeightsError, match="its U-Net .* is not the one `unet` configures"):
+        run_stage("seg", pairs, wider, RunContext(None))
 
 
 def test_refined_pairs_take_only_the_dynamic_cells_from_the_static_scan() -> None:
