@@ -41,4 +41,4 @@ for seed in 0 1 2; do
     .venv/bin/dslr eval-seg --data "$FRAMES" --seq 00 08 "${weights[@]}" --json "$RUN/seed$seed/eval-frames.json"
     .venv/bin/dslr eval-seg --seq 00 07 --stride 20 "${weights[@]}" --json "$RUN/seed$seed/eval-simtown.json"
 done
-.venv/bin/dslr export --run-dir "$RUN/seed0" --out dslr/weights --stages seg --command "bash scripts/train_seg.sh $*"
+.venv/bin/dslr export --run-dir "$RUN/seed0" --out dslr/weights --stages seg --command "bash scripts/train_seg.sh${*:+ $*}"

@@ -73,13 +73,12 @@ def test_run_dslr_seg_model_on_each_sensor(sensor_root, tmp_path, monkeypatch, c
     assert config["run"]["preprocessor"]["seg"] == "model"
 
 
-def test_shipped_unet_on_real_semantickitti_frames(semantickitti_frames: Path) -> None:
-    """The movable points of five real labelled KITTI scans (00 frames 0-2, 08 frames 720 and 1500), never
-    trained on: measured pooled IoU 0.33 with precision 0.88 (docs/results/seg-real-kitti/); the previous
-    window U-Net scored 0.26 with precision 0.31, marking twice the labels' share."""
+def _pooled_scores(root: Path, seqs: tuple[str, ...]) -> tuple[float, float, float]:
+    """The shipped U-Net's pooled IoU and precision of the movable points, and its marked share against the
+    labels', over every scan of `seqs`."""
     tp = marked = movable = 0
-    for seq in ("00", "08"):
-        for scan in KittiSequence(semantickitti_frames, seq):
+    for seq in seqs:
+        for scan in KittiSequence(root, seq):
             truth = dynamic_mask(scan.labels, "movable")
             found = segment(scan.points)
             tp, marked, movable = (
@@ -87,5 +86,19 @@ def test_shipped_unet_on_real_semantickitti_frames(semantickitti_frames: Path) -
                 marked + int(found.sum()),
                 movable + int(truth.sum()),
             )
-    assert tp / (marked + movable - tp) > 0.25
-    assert tp / marked > 0.7
+    return tp / (marked + movable - tp), tp / marked, marked / movable
+
+
+def test_shipped_unet_on_real_semantickitti_frames(semantickitti_frames: Path) -> None:
+    """The movable points of five real labelled KITTI scans (00 frames 0-2, 08 frames 720 and 1500), never
+    trained on: measured pooled IoU 0.50 with precision 0.73 (docs/results/seg-real-kitti/); the U-Net
+    trained on SimTown alone scored 0.33 with precision 0.88, marking 0.4x the labels' share."""
+    iou, precision, _ = _pooled_scores(semantickitti_frames, ("00", "08"))
+    assert iou > 0.4 and precision > 0.6
+
+
+def test_shipped_unet_on_the_measure_sequences_of_semantickitti_mini(semantickitti_mini: Path) -> None:
+    """KITTI 00 and 08, ten scans each, never trained on nor chosen on: measured pooled IoU 0.45, precision
+    0.62, 1.0x the labels' share (SimTown alone: 0.34, 0.49, 1.08x)."""
+    iou, precision, share = _pooled_scores(semantickitti_mini, ("00", "08"))
+    assert iou > 0.38 and precision > 0.5 and 0.67 < share < 1.5
