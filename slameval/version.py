@@ -1,9 +1,6 @@
-"""The installed slameval's version: a leaf, so that any layer can name it without importing the package
-face."""
+"""slameval's version (scanio.version: the distribution's metadata): a leaf, so that any layer can name it
+without importing the package face."""
 
-from importlib import metadata
+from scanio.version import __version__
 
-try:
-    __version__ = metadata.version("slameval")
-except metadata.PackageNotFoundError:  # a checkout run from its folder, not installed
-    __version__ = "0+unknown"
+__all__ = ["__version__"]

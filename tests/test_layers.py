@@ -183,10 +183,12 @@ def test_no_module_imports_the_package_face() -> None:
 def test_the_version_is_the_installed_metadata_or_a_marker_without_it() -> None:
     import importlib.metadata
 
+    import dslr
     import slameval
     from slameval import version
 
     assert slameval.__version__ == version.__version__ == importlib.metadata.version("slameval")
+    assert dslr.__version__ == slameval.__version__
     code = (
         "import importlib.metadata as m\n"
         "def missing(name): raise m.PackageNotFoundError(name)\n"
@@ -217,11 +219,18 @@ LONG_MODULES = {
     "simtown/town.py": "the town's static world: terrain, roads, buildings, trees and parked cars as meshes",
     "simtown/traffic.py": "moving cars and pedestrians: their plans, the scenarios, their meshes per scan",
     "slameval/slam/loops.py": "loop closure: the candidates (proximity, MapClosures) and their verification",
+    "scanio/kitti.py": "the KITTI / SemanticKITTI layout: scans, labels, poses, calib, times (read, write)",
+    "dslr/train.py": "the DSLR training stages and the optimiser loop (checkpoints, resume, logs) they share",
 }
 
 
 @pytest.mark.parametrize(
-    "layer", [*BELOW_THE_RUN, "slameval/single_run", "slameval/grids", "slameval/figures", "slameval/report"]
+    "layer",
+    [
+        *BELOW_THE_RUN,
+        *("slameval/single_run", "slameval/grids", "slameval/figures", "slameval/report", "slameval/cli"),
+        *("dslr", "scanio", "configtree"),
+    ],
 )
 def test_a_module_over_450_lines_holds_one_named_concern(layer: str) -> None:
     for module in _imported(layer):
