@@ -41,21 +41,13 @@ def _save(fig: Figure, out: Path) -> None:
     tmp.replace(out)
 
 
-def scan_birdseye(scan: Scan, out: Path, extent_m: float = 60.0, title: str = "") -> None:
-    """Write a PNG top view of one scan (sensor frame, +-extent_m metres around the sensor), points coloured
-    by class when the scan has labels, by intensity otherwise."""
-    fig = Figure(figsize=(8, 7))
-    ax = fig.add_subplot()
-    pts = scan.points
-    keep = (np.abs(pts[:, 0]) < extent_m) & (np.abs(pts[:, 1]) < extent_m)
-    order = np.argsort(pts[keep, 2])  # higher points drawn last
-    xy = pts[keep][order]
-    if scan.labels is not None:
-        colours = class_colours(scan.labels[keep][order])
-        _legend(ax, _class_handles(np.unique(semantic_class(scan.labels[keep]))))
-        ax.scatter(xy[:, 0], xy[:, 1], c=colours, s=0.3, linewidths=0)
-    else:
-        ax.scatter(xy[:, 0], xy[:, 1], c=scan.intensity[keep][order], cmap="viridis", s=0.3, linewidths=0)
+def _within(points: np.ndarray, extent_m: float) -> np.ndarray:
+    """(N,) bool: the points inside the +-extent_m square around the sensor."""
+    return (np.abs(points[:, 0]) < extent_m) & (np.abs(points[:, 1]) < extent_m)
+
+
+def _save_scan_view(fig: Figure, ax: Axes, extent_m: float, title: str, out: Path) -> None:
+    """The sensor's position, the square +-extent_m metres, axis labels and title, then the PNG."""
     ax.plot([0], [0], marker="^", color="black", markersize=6)
     ax.set_xlim(-extent_m, extent_m)
     ax.set_ylim(-extent_m, extent_m)
@@ -64,6 +56,24 @@ def scan_birdseye(scan: Scan, out: Path, extent_m: float = 60.0, title: str = ""
     ax.set_ylabel("y (m, left)")
     ax.set_title(title)
     _save(fig, out)
+
+
+def scan_birdseye(scan: Scan, out: Path, extent_m: float = 60.0, title: str = "") -> None:
+    """Write a PNG top view of one scan (sensor frame, +-extent_m metres around the sensor), points coloured
+    by class when the scan has labels, by intensity otherwise."""
+    fig = Figure(figsize=(8, 7))
+    ax = fig.add_subplot()
+    pts = scan.points
+    keep = _within(pts, extent_m)
+    order = np.argsort(pts[keep, 2])  # higher points drawn last
+    xy = pts[keep][order]
+    if scan.labels is not None:
+        colours = class_colours(scan.labels[keep][order])
+        _legend(ax, _class_handles(np.unique(semantic_class(scan.labels[keep]))))
+        ax.scatter(xy[:, 0], xy[:, 1], c=colours, s=0.3, linewidths=0)
+    else:
+        ax.scatter(xy[:, 0], xy[:, 1], c=scan.intensity[keep][order], cmap="viridis", s=0.3, linewidths=0)
+    _save_scan_view(fig, ax, extent_m, title, out)
 
 
 def route_birdseye(
@@ -123,7 +133,7 @@ def marks_birdseye(
     what a segmentation calls dynamic; with `movable` (N,) bool, the labels' movable points, marks that are
     right, wrong and missed in their own colours, each with its point count in the legend."""
     pts = scan.points
-    keep = (np.abs(pts[:, 0]) < extent_m) & (np.abs(pts[:, 1]) < extent_m)
+    keep = _within(pts, extent_m)
     if movable is None:
         kinds = {"unmarked": ~marked, "marked": marked}
     else:
@@ -138,14 +148,7 @@ def marks_birdseye(
         ax.scatter(xy[:, 0], xy[:, 1], color=colour, s=0.3 if kind == "unmarked" else 1.0, linewidths=0)
         handles.append(Patch(color=colour, label=f"{name}: {int(where.sum()):,}"))
     _legend(ax, handles)
-    ax.plot([0], [0], marker="^", color="black", markersize=6)
-    ax.set_xlim(-extent_m, extent_m)
-    ax.set_ylim(-extent_m, extent_m)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m, forward)")
-    ax.set_ylabel("y (m, left)")
     if movable is not None:
         iou = (marked & movable).sum() / max(int((marked | movable).sum()), 1)
         title = f"{title}: marked {marked.mean():.1%} of the points, IoU {iou:.2f} with the movable ones"
-    ax.set_title(title)
-    _save(fig, out)
+    _save_scan_view(fig, ax, extent_m, title, out)
